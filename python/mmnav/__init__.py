@@ -1,0 +1,16 @@
+"""mmnav: global path planner with multi-model switching (Gori et al.).
+
+Pipeline (paper Fig. 1): point cloud -> traversability map -> traversability
+graph -> heading-aware A* -> multi-model pure pursuit -> time-stamped
+trajectory.  Frames follow ROS REP-103 (x forward, y left, z up; ENU world);
+SI units and radians throughout; points are (N, 3) float64 arrays.
+"""
+
+from __future__ import annotations
+
+from . import _core
+from .robot import OMNI, UNICYCLE, RobotProfile
+
+__version__ = "0.1.0"
+
+__all__ = ["OMNI", "UNICYCLE", "RobotProfile", "_core", "__version__"]

@@ -1,0 +1,6 @@
+# A robot stack's view of mmnav: find the installed package and link mmnav::core.
+cmake_minimum_required(VERSION 3.20)
+project(mmnav_consumer LANGUAGES C CXX)
+find_package(mmnav REQUIRED)
+add_executable(consumer main.cpp)
+target_link_libraries(consumer PRIVATE mmnav::core)
