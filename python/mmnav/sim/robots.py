@@ -1,0 +1,410 @@
+"""Robot models for the MuJoCo harness and their low-level controllers.
+
+Two models, each a MuJoCo body plus the controller that turns a body-frame
+velocity command into actuator inputs (what the paper's robots get from
+Quad-SDK and from the X3 flight controller):
+
+- :class:`QuadrupedProxy`: a free-floating trunk with the profile's length and
+  width on four compliant, actuated legs with sphere feet, driven by
+  body-frame velocity servos in x, y and yaw and stepping in a crawl gait so
+  that it climbs steps.  It feels the terrain: roll, pitch and height come
+  from the foot contacts, not from a kinematic model.
+- :class:`Quadrotor`: an X-configuration quadrotor with four thrust motors
+  (first-order motor lag) whose yaw reaction torques have the right sign on
+  the diagonal pairs, flown by a cascaded controller: a PI velocity loop at
+  the control rate (50 Hz) commanding a geometric attitude loop (Lee et al.,
+  SE(3)) at the physics rate (500 Hz).
+
+Both accept an omnidirectional command (vx, vy, [vz], yaw rate) in the body
+frame (x forward, y left, z up; m/s, rad/s); a unicycle command is (v, 0, ., w).
+What each model leaves out is listed in docs/simulation.md.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+GRAVITY = 9.81  # [m/s^2]
+
+
+@dataclass
+class SimState:
+    """Ground truth of the robot's base, world frame ENU.
+
+    ``position`` (3,) [m]; ``quat`` (4,) w,x,y,z; ``rpy`` (3,) [rad] roll,
+    pitch, yaw (ZYX); ``velocity_world`` (3,) [m/s]; ``velocity_body`` (3,)
+    [m/s]; ``omega_body`` (3,) [rad/s].
+    """
+
+    t: float
+    position: np.ndarray
+    quat: np.ndarray
+    rpy: np.ndarray
+    velocity_world: np.ndarray
+    velocity_body: np.ndarray
+    omega_body: np.ndarray
+
+    @property
+    def rotation(self) -> np.ndarray:
+        return quat_to_matrix(self.quat)
+
+
+def quat_to_matrix(q: np.ndarray) -> np.ndarray:
+    w, x, y, z = q
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def matrix_to_rpy(r: np.ndarray) -> np.ndarray:
+    """ZYX Euler angles (roll, pitch, yaw) [rad] of a rotation matrix."""
+    pitch = -math.asin(max(-1.0, min(1.0, r[2, 0])))
+    roll = math.atan2(r[2, 1], r[2, 2])
+    yaw = math.atan2(r[1, 0], r[0, 0])
+    return np.array([roll, pitch, yaw])
+
+
+def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
+    """Wrap to (-pi, pi]."""
+    return np.pi - np.mod(np.pi - np.asarray(a), 2 * np.pi)
+
+
+class SimRobot:
+    """Common part: one free-joint base body named ``base``."""
+
+    name = "robot"
+    physics_dt = 0.002  # [s]
+
+    def __init__(self) -> None:
+        self.model = None
+        self.data = None
+        self.body_id = -1
+        self.geom_ids: np.ndarray = np.zeros(0, dtype=np.int32)
+        self.command = np.zeros(4)  # body frame: vx, vy, vz [m/s], yaw rate [rad/s]
+
+    # ----------------------------------------------------------------- MJCF
+    def xml(self, position: np.ndarray, yaw: float) -> tuple[str, str]:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def attach(self, model, data) -> None:  # noqa: ANN001
+        import mujoco
+
+        self.model, self.data = model, data
+        self.body_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "base")
+        root = self.body_id
+        self.geom_ids = np.array([g for g in range(model.ngeom) if model.body_rootid[model.geom_bodyid[g]] == root],
+                                 dtype=np.int32)
+        self.actuator_ids = np.arange(model.nu)
+        self.qadr = model.jnt_qposadr[model.body_jntadr[root]]
+        self.vadr = model.jnt_dofadr[model.body_jntadr[root]]
+
+    def state(self) -> SimState:
+        d = self.data
+        pos = d.qpos[self.qadr:self.qadr + 3].copy()
+        quat = d.qpos[self.qadr + 3:self.qadr + 7].copy()
+        quat /= np.linalg.norm(quat)
+        r = quat_to_matrix(quat)
+        v_world = d.qvel[self.vadr:self.vadr + 3].copy()  # free joint: world-frame linear velocity
+        omega = d.qvel[self.vadr + 3:self.vadr + 6].copy()  # free joint: body-frame angular velocity
+        return SimState(t=float(d.time), position=pos, quat=quat, rpy=matrix_to_rpy(r), velocity_world=v_world,
+                        velocity_body=r.T @ v_world, omega_body=omega)
+
+    def set_command(self, vx: float, vy: float, vz: float, yaw_rate: float) -> None:
+        """Body-frame velocity command: vx, vy, vz [m/s], yaw rate [rad/s]."""
+        self.command = np.array([vx, vy, vz, yaw_rate], dtype=np.float64)
+
+    def power(self) -> float:
+        """[W] sum over actuators of |force * velocity| (the energy-proxy integrand)."""
+        return float(np.sum(np.abs(self.data.actuator_force * self.data.actuator_velocity)))
+
+    def advance(self, duration: float) -> float:  # pragma: no cover - abstract
+        """Run physics (and the inner loops) for ``duration`` [s]; returns the
+        energy proxy integral over that time [J]."""
+        raise NotImplementedError
+
+
+@dataclass
+class QuadrupedConfig:
+    """Quadruped proxy parameters.  Masses in kg, gains SI."""
+
+    trunk_mass: float = 38.0  # [kg]
+    trunk_height: float = 0.18  # [m] trunk box z extent
+    stand_height: float = 0.45  # [m] trunk centre above flat ground when standing
+    foot_radius: float = 0.05  # [m]
+    foot_friction: float = 0.08  # Coulomb coefficient of the feet (low: the feet slide, servos give traction)
+    leg_stiffness: float = 4000.0  # [N/m] leg position servo kp (the leg spring)
+    leg_damping: float = 300.0  # [N s/m] leg joint damping
+    servo_gain_xy: float = 1500.0  # [N/(m/s)] body-frame x/y velocity servo
+    servo_gain_yaw: float = 120.0  # [N m/(rad/s)] yaw-rate servo
+    servo_force_limit: float = 500.0  # [N]
+    servo_torque_limit: float = 120.0  # [N m]
+    integral_gain: float = 3.0  # [1/s] integral action of the velocity servos (ctrl offset)
+    gait_period: float = 0.8  # [s] crawl cycle; each leg swings for a quarter of it
+    step_height: float = 0.14  # [m] foot lift in swing
+    moving_threshold: float = 0.03  # [m/s] (or rad/s) below this command the robot stands
+
+
+class QuadrupedProxy(SimRobot):
+    """Free-floating trunk (length x width from the profile) on 4 sprung legs.
+
+    Actuators: 3 velocity servos on the trunk (body x, y, yaw), 4 leg position
+    servos (vertical slide joints) that hold the stance and lift the feet in a
+    crawl gait (LF, RH, RF, LH).
+    """
+
+    name = "quadruped"
+
+    def __init__(self, profile, config: QuadrupedConfig | None = None) -> None:  # noqa: ANN001
+        super().__init__()
+        self.profile = profile
+        self.cfg = config or QuadrupedConfig()
+        self._integral = np.zeros(3)
+        self._gait_phase = 0.0
+        self._gait_amp = 0.0
+
+    def hip_positions(self) -> np.ndarray:
+        hl, hw = 0.5 * self.profile.length - 0.1, 0.5 * self.profile.width - 0.05
+        return np.array([[hl, hw], [-hl, -hw], [hl, -hw], [-hl, hw]])  # LF, RH, RF, LH (gait order)
+
+    def xml(self, position: np.ndarray, yaw: float) -> tuple[str, str]:
+        c = self.cfg
+        hx, hy, hz = 0.5 * self.profile.length, 0.5 * self.profile.width, 0.5 * c.trunk_height
+        static = c.trunk_mass * GRAVITY / 4 / c.leg_stiffness  # [m] static leg compression
+        leg_len = c.stand_height - hz - c.foot_radius + static
+        z0 = float(position[2]) + c.stand_height + 0.02
+        q = (math.cos(0.5 * yaw), 0.0, 0.0, math.sin(0.5 * yaw))
+        legs = []
+        for k, (x, y) in enumerate(self.hip_positions()):
+            legs.append(f"""
+      <body name="leg{k}" pos="{x:.4f} {y:.4f} {-hz:.4f}">
+        <joint name="leg{k}" type="slide" axis="0 0 1" range="-0.05 0.32" damping="{c.leg_damping}"/>
+        <geom type="capsule" fromto="0 0 0 0 0 {-leg_len:.4f}" size="0.025" mass="0.8" contype="0" conaffinity="0"
+              rgba="0.2 0.2 0.2 1"/>
+        <geom name="foot{k}" type="sphere" pos="0 0 {-leg_len:.4f}" size="{c.foot_radius}" mass="0.3" priority="1"
+              friction="{c.foot_friction} 0.005 0.0001" rgba="0.1 0.1 0.1 1"/>
+      </body>""")
+        body = f"""
+    <body name="base" pos="{position[0]:.4f} {position[1]:.4f} {z0:.4f}" quat="{q[0]:.6f} 0 0 {q[3]:.6f}">
+      <freejoint name="base"/>
+      <geom name="trunk" type="box" size="{hx:.4f} {hy:.4f} {hz:.4f}" mass="{c.trunk_mass}" rgba="0.85 0.6 0.1 1"/>
+      <site name="imu" pos="0 0 0"/>{''.join(legs)}
+    </body>"""
+        act = [f'<velocity name="servo_x" site="imu" gear="1 0 0 0 0 0" kv="{c.servo_gain_xy}" '
+               f'forcelimited="true" forcerange="{-c.servo_force_limit} {c.servo_force_limit}"/>',
+               f'<velocity name="servo_y" site="imu" gear="0 1 0 0 0 0" kv="{c.servo_gain_xy}" '
+               f'forcelimited="true" forcerange="{-c.servo_force_limit} {c.servo_force_limit}"/>',
+               f'<velocity name="servo_yaw" site="imu" gear="0 0 0 0 0 1" kv="{c.servo_gain_yaw}" '
+               f'forcelimited="true" forcerange="{-c.servo_torque_limit} {c.servo_torque_limit}"/>']
+        act += [f'<position name="leg{k}" joint="leg{k}" kp="{c.leg_stiffness}"/>' for k in range(4)]
+        return body, "<actuator>\n" + "\n".join(act) + "\n</actuator>"
+
+    def set_command(self, vx: float, vy: float, vz: float, yaw_rate: float) -> None:
+        super().set_command(vx, vy, 0.0, yaw_rate)
+
+    def _update_control(self, dt: float) -> None:
+        c, d = self.cfg, self.data
+        s = self.state()
+        cmd = self.command[[0, 1, 3]]
+        meas = np.array([s.velocity_body[0], s.velocity_body[1], s.omega_body[2]])
+        moving = np.any(np.abs(cmd) > c.moving_threshold)
+        self._integral += (cmd - meas) * dt
+        lim = np.array([0.4, 0.4, 0.6])
+        self._integral = np.clip(self._integral, -lim, lim) if moving else self._integral * 0.9
+        d.ctrl[0:3] = cmd + c.integral_gain * self._integral
+        # Gait: amplitude fades in/out over ~0.25 s so starting and stopping is smooth.
+        target_amp = c.step_height if moving else 0.0
+        self._gait_amp += float(np.clip(target_amp - self._gait_amp, -dt * c.step_height * 4, dt * c.step_height * 4))
+        self._gait_phase = (self._gait_phase + dt / c.gait_period) % 1.0
+        for k in range(4):
+            ph = (self._gait_phase - 0.25 * k) % 1.0
+            lift = math.sin(math.pi * ph / 0.25) ** 2 if ph < 0.25 else 0.0
+            d.ctrl[3 + k] = self._gait_amp * lift
+
+    def advance(self, duration: float) -> float:
+        """Physics for ``duration`` [s]; the servo set-points and the gait are
+        refreshed every 10 ms (the low-level loop), the physics runs at 500 Hz."""
+        import mujoco
+
+        m, d = self.model, self.data
+        inner = 0.01
+        n_inner = max(1, round(duration / inner))
+        sub = max(1, round(inner / m.opt.timestep))
+        energy = 0.0
+        for _ in range(n_inner):
+            self._update_control(inner)
+            p0 = self.power()
+            mujoco.mj_step(m, d, sub)
+            energy += 0.5 * (p0 + self.power()) * sub * m.opt.timestep
+        return energy
+
+
+@dataclass
+class QuadrotorConfig:
+    """X-configuration quadrotor parameters (an X3-class 1.5 kg drone)."""
+
+    mass: float = 1.5  # [kg] total
+    arm_length: float = 0.17  # [m] centre to rotor
+    rotor_radius: float = 0.065  # [m]
+    max_thrust: float = 9.0  # [N] per rotor
+    torque_coefficient: float = 0.016  # [m] yaw reaction torque per newton of thrust
+    motor_time_constant: float = 0.02  # [s] first-order thrust lag
+    # velocity loop (control rate): a_des = kp (v_cmd - v) + ki * integral
+    velocity_kp: float = 3.0  # [1/s]
+    velocity_ki: float = 1.0  # [1/s^2]
+    max_tilt: float = math.radians(30.0)  # [rad]
+    # geometric attitude loop (physics rate): M = -kR eR - kW eW + W x J W
+    attitude_natural_frequency: float = 25.0  # [rad/s] roll/pitch
+    yaw_natural_frequency: float = 8.0  # [rad/s]
+    attitude_damping_ratio: float = 0.8
+
+
+class Quadrotor(SimRobot):
+    """X quadrotor: rotors FL, FR, RL, RR at (+-a, +-a) / sqrt(2).
+
+    FR and RL spin counter-clockwise seen from above, so their drag reacts on
+    the body as -k_m T about +z; FL and RR spin clockwise, reacting as +k_m T.
+    A positive yaw moment therefore needs more thrust on FL and RR.
+    """
+
+    name = "quadrotor"
+    ROTORS = (("FL", 1, 1, +1), ("FR", 1, -1, -1), ("RL", -1, 1, -1), ("RR", -1, -1, +1))
+
+    def __init__(self, profile, config: QuadrotorConfig | None = None) -> None:  # noqa: ANN001
+        super().__init__()
+        self.profile = profile
+        self.cfg = config or QuadrotorConfig()
+        a = self.cfg.arm_length / math.sqrt(2.0)
+        km = self.cfg.torque_coefficient
+        # rows: total thrust, roll moment Mx = sum y T, pitch moment My = -sum x T, yaw Mz = sum s km T
+        self.allocation = np.array([
+            [1.0] * 4,
+            [sy * a for _, _, sy, _ in self.ROTORS],
+            [-sx * a for _, sx, _, _ in self.ROTORS],
+            [s * km for _, _, _, s in self.ROTORS],
+        ])
+        self.allocation_inv = np.linalg.inv(self.allocation)
+        self._integral = np.zeros(3)
+        self._yaw_des = 0.0
+        self._acc_des = np.zeros(3)
+
+    def xml(self, position: np.ndarray, yaw: float) -> tuple[str, str]:
+        c = self.cfg
+        a = c.arm_length / math.sqrt(2.0)
+        hub = c.mass - 4 * 0.06 - 4 * 0.04
+        q = (math.cos(0.5 * yaw), 0.0, 0.0, math.sin(0.5 * yaw))
+        parts = []
+        for name, sx, sy, _ in self.ROTORS:
+            x, y = sx * a, sy * a
+            parts.append(f'<geom type="capsule" fromto="0 0 0 {x:.4f} {y:.4f} 0" size="0.012" mass="0.06" '
+                         f'rgba="0.2 0.2 0.2 1"/>')
+            parts.append(f'<geom name="rotor_{name}" type="cylinder" pos="{x:.4f} {y:.4f} 0.02" '
+                         f'size="{c.rotor_radius} 0.005" mass="0.04" rgba="0.3 0.5 0.9 0.6"/>')
+            parts.append(f'<site name="rotor_{name}" pos="{x:.4f} {y:.4f} 0.02"/>')
+        body = f"""
+    <body name="base" pos="{position[0]:.4f} {position[1]:.4f} {position[2]:.4f}" quat="{q[0]:.6f} 0 0 {q[3]:.6f}">
+      <freejoint name="base"/>
+      <geom name="hub" type="box" size="0.06 0.06 0.03" mass="{hub:.4f}" rgba="0.8 0.2 0.2 1"/>
+      {chr(10).join('      ' + p for p in parts)}
+    </body>"""
+        km = c.torque_coefficient
+        act = [f'<general name="thrust_{n}" site="rotor_{n}" gear="0 0 1 0 0 {s * km:.5f}" dyntype="filter" '
+               f'dynprm="{c.motor_time_constant}" ctrllimited="true" ctrlrange="0 {c.max_thrust}"/>'
+               for n, _, _, s in self.ROTORS]
+        return body, "<actuator>\n" + "\n".join(act) + "\n</actuator>"
+
+    def attach(self, model, data) -> None:  # noqa: ANN001
+        super().attach(model, data)
+        self.mass = float(model.body_subtreemass[self.body_id])
+        self.inertia = model.body_inertia[self.body_id].copy()  # principal, body frame (geoms are symmetric)
+        c = self.cfg
+        wn = np.array([c.attitude_natural_frequency, c.attitude_natural_frequency, c.yaw_natural_frequency])
+        self.k_r = self.inertia * wn ** 2
+        self.k_w = self.inertia * 2 * c.attitude_damping_ratio * wn
+        self._yaw_des = float(self.state().rpy[2])
+        # hover thrust in the motor filters from the start
+        hover = self.mass * GRAVITY / 4
+        data.ctrl[:] = hover
+        data.act[:] = hover
+
+    def _velocity_loop(self, dt: float) -> None:
+        """Outer loop (control rate): world-frame desired acceleration."""
+        c = self.cfg
+        s = self.state()
+        yaw = s.rpy[2]
+        cy, sy = math.cos(yaw), math.sin(yaw)
+        vx, vy, vz, wz = self.command
+        # The command is in the yaw-aligned body frame (level heading frame).
+        v_cmd = np.array([cy * vx - sy * vy, sy * vx + cy * vy, vz])
+        err = v_cmd - s.velocity_world
+        self._integral = np.clip(self._integral + err * dt, -2.0, 2.0)
+        acc = c.velocity_kp * err + c.velocity_ki * self._integral
+        horiz = np.linalg.norm(acc[:2])
+        max_h = GRAVITY * math.tan(c.max_tilt)
+        if horiz > max_h:
+            acc[:2] *= max_h / horiz
+        self._acc_des = acc
+        # yaw set-point integrates the yaw-rate command, kept within 0.5 rad of the yaw
+        self._yaw_des = float(yaw + np.clip(wrap_angle(self._yaw_des + wz * dt - yaw), -0.5, 0.5))
+        self._yaw_rate_des = wz
+
+    def _attitude_loop(self) -> None:
+        """Inner geometric attitude loop on SO(3) (physics rate)."""
+        s = self.state()
+        r = s.rotation
+        f_des = self.mass * (self._acc_des + np.array([0.0, 0.0, GRAVITY]))
+        b3 = f_des / np.linalg.norm(f_des)
+        b1c = np.array([math.cos(self._yaw_des), math.sin(self._yaw_des), 0.0])
+        b2 = np.cross(b3, b1c)
+        b2 /= np.linalg.norm(b2)
+        rd = np.column_stack([np.cross(b2, b3), b2, b3])
+        e = 0.5 * (rd.T @ r - r.T @ rd)
+        e_r = np.array([e[2, 1], e[0, 2], e[1, 0]])
+        w = s.omega_body
+        w_des = r.T @ rd @ np.array([0.0, 0.0, self._yaw_rate_des])
+        e_w = w - w_des
+        moment = -self.k_r * e_r - self.k_w * e_w + np.cross(w, self.inertia * w)
+        thrust = float(f_des @ r[:, 2])
+        t = self.allocation_inv @ np.concatenate([[thrust], moment])
+        self.data.ctrl[:] = np.clip(t, 0.0, self.cfg.max_thrust)
+
+    def advance(self, duration: float) -> float:
+        """Velocity loop once per call (at the control rate), then the attitude
+        loop and physics at every physics step."""
+        import mujoco
+
+        m, d = self.model, self.data
+        if not hasattr(self, "_yaw_rate_des"):
+            self._yaw_rate_des = 0.0
+        self._velocity_loop(duration)
+        n = max(1, round(duration / m.opt.timestep))
+        energy = 0.0
+        for _ in range(n):
+            self._attitude_loop()
+            mujoco.mj_step(m, d)
+            energy += self.power() * m.opt.timestep
+        return energy
+
+
+def make_robot(profile) -> SimRobot:  # noqa: ANN001
+    """The simulation model for a profile: a quadrotor for an aerial profile,
+    the quadruped proxy otherwise."""
+    return Quadrotor(profile) if profile.aerial else QuadrupedProxy(profile)
+
+
+def build_world(scene, robot: SimRobot, position: np.ndarray | None = None, yaw: float | None = None):  # noqa: ANN001, ANN201
+    """Compile ``scene`` with ``robot`` placed at ``position`` [m] (default the
+    scene's start) and ``yaw`` [rad]; returns (model, data) with the robot attached."""
+    import mujoco
+
+    pos = np.asarray(scene.start if position is None else position, dtype=np.float64)
+    body, act = robot.xml(pos, scene.start_heading if yaw is None else yaw)
+    model = scene.compile(body, act, timestep=robot.physics_dt)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    robot.attach(model, data)
+    return model, data
