@@ -9,8 +9,9 @@ SI units and radians throughout; points are (N, 3) float64 arrays.
 from __future__ import annotations
 
 from . import _core
+from .io import load_cloud, save_cloud
 from .robot import OMNI, UNICYCLE, RobotProfile
 
 __version__ = "0.1.0"
 
-__all__ = ["OMNI", "UNICYCLE", "RobotProfile", "_core", "__version__"]
+__all__ = ["OMNI", "UNICYCLE", "RobotProfile", "_core", "__version__", "load_cloud", "save_cloud"]
