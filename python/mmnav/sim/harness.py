@@ -1,0 +1,425 @@
+"""The closed loop: LiDAR -> map -> graph -> plan -> pure pursuit -> MuJoCo.
+
+:func:`run` is mmnav's main job end to end, on a simulated robot:
+
+1. survey the scene with the simulated LiDAR (the only view of the scene);
+2. ``mmnav.build_map`` on that cloud;
+3. ``mmnav.build_graph``;
+4. ``mmnav.plan`` (heading-aware A* or a baseline);
+5. ``mmnav.MultiModelPurePursuit`` at 50 Hz on the simulated state, and the
+   kinematic reference ``mmnav.rollout`` of the same controller on the same
+   plan;
+6. MuJoCo physics of the robot model (:mod:`mmnav.sim.robots`);
+7. logging of the reference and of the ground truth, and the metrics.
+
+Frames: world ENU, metres, radians.  The state given to the controller, and
+the logged ground truth, is the robot's *reference point*: the body centre
+for a drone, the point ``stand_height`` below the trunk centre (ROS
+``base_footprint``) for the quadruped, so that it is compared with the path,
+which lies on the ground surface.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from . import lidar as lidar_mod
+from . import robots as robots_mod
+from . import scenes as scenes_mod
+
+PLANNERS = ("heading_astar", "astar")
+CONTROLLERS = ("multi", "unicycle", "omni")
+
+
+@dataclass
+class SimConfig:
+    """Closed-loop settings.  ``None`` configs mean the stage's defaults."""
+
+    control_rate: float = 50.0  # [Hz] pure pursuit rate (the physics runs at 500 Hz)
+    settle_time: float = 0.5  # [s] the robot stands/hovers before the run starts
+    time_limit: float | None = None  # [s] default: 2 x reference duration + 20 s
+    lidar: lidar_mod.LidarConfig | None = None
+    map_config: Any = None  # mmnav.TraversabilityConfig
+    graph_config: Any = None  # mmnav.GraphConfig
+    planner_config: Any = None  # mmnav.PlannerConfig
+    controller_config: Any = None  # mmnav.ControllerConfig (its ``model`` is overridden by ``controller=``)
+    clearance_margin: float = 0.6  # [m] obstacles farther than this (centre distance - radius) skip the exact check
+    fall_angle: float = 1.0  # [rad] |roll| or |pitch| beyond this ends the run as "fell"
+
+    def validate(self) -> None:
+        if not self.control_rate > 0:
+            raise ValueError(f"sim.control_rate must be > 0 [Hz], got {self.control_rate}")
+        if not self.settle_time >= 0:
+            raise ValueError(f"sim.settle_time must be >= 0 [s], got {self.settle_time}")
+        if self.time_limit is not None and not self.time_limit > 0:
+            raise ValueError(f"sim.time_limit must be > 0 [s] or None, got {self.time_limit}")
+
+
+@dataclass
+class SimLog:
+    """Time series at the control rate.  Ground truth (``position`` of the
+    reference point, ``rpy``, body velocity) and the controller's outputs."""
+
+    t: np.ndarray  # (T,) [s]
+    position: np.ndarray  # (T,3) [m] world, reference point
+    rpy: np.ndarray  # (T,3) [rad]
+    velocity_body: np.ndarray  # (T,3) [m/s]
+    omega_body: np.ndarray  # (T,3) [rad/s]
+    command: np.ndarray  # (T,4) body vx, vy, vz [m/s], yaw rate [rad/s]
+    model: np.ndarray  # (T,) str, active kinematic model
+    lookahead: np.ndarray  # (T,3) [m]
+    clearance: np.ndarray  # (T,) [m] robot geoms to nearest obstacle geom (inf if none near)
+    contact: np.ndarray  # (T,) bool, a robot geom touches an obstacle geom
+    power: np.ndarray  # (T,) [W] sum |F v| over actuators, averaged over the tick
+
+
+@dataclass
+class SimResult:
+    """Outcome and metrics of one closed-loop run.
+
+    ``status``: "success", "no_plan:<planner status>", "contact", "timeout",
+    "fell".  ``success``: the reference point ends within the scene's goal
+    tolerance of the goal and no robot geom ever touched an obstacle.
+    RMSEs compare the ground truth with the reference trajectory at equal
+    time stamps (the shorter series is held at its last sample).
+    """
+
+    scene: str
+    robot: str
+    planner: str
+    controller: str
+    seed: int
+    status: str
+    success: bool
+    time_to_goal: float  # [s] nan if the goal was not reached
+    path_length: float  # [m] planned path
+    travelled_length: float  # [m] ground truth
+    goal_error: float  # [m] final distance of the reference point to the goal
+    position_rmse: np.ndarray  # (3,) [m] x, y, z
+    orientation_rmse: np.ndarray  # (3,) [rad] roll, pitch, yaw
+    mode_switches: int
+    energy: float  # [J] energy proxy: integral of sum |F v| over the actuators
+    min_clearance: float  # [m]
+    contact_time: float  # [s] time with robot/obstacle contact
+    stage_times: dict[str, float]  # [s] wall-clock per stage
+    sim_time: float  # [s] simulated time of the closed loop
+    real_time_factor: float  # sim_time / wall-clock of the closed loop
+    log: SimLog | None = None
+    reference: Any = None  # mmnav.Trajectory
+    plan: Any = None  # mmnav.PlanResult
+    tmap: Any = None  # mmnav.TraversabilityMap
+    graph: Any = None  # mmnav.TraversabilityGraph
+    cloud: np.ndarray | None = None
+    scene_obj: Any = None
+    extra: dict = field(default_factory=dict)
+
+    def metrics(self) -> dict[str, Any]:
+        """Flat dict of the scalar metrics (for CSV rows and reports)."""
+        return {
+            "scene": self.scene, "robot": self.robot, "planner": self.planner, "controller": self.controller,
+            "seed": self.seed, "status": self.status, "success": self.success,
+            "time_to_goal_s": self.time_to_goal, "path_length_m": self.path_length,
+            "travelled_m": self.travelled_length, "goal_error_m": self.goal_error,
+            "rmse_x_m": self.position_rmse[0], "rmse_y_m": self.position_rmse[1], "rmse_z_m": self.position_rmse[2],
+            "rmse_roll_rad": self.orientation_rmse[0], "rmse_pitch_rad": self.orientation_rmse[1],
+            "rmse_yaw_rad": self.orientation_rmse[2], "mode_switches": self.mode_switches,
+            "energy_J": self.energy, "min_clearance_m": self.min_clearance, "contact_s": self.contact_time,
+            "sim_time_s": self.sim_time, "real_time_factor": self.real_time_factor,
+            **{f"t_{k}_s": v for k, v in self.stage_times.items()},
+        }
+
+
+def _profile(robot: Any):  # noqa: ANN202
+    import mmnav
+
+    if isinstance(robot, mmnav.RobotProfile):
+        return robot
+    if isinstance(robot, str):
+        return mmnav.RobotProfile.builtin(robot)
+    raise ValueError(f"robot must be a profile name {mmnav.RobotProfile.builtin_names()} or an "
+                     f"mmnav.RobotProfile, got {robot!r}")
+
+
+def _api(name: str) -> Any:
+    """``mmnav.<name>`` (the controller's names also from their modules)."""
+    import importlib
+
+    import mmnav
+
+    fn = getattr(mmnav, name, None)
+    for mod in ("controller", "trajectory"):
+        if fn is None:
+            try:
+                fn = getattr(importlib.import_module(f"mmnav.{mod}"), name, None)
+            except ImportError:
+                pass
+    if fn is None:
+        raise RuntimeError(f"mmnav.{name} is not available in this build; the closed loop needs the full pipeline")
+    return fn
+
+
+class _ContactMonitor:
+    """Contacts and clearance between the robot's collision geoms and the
+    scene's obstacle geoms, from MuJoCo's collision and distance queries."""
+
+    def __init__(self, scene: scenes_mod.Scene, model, data, robot: robots_mod.SimRobot, margin: float) -> None:  # noqa: ANN001
+        import mujoco
+
+        self.mujoco = mujoco
+        self.model, self.data, self.robot = model, data, robot
+        self.obstacles = [b for b in scene.obstacle_boxes]
+        self.obstacle_geoms = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, b.name)
+                                        for b in self.obstacles], dtype=np.int32)
+        self.is_obstacle = np.zeros(model.ngeom, dtype=bool)
+        self.is_obstacle[self.obstacle_geoms] = True
+        self.robot_geoms = np.array([g for g in robot.geom_ids if model.geom_contype[g] or model.geom_conaffinity[g]],
+                                    dtype=np.int32)
+        self.is_robot = np.zeros(model.ngeom, dtype=bool)
+        self.is_robot[self.robot_geoms] = True
+        # [m] radius of a ball around the base body's origin that holds every robot collision geom
+        centre = data.xpos[robot.body_id]
+        self.radius = float(np.max(np.linalg.norm(data.geom_xpos[self.robot_geoms] - centre, axis=1)
+                                   + model.geom_rbound[self.robot_geoms]))
+        self.margin = margin
+
+    def contact(self) -> bool:
+        d = self.data
+        n = d.ncon
+        if n == 0:
+            return False
+        g1 = d.contact.geom1[:n]
+        g2 = d.contact.geom2[:n]
+        dist = d.contact.dist[:n]
+        hit = ((self.is_robot[g1] & self.is_obstacle[g2]) | (self.is_robot[g2] & self.is_obstacle[g1])) & (dist <= 0)
+        return bool(np.any(hit))
+
+    def clearance(self, centre: np.ndarray) -> float:
+        if len(self.obstacles) == 0:
+            return math.inf
+        coarse = np.array([b.signed_distance(centre[None, :])[0] for b in self.obstacles]) - self.radius
+        near = np.nonzero(coarse < self.margin)[0]
+        if len(near) == 0:
+            return float(coarse.min())  # a lower bound: every obstacle is farther than the margin
+        best = math.inf
+        cap = self.margin + self.radius
+        for k in near:
+            og = int(self.obstacle_geoms[k])
+            for rg in self.robot_geoms:
+                best = min(best, self.mujoco.mj_geomDistance(self.model, self.data, int(rg), og, cap, None))
+        return float(best)
+
+
+def _controller_config(cfg: SimConfig, controller: str) -> Any:
+    import dataclasses
+
+    if controller not in CONTROLLERS:
+        raise ValueError(f"controller must be one of {list(CONTROLLERS)}, got {controller!r}")
+    base = cfg.controller_config if cfg.controller_config is not None else _api("ControllerConfig")()
+    return dataclasses.replace(base, model=controller)
+
+
+def closed_loop(scene: scenes_mod.Scene, profile: Any, path: Any, *, controller: str = "multi",
+                config: SimConfig | None = None, reference_duration: float | None = None,
+                progress: Callable[[float], None] | None = None) -> tuple[SimLog, dict[str, Any]]:
+    """Run pure pursuit on ``path`` (anything ``mmnav.MultiModelPurePursuit.step``
+    accepts: a PlanResult, (K,3) points, a ReferencePath) with the simulated
+    robot in ``scene``.  Returns the log and a summary dict (status, energy,
+    wall time, goal time)."""
+    cfg = config or SimConfig()
+    cfg.validate()
+    ctrl = _api("MultiModelPurePursuit")(profile, _controller_config(cfg, controller))
+    ref_path = _api("ReferencePath").from_any(path, goal_heading=scene.goal_heading)
+    robot_state = _api("RobotState")
+    robot = robots_mod.make_robot(profile)
+    model, data = robots_mod.build_world(scene, robot)
+    offset = np.array([0.0, 0.0, getattr(getattr(robot, "cfg", None), "stand_height", 0.0) if not profile.aerial
+                       else 0.0])
+    monitor = _ContactMonitor(scene, model, data, robot, cfg.clearance_margin)
+    dt = 1.0 / cfg.control_rate
+    # settle: stand (or hover) still
+    robot.set_command(0.0, 0.0, 0.0, 0.0)
+    n_settle = round(cfg.settle_time / dt)
+    for _ in range(n_settle):
+        robot.advance(dt)
+    t_offset = float(data.time)
+    limit = cfg.time_limit or (2.0 * (reference_duration or 30.0) + 20.0)
+    n_max = int(math.ceil(limit / dt))
+    rows_t, rows_p, rows_rpy, rows_v, rows_w, rows_cmd, rows_model, rows_look, rows_clr, rows_con, rows_pow = (
+        [] for _ in range(11))
+    energy = 0.0
+    status = "timeout"
+    goal_time = math.nan
+    t0 = time.perf_counter()
+    goal = np.asarray(scene.goal, dtype=np.float64)
+    parked = 0
+    for k in range(n_max):
+        s = robot.state()
+        ref_point = s.position - offset
+        t = float(data.time) - t_offset
+        state = robot_state(position=ref_point, roll=float(s.rpy[0]), pitch=float(s.rpy[1]),
+                                 yaw=float(s.rpy[2]), linear_velocity=s.velocity_body,
+                                 angular_velocity=s.omega_body, t=t)
+        cmd = ctrl.step(state, ref_path)
+        clr = monitor.clearance(s.position)
+        con = monitor.contact()
+        rows_t.append(t)
+        rows_p.append(ref_point)
+        rows_rpy.append(s.rpy)
+        rows_v.append(s.velocity_body)
+        rows_w.append(s.omega_body)
+        rows_cmd.append((cmd.vx, cmd.vy, cmd.vz, cmd.yaw_rate))
+        rows_model.append(cmd.model)
+        rows_look.append(np.asarray(cmd.lookahead, dtype=np.float64))
+        rows_clr.append(clr)
+        rows_con.append(con)
+        if abs(s.rpy[0]) > cfg.fall_angle or abs(s.rpy[1]) > cfg.fall_angle:
+            status = "fell"
+            rows_pow.append(0.0)
+            break
+        if cmd.goal_reached:
+            status = "goal"
+            goal_time = t
+            rows_pow.append(0.0)
+            break
+        # parked within the scene's tolerance with (almost) no command for 1 s: done
+        near = float(np.linalg.norm(ref_point - goal)) <= scene.goal_tolerance
+        still = max(abs(cmd.vx), abs(cmd.vy), abs(cmd.vz)) < 0.02 and abs(cmd.yaw_rate) < 0.02
+        parked = parked + 1 if (near and still) else 0
+        if parked >= cfg.control_rate:
+            status = "goal"
+            rows_pow.append(0.0)
+            break
+        robot.set_command(cmd.vx, cmd.vy, cmd.vz, cmd.yaw_rate)
+        e = robot.advance(dt)
+        energy += e
+        rows_pow.append(e / dt)
+        if progress is not None and k % 25 == 0:
+            progress(min(1.0, t / max(reference_duration or limit, 1e-6)))
+    wall = time.perf_counter() - t0
+    log = SimLog(t=np.array(rows_t), position=np.array(rows_p), rpy=np.array(rows_rpy),
+                 velocity_body=np.array(rows_v), omega_body=np.array(rows_w), command=np.array(rows_cmd),
+                 model=np.array(rows_model), lookahead=np.array(rows_look), clearance=np.array(rows_clr),
+                 contact=np.array(rows_con, dtype=bool), power=np.array(rows_pow))
+    final_err = float(np.linalg.norm(log.position[-1] - goal))
+    if status in ("goal", "timeout") and final_err <= scene.goal_tolerance:
+        if math.isnan(goal_time):
+            inside = np.nonzero(np.linalg.norm(log.position - goal, axis=1) <= scene.goal_tolerance)[0]
+            goal_time = float(log.t[inside[0]]) if len(inside) else math.nan
+        status = "goal"
+    elif status == "goal":
+        status = "missed_goal"  # the controller stopped, but not within the scene's tolerance
+    summary = {"status": status, "energy": energy, "wall": wall, "sim_time": float(log.t[-1]) if len(log.t) else 0.0,
+               "goal_time": goal_time, "goal_error": final_err, "model": model, "data": data, "robot": robot}
+    return log, summary
+
+
+def _rmse_vs_reference(log: SimLog, reference: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Per-axis position and roll/pitch/yaw RMSE at equal time stamps."""
+    if reference is None or len(log.t) == 0:
+        return np.full(3, np.nan), np.full(3, np.nan)
+    rt = np.asarray(reference.t)
+    rp = np.asarray(reference.position)
+    rr = np.column_stack([reference.roll, reference.pitch, reference.yaw])
+    n = max(len(log.t), len(rt))
+    idx_log = np.minimum(np.arange(n), len(log.t) - 1)
+    idx_ref = np.minimum(np.arange(n), len(rt) - 1)
+    dp = log.position[idx_log] - rp[idx_ref]
+    da = robots_mod.wrap_angle(log.rpy[idx_log] - rr[idx_ref])
+    return np.sqrt(np.mean(dp ** 2, axis=0)), np.sqrt(np.mean(np.asarray(da) ** 2, axis=0))
+
+
+def run(scene: str | scenes_mod.Scene, robot: Any = None, *, planner: str = "heading_astar",
+        controller: str = "multi", seed: int = 0, config: SimConfig | None = None, cloud: np.ndarray | None = None,
+        progress: Callable[[str, float], None] | None = None, keep: bool = True) -> SimResult:
+    """Run the whole chain on a simulated robot and measure it.
+
+    ``scene``: a name from :data:`mmnav.sim.scenes.SCENE_NAMES` (built with
+    ``seed``) or a :class:`Scene`.  ``robot``: a built-in profile name, an
+    ``mmnav.RobotProfile``, or None for the scene's own robot.  ``planner``:
+    "heading_astar" or "astar"; ``controller``: "multi" (Eq. 18 switching),
+    "unicycle" or "omni" (forced baselines).  ``seed`` also seeds the LiDAR
+    noise.  ``cloud`` (N,3) float64 [m] replaces the simulated scan.
+    ``progress(stage, fraction)`` is called as the run advances.
+    Deterministic for the same inputs and seed.
+    """
+    cfg = config or SimConfig()
+    cfg.validate()
+    if planner not in PLANNERS:
+        raise ValueError(f"planner must be one of {list(PLANNERS)}, got {planner!r}")
+    if controller not in CONTROLLERS:
+        raise ValueError(f"controller must be one of {list(CONTROLLERS)}, got {controller!r}")
+    sc = scenes_mod.make_scene(scene, seed) if isinstance(scene, str) else scene
+    profile = _profile(robot if robot is not None else sc.robot)
+    report = progress or (lambda stage, frac: None)
+    times: dict[str, float] = {}
+
+    def tick(name: str, t0: float) -> float:
+        t1 = time.perf_counter()
+        times[name] = t1 - t0
+        return t1
+
+    t = time.perf_counter()
+    report("lidar", 0.0)
+    if cloud is None:
+        cloud = lidar_mod.scan_scene(sc, cfg.lidar, seed=seed).points
+    t = tick("lidar", t)
+    report("map", 0.1)
+    tmap = _api("build_map")(cloud, profile, cfg.map_config)
+    t = tick("map", t)
+    report("graph", 0.2)
+    graph = _api("build_graph")(tmap, profile, cfg.graph_config)
+    t = tick("graph", t)
+    report("plan", 0.3)
+    plan_kwargs: dict[str, Any] = {"start_heading": sc.start_heading, "goal_heading": sc.goal_heading,
+                                   "algorithm": planner}
+    if cfg.planner_config is not None:
+        plan_kwargs["config"] = cfg.planner_config
+    plan = _api("plan")(graph, np.asarray(sc.start, dtype=np.float64), np.asarray(sc.goal, dtype=np.float64),
+                        **plan_kwargs)
+    t = tick("plan", t)
+    base = dict(scene=sc.name, robot=profile.name, planner=planner, controller=controller, seed=seed,
+                plan=plan, tmap=tmap if keep else None, graph=graph if keep else None,
+                cloud=cloud if keep else None, scene_obj=sc)
+    if not plan.found:
+        return SimResult(status=f"no_plan:{plan.status}", success=False, time_to_goal=math.nan,
+                         path_length=math.nan, travelled_length=0.0, goal_error=math.nan,
+                         position_rmse=np.full(3, np.nan), orientation_rmse=np.full(3, np.nan), mode_switches=0,
+                         energy=0.0, min_clearance=math.nan, contact_time=0.0, stage_times=times, sim_time=0.0,
+                         real_time_factor=math.nan, **base)
+    report("reference", 0.35)
+    reference = _api("rollout")(plan, profile, _controller_config(cfg, controller), dt=1.0 / cfg.control_rate,
+                                terrain=None if profile.aerial else graph, goal_heading=sc.goal_heading)
+    t = tick("reference", t)
+    report("simulate", 0.4)
+    log, summary = closed_loop(sc, profile, plan, controller=controller, config=cfg,
+                               reference_duration=float(reference.t[-1]) if len(reference.t) else None,
+                               progress=lambda f: report("simulate", 0.4 + 0.55 * f))
+    t = tick("simulate", t)
+    pos_rmse, ang_rmse = _rmse_vs_reference(log, reference)
+    models = list(log.model)
+    switches = sum(1 for a, b in zip(models, models[1:]) if a != b)
+    dt = 1.0 / cfg.control_rate
+    contact_time = float(np.sum(log.contact)) * dt
+    status = summary["status"]
+    if contact_time > 0 and status in ("goal", "timeout", "missed_goal"):
+        status = "contact" if status == "goal" else status
+    success = status == "goal" and contact_time == 0.0
+    path = np.asarray(plan.path)
+    tick("metrics", t)
+    report("done", 1.0)
+    return SimResult(
+        status="success" if success else status, success=success,
+        time_to_goal=summary["goal_time"] if summary["status"] == "goal" else math.nan,
+        path_length=float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1))) if len(path) > 1 else 0.0,
+        travelled_length=float(np.sum(np.linalg.norm(np.diff(log.position, axis=0), axis=1))),
+        goal_error=summary["goal_error"], position_rmse=pos_rmse, orientation_rmse=ang_rmse,
+        mode_switches=switches, energy=summary["energy"],
+        min_clearance=float(np.min(log.clearance)) if len(log.clearance) else math.nan,
+        contact_time=contact_time, stage_times=times, sim_time=summary["sim_time"],
+        real_time_factor=summary["sim_time"] / max(summary["wall"], 1e-9),
+        log=log if keep else None, reference=reference if keep else None, **base)
