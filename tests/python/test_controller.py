@@ -1,0 +1,346 @@
+"""Tests of the multi-model pure pursuit controller (paper Sec. 2.3, Eqs. 14-22).
+
+Each test checks a property against an independent reference: rotation
+matrices built here from elementary rotations, the equations re-evaluated
+from the logged errors, or geometry of the test path.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import mmnav
+from mmnav.controller import (
+    Command,
+    ControllerConfig,
+    MultiModelPurePursuit,
+    ReferencePath,
+    RobotState,
+    wrap_angle,
+)
+
+ARTABAN = mmnav.RobotProfile.builtin("artaban")
+X3 = mmnav.RobotProfile.builtin("x3")
+DIFF_DRIVE = dataclasses.replace(ARTABAN, name="diffdrive", omnidirectional=False)
+LINE = np.array([[0.0, 0.0, 0.0], [10.0, 0.0, 0.0]])
+
+
+def rot_zyx(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """R_RW = Rz(yaw) Ry(pitch) Rx(roll), built from elementary rotations."""
+    cx, sx = math.cos(roll), math.sin(roll)
+    cy, sy = math.cos(pitch), math.sin(pitch)
+    cz, sz = math.cos(yaw), math.sin(yaw)
+    rx = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
+    ry = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
+    rz = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
+    return rz @ ry @ rx
+
+
+def step_once(robot, position, yaw=0.0, path=LINE, roll=0.0, pitch=0.0, **cfg) -> Command:
+    c = MultiModelPurePursuit(robot, ControllerConfig(**cfg))
+    return c.step(RobotState(position=np.asarray(position, float), roll=roll, pitch=pitch, yaw=yaw), path)
+
+
+# --------------------------------------------------------------------------- model selection
+def test_large_lateral_offset_selects_omni():
+    cmd = step_once(ARTABAN, [0.0, 2.0, 0.0])
+    assert abs(cmd.delta_psi) > ControllerConfig().delta_psi
+    assert cmd.model == "omni"
+
+
+def test_aligned_and_level_selects_unicycle():
+    cmd = step_once(ARTABAN, [1.0, 0.02, 0.0], yaw=0.01)
+    assert abs(cmd.delta_psi) < 0.1 and abs(cmd.z_disp) < 1e-12
+    assert cmd.model == "unicycle"
+    assert cmd.vy == 0.0 and cmd.vz == 0.0 and cmd.v > 0
+
+
+def test_z_step_selects_omni():
+    # aligned with the path, but the lookahead point sits 0.3 m above the robot
+    step = np.array([[0, 0, 0], [1.0, 0, 0], [1.0, 0, 0.3], [5, 0, 0.3]], float)
+    cmd = step_once(ARTABAN, [0.8, 0.0, 0.0], path=step)
+    assert cmd.z_disp == pytest.approx(0.3)
+    assert abs(cmd.delta_psi) < 1e-9
+    assert cmd.model == "omni"
+    assert cmd.vz > 0
+
+
+def test_forced_models_are_the_baselines():
+    assert step_once(ARTABAN, [0.0, 2.0, 0.0], model="unicycle").model == "unicycle"
+    assert step_once(ARTABAN, [1.0, 0.0, 0.0], model="omni").model == "omni"
+
+
+def test_robot_lacking_a_model_never_gets_it():
+    step = np.array([[0, 0, 0], [1.0, 0, 0], [1.0, 0, 0.3], [5, 0, 0.3]], float)
+    for pos, path in (([0.0, 2.0, 0.0], LINE), ([0.8, 0, 0], step), ([0.5, 0, 0], LINE)):
+        assert step_once(DIFF_DRIVE, pos, path=path).model == "unicycle"
+        assert step_once(X3, pos, path=path).model == "omni"
+
+
+def test_forcing_a_missing_model_is_refused():
+    with pytest.raises(ValueError, match="controller.model.*x3"):
+        MultiModelPurePursuit(X3, ControllerConfig(model="unicycle"))
+    with pytest.raises(ValueError, match="controller.model.*diffdrive"):
+        MultiModelPurePursuit(DIFF_DRIVE, ControllerConfig(model="omni"))
+
+
+# --------------------------------------------------------------------------- Eq. 14 with the full rotation
+@settings(max_examples=200, deadline=None)
+@given(
+    roll=st.floats(-1.0, 1.0), pitch=st.floats(-1.0, 1.0), yaw=st.floats(-math.pi, math.pi),
+    px=st.floats(-3, 3), py=st.floats(-3, 3), pz=st.floats(-1, 1),
+)
+def test_error_is_world_offset_in_robot_frame(roll, pitch, yaw, px, py, pz):
+    cmd = step_once(ARTABAN, [px, py, pz], yaw=yaw, roll=roll, pitch=pitch)
+    R = rot_zyx(roll, pitch, yaw)
+    expected = R.T @ (cmd.lookahead - np.array([px, py, pz]))
+    np.testing.assert_allclose(cmd.error, expected, atol=1e-12)
+    ex, ey, ez = expected
+    assert cmd.d == pytest.approx(math.hypot(ex, ey), abs=1e-12)  # Eq. 15
+    assert cmd.delta_psi == pytest.approx(math.atan2(ey, ex), abs=1e-12)  # Eq. 16
+    assert cmd.z_disp == pytest.approx(ez, abs=1e-12)  # Eq. 17
+
+
+def test_lookahead_is_at_arc_length_ld_along_the_path():
+    # an L-shaped path: the lookahead wraps around the corner at arc length L_d
+    path = np.array([[0, 0, 0], [1, 0, 0], [1, 3, 0]], float)
+    cmd = step_once(ARTABAN, [0.8, 0.0, 0.0], path=path, lookahead_distance=0.5)
+    np.testing.assert_allclose(cmd.lookahead, [1.0, 0.3, 0.0], atol=1e-12)
+    assert cmd.progress == pytest.approx(0.8)
+
+
+# --------------------------------------------------------------------------- control laws
+@settings(max_examples=300, deadline=None)
+@given(
+    x=st.floats(-5, 15), y=st.floats(-5, 5), z=st.floats(-1, 1), yaw=st.floats(-math.pi, math.pi),
+    roll=st.floats(-0.5, 0.5), pitch=st.floats(-0.5, 0.5),
+    k_v=st.floats(0.01, 50), k_omega=st.floats(0.01, 50), u_uni=st.floats(0.01, 3), u_omni=st.floats(0.01, 3),
+    w_max=st.floats(0.01, 3), model=st.sampled_from(["multi", "unicycle", "omni"]),
+)
+def test_saturation_limits_are_never_exceeded(x, y, z, yaw, roll, pitch, k_v, k_omega, u_uni, u_omni, w_max, model):
+    cmd = step_once(ARTABAN, [x, y, z], yaw=yaw, roll=roll, pitch=pitch, k_v=k_v, k_omega=k_omega,
+                    u_max_uni=u_uni, u_max_omni=u_omni, omega_max=w_max, model=model)
+    assert abs(cmd.yaw_rate) <= w_max * (1 + 1e-12)
+    if cmd.model == "unicycle":
+        assert abs(cmd.v) <= u_uni * (1 + 1e-12)
+        if not cmd.goal_phase:  # at the goal the robot stops (and may turn to the goal heading)
+            # Eq. 21 (saturated) and Eq. 22 (saturated), recomputed from the logged errors
+            assert cmd.v == pytest.approx(np.clip(k_v * cmd.d * math.cos(cmd.delta_psi), -u_uni, u_uni),
+                                          abs=1e-12)
+            assert cmd.yaw_rate == pytest.approx(np.clip(k_omega * cmd.delta_psi, -w_max, w_max), abs=1e-12)
+    else:
+        assert math.sqrt(cmd.vx ** 2 + cmd.vy ** 2 + cmd.vz ** 2) <= u_omni * (1 + 1e-12)
+        if not cmd.goal_phase:
+            D = float(np.linalg.norm(cmd.error))  # Eqs. 19-20
+            expected = np.zeros(3) if D < 1e-3 else min(u_omni / D, 1.0) * cmd.error
+            np.testing.assert_allclose(cmd.body_velocity, expected, atol=1e-12)
+
+
+def test_omni_dead_zone_below_epsilon():
+    # robot sits on the goal of a path shorter than L_d but outside the goal tolerance: D < ε gives u = 0
+    path = np.array([[0, 0, 0], [0.3, 0, 0]], float)
+    cmd = step_once(X3, [0.3 - 0.0005, 0, 0], path=path, epsilon=1e-3, goal_tolerance=1e-4)
+    assert cmd.model == "omni" and not cmd.goal_phase
+    assert (cmd.vx, cmd.vy, cmd.vz) == (0.0, 0.0, 0.0)
+
+
+def test_omni_yaw_policies():
+    tangent = step_once(ARTABAN, [0.0, 2.0, 0.0], yaw=0.5, yaw_policy="tangent")
+    assert tangent.model == "omni"
+    assert tangent.yaw_rate == pytest.approx(-min(1.5 * 0.5, ARTABAN.max_yaw_rate))  # turn toward path heading 0
+    hold = step_once(ARTABAN, [0.0, 2.0, 0.0], yaw=0.5, yaw_policy="hold")
+    assert hold.yaw_rate == 0.0
+
+
+def test_min_turning_radius_limits_yaw_rate():
+    car = dataclasses.replace(DIFF_DRIVE, name="car", min_turning_radius=2.0)
+    cmd = step_once(car, [0.0, 1.0, 0.0], yaw=0.0)
+    assert cmd.model == "unicycle"
+    assert abs(cmd.yaw_rate) <= abs(cmd.v) / 2.0 + 1e-12
+
+
+# --------------------------------------------------------------------------- progress
+def hairpin(gap: float, leg: float = 5.0) -> np.ndarray:
+    """Out along +x, a half circle of diameter ``gap``, back along +x at y = gap."""
+    xs = np.linspace(0, leg, int(leg / 0.1) + 1)
+    a = np.linspace(-math.pi / 2, math.pi / 2, 16)[1:-1]
+    r = gap / 2
+    out = np.column_stack([xs, np.zeros_like(xs)])
+    tip = np.column_stack([leg + r * np.cos(a), r + r * np.sin(a)])
+    back = np.column_stack([xs[::-1], np.full_like(xs, gap)])
+    p = np.vstack([out, tip, back])
+    return np.column_stack([p, np.zeros(len(p))])
+
+
+def point_at_arc_length(path: np.ndarray, s: float) -> np.ndarray:
+    """Reference: linear interpolation of the path at cumulative arc length ``s``."""
+    cum = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))))
+    return np.array([np.interp(s, cum, path[:, i]) for i in range(3)])
+
+
+def test_progress_is_monotone_on_a_hairpin():
+    """The return leg is 0.3 m away, closer than L_d = 0.6 m: a nearest-point search over the
+    whole path would jump there.  Driving the robot along the outbound leg, even displaced
+    toward the return leg, the projection must stay on the outbound leg and never go back."""
+    path = hairpin(0.3)
+    c = MultiModelPurePursuit(ARTABAN)
+    prev = -1.0
+    for x in np.arange(0.0, 4.5, 0.05):
+        cmd = c.step(RobotState(position=[x, 0.14, 0.0]), path)  # 0.14 m off, just inside the mid line
+        assert cmd.progress >= prev
+        assert cmd.progress == pytest.approx(x, abs=1e-9)  # projection on the outbound leg
+        # lookahead at arc length progress + L_d (around the tip near its end), never on the return leg
+        np.testing.assert_allclose(cmd.lookahead, point_at_arc_length(path, x + 0.6), atol=1e-9)
+        prev = cmd.progress
+    # now the robot is displaced past the mid line, nearer the return leg: progress must not jump to it
+    cmd = c.step(RobotState(position=[4.5, 0.2, 0.0]), path)
+    assert cmd.progress == pytest.approx(4.5, abs=1e-9)
+    # and moving backwards never lowers progress
+    cmd = c.step(RobotState(position=[2.0, 0.0, 0.0]), path)
+    assert cmd.progress >= prev
+
+
+def test_new_path_object_restarts_and_reset_forgets():
+    c = MultiModelPurePursuit(ARTABAN)
+    c.step(RobotState(position=[5.0, 0, 0]), LINE)
+    assert c.progress == pytest.approx(5.0)
+    c.step(RobotState(position=[2.0, 0, 0]), LINE)
+    assert c.progress == pytest.approx(5.0)  # monotone
+    c.reset()
+    c.step(RobotState(position=[2.0, 0, 0]), LINE)
+    assert c.progress == pytest.approx(2.0)
+    other = LINE.copy()
+    c.step(RobotState(position=[1.0, 0, 0]), other)
+    assert c.progress == pytest.approx(1.0)
+
+
+def test_plan_like_objects_are_accepted():
+    class Plan:
+        found = True
+        status = "found"
+        path = LINE
+        headings = np.zeros(2)
+
+    cmd = step_once(ARTABAN, [1.0, 0, 0], path=Plan())
+    assert cmd.model == "unicycle"
+
+    class NoPath(Plan):
+        found = False
+        status = "no_path"
+
+    with pytest.raises(ValueError, match="no_path"):
+        step_once(ARTABAN, [1.0, 0, 0], path=NoPath())
+
+
+# --------------------------------------------------------------------------- goal
+def test_goal_stop_then_turn_to_goal_heading():
+    ref = ReferencePath(LINE, goal_heading=math.pi / 2)
+    c = MultiModelPurePursuit(ARTABAN)
+    cmd = c.step(RobotState(position=[9.99, 0, 0], yaw=0.0), ref)
+    assert cmd.goal_phase and not cmd.goal_reached
+    assert (cmd.vx, cmd.vy, cmd.vz) == (0.0, 0.0, 0.0)
+    assert cmd.yaw_rate > 0
+    cmd = c.step(RobotState(position=[9.99, 0, 0], yaw=math.pi / 2 - 0.01), ref)
+    assert cmd.goal_reached and cmd.yaw_rate == 0.0
+
+
+def test_start_equal_to_goal_loop_is_not_reached_at_start():
+    loop = np.array([[0, 0, 0], [3, 0, 0], [3, 3, 0], [0, 3, 0], [0, 0, 0]], float)
+    cmd = step_once(ARTABAN, [0.0, 0.0, 0.0], path=loop)
+    assert not cmd.goal_phase and cmd.v > 0
+
+
+# --------------------------------------------------------------------------- chattering guard
+def test_hysteresis_and_dwell_rules():
+    c = MultiModelPurePursuit(ARTABAN, ControllerConfig(hysteresis=0.5, min_dwell_time=0.0))
+    # start omni (large heading error), then a heading error between (1-h) δψ and δψ keeps omni
+    assert c.step(RobotState(position=[0, 0, 0], yaw=1.0), LINE).model == "omni"
+    assert c.step(RobotState(position=[0, 0, 0], yaw=0.4), LINE).model == "omni"
+    assert c.step(RobotState(position=[0, 0, 0], yaw=0.2), LINE).model == "unicycle"
+    assert c.step(RobotState(position=[0, 0, 0], yaw=0.4), LINE).model == "unicycle"  # leaves only at δψ
+    assert c.step(RobotState(position=[0, 0, 0], yaw=0.6), LINE).model == "omni"
+
+    d = MultiModelPurePursuit(ARTABAN, ControllerConfig(min_dwell_time=1.0))
+    assert d.step(RobotState(position=[0, 0, 0], yaw=1.0, t=0.0), LINE).model == "omni"
+    assert d.step(RobotState(position=[0, 0, 0], yaw=0.0, t=0.5), LINE).model == "omni"  # dwell holds
+    assert d.step(RobotState(position=[0, 0, 0], yaw=0.0, t=1.1), LINE).model == "unicycle"
+    with pytest.raises(ValueError, match="state.t"):
+        d.step(RobotState(position=[0, 0, 0], t=0.2), LINE)
+
+
+# --------------------------------------------------------------------------- bad input
+@pytest.mark.parametrize("field,value", [
+    ("lookahead_distance", 0.0), ("lookahead_distance", -0.1), ("lookahead_distance", float("nan")),
+    ("k_v", 0.0), ("k_v", -1.0), ("k_omega", 0.0), ("delta_psi", 0.0), ("delta_psi", 4.0), ("delta_z", -1.0),
+    ("u_max_uni", 0.0), ("u_max_omni", -2.0), ("omega_max", 0.0), ("epsilon", 0.0), ("goal_tolerance", 0.0),
+    ("goal_heading_tolerance", -1.0), ("hysteresis", 1.0), ("hysteresis", -0.1), ("min_dwell_time", -1.0),
+    ("search_window", 0.0), ("yaw_policy", "spin"), ("model", "bicycle"), ("k_v", "fast"), ("k_v", True),
+])
+def test_bad_config_names_the_field(field, value):
+    with pytest.raises(ValueError, match=f"controller.{field}"):
+        ControllerConfig(**{field: value})
+
+
+def test_bad_config_after_mutation_is_caught_by_the_controller():
+    cfg = ControllerConfig()
+    cfg.lookahead_distance = -1.0
+    with pytest.raises(ValueError, match=r"controller.lookahead_distance must be > 0 \[m\], got -1.0"):
+        MultiModelPurePursuit(ARTABAN, cfg)
+
+
+@pytest.mark.parametrize("path,match", [
+    (np.zeros((1, 3)), "at least 2 points"),
+    (np.zeros((0, 3)), "at least 2 points"),
+    (np.zeros((4, 2)), r"shape \(K, 3\)"),
+    (np.array([[0, 0, 0], [1, np.nan, 0]]), "finite"),
+    (np.array([[0, 0, 0], [np.inf, 0, 0]]), "finite"),
+])
+def test_bad_path_raises(path, match):
+    with pytest.raises(ValueError, match=f"path.*{match}"):
+        step_once(ARTABAN, [0, 0, 0], path=path)
+
+
+def test_bad_headings_raise():
+    with pytest.raises(ValueError, match="path headings"):
+        ReferencePath(LINE, headings=[0.0, 0.0, 0.0])
+    with pytest.raises(ValueError, match="path headings"):
+        ReferencePath(LINE, headings=[0.0, np.nan])
+    with pytest.raises(ValueError, match="path.goal_heading"):
+        ReferencePath(LINE, goal_heading=float("inf"))
+
+
+@pytest.mark.parametrize("kwargs,name", [
+    ({"position": [np.nan, 0, 0]}, r"state.position\[0\]"),
+    ({"position": [0, 0, np.inf]}, r"state.position\[2\]"),
+    ({"position": [0, 0, 0], "yaw": np.nan}, "state.yaw"),
+    ({"position": [0, 0, 0], "roll": np.inf}, "state.roll"),
+    ({"position": [0, 0, 0], "pitch": np.nan}, "state.pitch"),
+])
+def test_nan_pose_raises(kwargs, name):
+    c = MultiModelPurePursuit(ARTABAN)
+    with pytest.raises(ValueError, match=name):
+        c.step(RobotState(**kwargs), LINE)
+
+
+def test_bad_state_shape_raises():
+    with pytest.raises(ValueError, match="state.position"):
+        RobotState(position=[0.0, 0.0])
+
+
+def test_degenerate_path_of_repeated_points_turns_in_place():
+    ref = ReferencePath(np.zeros((3, 3)), goal_heading=1.0)
+    cmd = step_once(ARTABAN, [0, 0, 0], path=ref)
+    assert cmd.goal_phase and cmd.yaw_rate > 0 and cmd.v == 0.0
+
+
+def test_wrap_angle_range():
+    for a in (-math.pi, math.pi, 3 * math.pi, -3 * math.pi, 0.0, 7.0, -7.0):
+        w = wrap_angle(a)
+        assert -math.pi < w <= math.pi
+        assert math.isclose(math.cos(w), math.cos(a), abs_tol=1e-12)
