@@ -1,0 +1,713 @@
+// The traversability map pipeline (paper Sec. 2.1): sanitise, recentre,
+// height filter, voxel grid, RANSAC ground plane, normals, normal classes,
+// multi-level 2.5D grid checks, obstacle clustering.  Definitions and their
+// reasons: docs/traversability.md.  PCL is used only in this file and in
+// map_search.cpp.
+#include "mmnav/traversability_map.hpp"
+
+#include "map_internal.hpp"
+#include "mmnav/validation.hpp"
+
+#include <pcl/features/normal_3d_omp.h>
+#include <pcl/filters/voxel_grid.h>
+#include <pcl/sample_consensus/method_types.h>
+#include <pcl/sample_consensus/model_types.h>
+#include <pcl/segmentation/extract_clusters.h>
+#include <pcl/segmentation/sac_segmentation.h>
+
+#include <Eigen/Dense>
+#include <omp.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <numeric>
+#include <sstream>
+#include <string>
+#include <vector>
+
+namespace mmnav {
+namespace {
+
+constexpr double kHalfPi = 1.5707963267948966;
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+std::string fmt(double v) {
+  std::ostringstream os;
+  os.precision(10);
+  os << v;
+  return os.str();
+}
+
+using Cloud = pcl::PointCloud<pcl::PointXYZ>;
+
+/// Per-point normal class of stage 7.
+enum NormalClass : std::uint8_t { kCandidate = 0, kUndecided = 1, kObstacleNormal = 2, kNoNormal = 3 };
+
+class StageTimer {
+ public:
+  explicit StageTimer(std::vector<std::pair<std::string, double>>& out) : out_(out), t0_(Clock::now()) {}
+  void lap(const char* name) {
+    const auto t = Clock::now();
+    out_.emplace_back(name, std::chrono::duration<double>(t - t0_).count());
+    t0_ = t;
+  }
+
+ private:
+  using Clock = std::chrono::steady_clock;
+  std::vector<std::pair<std::string, double>>& out_;
+  Clock::time_point t0_;
+};
+
+/// Union-find with path halving, for the free-region components of stage 9.
+struct DisjointSets {
+  std::vector<int> parent;
+  explicit DisjointSets(int n) : parent(static_cast<std::size_t>(n)) { std::iota(parent.begin(), parent.end(), 0); }
+  int find(int a) {
+    while (parent[a] != a) a = parent[a] = parent[parent[a]];
+    return a;
+  }
+  void unite(int a, int b) {
+    a = find(a);
+    b = find(b);
+    if (a != b) parent[std::max(a, b)] = std::min(a, b);
+  }
+};
+
+/// Stage 3: drop points far below / above a local ground reference.  Returns
+/// the kept indices of `cloud`.
+std::vector<int> height_filter(const Cloud& cloud, const TraversabilityConfig& cfg) {
+  const std::size_t n = cloud.size();
+  double xmin = kInf, ymin = kInf, xmax = -kInf, ymax = -kInf;
+  for (const auto& p : cloud) {
+    xmin = std::min<double>(xmin, p.x);
+    xmax = std::max<double>(xmax, p.x);
+    ymin = std::min<double>(ymin, p.y);
+    ymax = std::max<double>(ymax, p.y);
+  }
+  double cell = cfg.height_filter_cell_size;
+  long long ncx = 0, ncy = 0;
+  for (;;) {  // cap the number of columns (memory) by enlarging the column
+    ncx = static_cast<long long>(std::floor((xmax - xmin) / cell)) + 1;
+    ncy = static_cast<long long>(std::floor((ymax - ymin) / cell)) + 1;
+    if (ncx * ncy <= (1LL << 22)) break;
+    cell *= 2.0;
+  }
+  const std::size_t ncol = static_cast<std::size_t>(ncx * ncy);
+  std::vector<int> col(n);
+  std::vector<int> start(ncol + 1, 0);
+  for (std::size_t i = 0; i < n; ++i) {
+    const long long ix = std::min(ncx - 1, static_cast<long long>((cloud[i].x - xmin) / cell));
+    const long long iy = std::min(ncy - 1, static_cast<long long>((cloud[i].y - ymin) / cell));
+    col[i] = static_cast<int>(iy * ncx + ix);
+    ++start[static_cast<std::size_t>(col[i]) + 1];
+  }
+  std::partial_sum(start.begin(), start.end(), start.begin());
+  std::vector<int> fill(start.begin(), start.end() - 1);
+  std::vector<float> zs(n);
+  for (std::size_t i = 0; i < n; ++i) zs[static_cast<std::size_t>(fill[static_cast<std::size_t>(col[i])]++)] = cloud[i].z;
+  // Each column's ground: a low percentile of its z (robust to low outliers).
+  std::vector<float> ref(ncol, std::numeric_limits<float>::quiet_NaN());
+  for (std::size_t c = 0; c < ncol; ++c) {
+    const int b = start[c], e = start[c + 1];
+    if (e == b) continue;
+    const int k = b + static_cast<int>(std::floor(cfg.height_reference_percentile / 100.0 * (e - b - 1)));
+    std::nth_element(zs.begin() + b, zs.begin() + k, zs.begin() + e);
+    ref[c] = zs[static_cast<std::size_t>(k)];
+  }
+  // Band per column: [min of the 3x3 references - below, max + above].
+  std::vector<float> lo(ncol), hi(ncol);
+  for (long long iy = 0; iy < ncy; ++iy) {
+    for (long long ix = 0; ix < ncx; ++ix) {
+      float mn = std::numeric_limits<float>::infinity(), mx = -mn;
+      for (long long dy = -1; dy <= 1; ++dy)
+        for (long long dx = -1; dx <= 1; ++dx) {
+          const long long jx = ix + dx, jy = iy + dy;
+          if (jx < 0 || jy < 0 || jx >= ncx || jy >= ncy) continue;
+          const float r = ref[static_cast<std::size_t>(jy * ncx + jx)];
+          if (std::isnan(r)) continue;
+          mn = std::min(mn, r);
+          mx = std::max(mx, r);
+        }
+      lo[static_cast<std::size_t>(iy * ncx + ix)] = mn - static_cast<float>(cfg.height_filter_below);
+      hi[static_cast<std::size_t>(iy * ncx + ix)] = mx + static_cast<float>(cfg.height_filter_above);
+    }
+  }
+  std::vector<int> keep;
+  keep.reserve(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    const auto c = static_cast<std::size_t>(col[i]);
+    if (cloud[i].z >= lo[c] && cloud[i].z <= hi[c]) keep.push_back(static_cast<int>(i));
+  }
+  return keep;
+}
+
+}  // namespace
+
+// ------------------------------------------------------------------ config
+
+void TraversabilityConfig::validate() const {
+  using namespace validation;
+  require_positive("config.height_filter_below", height_filter_below, "m");
+  require_positive("config.height_filter_above", height_filter_above, "m");
+  require_positive("config.height_filter_cell_size", height_filter_cell_size, "m");
+  require_in_range("config.height_reference_percentile", height_reference_percentile, 0.0, 100.0, "%");
+  require_non_negative("config.voxel_size", voxel_size, "m");
+  require_positive("config.ransac_distance_threshold", ransac_distance_threshold, "m");
+  require_at_least("config.ransac_max_iterations", ransac_max_iterations, 1);
+  require_in_range("config.ransac_max_plane_tilt", ransac_max_plane_tilt, 1e-6, kHalfPi, "rad");
+  require_at_least("config.ransac_max_points", ransac_max_points, 3);
+  require_positive("config.normal_radius", normal_radius, "m");
+  require_at_least("config.outlier_min_neighbors", outlier_min_neighbors, 0);
+  require_in_range("config.obstacle_normal_tilt", obstacle_normal_tilt, 1e-6, kHalfPi, "rad");
+  require_positive("config.grid_resolution", grid_resolution, "m");
+  require_positive("config.slope_fit_radius", slope_fit_radius, "m");
+  require_positive("config.max_roughness", max_roughness, "m");
+  require_at_least("config.max_grid_cells", max_grid_cells, 1);
+  require_positive("config.cluster_tolerance", cluster_tolerance, "m");
+  require_at_least("config.min_obstacle_cluster_size", min_obstacle_cluster_size, 1);
+  require_non_negative("config.min_free_region_area", min_free_region_area, "m^2");
+  require_at_least("config.num_threads", num_threads, 0);
+  // Contradictory combinations.
+  if (!(normal_radius > voxel_size))
+    fail("config.normal_radius must be > config.voxel_size (" + fmt(voxel_size) + " m) so that a point has neighbours, got " +
+         fmt(normal_radius));
+  if (!(voxel_size <= grid_resolution))
+    fail("config.voxel_size must be <= config.grid_resolution (" + fmt(grid_resolution) +
+         " m) or grid cells fall empty between voxels, got " + fmt(voxel_size));
+  if (!(slope_fit_radius >= grid_resolution))
+    fail("config.slope_fit_radius must be >= config.grid_resolution (" + fmt(grid_resolution) +
+         " m) so the Eq. 3 fit spans several cells, got " + fmt(slope_fit_radius));
+}
+
+void TraversabilityConfig::validate(const RobotProfile& robot) const {
+  robot.validate();
+  validate();
+  if (!(obstacle_normal_tilt > robot.max_slope))
+    validation::fail("config.obstacle_normal_tilt must be > robot.max_slope (" + fmt(robot.max_slope) + " rad), got " +
+                     fmt(obstacle_normal_tilt));
+}
+
+// ------------------------------------------------------------------ grid helpers
+
+int TraversabilityGrid::cell_index(double x, double y) const {
+  if (nx <= 0 || ny <= 0 || !(resolution > 0.0)) return -1;
+  const double fx = std::floor((x - x0) / resolution), fy = std::floor((y - y0) / resolution);
+  if (!(fx >= 0.0 && fy >= 0.0 && fx < nx && fy < ny)) return -1;
+  return static_cast<int>(fy) * nx + static_cast<int>(fx);
+}
+
+Eigen::Vector2d TraversabilityGrid::cell_center(int c) const {
+  return {x0 + (c % nx + 0.5) * resolution, y0 + (c / nx + 0.5) * resolution};
+}
+
+// ------------------------------------------------------------------ pipeline
+
+TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const RobotProfile& robot,
+                            const TraversabilityConfig& config) {
+  using validation::fail;
+  config.validate(robot);
+  const TraversabilityConfig& cfg = config;
+  const int nthreads = cfg.num_threads > 0 ? cfg.num_threads : omp_get_max_threads();
+
+  TraversabilityMap out;
+  StageTimer timer(out.timings);
+  const Eigen::Index n_in = points.rows();
+  out.num_input = static_cast<std::size_t>(n_in);
+  if (n_in == 0) fail("points is empty: build_map needs at least 3 points, got 0");
+
+  // ---- 1. sanitise: drop NaN/Inf rows.
+  std::vector<Eigen::Index> finite;
+  finite.reserve(static_cast<std::size_t>(n_in));
+  for (Eigen::Index i = 0; i < n_in; ++i)
+    if (std::isfinite(points(i, 0)) && std::isfinite(points(i, 1)) && std::isfinite(points(i, 2))) finite.push_back(i);
+  out.num_nonfinite_dropped = static_cast<std::size_t>(n_in) - finite.size();
+  if (finite.empty()) fail("points: all " + std::to_string(n_in) + " points are NaN or Inf");
+  if (finite.size() < 3)
+    fail("points: only " + std::to_string(finite.size()) + " finite point(s), a plane fit needs at least 3");
+  timer.lap("sanitise");
+
+  // ---- 2. recentre on the centroid (double), then float32 for PCL.
+  Eigen::Vector3d c = Eigen::Vector3d::Zero();
+  for (Eigen::Index i : finite) c += points.row(i).transpose();
+  c /= static_cast<double>(finite.size());
+  out.centroid = c;
+  auto raw = std::make_shared<Cloud>();
+  raw->resize(finite.size());
+  for (std::size_t k = 0; k < finite.size(); ++k) {
+    const Eigen::Index i = finite[k];
+    (*raw)[k] = pcl::PointXYZ(static_cast<float>(points(i, 0) - c.x()), static_cast<float>(points(i, 1) - c.y()),
+                              static_cast<float>(points(i, 2) - c.z()));
+  }
+  timer.lap("recentre");
+
+  // ---- 3. height filter around the local ground reference.
+  auto filtered = std::make_shared<Cloud>();
+  {
+    const std::vector<int> keep = height_filter(*raw, cfg);
+    out.num_height_filtered = raw->size() - keep.size();
+    filtered->resize(keep.size());
+    for (std::size_t k = 0; k < keep.size(); ++k) (*filtered)[k] = (*raw)[static_cast<std::size_t>(keep[k])];
+    if (keep.size() < 3)
+      fail("points: only " + std::to_string(keep.size()) + " point(s) remain after the height filter, a plane fit needs at least 3");
+  }
+  raw.reset();
+  timer.lap("height_filter");
+
+  // ---- 4. voxel grid.
+  Cloud::Ptr cloud;
+  if (cfg.voxel_size > 0.0) {
+    const float leaf = static_cast<float>(cfg.voxel_size);
+    cloud = std::make_shared<Cloud>();
+    if (detail::pcl_voxel_grid_would_overflow(*filtered, leaf)) {
+      detail::voxel_grid_hashed(*filtered, leaf, *cloud);
+      out.downsample_method = "hashed";
+    } else {
+      pcl::VoxelGrid<pcl::PointXYZ> vg;
+      vg.setLeafSize(leaf, leaf, leaf);
+      vg.setInputCloud(filtered);
+      vg.filter(*cloud);
+      out.downsample_method = "pcl";
+    }
+  } else {
+    cloud = filtered;
+    out.downsample_method = "none";
+  }
+  filtered.reset();
+  const int n = static_cast<int>(cloud->size());
+  out.num_after_downsample = static_cast<std::size_t>(n);
+  if (n < 3) fail("points: only " + std::to_string(n) + " voxel(s) remain after downsampling, a plane fit needs at least 3");
+  timer.lap("downsample");
+
+  // ---- 5. RANSAC ground plane (height reference only; labels nothing).
+  {
+    auto sub = std::make_shared<Cloud>();
+    const int stride = std::max(1, (n + cfg.ransac_max_points - 1) / cfg.ransac_max_points);
+    sub->reserve(static_cast<std::size_t>(n / stride + 1));
+    for (int i = 0; i < n; i += stride) sub->push_back((*cloud)[static_cast<std::size_t>(i)]);
+    pcl::SACSegmentation<pcl::PointXYZ> seg;  // deterministic: PCL seeds its sampler with a constant
+    seg.setOptimizeCoefficients(true);
+    seg.setModelType(pcl::SACMODEL_PERPENDICULAR_PLANE);
+    seg.setMethodType(pcl::SAC_RANSAC);
+    seg.setAxis(Eigen::Vector3f::UnitZ());
+    seg.setEpsAngle(cfg.ransac_max_plane_tilt);
+    seg.setDistanceThreshold(cfg.ransac_distance_threshold);
+    seg.setMaxIterations(cfg.ransac_max_iterations);
+    seg.setInputCloud(sub);
+    pcl::PointIndices inliers;
+    pcl::ModelCoefficients coeff;
+    seg.segment(inliers, coeff);
+    if (!inliers.indices.empty() && coeff.values.size() == 4) {
+      Eigen::Vector3d nrm(coeff.values[0], coeff.values[1], coeff.values[2]);
+      double d = coeff.values[3];
+      const double len = nrm.norm();
+      if (len > 0.0 && std::isfinite(len)) {
+        nrm /= len;
+        d /= len;
+        if (nrm.z() < 0.0) {
+          nrm = -nrm;
+          d = -d;
+        }
+        // n.(p - c) + d = 0  <=>  n.p + (d - n.c) = 0
+        out.ground_plane << nrm, d - nrm.dot(c);
+        out.ground_plane_found = true;
+      }
+    }
+  }
+  timer.lap("ground_plane");
+
+  // ---- 6. outliers and normals (NormalEstimationOMP over a column index).
+  std::vector<int> kept;  // indices into *cloud of the non-isolated points
+  pcl::PointCloud<pcl::Normal> normals;
+  {
+    auto search = std::make_shared<detail::ColumnSearch>(cfg.normal_radius);
+    search->setInputCloud(cloud);
+    std::vector<char> isolated(static_cast<std::size_t>(n), 0);
+    const int need = cfg.outlier_min_neighbors;
+    if (need > 0) {
+#pragma omp parallel for num_threads(nthreads) schedule(dynamic, 4096)
+      for (int i = 0; i < n; ++i) isolated[static_cast<std::size_t>(i)] = search->countNeighbors(i, cfg.normal_radius, need) < need;
+    }
+    kept.reserve(static_cast<std::size_t>(n));
+    for (int i = 0; i < n; ++i)
+      if (!isolated[static_cast<std::size_t>(i)]) kept.push_back(i);
+    out.num_outliers_dropped = static_cast<std::size_t>(n) - kept.size();
+    if (kept.size() < 3 || 2 * out.num_outliers_dropped > static_cast<std::size_t>(n))
+      fail("points are too sparse for config.normal_radius = " + fmt(cfg.normal_radius) + " m: " +
+           std::to_string(out.num_outliers_dropped) + " of " + std::to_string(n) + " points have fewer than " +
+           std::to_string(need) + " neighbours (config.outlier_min_neighbors) within it; raise normal_radius "
+           "(airborne LiDAR needs metres) or lower outlier_min_neighbors");
+    auto idx = std::make_shared<pcl::Indices>(kept.begin(), kept.end());
+    pcl::NormalEstimationOMP<pcl::PointXYZ, pcl::Normal> ne(static_cast<unsigned>(nthreads));
+    ne.setInputCloud(cloud);
+    ne.setIndices(idx);
+    ne.setSearchMethod(search);
+    ne.setRadiusSearch(cfg.normal_radius);
+    ne.compute(normals);
+  }
+  const int m = static_cast<int>(kept.size());
+  timer.lap("normals");
+
+  // ---- 7. classify by normal tilt; orient normals to +z.
+  std::vector<Eigen::Vector3f> nrm(static_cast<std::size_t>(m));
+  std::vector<std::uint8_t> nclass(static_cast<std::size_t>(m));
+  std::vector<Eigen::Vector3f> pts(static_cast<std::size_t>(m));  // recentred frame
+  for (int k = 0; k < m; ++k) {
+    const auto& p = (*cloud)[static_cast<std::size_t>(kept[static_cast<std::size_t>(k)])];
+    pts[static_cast<std::size_t>(k)] = Eigen::Vector3f(p.x, p.y, p.z);
+    const auto& q = normals[static_cast<std::size_t>(k)];
+    Eigen::Vector3f v(q.normal_x, q.normal_y, q.normal_z);
+    if (!v.allFinite() || v.squaredNorm() < 0.5f) {
+      nrm[static_cast<std::size_t>(k)] = Eigen::Vector3f::Constant(std::numeric_limits<float>::quiet_NaN());
+      nclass[static_cast<std::size_t>(k)] = kNoNormal;
+      continue;
+    }
+    v.normalize();
+    if (v.z() < 0.0f) v = -v;
+    nrm[static_cast<std::size_t>(k)] = v;
+    const double tilt = std::acos(std::min(1.0, static_cast<double>(v.z())));
+    nclass[static_cast<std::size_t>(k)] =
+        tilt <= robot.max_slope ? kCandidate : (tilt >= cfg.obstacle_normal_tilt ? kObstacleNormal : kUndecided);
+  }
+  cloud.reset();
+  timer.lap("classify_normals");
+
+  // ---- 8. multi-level 2.5D grid.
+  TraversabilityGrid& g = out.grid;
+  const double res = cfg.grid_resolution;
+  double xmin = kInf, ymin = kInf, xmax = -kInf, ymax = -kInf;
+  for (const auto& p : pts) {
+    xmin = std::min<double>(xmin, p.x());
+    xmax = std::max<double>(xmax, p.x());
+    ymin = std::min<double>(ymin, p.y());
+    ymax = std::max<double>(ymax, p.y());
+  }
+  {
+    const double fx = std::floor((xmax - xmin) / res) + 1.0, fy = std::floor((ymax - ymin) / res) + 1.0;
+    const double cells = fx * fy;
+    if (cells > static_cast<double>(cfg.max_grid_cells) || cells > 2147483000.0)
+      fail("config.grid_resolution = " + fmt(res) + " m gives " + fmt(fx) + " x " + fmt(fy) + " cells over the cloud's " +
+           fmt(xmax - xmin) + " m x " + fmt(ymax - ymin) + " m extent, more than config.max_grid_cells = " +
+           std::to_string(cfg.max_grid_cells) + "; use a coarser grid_resolution");
+    g.nx = static_cast<int>(fx);
+    g.ny = static_cast<int>(fy);
+  }
+  g.resolution = res;
+  g.x0 = xmin + c.x();
+  g.y0 = ymin + c.y();
+  const int nx = g.nx, ny = g.ny, ncell = nx * ny;
+  // Points bucketed by cell (CSR), each cell sorted by z.
+  std::vector<int> pcell(static_cast<std::size_t>(m));
+  std::vector<int> cstart(static_cast<std::size_t>(ncell) + 1, 0);
+  for (int k = 0; k < m; ++k) {
+    const auto& p = pts[static_cast<std::size_t>(k)];
+    const int ix = std::min(nx - 1, static_cast<int>((p.x() - xmin) / res));
+    const int iy = std::min(ny - 1, static_cast<int>((p.y() - ymin) / res));
+    pcell[static_cast<std::size_t>(k)] = iy * nx + ix;
+    ++cstart[static_cast<std::size_t>(iy * nx + ix) + 1];
+  }
+  std::partial_sum(cstart.begin(), cstart.end(), cstart.begin());
+  std::vector<int> order(static_cast<std::size_t>(m));
+  {
+    std::vector<int> fill(cstart.begin(), cstart.end() - 1);
+    for (int k = 0; k < m; ++k) order[static_cast<std::size_t>(fill[static_cast<std::size_t>(pcell[static_cast<std::size_t>(k)])]++)] = k;
+  }
+  // Levels: split each cell's sorted z wherever the gap exceeds robot.height.
+  const float split_gap = static_cast<float>(robot.height);
+  std::vector<int> nlev(static_cast<std::size_t>(ncell), 0);
+#pragma omp parallel for num_threads(nthreads) schedule(dynamic, 1024)
+  for (int cc = 0; cc < ncell; ++cc) {
+    const int b = cstart[static_cast<std::size_t>(cc)], e = cstart[static_cast<std::size_t>(cc) + 1];
+    if (b == e) continue;
+    std::sort(order.begin() + b, order.begin() + e, [&](int a1, int a2) {
+      const float z1 = pts[static_cast<std::size_t>(a1)].z(), z2 = pts[static_cast<std::size_t>(a2)].z();
+      return z1 < z2 || (z1 == z2 && a1 < a2);
+    });
+    int levels = 1;
+    for (int s = b + 1; s < e; ++s)
+      if (pts[static_cast<std::size_t>(order[static_cast<std::size_t>(s)])].z() -
+              pts[static_cast<std::size_t>(order[static_cast<std::size_t>(s) - 1])].z() > split_gap)
+        ++levels;
+    nlev[static_cast<std::size_t>(cc)] = levels;
+  }
+  g.cell_start.resize(ncell + 1);
+  g.cell_start[0] = 0;
+  for (int cc = 0; cc < ncell; ++cc) g.cell_start[cc + 1] = g.cell_start[cc] + nlev[static_cast<std::size_t>(cc)];
+  const int L = g.cell_start[ncell];
+  g.cell.resize(L);
+  g.elevation.resize(L);  // recentred until assembly
+  g.bottom.resize(L);
+  g.slope.resize(L);
+  g.normal.resize(L, 3);
+  g.step.resize(L);
+  g.roughness.resize(L);
+  g.clearance.resize(L);
+  g.num_points.resize(L);
+  g.label.resize(L);
+  std::vector<int> lev_first(static_cast<std::size_t>(L));  // level -> first position in `order`
+  std::vector<int> plevel(static_cast<std::size_t>(m));
+  std::vector<Eigen::Vector3f> mean_normal(static_cast<std::size_t>(L));
+#pragma omp parallel for num_threads(nthreads) schedule(dynamic, 1024)
+  for (int cc = 0; cc < ncell; ++cc) {
+    const int b = cstart[static_cast<std::size_t>(cc)], e = cstart[static_cast<std::size_t>(cc) + 1];
+    int lv = g.cell_start[cc];
+    int first = b;
+    for (int s = b; s < e; ++s) {
+      const bool last = (s + 1 == e) || (pts[static_cast<std::size_t>(order[static_cast<std::size_t>(s) + 1])].z() -
+                                             pts[static_cast<std::size_t>(order[static_cast<std::size_t>(s)])].z() >
+                                         split_gap);
+      if (!last) continue;
+      Eigen::Vector3f nsum = Eigen::Vector3f::Zero();
+      for (int t = first; t <= s; ++t) {
+        const int k = order[static_cast<std::size_t>(t)];
+        plevel[static_cast<std::size_t>(k)] = lv;
+        if (nclass[static_cast<std::size_t>(k)] != kNoNormal) nsum += nrm[static_cast<std::size_t>(k)];
+      }
+      g.cell[lv] = cc;
+      g.bottom[lv] = pts[static_cast<std::size_t>(order[static_cast<std::size_t>(first)])].z();
+      g.elevation[lv] = pts[static_cast<std::size_t>(order[static_cast<std::size_t>(s)])].z();
+      g.num_points[lv] = s - first + 1;
+      lev_first[static_cast<std::size_t>(lv)] = first;
+      mean_normal[static_cast<std::size_t>(lv)] = nsum.squaredNorm() > 0.f ? nsum.normalized() : Eigen::Vector3f::UnitZ();
+      ++lv;
+      first = s + 1;
+    }
+  }
+  // Level of cell `cc` nearest in elevation to z, or -1 if the cell is empty.
+  auto nearest_level = [&](int cc, double z) {
+    int best = -1;
+    double bd = kInf;
+    for (int l = g.cell_start[cc]; l < g.cell_start[cc + 1]; ++l) {
+      const double d = std::fabs(g.elevation[l] - z);
+      if (d < bd) {
+        bd = d;
+        best = l;
+      }
+    }
+    return best;
+  };
+  // Eq. 3 neighbourhood: cell offsets whose centres lie within slope_fit_radius.
+  std::vector<Eigen::Vector2i> fit_off;
+  {
+    const int r = static_cast<int>(std::floor(cfg.slope_fit_radius / res));
+    for (int dy = -r; dy <= r; ++dy)
+      for (int dx = -r; dx <= r; ++dx)
+        if ((dx * dx + dy * dy) * res * res <= cfg.slope_fit_radius * cfg.slope_fit_radius + 1e-12)
+          fit_off.emplace_back(dx, dy);
+  }
+  const double fit_dz_max = robot.height;
+#pragma omp parallel num_threads(nthreads)
+  {
+    std::vector<Eigen::Vector3d> nb;
+    nb.reserve(fit_off.size());
+#pragma omp for schedule(dynamic, 1024)
+    for (int l = 0; l < L; ++l) {
+      const int cc = g.cell[l], ix = cc % nx, iy = cc / nx;
+      const double z0 = g.elevation[l];
+      // Plane fit z = a x + b y + c over the neighbourhood, origin at this level (Eq. 3).
+      nb.clear();
+      for (const auto& o : fit_off) {
+        const int jx = ix + o.x(), jy = iy + o.y();
+        if (jx < 0 || jy < 0 || jx >= nx || jy >= ny) continue;
+        const int ml = nearest_level(jy * nx + jx, z0);
+        if (ml < 0 || std::fabs(g.elevation[ml] - z0) > fit_dz_max) continue;
+        nb.emplace_back(o.x() * res, o.y() * res, g.elevation[ml] - z0);
+      }
+      bool fitted = false;
+      if (nb.size() >= 3) {
+        Eigen::Matrix3d A = Eigen::Matrix3d::Zero();
+        Eigen::Vector3d rhs = Eigen::Vector3d::Zero();
+        for (const auto& q : nb) {
+          const Eigen::Vector3d u(q.x(), q.y(), 1.0);
+          A += u * u.transpose();
+          rhs += u * q.z();
+        }
+        Eigen::FullPivLU<Eigen::Matrix3d> lu(A);
+        if (lu.rank() == 3) {
+          const Eigen::Vector3d abc = lu.solve(rhs);
+          double ss = 0.0;
+          for (const auto& q : nb) {
+            const double r = q.z() - (abc.x() * q.x() + abc.y() * q.y() + abc.z());
+            ss += r * r;
+          }
+          const double a = abc.x(), bb = abc.y(), len = std::sqrt(a * a + bb * bb + 1.0);
+          g.slope[l] = std::acos(1.0 / len);  // Eq. 3
+          g.normal.row(l) << -a / len, -bb / len, 1.0 / len;
+          g.roughness[l] = std::sqrt(ss / static_cast<double>(nb.size()));
+          fitted = true;
+        }
+      }
+      if (!fitted) {  // too few cells: fall back on the level's mean point normal
+        const Eigen::Vector3f& mn = mean_normal[static_cast<std::size_t>(l)];
+        g.slope[l] = std::acos(std::min(1.0, static_cast<double>(mn.z())));
+        g.normal.row(l) << mn.x(), mn.y(), mn.z();
+        g.roughness[l] = 0.0;
+      }
+      // Step: nearest-in-elevation level of each 8-neighbour cell.
+      double step = 0.0;
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx) {
+          const int jx = ix + dx, jy = iy + dy;
+          if ((dx == 0 && dy == 0) || jx < 0 || jy < 0 || jx >= nx || jy >= ny) continue;
+          const int ml = nearest_level(jy * nx + jx, z0);
+          if (ml >= 0) step = std::max(step, std::fabs(g.elevation[ml] - z0));
+        }
+      g.step[l] = step;
+      g.clearance[l] = (l + 1 < g.cell_start[cc + 1]) ? g.bottom[l + 1] - z0 : kInf;
+      const bool blocked = g.slope[l] > robot.max_slope || step > robot.max_step ||
+                           g.roughness[l] > cfg.max_roughness || g.clearance[l] < robot.height;
+      g.label[l] = static_cast<std::uint8_t>(blocked ? Label::Obstacle : Label::Free);
+    }
+  }
+  // Point labels: an obstacle level blocks all its points; in a free level,
+  // points more than max_step under the top surface (the inside/underside of
+  // a structure, a floor under a low table) are not standable.  A point with
+  // a near-horizontal normal on a free level is a face lower than max_step
+  // (climbable riser or curb) and stays free.
+  std::vector<std::uint8_t> plabel(static_cast<std::size_t>(m));
+  const Label kFree = Label::Free, kObs = Label::Obstacle;
+  for (int k = 0; k < m; ++k) {
+    const int l = plevel[static_cast<std::size_t>(k)];
+    const bool obs = g.label[l] == static_cast<std::uint8_t>(kObs) ||
+                     pts[static_cast<std::size_t>(k)].z() < g.elevation[l] - robot.max_step;
+    plabel[static_cast<std::size_t>(k)] = static_cast<std::uint8_t>(obs ? kObs : kFree);
+  }
+  timer.lap("grid");
+
+  // ---- 9a. obstacle clustering: tiny clusters inside free ground are noise.
+  auto is_obs = [&](int k) { return plabel[static_cast<std::size_t>(k)] == static_cast<std::uint8_t>(kObs); };
+  {
+    std::vector<int> obs_idx;
+    for (int k = 0; k < m; ++k)
+      if (is_obs(k)) obs_idx.push_back(k);
+    if (!obs_idx.empty()) {
+      auto obs_cloud = std::make_shared<Cloud>();
+      obs_cloud->resize(obs_idx.size());
+      for (std::size_t q = 0; q < obs_idx.size(); ++q) {
+        const auto& p = pts[static_cast<std::size_t>(obs_idx[q])];
+        (*obs_cloud)[q] = pcl::PointXYZ(p.x(), p.y(), p.z());
+      }
+      auto csearch = std::make_shared<detail::ColumnSearch>(cfg.cluster_tolerance);
+      pcl::EuclideanClusterExtraction<pcl::PointXYZ> ec;
+      ec.setClusterTolerance(cfg.cluster_tolerance);
+      ec.setMinClusterSize(1);
+      ec.setMaxClusterSize(std::numeric_limits<int>::max());
+      ec.setSearchMethod(csearch);
+      ec.setInputCloud(obs_cloud);
+      std::vector<pcl::PointIndices> clusters;
+      ec.extract(clusters);
+      std::vector<int> in_cluster;  // levels of the current cluster (sorted, unique)
+      std::vector<int> per_level;   // points of the cluster in each of those levels
+      for (const auto& cl : clusters) {
+        if (static_cast<int>(cl.indices.size()) >= cfg.min_obstacle_cluster_size) continue;
+        in_cluster.clear();
+        for (int q : cl.indices) in_cluster.push_back(plevel[static_cast<std::size_t>(obs_idx[static_cast<std::size_t>(q)])]);
+        std::sort(in_cluster.begin(), in_cluster.end());
+        per_level.assign(in_cluster.size(), 0);
+        {  // run-length count, then unique
+          std::vector<int> uniq;
+          for (std::size_t a = 0; a < in_cluster.size();) {
+            std::size_t b = a;
+            while (b < in_cluster.size() && in_cluster[b] == in_cluster[a]) ++b;
+            uniq.push_back(in_cluster[a]);
+            per_level[uniq.size() - 1] = static_cast<int>(b - a);
+            a = b;
+          }
+          in_cluster.swap(uniq);
+          per_level.resize(in_cluster.size());
+        }
+        bool ok = true;
+        // An obstacle level must lie wholly in the cluster to be flipped.
+        for (std::size_t a = 0; a < in_cluster.size() && ok; ++a) {
+          const int l = in_cluster[a];
+          if (g.label[l] == static_cast<std::uint8_t>(kObs) && per_level[a] != g.num_points[l]) ok = false;
+        }
+        // It must be enclosed by free ground: every neighbouring level (nearest in
+        // elevation, within robot.height) outside the cluster is free, and one exists.
+        int free_nb = 0;
+        for (std::size_t a = 0; a < in_cluster.size() && ok; ++a) {
+          const int l = in_cluster[a], cc = g.cell[l], ix = cc % nx, iy = cc / nx;
+          for (int dy = -1; dy <= 1 && ok; ++dy)
+            for (int dx = -1; dx <= 1 && ok; ++dx) {
+              const int jx = ix + dx, jy = iy + dy;
+              if (jx < 0 || jy < 0 || jx >= nx || jy >= ny) continue;
+              const int ml = nearest_level(jy * nx + jx, g.elevation[l]);
+              if (ml < 0 || std::fabs(g.elevation[ml] - g.elevation[l]) > robot.height) continue;
+              if (std::binary_search(in_cluster.begin(), in_cluster.end(), ml)) continue;
+              if (g.label[ml] == static_cast<std::uint8_t>(kFree))
+                ++free_nb;
+              else
+                ok = false;
+            }
+        }
+        if (!ok || free_nb == 0) continue;
+        for (int l : in_cluster) g.label[l] = static_cast<std::uint8_t>(kFree);
+        for (int q : cl.indices) plabel[static_cast<std::size_t>(obs_idx[static_cast<std::size_t>(q)])] = static_cast<std::uint8_t>(kFree);
+        out.num_noise_reclassified += cl.indices.size();
+      }
+    }
+  }
+  // ---- 9b. free regions smaller than the footprint become obstacles.
+  {
+    const double min_area = cfg.min_free_region_area > 0.0 ? cfg.min_free_region_area : robot.length * robot.width;
+    DisjointSets ds(L);
+    for (int l = 0; l < L; ++l) {
+      if (g.label[l] != static_cast<std::uint8_t>(kFree)) continue;
+      const int cc = g.cell[l], ix = cc % nx, iy = cc / nx;
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx) {
+          const int jx = ix + dx, jy = iy + dy;
+          if ((dx == 0 && dy == 0) || jx < 0 || jy < 0 || jx >= nx || jy >= ny) continue;
+          const int ml = nearest_level(jy * nx + jx, g.elevation[l]);
+          if (ml >= 0 && g.label[ml] == static_cast<std::uint8_t>(kFree) &&
+              std::fabs(g.elevation[ml] - g.elevation[l]) <= robot.max_step)
+            ds.unite(l, ml);
+        }
+    }
+    std::vector<int> size(static_cast<std::size_t>(L), 0);
+    for (int l = 0; l < L; ++l)
+      if (g.label[l] == static_cast<std::uint8_t>(kFree)) ++size[static_cast<std::size_t>(ds.find(l))];
+    const double cell_area = res * res;
+    for (int l = 0; l < L; ++l) {
+      if (g.label[l] != static_cast<std::uint8_t>(kFree)) continue;
+      if (size[static_cast<std::size_t>(ds.find(l))] * cell_area < min_area) {
+        g.label[l] = static_cast<std::uint8_t>(kObs);
+        ++out.num_small_regions_blocked;
+      }
+    }
+    if (out.num_small_regions_blocked > 0)
+      for (int k = 0; k < m; ++k)
+        if (g.label[plevel[static_cast<std::size_t>(k)]] == static_cast<std::uint8_t>(kObs))
+          plabel[static_cast<std::size_t>(k)] = static_cast<std::uint8_t>(kObs);
+  }
+  timer.lap("clustering");
+
+  // ---- assemble, back in the input frame.
+  out.points.resize(m, 3);
+  out.normals.resize(m, 3);
+  out.slope.resize(m);
+  out.labels.resize(m);
+  out.point_level.resize(m);
+  for (int k = 0; k < m; ++k) {
+    const auto& p = pts[static_cast<std::size_t>(k)];
+    const int l = plevel[static_cast<std::size_t>(k)];
+    out.points.row(k) << p.x() + c.x(), p.y() + c.y(), p.z() + c.z();
+    Eigen::Vector3d v;
+    if (nclass[static_cast<std::size_t>(k)] == kNoNormal)
+      v = g.normal.row(l).transpose();
+    else
+      v = nrm[static_cast<std::size_t>(k)].cast<double>().normalized();
+    out.normals.row(k) = v.transpose();
+    out.slope[k] = std::acos(std::min(1.0, std::fabs(v.z())));
+    out.labels[k] = plabel[static_cast<std::size_t>(k)];
+    out.point_level[k] = l;
+  }
+  g.elevation.array() += c.z();
+  g.bottom.array() += c.z();
+  timer.lap("assemble");
+  return out;
+}
+
+}  // namespace mmnav
