@@ -10,8 +10,10 @@ from __future__ import annotations
 
 from . import _core
 from .io import load_cloud, save_cloud
+from .mapping import FREE, OBSTACLE, TraversabilityConfig, TraversabilityMap, build_map
 from .robot import OMNI, UNICYCLE, RobotProfile
 
 __version__ = "0.1.0"
 
-__all__ = ["OMNI", "UNICYCLE", "RobotProfile", "_core", "__version__", "load_cloud", "save_cloud"]
+__all__ = ["OMNI", "UNICYCLE", "RobotProfile", "_core", "__version__", "load_cloud", "save_cloud",
+           "FREE", "OBSTACLE", "TraversabilityConfig", "TraversabilityMap", "build_map"]

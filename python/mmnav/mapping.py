@@ -1,0 +1,334 @@
+"""Traversability map: from a raw point cloud to free and obstacle terrain.
+
+Python face of the C++ ``mmnav::build_map`` (paper Sec. 2.1, Fig. 1).  The
+stages, each timed into :attr:`TraversabilityMap.timings`:
+
+1. sanitise (drop NaN/Inf), 2. recentre on the centroid (float32 inside, the
+input frame outside), 3. height filter around a local ground reference,
+4. voxel grid, 5. RANSAC ground plane (a height reference only),
+6. normals (PCL ``NormalEstimationOMP``) and isolated-outlier removal,
+7. normal classification, 8. multi-level 2.5D grid checks (elevation, slope
+θ of paper Eq. 3, step, roughness, clearance), 9. obstacle clustering.
+
+Definitions and reasons: ``docs/traversability.md``.  Frames: REP-103 / ENU,
+metres, radians.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+import numpy.typing as npt
+
+from . import _core
+from ._config import core_default, to_core
+from .robot import RobotProfile
+
+_C = _core.TraversabilityConfig
+
+#: Label of a traversable point or level (C_free, paper Sec. 2.1).
+FREE = 0
+#: Label of a non-traversable point or level (C_obs).
+OBSTACLE = 1
+
+#: Names accepted by :meth:`TraversabilityMap.layer`.
+LAYERS = ("elevation", "bottom", "slope", "step", "roughness", "clearance", "num_points", "label")
+
+
+@dataclass
+class TraversabilityConfig:
+    """Parameters of each :func:`build_map` stage (mirrors C++ ``mmnav::TraversabilityConfig``).
+
+    Defaults come from the C++ struct and suit a ~0.9 m quadruped on a dense
+    (>= 100 points/m^2) ground-robot scan.  Airborne LiDAR (about 1 point/m^2)
+    needs e.g. ``voxel_size=0, normal_radius=3, grid_resolution=1,
+    slope_fit_radius=2.5, cluster_tolerance=3``.  Invalid values raise
+    ``ValueError`` naming the field, its bound and the value (checked in C++
+    when :func:`build_map` runs, or by :meth:`validate`).
+    """
+
+    # 3. height filter around a local ground reference
+    height_filter_below: float = core_default(_C, "height_filter_below")  # [m] drop below ground - this
+    height_filter_above: float = core_default(_C, "height_filter_above")  # [m] drop above ground + this
+    height_filter_cell_size: float = core_default(_C, "height_filter_cell_size")  # [m] column of the reference
+    height_reference_percentile: float = core_default(_C, "height_reference_percentile")  # [%] column ground
+    # 4. voxel grid
+    voxel_size: float = core_default(_C, "voxel_size")  # [m] voxel edge, 0 = off
+    # 5. RANSAC ground plane
+    ransac_distance_threshold: float = core_default(_C, "ransac_distance_threshold")  # [m] inlier distance
+    ransac_max_iterations: int = core_default(_C, "ransac_max_iterations")
+    ransac_max_plane_tilt: float = core_default(_C, "ransac_max_plane_tilt")  # [rad] plane normal vs +z
+    ransac_max_points: int = core_default(_C, "ransac_max_points")  # [points] subsample size
+    # 6. normals and outliers
+    normal_radius: float = core_default(_C, "normal_radius")  # [m] neighbourhood radius
+    outlier_min_neighbors: int = core_default(_C, "outlier_min_neighbors")  # [points] fewer = isolated
+    # 7. normal classes
+    obstacle_normal_tilt: float = core_default(_C, "obstacle_normal_tilt")  # [rad] tilt >= this: obstacle
+    # 8. multi-level grid
+    grid_resolution: float = core_default(_C, "grid_resolution")  # [m] cell edge
+    slope_fit_radius: float = core_default(_C, "slope_fit_radius")  # [m] Eq. 3 fit neighbourhood
+    max_roughness: float = core_default(_C, "max_roughness")  # [m] RMS residual limit
+    max_grid_cells: int = core_default(_C, "max_grid_cells")  # [cells] memory guard
+    # 9. clustering
+    cluster_tolerance: float = core_default(_C, "cluster_tolerance")  # [m] Euclidean cluster tolerance
+    min_obstacle_cluster_size: int = core_default(_C, "min_obstacle_cluster_size")  # [points]
+    min_free_region_area: float = core_default(_C, "min_free_region_area")  # [m^2] 0 = robot L*W
+    num_threads: int = core_default(_C, "num_threads")  # OpenMP threads, 0 = default
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+                raise ValueError(f"config.{f.name} must be a number, got {v!r}")
+            if f.type in ("int", int):
+                if float(v) != int(v):
+                    raise ValueError(f"config.{f.name} must be an integer, got {v!r}")
+                setattr(self, f.name, int(v))
+            else:
+                setattr(self, f.name, float(v))
+
+    def to_core(self) -> Any:
+        return to_core(self, _C)
+
+    def validate(self, robot: RobotProfile | str | None = None) -> None:
+        """Raise ``ValueError`` for a bad field; with ``robot``, also the robot-dependent checks."""
+        core = self.to_core()
+        if robot is None:
+            core.validate()
+        else:
+            core.validate_for(_robot_core(robot))
+
+
+@dataclass(frozen=True)
+class Grid:
+    """The multi-level 2.5D grid (read-only numpy views into the C++ result).
+
+    Cell ``(ix, iy)`` has linear index ``c = iy*nx + ix`` and covers
+    ``[x0 + ix*resolution, x0 + (ix+1)*resolution) x [y0 + iy*resolution, ...)``
+    in the input frame.  The levels of cell ``c`` are
+    ``cell_start[c]:cell_start[c+1]``, by increasing elevation; per-level
+    arrays have shape ``(L,)`` (``normal``: ``(L, 3)``).
+    """
+
+    resolution: float  # [m]
+    x0: float  # [m] min-x corner, input frame
+    y0: float  # [m] min-y corner, input frame
+    nx: int
+    ny: int
+    cell_start: np.ndarray  # int32 (nx*ny + 1,)
+    cell: np.ndarray  # int32 (L,) linear cell index
+    elevation: np.ndarray  # float64 (L,) [m] top surface z
+    bottom: np.ndarray  # float64 (L,) [m] lowest point z
+    slope: np.ndarray  # float64 (L,) [rad] theta of Eq. 3
+    normal: np.ndarray  # float64 (L, 3) unit upward plane normal
+    step: np.ndarray  # float64 (L,) [m] largest height difference to the 8 neighbours
+    roughness: np.ndarray  # float64 (L,) [m] RMS residual of the plane fit
+    clearance: np.ndarray  # float64 (L,) [m] free height above, inf = open sky
+    num_points: np.ndarray  # int32 (L,)
+    label: np.ndarray  # uint8 (L,) FREE / OBSTACLE
+
+    @property
+    def num_levels(self) -> int:
+        return int(self.elevation.shape[0])
+
+    @property
+    def levels_per_cell(self) -> np.ndarray:
+        """int (ny, nx): number of levels in each cell."""
+        return np.diff(self.cell_start).reshape(self.ny, self.nx)
+
+    def cell_index(self, x: float, y: float) -> int:
+        """Linear cell index of world (x, y) [m], or -1 outside the grid."""
+        ix = int(np.floor((x - self.x0) / self.resolution))
+        iy = int(np.floor((y - self.y0) / self.resolution))
+        if 0 <= ix < self.nx and 0 <= iy < self.ny:
+            return iy * self.nx + ix
+        return -1
+
+    def extent(self) -> tuple[float, float, float, float]:
+        """[m] (xmin, xmax, ymin, ymax) of the grid, for ``imshow(extent=...)``."""
+        return (self.x0, self.x0 + self.nx * self.resolution, self.y0, self.y0 + self.ny * self.resolution)
+
+
+class TraversabilityMap:
+    """Result of :func:`build_map`.
+
+    Arrays are read-only views into the C++ result (``._core``), which the
+    graph stage takes directly.  ``points`` are the filtered, downsampled
+    points without isolated outliers (N'), in the input frame.
+    """
+
+    def __init__(self, core: Any) -> None:
+        self._core = core
+        g = core.grid
+        self.grid = Grid(
+            resolution=float(g.resolution),
+            x0=float(g.x0),
+            y0=float(g.y0),
+            nx=int(g.nx),
+            ny=int(g.ny),
+            cell_start=g.cell_start,
+            cell=g.cell,
+            elevation=g.elevation,
+            bottom=g.bottom,
+            slope=g.slope,
+            normal=g.normal,
+            step=g.step,
+            roughness=g.roughness,
+            clearance=g.clearance,
+            num_points=g.num_points,
+            label=g.label,
+        )
+
+    # ------------------------------------------------------------------ per point
+    @property
+    def points(self) -> np.ndarray:
+        """float64 (N', 3) [m], input frame."""
+        return self._core.points
+
+    @property
+    def labels(self) -> np.ndarray:
+        """uint8 (N',): FREE (0) or OBSTACLE (1)."""
+        return self._core.labels
+
+    @property
+    def normals(self) -> np.ndarray:
+        """float64 (N', 3) unit normals oriented to +z."""
+        return self._core.normals
+
+    @property
+    def slope(self) -> np.ndarray:
+        """float64 (N',) [rad] tilt of each point's normal from +z."""
+        return self._core.slope
+
+    @property
+    def point_level(self) -> np.ndarray:
+        """int32 (N',) index of each point's grid level."""
+        return self._core.point_level
+
+    @property
+    def free_points(self) -> np.ndarray:
+        """float64 (F, 3) [m] the FREE points (a copy)."""
+        return self.points[self.labels == FREE]
+
+    @property
+    def obstacle_points(self) -> np.ndarray:
+        """float64 (O, 3) [m] the OBSTACLE points (a copy)."""
+        return self.points[self.labels == OBSTACLE]
+
+    # ------------------------------------------------------------------ map-wide
+    @property
+    def ground_plane(self) -> np.ndarray | None:
+        """float64 (4,) RANSAC plane (a, b, c, d), ``a x + b y + c z + d = 0``, unit upward normal; None if none."""
+        return self._core.ground_plane if self._core.ground_plane_found else None
+
+    @property
+    def centroid(self) -> np.ndarray:
+        """float64 (3,) [m] internal recentring offset."""
+        return self._core.centroid
+
+    @property
+    def timings(self) -> dict[str, float]:
+        """[s] wall-clock seconds per stage, in pipeline order."""
+        return dict(self._core.timings)
+
+    @property
+    def total_time(self) -> float:
+        """[s] sum of the stage timings."""
+        return float(sum(t for _, t in self._core.timings))
+
+    num_input = property(lambda self: int(self._core.num_input), doc="points given to build_map")
+    num_nonfinite_dropped = property(lambda self: int(self._core.num_nonfinite_dropped), doc="NaN/Inf rows dropped")
+    num_height_filtered = property(lambda self: int(self._core.num_height_filtered), doc="points cut by the height filter")
+    num_after_downsample = property(lambda self: int(self._core.num_after_downsample), doc="points after the voxel grid")
+    num_outliers_dropped = property(lambda self: int(self._core.num_outliers_dropped), doc="isolated points dropped")
+    num_noise_reclassified = property(
+        lambda self: int(self._core.num_noise_reclassified), doc="obstacle points made free (tiny clusters)"
+    )
+    num_small_regions_blocked = property(
+        lambda self: int(self._core.num_small_regions_blocked), doc="free levels made obstacles (small regions)"
+    )
+    downsample_method = property(lambda self: str(self._core.downsample_method), doc="'pcl', 'hashed' or 'none'")
+
+    def layer(self, name: str, level: Literal["top", "bottom"] = "top") -> np.ndarray:
+        """A grid layer as a float64 (ny, nx) image, row iy / column ix, NaN for empty cells.
+
+        ``name`` is one of :data:`LAYERS`; ``level`` picks the highest
+        (``"top"``) or lowest (``"bottom"``) level of each cell.  Draw with
+        ``imshow(a, origin="lower", extent=map.grid.extent())``.
+        """
+        if name not in LAYERS:
+            raise ValueError(f"layer name must be one of {list(LAYERS)}, got {name!r}")
+        if level not in ("top", "bottom"):
+            raise ValueError(f"level must be 'top' or 'bottom', got {level!r}")
+        g = self.grid
+        start = np.asarray(g.cell_start)
+        count = np.diff(start)
+        occupied = count > 0
+        pick = np.where(level == "top", start[1:] - 1, start[:-1])[occupied]
+        values = np.asarray(getattr(g, name), dtype=np.float64)
+        out = np.full(g.nx * g.ny, np.nan)
+        out[occupied] = values[pick]
+        return out.reshape(g.ny, g.nx)
+
+    def __repr__(self) -> str:
+        n = self.labels.shape[0]
+        free = int(np.count_nonzero(self.labels == FREE))
+        return (
+            f"TraversabilityMap({n} points: {free} free, {n - free} obstacle; grid {self.grid.nx}x{self.grid.ny} "
+            f"@ {self.grid.resolution} m, {self.grid.num_levels} levels; {self.total_time * 1e3:.1f} ms)"
+        )
+
+
+def _robot_core(robot: RobotProfile | str) -> Any:
+    if isinstance(robot, str):
+        robot = RobotProfile.builtin(robot)
+    if not isinstance(robot, RobotProfile):
+        raise ValueError(f"robot must be a RobotProfile or a built-in name, got {type(robot).__name__}")
+    return robot.to_core()
+
+
+def _as_points(points: npt.ArrayLike) -> np.ndarray:
+    """C-contiguous float64 (N, 3) copy-or-view of ``points``; ValueError naming what was wrong."""
+    try:
+        arr = np.asarray(points)
+    except Exception as exc:  # ragged lists and the like
+        raise ValueError(f"points must be an (N, 3) array of numbers: {exc}") from exc
+    if arr.dtype == object or not (np.issubdtype(arr.dtype, np.number) or arr.dtype == np.bool_):
+        raise ValueError(f"points must be numeric, got dtype {arr.dtype}")
+    if arr.dtype == np.bool_ or np.issubdtype(arr.dtype, np.complexfloating):
+        raise ValueError(f"points must be real numbers (float or int), got dtype {arr.dtype}")
+    if arr.ndim != 2 or arr.shape[1] != 3:
+        raise ValueError(f"points must have shape (N, 3), got shape {arr.shape}")
+    return np.ascontiguousarray(arr, dtype=np.float64)
+
+
+def build_map(
+    points: npt.ArrayLike,
+    robot: RobotProfile | str,
+    config: TraversabilityConfig | None = None,
+) -> TraversabilityMap:
+    """Build the traversability map of a point cloud (paper Sec. 2.1).
+
+    Args:
+        points: (N, 3) array-like of x, y, z [m] in the world (ENU) frame;
+            converted to C-contiguous float64.  NaN/Inf rows are dropped.
+        robot: a :class:`RobotProfile` or a built-in name (``"artaban"``, ``"x3"``).
+        config: stage parameters; ``None`` for the defaults.
+
+    Returns:
+        The map, in the input frame.
+
+    Raises:
+        ValueError: wrong shape/dtype, an empty or all-NaN cloud, fewer than 3
+            usable points, a cloud too sparse for ``config.normal_radius``,
+            or a bad config value (the message names the field and bound).
+    """
+    arr = _as_points(points)
+    core_robot = _robot_core(robot)
+    cfg = config if config is not None else TraversabilityConfig()
+    if not isinstance(cfg, TraversabilityConfig):
+        raise ValueError(f"config must be a TraversabilityConfig, got {type(cfg).__name__}")
+    return TraversabilityMap(_core.build_map(arr, core_robot, cfg.to_core()))
