@@ -333,6 +333,46 @@ def _rmse_vs_reference(log: SimLog, reference: Any) -> tuple[np.ndarray, np.ndar
     return np.sqrt(np.mean(dp ** 2, axis=0)), np.sqrt(np.mean(np.asarray(da) ** 2, axis=0))
 
 
+@dataclass
+class Prepared:
+    """The planning inputs of one scene and seed, shared by every planner and
+    controller run on them: the scene, the profile, the LiDAR cloud, the map,
+    the graph and the time each took."""
+
+    scene: scenes_mod.Scene
+    profile: Any
+    seed: int
+    cloud: np.ndarray
+    tmap: Any
+    graph: Any
+    stage_times: dict[str, float]
+
+
+def prepare(scene: str | scenes_mod.Scene, robot: Any = None, *, seed: int = 0, config: SimConfig | None = None,
+            cloud: np.ndarray | None = None, progress: Callable[[str, float], None] | None = None) -> Prepared:
+    """Stages 1-3: LiDAR scan (or the given ``cloud``), map and graph."""
+    cfg = config or SimConfig()
+    cfg.validate()
+    sc = scenes_mod.make_scene(scene, seed) if isinstance(scene, str) else scene
+    profile = _profile(robot if robot is not None else sc.robot)
+    report = progress or (lambda stage, frac: None)
+    times: dict[str, float] = {}
+    t = time.perf_counter()
+    report("lidar", 0.0)
+    if cloud is None:
+        cloud = lidar_mod.scan_scene(sc, cfg.lidar, seed=seed).points
+    t1 = time.perf_counter()
+    times["lidar"] = t1 - t
+    report("map", 0.1)
+    tmap = _api("build_map")(cloud, profile, cfg.map_config)
+    t2 = time.perf_counter()
+    times["map"] = t2 - t1
+    report("graph", 0.2)
+    graph = _api("build_graph")(tmap, profile, cfg.graph_config)
+    times["graph"] = time.perf_counter() - t2
+    return Prepared(scene=sc, profile=profile, seed=seed, cloud=cloud, tmap=tmap, graph=graph, stage_times=times)
+
+
 def run(scene: str | scenes_mod.Scene, robot: Any = None, *, planner: str = "heading_astar",
         controller: str = "multi", seed: int = 0, config: SimConfig | None = None, cloud: np.ndarray | None = None,
         progress: Callable[[str, float], None] | None = None, keep: bool = True) -> SimResult:
@@ -347,16 +387,28 @@ def run(scene: str | scenes_mod.Scene, robot: Any = None, *, planner: str = "hea
     ``progress(stage, fraction)`` is called as the run advances.
     Deterministic for the same inputs and seed.
     """
-    cfg = config or SimConfig()
-    cfg.validate()
+    _check_choices(planner, controller)
+    prep = prepare(scene, robot, seed=seed, config=config, cloud=cloud, progress=progress)
+    return run_prepared(prep, planner=planner, controller=controller, config=config, progress=progress, keep=keep)
+
+
+def _check_choices(planner: str, controller: str) -> None:
     if planner not in PLANNERS:
         raise ValueError(f"planner must be one of {list(PLANNERS)}, got {planner!r}")
     if controller not in CONTROLLERS:
         raise ValueError(f"controller must be one of {list(CONTROLLERS)}, got {controller!r}")
-    sc = scenes_mod.make_scene(scene, seed) if isinstance(scene, str) else scene
-    profile = _profile(robot if robot is not None else sc.robot)
+
+
+def run_prepared(prep: Prepared, *, planner: str = "heading_astar", controller: str = "multi",
+                 config: SimConfig | None = None, progress: Callable[[str, float], None] | None = None,
+                 keep: bool = True) -> SimResult:
+    """Stages 4-7 on prepared inputs: plan, reference rollout, closed loop, metrics."""
+    cfg = config or SimConfig()
+    cfg.validate()
+    _check_choices(planner, controller)
+    sc, profile, graph = prep.scene, prep.profile, prep.graph
     report = progress or (lambda stage, frac: None)
-    times: dict[str, float] = {}
+    times = dict(prep.stage_times)
 
     def tick(name: str, t0: float) -> float:
         t1 = time.perf_counter()
@@ -364,16 +416,6 @@ def run(scene: str | scenes_mod.Scene, robot: Any = None, *, planner: str = "hea
         return t1
 
     t = time.perf_counter()
-    report("lidar", 0.0)
-    if cloud is None:
-        cloud = lidar_mod.scan_scene(sc, cfg.lidar, seed=seed).points
-    t = tick("lidar", t)
-    report("map", 0.1)
-    tmap = _api("build_map")(cloud, profile, cfg.map_config)
-    t = tick("map", t)
-    report("graph", 0.2)
-    graph = _api("build_graph")(tmap, profile, cfg.graph_config)
-    t = tick("graph", t)
     report("plan", 0.3)
     plan_kwargs: dict[str, Any] = {"start_heading": sc.start_heading, "goal_heading": sc.goal_heading,
                                    "algorithm": planner}
@@ -382,9 +424,9 @@ def run(scene: str | scenes_mod.Scene, robot: Any = None, *, planner: str = "hea
     plan = _api("plan")(graph, np.asarray(sc.start, dtype=np.float64), np.asarray(sc.goal, dtype=np.float64),
                         **plan_kwargs)
     t = tick("plan", t)
-    base = dict(scene=sc.name, robot=profile.name, planner=planner, controller=controller, seed=seed,
-                plan=plan, tmap=tmap if keep else None, graph=graph if keep else None,
-                cloud=cloud if keep else None, scene_obj=sc)
+    base = dict(scene=sc.name, robot=profile.name, planner=planner, controller=controller, seed=prep.seed,
+                plan=plan, tmap=prep.tmap if keep else None, graph=graph if keep else None,
+                cloud=prep.cloud if keep else None, scene_obj=sc)
     if not plan.found:
         return SimResult(status=f"no_plan:{plan.status}", success=False, time_to_goal=math.nan,
                          path_length=math.nan, travelled_length=0.0, goal_error=math.nan,
@@ -423,3 +465,99 @@ def run(scene: str | scenes_mod.Scene, robot: Any = None, *, planner: str = "hea
         contact_time=contact_time, stage_times=times, sim_time=summary["sim_time"],
         real_time_factor=summary["sim_time"] / max(summary["wall"], 1e-9),
         log=log if keep else None, reference=reference if keep else None, **base)
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, (bool, np.bool_)):
+        return "yes" if v else "no"
+    if isinstance(v, (float, np.floating)):
+        return "nan" if not np.isfinite(v) and np.isnan(v) else f"{v:.4g}"
+    return str(v)
+
+
+def save_run(result: SimResult, outdir: str, *, figures: bool = True) -> list[str]:
+    """Write a run's files into ``outdir``: ``truth.csv`` (ground truth at the
+    control rate), ``reference.csv`` (the kinematic rollout), ``path.csv``
+    (the planned path and headings), ``metrics.json``, ``report.md`` and,
+    unless ``figures=False``, the PNG figures.  Returns the paths."""
+    import json
+    import os
+
+    os.makedirs(outdir, exist_ok=True)
+    written = []
+    log = result.log
+    if log is not None and len(log.t):
+        p = os.path.join(outdir, "truth.csv")
+        header = ("t_s,x_m,y_m,z_m,roll_rad,pitch_rad,yaw_rad,vx_body_mps,vy_body_mps,vz_body_mps,yaw_rate_radps,"
+                  "cmd_vx_mps,cmd_vy_mps,cmd_vz_mps,cmd_yaw_rate_radps,model,clearance_m,contact,power_W")
+        with open(p, "w", encoding="utf-8") as fh:
+            fh.write(header + "\n")
+            for k in range(len(log.t)):
+                row = [log.t[k], *log.position[k], *log.rpy[k], *log.velocity_body[k], log.omega_body[k, 2],
+                       *log.command[k]]
+                fh.write(",".join(f"{v:.6f}" for v in row) + f",{log.model[k]},{log.clearance[k]:.4f},"
+                         f"{int(log.contact[k])},{log.power[k]:.3f}\n")
+        written.append(p)
+    if result.reference is not None:
+        p = os.path.join(outdir, "reference.csv")
+        result.reference.to_csv(p)
+        written.append(p)
+    if result.plan is not None and getattr(result.plan, "found", False):
+        p = os.path.join(outdir, "path.csv")
+        path = np.asarray(result.plan.path)
+        headings = np.asarray(result.plan.headings) if getattr(result.plan, "headings", None) is not None \
+            else np.full(len(path), np.nan)
+        np.savetxt(p, np.column_stack([path, headings]), delimiter=",", header="x_m,y_m,z_m,heading_rad",
+                   comments="", fmt="%.6f")
+        written.append(p)
+    metrics = {k: (float(v) if isinstance(v, (np.floating, float)) else v) for k, v in result.metrics().items()}
+    metrics = {k: (bool(v) if isinstance(v, np.bool_) else int(v) if isinstance(v, np.integer) else v)
+               for k, v in metrics.items()}
+    p = os.path.join(outdir, "metrics.json")
+    with open(p, "w", encoding="utf-8") as fh:
+        json.dump(metrics, fh, indent=2, default=str, allow_nan=True)
+    written.append(p)
+    figs = []
+    if figures:
+        from . import figures as figures_mod
+
+        figs = figures_mod.save_figures(result, outdir)
+        written += figs
+    p = os.path.join(outdir, "report.md")
+    with open(p, "w", encoding="utf-8") as fh:
+        fh.write(f"# mmnav simulation: {result.scene} (seed {result.seed})\n\n")
+        if result.scene_obj is not None:
+            fh.write(f"Scene: {result.scene_obj.description}.\n\n")
+        fh.write(f"Robot `{result.robot}`, planner `{result.planner}`, controller `{result.controller}`. "
+                 f"Outcome: **{result.status}**.\n\n")
+        fh.write("| metric | value |\n|---|---|\n")
+        rows = [
+            ("success (goal within tolerance, no obstacle contact)", result.success),
+            ("time to goal [s]", result.time_to_goal), ("planned path length [m]", result.path_length),
+            ("travelled length [m]", result.travelled_length), ("final goal error [m]", result.goal_error),
+            ("position RMSE x / y / z [m]", " / ".join(_fmt(v) for v in result.position_rmse)),
+            ("orientation RMSE roll / pitch / yaw [deg]",
+             " / ".join(_fmt(v) for v in np.degrees(result.orientation_rmse))),
+            ("mode switches", result.mode_switches), ("energy proxy ∫Σ|F·v|dt [J]", result.energy),
+            ("min clearance to obstacles [m]", result.min_clearance),
+            ("time in contact with obstacles [s]", result.contact_time),
+            ("simulated time [s]", result.sim_time), ("closed-loop real-time factor", result.real_time_factor),
+        ]
+        for k, v in rows:
+            fh.write(f"| {k} | {_fmt(v)} |\n")
+        fh.write("\n## Wall-clock per stage [s]\n\n| stage | time |\n|---|---|\n")
+        for k, v in result.stage_times.items():
+            fh.write(f"| {k} | {v:.3f} |\n")
+        fh.write(f"| total | {sum(result.stage_times.values()):.3f} |\n")
+        if result.log is not None and len(result.log.model):
+            names, counts = np.unique(result.log.model, return_counts=True)
+            share = ", ".join(f"{n} {100.0 * c / len(result.log.model):.0f}%" for n, c in zip(names, counts))
+            fh.write(f"\nActive model share of control ticks: {share}.\n")
+        fh.write("\nRMSEs compare the ground truth with the kinematic reference rollout at equal time stamps; "
+                 "positions are the robot's reference point (ground contact point for the quadruped, body "
+                 "centre for the drone).\n")
+        if figs:
+            fh.write("\n## Figures\n\n" + "\n".join(f"![{os.path.basename(f)}]({os.path.basename(f)})" for f in figs)
+                     + "\n")
+    written.append(p)
+    return written

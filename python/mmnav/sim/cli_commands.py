@@ -1,0 +1,215 @@
+"""The ``demo``, ``sim``, ``plan`` and ``bench`` subcommands of the ``mmnav`` CLI.
+
+:func:`add_commands` adds them to an ``argparse`` subparsers object; each
+sets ``func`` to a handler ``(args) -> int`` (the exit status).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+from typing import Any
+
+QUICK_LIDAR = {"num_azimuth": 360, "num_ground_beams": 64, "num_upper_beams": 24}
+
+
+def _robot(name: str) -> Any:
+    import mmnav
+
+    if os.path.splitext(name)[1] in (".yaml", ".yml"):
+        return mmnav.RobotProfile.from_yaml(name)
+    return mmnav.RobotProfile.builtin(name)
+
+
+def _config(quick: bool) -> Any:
+    from . import harness, lidar
+
+    return harness.SimConfig(lidar=lidar.LidarConfig(**QUICK_LIDAR)) if quick else harness.SimConfig()
+
+
+def _print_summary(result: Any, written: list[str], wall: float) -> None:
+    print(f"{result.scene} seed {result.seed}: {result.robot}, {result.planner} + {result.controller}: "
+          f"{result.status}")
+    if result.log is not None:
+        print(f"  time to goal {result.time_to_goal:.2f} s, path {result.path_length:.2f} m, "
+              f"RMSE xyz {' '.join(f'{v:.3f}' for v in result.position_rmse)} m, "
+              f"mode switches {result.mode_switches}, energy {result.energy:.0f} J, "
+              f"min clearance {result.min_clearance:.3f} m, real-time factor {result.real_time_factor:.1f}x")
+    print("  stages [s]: " + ", ".join(f"{k} {v:.2f}" for k, v in result.stage_times.items())
+          + f"; wall {wall:.1f} s")
+    if written:
+        print(f"  wrote {len(written)} files to {os.path.dirname(written[0]) or '.'}")
+
+
+def _simulate(scene: str, robot: Any, planner: str, controller: str, seed: int, out: str, quick: bool,
+              progress: bool, figures: bool = True) -> int:
+    from . import harness
+    from .progress import ProgressBar
+
+    bar = ProgressBar(enabled=progress)
+    t0 = time.perf_counter()
+    result = harness.run(scene, robot, planner=planner, controller=controller, seed=seed, config=_config(quick),
+                         progress=bar.stage)
+    written = harness.save_run(result, out, figures=figures)
+    _print_summary(result, written, time.perf_counter() - t0)
+    return 0 if result.success else 1
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    return _simulate("doorway", args.robot, "heading_astar", "multi", args.seed, args.out, args.quick,
+                     not args.no_progress)
+
+
+def cmd_sim(args: argparse.Namespace) -> int:
+    from . import scenes
+
+    robot = args.robot if args.robot is not None else scenes.make_scene(args.scene, args.seed).robot
+    out = args.out or os.path.join("out", "sim", f"{args.scene}_{args.planner}_{args.controller}_s{args.seed}")
+    return _simulate(args.scene, _robot(robot) if isinstance(robot, str) else robot, args.planner, args.controller,
+                     args.seed, out, args.quick, not args.no_progress, figures=not args.no_figures)
+
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    import mmnav
+
+    from . import figures, harness
+    from .progress import ProgressBar
+
+    bar = ProgressBar(enabled=not args.no_progress)
+    robot = _robot(args.robot)
+    bar(0.0, "load")
+    cloud = mmnav.load_cloud(args.cloud)
+    bar(0.1, "map")
+    tmap = harness._api("build_map")(cloud, robot)
+    bar(0.5, "graph")
+    graph = harness._api("build_graph")(tmap, robot)
+    bar(0.8, "plan")
+    start_h = None if args.start_heading is None else float(args.start_heading)
+    goal_h = None if args.goal_heading is None else float(args.goal_heading)
+    plan = harness._api("plan")(graph, np.array(args.start, dtype=np.float64), np.array(args.goal, dtype=np.float64),
+                                start_heading=start_h, goal_heading=goal_h, algorithm=args.planner)
+    if not plan.found:
+        bar(1.0, "no path")
+        print(f"no path: status {plan.status}", file=sys.stderr)
+        return 2
+    bar(0.9, "trajectory")
+    ccfg = harness._api("ControllerConfig")(model=args.controller)
+    traj = harness._api("rollout")(plan, robot, ccfg, dt=0.02, terrain=None if robot.aerial else graph,
+                                   goal_heading=goal_h)
+    out = args.output
+    os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
+    path = np.asarray(plan.path)
+    headings = np.asarray(plan.headings) if getattr(plan, "headings", None) is not None \
+        else np.full(len(path), np.nan)
+    np.savetxt(out, np.column_stack([path, headings]), delimiter=",", header="x_m,y_m,z_m,heading_rad",
+               comments="", fmt="%.6f")
+    stem = os.path.splitext(out)[0]
+    traj.to_csv(stem + "_trajectory.csv")
+    fig_path = args.figure or stem + ".png"
+    result = harness.SimResult(scene=os.path.basename(args.cloud), robot=robot.name, planner=args.planner,
+                               controller=args.controller, seed=0, status=str(plan.status), success=True,
+                               time_to_goal=math.nan, path_length=0.0, travelled_length=0.0, goal_error=math.nan,
+                               position_rmse=np.full(3, np.nan), orientation_rmse=np.full(3, np.nan),
+                               mode_switches=0, energy=0.0, min_clearance=math.nan, contact_time=0.0,
+                               stage_times={}, sim_time=0.0, real_time_factor=math.nan, plan=plan, tmap=tmap)
+    fig = figures.plot_topdown(result)
+    ax = fig.axes[0]
+    ax.plot(traj.position[:, 0], traj.position[:, 1], color="tab:blue", lw=1.5, label="trajectory (rollout)")
+    ax.plot(args.start[0], args.start[1], "g^", ms=10)
+    ax.plot(args.goal[0], args.goal[1], "r*", ms=14)
+    ax.set_title(f"{os.path.basename(args.cloud)}: {robot.name}, {args.planner}")
+    fig.savefig(fig_path, dpi=110)
+    bar(1.0, "done")
+    print(f"path: {len(path)} points, {float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1))):.2f} m -> "
+          f"{out}; trajectory {traj.duration:.2f} s -> {stem}_trajectory.csv; picture -> {fig_path}")
+    return 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from . import bench
+    from .progress import ProgressBar
+
+    bar = ProgressBar(enabled=not args.no_progress)
+    seeds = list(range(args.first_seed, args.first_seed + args.seeds))
+    t0 = time.perf_counter()
+    rows = bench.run_experiments(seeds, scenes=args.scenes, drone=not args.no_drone, config=_config(args.quick),
+                                 progress=bar)
+    csv_path, md_path = bench.write_results(rows, args.out, seeds=seeds, wall_s=time.perf_counter() - t0)
+    with open(md_path, encoding="utf-8") as fh:
+        print(fh.read())
+    print(f"wrote {csv_path} and {md_path}")
+    return 0
+
+
+def add_commands(subparsers: Any) -> None:
+    """Register ``demo``, ``sim``, ``plan`` and ``bench`` on ``subparsers``."""
+    from . import harness, scenes
+
+    units = ("Units: metres, seconds, radians; frames ENU (x east/forward, y north/left, z up).")
+
+    def common(p: argparse.ArgumentParser, out_default: str | None) -> None:
+        p.add_argument("--seed", type=int, default=0, help="scene layout and LiDAR noise seed (default 0)")
+        p.add_argument("--out", default=out_default, help=f"output directory (default {out_default or 'per run'})")
+        p.add_argument("--quick", action="store_true",
+                       help="reduced LiDAR resolution (360 azimuth samples, 88 beams) for CI; the same full chain")
+        p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    p = subparsers.add_parser(
+        "demo", help="run the doorway scene end to end in MuJoCo and write out/demo/",
+        description="The paper's quadruped scenario: simulated LiDAR survey -> traversability map -> graph -> "
+                    "heading-aware A* -> multi-model pure pursuit at 50 Hz -> MuJoCo quadruped proxy. Writes "
+                    "figures, truth/reference/path CSVs and report.md with the metrics. " + units)
+    common(p, os.path.join("out", "demo"))
+    p.add_argument("--robot", default="artaban", help="built-in profile name (default artaban)")
+    p.set_defaults(func=cmd_demo)
+
+    p = subparsers.add_parser(
+        "sim", help="run one scene with one planner and controller in MuJoCo",
+        description="Closed-loop simulation of one scene. Exit status 0 on success (goal within tolerance, "
+                    "no obstacle contact), 1 otherwise. " + units)
+    p.add_argument("scene", choices=scenes.SCENE_NAMES, help="scene name")
+    p.add_argument("--robot", default=None,
+                   help="built-in profile name or a YAML profile path (default: the scene's robot)")
+    p.add_argument("--planner", choices=harness.PLANNERS, default="heading_astar", help="search (default heading_astar)")
+    p.add_argument("--controller", choices=harness.CONTROLLERS, default="multi",
+                   help="pure pursuit model: multi (Eq. 18 switching) or a forced baseline (default multi)")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    common(p, None)
+    p.set_defaults(func=cmd_sim)
+
+    p = subparsers.add_parser(
+        "plan", help="plan on your own point cloud and write the path, trajectory and a picture",
+        description="Load CLOUD (PCD, PLY, npy, xyz/txt/csv; metres), build the map and graph, plan from "
+                    "--start to --goal and write the path CSV (x_m,y_m,z_m,heading_rad), the 50 Hz kinematic "
+                    "trajectory (<output stem>_trajectory.csv) and a top-down picture. " + units)
+    p.add_argument("cloud", help="point cloud file [m]")
+    p.add_argument("--start", nargs=3, type=float, required=True, metavar=("X", "Y", "Z"), help="start [m]")
+    p.add_argument("--goal", nargs=3, type=float, required=True, metavar=("X", "Y", "Z"), help="goal [m]")
+    p.add_argument("--start-heading", type=float, default=None, help="start heading [rad] in (-pi, pi]")
+    p.add_argument("--goal-heading", type=float, default=None, help="goal heading [rad] in (-pi, pi]")
+    p.add_argument("--robot", default="artaban", help="built-in profile name or YAML profile path")
+    p.add_argument("--planner", choices=harness.PLANNERS, default="heading_astar", help="search")
+    p.add_argument("--controller", choices=harness.CONTROLLERS, default="multi", help="model for the trajectory")
+    p.add_argument("-o", "--output", default="path.csv", help="path CSV (default path.csv)")
+    p.add_argument("--figure", default=None, help="picture path (default <output stem>.png)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_plan)
+
+    p = subparsers.add_parser(
+        "bench", help="the simulation experiments over seeds, planners and controllers",
+        description="doorway and terrain (quadruped) over N seeds x {heading_astar, astar} x {multi, unicycle, "
+                    "omni}, plus the drone scene; writes <out>/sim_experiments.csv and .md. " + units)
+    p.add_argument("--seeds", type=int, default=5, help="number of seeds (default 5)")
+    p.add_argument("--first-seed", type=int, default=0, help="first seed (default 0)")
+    p.add_argument("--scenes", nargs="+", default=list(("doorway", "terrain")), choices=("doorway", "terrain",
+                   "multilevel"), help="ground scenes (default doorway terrain)")
+    p.add_argument("--no-drone", action="store_true", help="skip the drone scene")
+    p.add_argument("--out", default=os.path.join("benchmarks", "results"), help="output directory")
+    p.add_argument("--quick", action="store_true", help="reduced LiDAR resolution (same full chain)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_bench)

@@ -1,0 +1,178 @@
+"""Figures of a closed-loop run, in the manner of the paper's Figs. 3-7.
+
+- :func:`plot_topdown`: the traversability map from above, the planned path
+  and the ground-truth trajectory coloured by the active kinematic model;
+- :func:`plot_position`: x, y, z of the ground truth against the reference;
+- :func:`plot_orientation`: roll, pitch, yaw against the reference;
+- :func:`plot_drone`: the drone's xyz tracking and a side view.
+
+Every function takes a :class:`mmnav.sim.harness.SimResult` (run with
+``keep=True``) and returns a matplotlib Figure; :func:`save_figures` writes
+them all as PNG.  Axes in metres, seconds and degrees.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import numpy as np
+
+MODEL_COLOURS = {"unicycle": "tab:blue", "omni": "tab:orange"}
+
+
+def _plt() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _segments_by_model(xy: np.ndarray, models: np.ndarray):  # noqa: ANN202
+    """Consecutive runs of the same model as (model, points) pairs."""
+    out = []
+    start = 0
+    for k in range(1, len(models) + 1):
+        if k == len(models) or models[k] != models[start]:
+            out.append((str(models[start]), xy[start:min(k + 1, len(xy))]))
+            start = k
+    return out
+
+
+def plot_topdown(result: Any, ax: Any = None) -> Any:
+    """Top-down view: map (free/obstacle), path, trajectory coloured by model."""
+    plt = _plt()
+    fig = None
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(8, 6))
+    tmap = result.tmap
+    if tmap is not None:
+        import mmnav
+
+        pts = np.asarray(tmap.points)
+        labels = np.asarray(tmap.labels)
+        obstacle = labels == getattr(mmnav, "OBSTACLE", 1)
+        free = ~obstacle
+        step = max(1, int(np.count_nonzero(free) // 60000))
+        ax.scatter(pts[free][::step, 0], pts[free][::step, 1], s=0.5, c=pts[free][::step, 2], cmap="Greys",
+                   alpha=0.5, rasterized=True)
+        ax.plot([], [], "o", color="0.6", ms=4, label="free terrain")
+        step = max(1, int(np.count_nonzero(obstacle) // 30000))
+        ax.scatter(pts[obstacle][::step, 0], pts[obstacle][::step, 1], s=0.6, c="tab:red", alpha=0.6,
+                   rasterized=True)
+        ax.plot([], [], "o", color="tab:red", ms=4, label="obstacle")
+    if result.plan is not None and getattr(result.plan, "found", False):
+        p = np.asarray(result.plan.path)
+        ax.plot(p[:, 0], p[:, 1], "k--", lw=1.0, label=f"planned path ({result.planner})")
+    log = result.log
+    if log is not None and len(log.t):
+        seen = set()
+        for model, seg in _segments_by_model(log.position[:, :2], log.model):
+            ax.plot(seg[:, 0], seg[:, 1], color=MODEL_COLOURS.get(model, "tab:green"), lw=2.2,
+                    label=f"ground truth: {model}" if model not in seen else None)
+            seen.add(model)
+        # body heading every ~1 s
+        k = np.arange(0, len(log.t), 50)
+        ax.quiver(log.position[k, 0], log.position[k, 1], np.cos(log.rpy[k, 2]), np.sin(log.rpy[k, 2]),
+                  angles="xy", scale=25, width=0.003, color="k", alpha=0.6)
+    sc = result.scene_obj
+    if sc is not None:
+        ax.plot(*sc.start[:2], "g^", ms=10, label="start")
+        ax.plot(*sc.goal[:2], "r*", ms=14, label="goal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_aspect("equal")
+    ax.set_title(f"{result.scene}: {result.robot}, {result.planner} + {result.controller} ({result.status})")
+    ax.legend(loc="best", fontsize=7)
+    return fig if fig is not None else ax.figure
+
+
+def _tracking(result: Any, series: str) -> Any:
+    plt = _plt()
+    log, ref = result.log, result.reference
+    fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    if series == "position":
+        truth = log.position
+        reference = np.asarray(ref.position) if ref is not None else None
+        labels, unit, scale = ("x", "y", "z"), "m", 1.0
+    else:
+        truth = log.rpy
+        reference = np.column_stack([ref.roll, ref.pitch, ref.yaw]) if ref is not None else None
+        labels, unit, scale = ("roll", "pitch", "yaw"), "deg", 180.0 / np.pi
+    for i, ax in enumerate(axes):
+        if reference is not None:
+            ax.plot(ref.t, reference[:, i] * scale, "k--", lw=1.2, label="reference")
+        ax.plot(log.t, truth[:, i] * scale, color="tab:blue", lw=1.2, label="ground truth")
+        ax.set_ylabel(f"{labels[i]} [{unit}]")
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="best", fontsize=8)
+    axes[-1].set_xlabel("t [s]")
+    what = "Body position" if series == "position" else "Body orientation"
+    fig.suptitle(f"{what} tracking vs. reference ({result.scene}, {result.robot}, {result.controller})")
+    fig.tight_layout()
+    return fig
+
+
+def plot_position(result: Any) -> Any:
+    """x, y, z [m] of the ground truth against the reference, over time."""
+    return _tracking(result, "position")
+
+
+def plot_orientation(result: Any) -> Any:
+    """roll, pitch, yaw [deg] of the ground truth against the reference."""
+    return _tracking(result, "orientation")
+
+
+def plot_drone(result: Any) -> Any:
+    """The drone's xyz tracking plus a side view (x-z) of the flown path."""
+    plt = _plt()
+    log, ref = result.log, result.reference
+    fig = plt.figure(figsize=(11, 6))
+    for i, lab in enumerate("xyz"):
+        ax = fig.add_subplot(3, 2, 2 * i + 1)
+        if ref is not None:
+            ax.plot(ref.t, np.asarray(ref.position)[:, i], "k--", lw=1.2, label="reference")
+        ax.plot(log.t, log.position[:, i], color="tab:blue", lw=1.2, label="ground truth")
+        ax.set_ylabel(f"{lab} [m]")
+        ax.grid(alpha=0.3)
+        if i == 0:
+            ax.legend(fontsize=8)
+    ax.set_xlabel("t [s]")
+    ax = fig.add_subplot(1, 2, 2)
+    if result.tmap is not None:
+        pts = np.asarray(result.tmap.points)
+        step = max(1, len(pts) // 60000)
+        ax.scatter(pts[::step, 0], pts[::step, 2], s=0.3, c="0.7", rasterized=True)
+    if result.plan is not None and getattr(result.plan, "found", False):
+        p = np.asarray(result.plan.path)
+        ax.plot(p[:, 0], p[:, 2], "k--", lw=1.0, label="planned path")
+    ax.plot(log.position[:, 0], log.position[:, 2], color="tab:orange", lw=2, label="ground truth")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("z [m]")
+    ax.set_aspect("equal")
+    ax.legend(fontsize=8)
+    ax.set_title("side view")
+    fig.suptitle(f"Drone position tracking vs. reference ({result.scene}, {result.status})")
+    fig.tight_layout()
+    return fig
+
+
+def save_figures(result: Any, outdir: str | os.PathLike[str], prefix: str = "") -> list[str]:
+    """Write every applicable figure of ``result`` as PNG; returns the paths."""
+    plt = _plt()
+    os.makedirs(outdir, exist_ok=True)
+    out = []
+    figs = [("topdown", plot_topdown)]
+    if result.log is not None and len(result.log.t):
+        figs += [("position", plot_position), ("orientation", plot_orientation)]
+        if result.scene == "drone" or (result.scene_obj is not None and result.scene_obj.robot == "x3"):
+            figs.append(("drone_xyz", plot_drone))
+    for name, fn in figs:
+        fig = fn(result)
+        path = os.path.join(os.fspath(outdir), f"{prefix}{name}.png")
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        out.append(path)
+    return out
