@@ -1,0 +1,392 @@
+"""Tests of the closed-loop rollout (paper Eqs. 8-13 with the controller of Eqs. 14-22)
+and of the trajectory export formats."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+import mmnav
+from mmnav.controller import ControllerConfig, RobotState
+from mmnav.trajectory import CSV_COLUMNS, TerrainSurface, rollout
+
+ARTABAN = mmnav.RobotProfile.builtin("artaban")
+X3 = mmnav.RobotProfile.builtin("x3")
+DIFF_DRIVE = dataclasses.replace(ARTABAN, name="diffdrive", omnidirectional=False)
+
+
+def line(length: float = 10.0, step: float = 0.1) -> np.ndarray:
+    x = np.linspace(0.0, length, int(round(length / step)) + 1)
+    return np.column_stack([x, np.zeros_like(x), np.zeros_like(x)])
+
+
+def densify(path: np.ndarray, per_segment: int = 40) -> np.ndarray:
+    a = np.linspace(0.0, 1.0, per_segment, endpoint=False)[None, :, None]
+    seg = path[:-1, None, :] * (1 - a) + path[1:, None, :] * a
+    return np.vstack([seg.reshape(-1, 3), path[-1:]])
+
+
+def cross_track(traj_xy: np.ndarray, path: np.ndarray) -> np.ndarray:
+    """Brute-force horizontal distance from each trajectory point to a densely sampled path."""
+    dense = densify(path)[:, :2]
+    out = np.empty(len(traj_xy))
+    for i in range(0, len(traj_xy), 512):
+        chunk = traj_xy[i:i + 512]
+        out[i:i + 512] = np.sqrt(((chunk[:, None, :] - dense[None, :, :]) ** 2).sum(-1)).min(1)
+    return out
+
+
+# --------------------------------------------------------------------------- tracking
+def test_converges_to_a_straight_line_from_off_the_line():
+    path = line(20.0)
+    start = RobotState(position=[0.0, 1.5, 0.0], yaw=0.6)
+    tr = rollout(path, ARTABAN, initial_state=start)
+    assert tr.reached
+    y = np.abs(tr.position[:, 1])
+    assert y.max() <= 1.5 + 1e-9
+    assert y[tr.position[:, 0] > 8.0].max() < 0.01
+    assert abs(tr.yaw[tr.position[:, 0] > 8.0]).max() < 0.02
+    # both models were used: omni to close the lateral gap, unicycle once aligned
+    assert set(tr.model.tolist()) == {"omni", "unicycle"}
+
+
+@pytest.mark.parametrize("lookahead", [0.4, 0.6, 1.0])
+def test_curved_path_cross_track_bound(lookahead):
+    """Cross-track bound on an arc of radius R, derived from L_d.
+
+    The lookahead point lies at arc length L_d past the projection, i.e. at
+    central angle φ = L_d / R.  Put the robot on a concentric circle of
+    radius R + e (steady state), heading along it.  In the robot frame the
+    lookahead point is at e_x = R sin φ ≈ L_d, e_y = (R + e) - R cos φ ≈
+    e + L_d² / (2R), so Δψ ≈ e / L_d + L_d / (2R) (Eq. 16).
+    * Unicycle law (Eqs. 21-22): a steady circle needs ω = u / R, i.e.
+      k_ω Δψ = u / R, giving e ≈ (L_d / R) (u / k_ω - L_d / 2).
+    * Omni law (Eqs. 19-20): velocity points at the lookahead point; a
+      steady circle needs it tangent, i.e. e_y = 0: e = -R (1 - cos φ) ≈ -L_d² / (2R).
+    So |e| <= B = (L_d / R) max(|u_max / k_ω - L_d / 2|, L_d / 2), plus one
+    step of motion u_max dt for the discrete loop.  Entering the arc from
+    the straight, the error rises towards the steady value, so B holds over
+    the whole run.  The steady unicycle value is also checked, against the
+    exact steady circle solved here without the small-angle step.
+    """
+    R = 3.0
+    s1 = np.column_stack([np.linspace(-3, 0, 31), np.zeros(31)])
+    th = np.linspace(0, math.pi, 95)[1:]
+    arc = np.column_stack([R * np.sin(th), R - R * np.cos(th)])
+    s2 = np.column_stack([np.linspace(0, -3, 31)[1:], np.full(30, 2 * R)])
+    xy = np.vstack([s1, arc, s2])
+    path = np.column_stack([xy, np.zeros(len(xy))])
+    headings = np.concatenate(([0.0], np.arctan2(np.diff(xy[:, 1]), np.diff(xy[:, 0]))))
+    plan = SimpleNamespace(path=path, headings=headings, found=True, status="found")
+    cfg = ControllerConfig(lookahead_distance=lookahead)
+    dt = 0.02
+    tr = rollout(plan, ARTABAN, cfg, dt=dt)
+    assert tr.reached
+    u, kw, ld = ARTABAN.max_speed, cfg.k_omega, lookahead
+    bound = (ld / R) * max(abs(u / kw - ld / 2), ld / 2) + u * dt
+    ct = cross_track(tr.position[:, :2], path)
+    assert ct.max() <= bound, (ct.max(), bound)
+
+    # exact steady circle of the unicycle law: k_ω Δψ(r) = u(r) / r, solved by bisection
+    phi = ld / R
+
+    def f(r: float) -> float:
+        ex, ey = R * math.sin(phi), r - R * math.cos(phi)
+        dpsi = math.atan2(ey, ex)
+        v = min(cfg.k_v * math.hypot(ex, ey) * math.cos(dpsi), u)
+        return kw * dpsi - v / r
+
+    lo, hi = 0.5 * R, 2.0 * R
+    for _ in range(100):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if f(mid) < 0 else (lo, mid)
+    e_ss = 0.5 * (lo + hi) - R
+    ang = np.arctan2(tr.position[:, 0], R - tr.position[:, 1])
+    middle = (tr.position[:, 0] > 0) & (ang > 1.2) & (ang < 2.0) & (tr.model == "unicycle")
+    assert middle.sum() > 50
+    radius = np.hypot(tr.position[middle, 0], tr.position[middle, 1] - R)
+    np.testing.assert_allclose(radius - R, e_ss, atol=0.15 * abs(e_ss) + u * dt)
+
+
+def test_stops_at_the_goal_and_turns_to_the_goal_heading():
+    path = line(6.0)
+    cfg = ControllerConfig()
+    for robot in (ARTABAN, DIFF_DRIVE, X3):
+        p = path + [0, 0, 1.0] if robot.aerial else path
+        tr = rollout(p, robot, cfg, goal_heading=-2.5)
+        assert tr.reached, robot.name
+        assert np.linalg.norm(tr.position[-1] - p[-1]) < cfg.goal_tolerance
+        assert abs(math.remainder(tr.yaw[-1] + 2.5, 2 * math.pi)) < cfg.goal_heading_tolerance
+        assert np.all(tr.body_velocity[-1] == 0.0) and tr.yaw_rate[-1] == 0.0
+        gp = tr.goal_phase
+        assert gp[-1] and np.all(tr.body_velocity[gp] == 0.0)  # stopped while turning
+
+
+def test_plan_headings_give_the_goal_heading():
+    path = line(4.0)
+    headings = np.zeros(len(path))
+    headings[-1] = 1.2  # a final in-place turn carries the goal heading
+    plan = SimpleNamespace(path=np.vstack([path, path[-1:]]), headings=np.append(headings, 1.2), found=True)
+    tr = rollout(plan, ARTABAN)
+    assert tr.reached and abs(tr.yaw[-1] - 1.2) < 0.05
+
+
+def test_hairpin_rollout_progress_is_monotone_and_goes_round_the_tip():
+    xs = np.linspace(0, 5, 51)
+    a = np.linspace(-math.pi / 2, math.pi / 2, 16)[1:-1]
+    gap = 0.4
+    tip = np.column_stack([5 + gap / 2 * np.cos(a), gap / 2 + gap / 2 * np.sin(a)])
+    xy = np.vstack([np.column_stack([xs, 0 * xs]), tip, np.column_stack([xs[::-1], np.full(51, gap)])])
+    path = np.column_stack([xy, np.zeros(len(xy))])
+    tr = rollout(path, ARTABAN)
+    assert tr.reached
+    assert np.all(np.diff(tr.progress) >= 0.0)
+    assert tr.position[:, 0].max() > 4.9  # it went round the tip instead of crossing over
+    # the projection never advanced more than the search window (L_d) in one step
+    assert np.diff(tr.progress).max() <= ControllerConfig().lookahead_distance + 1e-9
+    length = np.linalg.norm(np.diff(path, axis=0), axis=1).sum()
+    assert tr.duration >= 0.9 * length / ARTABAN.max_speed
+
+
+def test_same_input_same_trajectory():
+    path = np.array([[0, 0, 0], [3, 1, 0], [5, -1, 0.3], [8, 2, 0.3]], float)
+    a = rollout(path, ARTABAN, initial_state=RobotState(position=[0, 0.7, 0], yaw=1.0))
+    b = rollout(path, ARTABAN, initial_state=RobotState(position=[0, 0.7, 0], yaw=1.0))
+    for f in dataclasses.fields(a):
+        va, vb = getattr(a, f.name), getattr(b, f.name)
+        if isinstance(va, np.ndarray):
+            assert np.array_equal(va, vb), f.name
+        else:
+            assert va == vb, f.name
+
+
+def test_logged_switches_match_eq18_recomputed():
+    """Corners, a z step and an off-line start force switches; every non-goal row's model must
+    be the one Eq. 18 gives for its logged Δψ and z_disp (no hysteresis by default)."""
+    path = np.array([[0, 0, 0], [4, 0, 0], [4, 3, 0], [6, 3, 0], [6, 3, 0.25], [9, 3, 0.25],
+                     [9, -1, 0.25]], float)
+    cfg = ControllerConfig()
+    tr = rollout(path, ARTABAN, cfg, initial_state=RobotState(position=[0, -1.0, 0], yaw=-1.0))
+    assert tr.reached
+    rows = ~tr.goal_phase
+    expected = np.where((np.abs(tr.delta_psi) < cfg.delta_psi) & (np.abs(tr.z_disp) < cfg.delta_z),
+                        "unicycle", "omni")
+    assert np.array_equal(tr.model[rows], expected[rows])
+    assert tr.switches >= 4
+    # the logged errors are Eqs. 15-17 of the logged e_R
+    np.testing.assert_allclose(tr.d, np.hypot(tr.error[:, 0], tr.error[:, 1]), atol=1e-12)
+    np.testing.assert_allclose(tr.delta_psi, np.arctan2(tr.error[:, 1], tr.error[:, 0]), atol=1e-12)
+    np.testing.assert_allclose(tr.z_disp, tr.error[:, 2], atol=1e-12)
+
+
+def test_hysteresis_reduces_switching():
+    path = np.array([[0, 0, 0], [4, 0, 0], [4, 3, 0], [6, 3, 0], [6, 0, 0], [9, 0, 0]], float)
+    plain = rollout(path, ARTABAN, ControllerConfig())
+    guarded = rollout(path, ARTABAN, ControllerConfig(hysteresis=0.5, min_dwell_time=0.5))
+    assert plain.reached and guarded.reached
+    assert guarded.switches <= plain.switches
+    # dwell: no two switches closer than 0.5 s
+    k = np.flatnonzero(guarded.model[1:] != guarded.model[:-1])
+    assert np.all(np.diff(guarded.t[k]) >= 0.5 - 1e-9)
+
+
+def test_robot_lacking_a_model_never_gets_it_in_a_rollout():
+    path = np.array([[0, 0, 0], [3, 0, 0], [3, 0, 0.3], [3, 3, 0.3]], float)
+    uni = rollout(path, DIFF_DRIVE, initial_state=RobotState(position=[0, 1.0, 0]))
+    assert set(uni.model.tolist()) == {"unicycle"} and uni.reached
+    assert np.all(uni.body_velocity[:, 1:] == 0.0)  # never a sideways or vertical command
+    drone = rollout(path + [0, 0, 1.0], X3)
+    assert set(drone.model.tolist()) == {"omni"} and drone.reached
+    assert np.abs(drone.position[-1] - (path[-1] + [0, 0, 1.0])).max() < 0.05  # flew the climb
+
+
+def test_world_velocity_and_kinematics_are_consistent():
+    path = np.array([[0, 0, 0], [3, 1, 0], [5, 4, 0]], float)
+    tr = rollout(path, ARTABAN, initial_state=RobotState(position=[0, 0.8, 0], yaw=0.0))
+    dt = tr.dt
+    np.testing.assert_allclose(tr.world_velocity[:-1], np.diff(tr.position, axis=0) / dt, atol=1e-12)
+    np.testing.assert_allclose(np.diff(tr.t), dt)
+    # Eqs. 8-10 (unicycle rows) and 11-13 (omni rows, rotated by yaw) on flat ground
+    c, s = np.cos(tr.yaw[:-1]), np.sin(tr.yaw[:-1])
+    vb = tr.body_velocity[:-1]
+    wx = c * vb[:, 0] - s * vb[:, 1]
+    wy = s * vb[:, 0] + c * vb[:, 1]
+    np.testing.assert_allclose(tr.world_velocity[:-1, 0], wx, atol=1e-9)
+    np.testing.assert_allclose(tr.world_velocity[:-1, 1], wy, atol=1e-9)
+    dyaw = np.remainder(np.diff(tr.yaw) + math.pi, 2 * math.pi) - math.pi
+    np.testing.assert_allclose(dyaw, tr.yaw_rate[:-1] * dt, atol=1e-9)
+    assert np.all(tr.yaw > -math.pi) and np.all(tr.yaw <= math.pi)
+
+
+# --------------------------------------------------------------------------- terrain
+def plane_terrain(zfun, grad, x=(-2, 12), y=(-3, 3), res=0.1):
+    gx, gy = np.meshgrid(np.arange(x[0], x[1], res), np.arange(y[0], y[1], res), indexing="ij")
+    pos = np.column_stack([gx.ravel(), gy.ravel(), zfun(gx.ravel(), gy.ravel())])
+    n = np.column_stack([-grad[0] * np.ones(len(pos)), -grad[1] * np.ones(len(pos)), np.ones(len(pos))])
+    return SimpleNamespace(positions=pos, normals=n / np.linalg.norm(n, axis=1, keepdims=True))
+
+
+def test_terrain_following_on_a_ramp():
+    alpha = math.radians(20)
+    g = math.tan(alpha)
+    terrain = plane_terrain(lambda x, y: g * x, (g, 0.0))
+    xs = np.linspace(0, 8, 81)
+    path = np.column_stack([xs, 0 * xs, g * xs])
+    tr = rollout(path, ARTABAN, terrain=terrain)
+    assert tr.reached
+    np.testing.assert_allclose(tr.position[:, 2], g * tr.position[:, 0], atol=1e-9)  # on the surface
+    np.testing.assert_allclose(tr.pitch, -alpha, atol=1e-9)  # nose up: negative pitch (REP-103)
+    np.testing.assert_allclose(tr.roll, 0.0, atol=1e-9)
+    # with the full rotation the ramp is level in the robot frame: unicycle all the way
+    assert set(tr.model[~tr.goal_phase].tolist()) == {"unicycle"}
+    # without terrain, zero pitch: the lookahead sits L_d sin(α) above, over δ_z -> omni
+    flat = rollout(path, ARTABAN)
+    assert np.all(flat.pitch == 0.0)
+    assert (flat.model == "omni").mean() > 0.5
+
+
+def test_terrain_roll_on_a_side_slope():
+    beta = math.radians(15)
+    g = math.tan(beta)
+    terrain = plane_terrain(lambda x, y: g * y, (0.0, g))
+    path = line(6.0)
+    tr = rollout(path, ARTABAN, terrain=terrain)
+    assert tr.reached
+    np.testing.assert_allclose(tr.roll, beta, atol=1e-6)  # left side up: positive roll
+    np.testing.assert_allclose(tr.position[:, 2], g * tr.position[:, 1], atol=1e-9)
+
+
+def test_terrain_multilevel_keeps_the_level_of_the_path():
+    ground = plane_terrain(lambda x, y: 0 * x, (0.0, 0.0))
+    bridge = plane_terrain(lambda x, y: 0 * x + 2.0, (0.0, 0.0), x=(2, 5))
+    terrain = TerrainSurface(np.vstack([ground.positions, bridge.positions]),
+                             np.vstack([ground.normals, bridge.normals]))
+    tr = rollout(line(8.0), ARTABAN, terrain=terrain)
+    assert tr.reached and np.abs(tr.position[:, 2]).max() < 1e-9  # stayed under the bridge
+    assert terrain.nearest(3.0, 0.0, 1.9) >= len(ground.positions)  # a query near the deck finds the deck
+
+
+def test_path_z_without_terrain_follows_the_path():
+    path = np.array([[0, 0, 0], [2, 0, 0], [2, 0, 0.2], [5, 0, 0.2]], float)
+    tr = rollout(path, ARTABAN)
+    assert tr.reached
+    before = tr.position[:, 0] < 1.95
+    after = tr.position[:, 0] > 2.05
+    assert np.all(tr.position[before, 2] == 0.0) and np.allclose(tr.position[after, 2], 0.2)
+    assert "omni" in set(tr.model[before & (tr.position[:, 0] > 1.5)].tolist())  # the z step switches
+
+
+# --------------------------------------------------------------------------- exports
+@pytest.fixture(scope="module")
+def traj():
+    path = np.array([[0, 0, 0], [2, 0, 0], [3, 1, 0.1], [5, 1, 0.1]], float)
+    return rollout(path, ARTABAN, goal_heading=0.5, initial_state=RobotState(position=[0, 0.3, 0]))
+
+
+def test_csv_round_trip(traj, tmp_path):
+    f = tmp_path / "t.csv"
+    traj.to_csv(f)
+    with open(f, newline="") as fh:
+        rows = list(csv.reader(fh))
+    assert tuple(rows[0]) == CSV_COLUMNS
+    assert len(rows) - 1 == len(traj)
+    col = {name: [r[i] for r in rows[1:]] for i, name in enumerate(rows[0])}
+    np.testing.assert_array_equal(np.array(col["x"], float), traj.position[:, 0])
+    np.testing.assert_array_equal(np.array(col["yaw"], float), traj.yaw)
+    np.testing.assert_array_equal(np.array(col["vy_world"], float), traj.world_velocity[:, 1])
+    assert col["model"] == traj.model.tolist()
+
+
+def test_json_round_trip(traj, tmp_path):
+    f = tmp_path / "t.json"
+    traj.to_json(f)
+    d = json.loads(f.read_text())
+    np.testing.assert_array_equal(np.array(d["position"]), traj.position)
+    assert d["model"] == traj.model.tolist() and d["status"] == traj.status
+
+
+def quat_yaw(q):
+    x, y, z, w = q["x"], q["y"], q["z"], q["w"]
+    return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+def test_nav_path_shape(traj):
+    msg = traj.to_nav_path(frame_id="odom", stamp=100.25)
+    assert msg["header"]["frame_id"] == "odom" and msg["header"]["stamp"] == {"sec": 100, "nanosec": 250000000}
+    assert len(msg["poses"]) == len(traj)
+    for k in (0, len(traj) // 2, len(traj) - 1):
+        p = msg["poses"][k]["pose"]
+        q = p["orientation"]
+        assert math.isclose(q["x"] ** 2 + q["y"] ** 2 + q["z"] ** 2 + q["w"] ** 2, 1.0, abs_tol=1e-12)
+        assert math.isclose(math.remainder(quat_yaw(q) - traj.yaw[k], 2 * math.pi), 0.0, abs_tol=1e-9)
+        assert p["position"]["x"] == traj.position[k, 0]
+    ros1 = traj.to_nav_path(ros_version=1)
+    assert set(ros1["poses"][3]["header"]) == {"seq", "stamp", "frame_id"}
+    assert set(ros1["poses"][3]["header"]["stamp"]) == {"secs", "nsecs"}
+    with pytest.raises(ValueError, match="ros_version"):
+        traj.to_nav_path(ros_version=3)
+
+
+def test_twist_stream_matches_commands(traj):
+    stream = traj.to_twist_stream()
+    assert len(stream) == len(traj)
+    k = len(traj) // 3
+    tw = stream[k]["twist"]
+    assert [tw["linear"]["x"], tw["linear"]["y"], tw["linear"]["z"]] == traj.body_velocity[k].tolist()
+    assert tw["angular"]["z"] == traj.yaw_rate[k]
+    assert stream[k]["header"]["frame_id"] == "base_link"
+
+
+def test_quad_sdk_plan_layout(traj):
+    plan = traj.to_quad_sdk_plan(frame_id="map", body_height=0.3, mass=30.0)
+    n = len(plan["states"])
+    assert n == int(math.floor(traj.duration / 0.03 + 1e-9)) + 1
+    assert len(plan["grfs"]) == n and plan["plan_indices"] == list(range(n))
+    assert plan["primitive_ids"] == [0] * n  # CONNECT
+    ts = [s["header"]["stamp"]["secs"] + 1e-9 * s["header"]["stamp"]["nsecs"] for s in plan["states"]]
+    np.testing.assert_allclose(np.diff(ts), 0.03, atol=1e-9)
+    k = n // 2
+    body = plan["states"][k]["body"]
+    tk = 0.03 * k
+    assert body["pose"]["position"]["x"] == pytest.approx(np.interp(tk, traj.t, traj.position[:, 0]))
+    assert body["pose"]["position"]["z"] == pytest.approx(np.interp(tk, traj.t, traj.position[:, 2]) + 0.3)
+    # twist is world-frame: matches the trajectory's world velocity away from kinks
+    v = body["twist"]["linear"]
+    expected = math.hypot(np.interp(tk, traj.t, traj.world_velocity[:, 0]),
+                          np.interp(tk, traj.t, traj.world_velocity[:, 1]))
+    assert math.hypot(v["x"], v["y"]) == pytest.approx(expected, rel=0.05, abs=0.02)
+    assert plan["grfs"][k]["vectors"][0]["z"] == pytest.approx(30.0 * 9.80665)
+    assert plan["states"][k]["traj_index"] == k and body["traj_index"] == k
+
+
+# --------------------------------------------------------------------------- bad input
+@pytest.mark.parametrize("kwargs,match", [
+    ({"dt": 0.0}, r"dt must be > 0"), ({"dt": -0.02}, r"dt must be > 0"), ({"dt": float("nan")}, "dt must be finite"),
+    ({"max_time": 0.0}, "max_time must be > 0"),
+    ({"terrain": object()}, "terrain must have"),
+    ({"terrain": SimpleNamespace(positions=np.zeros((4, 3)), normals=np.zeros((3, 3)))}, "terrain.normals"),
+    ({"terrain": SimpleNamespace(positions=np.full((4, 3), np.nan), normals=np.ones((4, 3)))}, "finite"),
+    ({"config": ControllerConfig(model="omni"), "robot": DIFF_DRIVE}, "controller.model"),
+])
+def test_rollout_bad_input(kwargs, match):
+    robot = kwargs.pop("robot", ARTABAN)
+    with pytest.raises(ValueError, match=match):
+        rollout(line(2.0), robot, **kwargs)
+
+
+@pytest.mark.parametrize("path", [np.zeros((1, 3)), np.array([[0, 0, 0], [np.nan, 1, 0]])])
+def test_rollout_bad_path(path):
+    with pytest.raises(ValueError, match="path"):
+        rollout(path, ARTABAN)
+
+
+def test_timeout_is_a_status():
+    tr = rollout(line(10.0), ARTABAN, max_time=1.0)
+    assert tr.status == "timeout" and not tr.reached
+    assert tr.duration == pytest.approx(1.0)
