@@ -12,8 +12,12 @@ from . import _core
 from .io import load_cloud, save_cloud
 from .mapping import FREE, OBSTACLE, TraversabilityConfig, TraversabilityMap, build_map
 from .robot import OMNI, UNICYCLE, RobotProfile
+from .controller import Command, ControllerConfig, MultiModelPurePursuit, ReferencePath, RobotState
+from .trajectory import TerrainSurface, Trajectory, rollout
 
 __version__ = "0.1.0"
 
 __all__ = ["OMNI", "UNICYCLE", "RobotProfile", "_core", "__version__", "load_cloud", "save_cloud",
-           "FREE", "OBSTACLE", "TraversabilityConfig", "TraversabilityMap", "build_map"]
+           "FREE", "OBSTACLE", "TraversabilityConfig", "TraversabilityMap", "build_map",
+           "Command", "ControllerConfig", "MultiModelPurePursuit", "ReferencePath", "RobotState", "TerrainSurface",
+           "Trajectory", "rollout"]

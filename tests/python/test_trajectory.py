@@ -58,22 +58,25 @@ def test_converges_to_a_straight_line_from_off_the_line():
 
 @pytest.mark.parametrize("lookahead", [0.4, 0.6, 1.0])
 def test_curved_path_cross_track_bound(lookahead):
-    """Cross-track bound on an arc of radius R, derived from L_d.
+    """Cross-track bound on an arc of radius R (curvature κ = 1/R), derived from L_d.
 
-    The lookahead point lies at arc length L_d past the projection, i.e. at
-    central angle φ = L_d / R.  Put the robot on a concentric circle of
-    radius R + e (steady state), heading along it.  In the robot frame the
-    lookahead point is at e_x = R sin φ ≈ L_d, e_y = (R + e) - R cos φ ≈
-    e + L_d² / (2R), so Δψ ≈ e / L_d + L_d / (2R) (Eq. 16).
-    * Unicycle law (Eqs. 21-22): a steady circle needs ω = u / R, i.e.
-      k_ω Δψ = u / R, giving e ≈ (L_d / R) (u / k_ω - L_d / 2).
-    * Omni law (Eqs. 19-20): velocity points at the lookahead point; a
-      steady circle needs it tangent, i.e. e_y = 0: e = -R (1 - cos φ) ≈ -L_d² / (2R).
-    So |e| <= B = (L_d / R) max(|u_max / k_ω - L_d / 2|, L_d / 2), plus one
-    step of motion u_max dt for the discrete loop.  Entering the arc from
-    the straight, the error rises towards the steady value, so B holds over
-    the whole run.  The steady unicycle value is also checked, against the
-    exact steady circle solved here without the small-angle step.
+    Linearise the unicycle loop about the arc: e = cross-track error
+    (outward +), θ = heading minus path tangent.  The lookahead point is L_d
+    ahead along the arc, so it sits e + L_d² κ / 2 (the sagitta) to the left
+    of the tangent line and Δψ ≈ (e + L_d² κ / 2) / L_d - θ (Eq. 16).  With
+    ė = -u θ and θ' = ω - u κ, ω = k_ω Δψ (Eq. 22):
+
+        ë + k_ω ė + (u k_ω / L_d) e = u κ (u - k_ω L_d / 2).
+
+    * Steady state: e_ss = L_d κ (u / k_ω - L_d / 2).
+    * Entering the arc is a step in κ, so the peak is e_ss (1 + M_p) with the
+      second-order overshoot M_p = exp(-π ζ / sqrt(1 - ζ²)),
+      ζ = sqrt(k_ω L_d / u) / 2 (M_p = 0 for ζ >= 1).
+    * Inside: pure pursuit cuts a corner by at most the sagitta L_d² κ / 2
+      (the omni law's steady state, Eqs. 19-20, is exactly there).
+    So |e| <= B = max(|e_ss| (1 + M_p), L_d² κ / 2) + u_max dt (one step of
+    the discrete loop).  The steady value is also checked mid-arc, against
+    the exact steady circle of the law solved here without linearising.
     """
     R = 3.0
     s1 = np.column_stack([np.linspace(-3, 0, 31), np.zeros(31)])
@@ -89,7 +92,10 @@ def test_curved_path_cross_track_bound(lookahead):
     tr = rollout(plan, ARTABAN, cfg, dt=dt)
     assert tr.reached
     u, kw, ld = ARTABAN.max_speed, cfg.k_omega, lookahead
-    bound = (ld / R) * max(abs(u / kw - ld / 2), ld / 2) + u * dt
+    zeta = 0.5 * math.sqrt(kw * ld / u)
+    overshoot = math.exp(-math.pi * zeta / math.sqrt(1 - zeta ** 2)) if zeta < 1 else 0.0
+    e_lin = (ld / R) * (u / kw - ld / 2)
+    bound = max(abs(e_lin) * (1 + overshoot), ld ** 2 / (2 * R)) + u * dt
     ct = cross_track(tr.position[:, :2], path)
     assert ct.max() <= bound, (ct.max(), bound)
 
