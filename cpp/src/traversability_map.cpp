@@ -449,6 +449,8 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
   std::vector<int> lev_first(static_cast<std::size_t>(L));  // level -> first position in `order`
   std::vector<int> plevel(static_cast<std::size_t>(m));
   std::vector<Eigen::Vector3f> mean_normal(static_cast<std::size_t>(L));
+  // Lowest point of the level with a near-horizontal normal (+inf if none).
+  std::vector<float> lowest_face(static_cast<std::size_t>(L), std::numeric_limits<float>::infinity());
 #pragma omp parallel for num_threads(nthreads) schedule(dynamic, 1024)
   for (int cc = 0; cc < ncell; ++cc) {
     const int b = cstart[static_cast<std::size_t>(cc)], e = cstart[static_cast<std::size_t>(cc) + 1];
@@ -464,6 +466,9 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
         const int k = order[static_cast<std::size_t>(t)];
         plevel[static_cast<std::size_t>(k)] = lv;
         if (nclass[static_cast<std::size_t>(k)] != kNoNormal) nsum += nrm[static_cast<std::size_t>(k)];
+        if (nclass[static_cast<std::size_t>(k)] == kObstacleNormal)
+          lowest_face[static_cast<std::size_t>(lv)] =
+              std::min(lowest_face[static_cast<std::size_t>(lv)], pts[static_cast<std::size_t>(k)].z());
       }
       g.cell[lv] = cc;
       g.bottom[lv] = pts[static_cast<std::size_t>(order[static_cast<std::size_t>(first)])].z();
@@ -556,8 +561,11 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
         }
       g.step[l] = step;
       g.clearance[l] = (l + 1 < g.cell_start[cc + 1]) ? g.bottom[l + 1] - z0 : kInf;
+      // A near-vertical face reaching lower than max_step under the top runs
+      // through the cell (the rim of a box, the edge of a deck): not standable.
+      const bool tall_face = lowest_face[static_cast<std::size_t>(l)] < z0 - robot.max_step;
       const bool blocked = g.slope[l] > robot.max_slope || step > robot.max_step ||
-                           g.roughness[l] > cfg.max_roughness || g.clearance[l] < robot.height;
+                           g.roughness[l] > cfg.max_roughness || g.clearance[l] < robot.height || tall_face;
       g.label[l] = static_cast<std::uint8_t>(blocked ? Label::Obstacle : Label::Free);
     }
   }
