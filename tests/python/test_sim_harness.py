@@ -1,0 +1,111 @@
+"""The closed loop: quadruped through the doorway, and the full chain end to end."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+
+import numpy as np
+import pytest
+
+mujoco = pytest.importorskip("mujoco")
+
+import mmnav  # noqa: E402
+from mmnav.sim import harness, lidar, scenes  # noqa: E402
+
+QUICK = harness.SimConfig(lidar=lidar.LidarConfig(num_azimuth=360, num_ground_beams=64, num_upper_beams=24))
+needs_planner = pytest.mark.skipif(not all(hasattr(mmnav, n) for n in ("build_map", "build_graph", "plan")),
+                                   reason="the map/graph/plan stages are not in this build")
+
+
+def _walls_only_doorway() -> scenes.Scene:
+    s = scenes.make_scene("doorway", 0)
+    walls = [b for b in s.boxes if b.name.startswith("wall")]
+    dy = s.extra["door_y"]
+    return dataclasses.replace(s, boxes=walls, start=np.array([0.6, dy, 0.0]), goal=np.array([5.0, dy, 0.0]),
+                               start_heading=0.0, goal_heading=None)
+
+
+def test_quadruped_passes_the_door_aligned_without_contact() -> None:
+    """Straight line through the 0.70 m door: the 0.45 m-wide body fits only aligned."""
+    scene = _walls_only_doorway()
+    path = np.linspace(scene.start, scene.goal, 45)
+    robot = mmnav.RobotProfile.builtin("artaban")
+    log, summary = harness.closed_loop(scene, robot, path, controller="multi", config=harness.SimConfig(
+        time_limit=25.0))
+    assert summary["status"] == "goal", summary["status"]
+    assert summary["goal_error"] <= scene.goal_tolerance
+    assert not log.contact.any()
+    # it really went through the door: crossed the wall plane within the opening
+    wx, dy = scene.extra["wall_x"], scene.extra["door_y"]
+    k = np.argmin(np.abs(log.position[:, 0] - wx))
+    assert abs(log.position[k, 1] - dy) < 0.5 * scenes.DOOR_WIDTH - 0.5 * robot.width
+    assert abs(math.degrees(log.rpy[k, 2])) < 10.0
+    # clearance is exact geometry: at the door, the body is within the door's slack of the frame
+    slack = 0.5 * (scenes.DOOR_WIDTH - robot.width)
+    assert 0.0 < log.clearance.min() <= slack + 0.01
+
+
+def test_a_misaligned_body_touches_the_door_frame() -> None:
+    """The contact monitor is not blind: driving the body across the wall sideways hits it."""
+    scene = _walls_only_doorway()
+    scene = dataclasses.replace(scene, start=np.array([1.5, scene.extra["door_y"], 0.0]), start_heading=math.pi / 2,
+                                goal=np.array([5.0, scene.extra["door_y"], 0.0]))
+    path = np.linspace(scene.start, scene.goal, 40)
+    cfg = harness.SimConfig(time_limit=10.0,
+                            controller_config=mmnav.ControllerConfig(yaw_policy="hold"))
+    log, summary = harness.closed_loop(scene, mmnav.RobotProfile.builtin("artaban"), path, controller="omni",
+                                       config=cfg)
+    assert log.contact.any()
+    assert log.clearance.min() <= 0.0
+
+
+def test_bad_choices_raise_naming_them() -> None:
+    with pytest.raises(ValueError, match="planner must be one of"):
+        harness.run("doorway", planner="rrt")
+    with pytest.raises(ValueError, match="controller must be one of"):
+        harness.run("doorway", controller="bicycle")
+    with pytest.raises(ValueError, match="scene must be one of"):
+        harness.run("moon")
+    with pytest.raises(ValueError, match="control_rate"):
+        harness.SimConfig(control_rate=0).validate()
+
+
+@needs_planner
+def test_short_doorway_run_reaches_goal_without_contact() -> None:
+    """Full chain on the doorway scene with the goal 2 m past the door."""
+    s = scenes.make_scene("doorway", 0)
+    short = dataclasses.replace(s, goal=np.array([s.extra["wall_x"] + 2.0, s.extra["door_y"], 0.0]),
+                                boxes=[b for b in s.boxes if b.name.startswith("wall")])
+    r = harness.run(short, "artaban", seed=0, config=QUICK)
+    assert r.plan.found
+    assert r.success, r.status
+    assert r.contact_time == 0.0 and r.min_clearance > 0.0
+    assert r.goal_error <= short.goal_tolerance
+    assert set(r.stage_times) >= {"lidar", "map", "graph", "plan", "reference", "simulate"}
+    assert np.all(np.isfinite(r.position_rmse)) and np.all(np.isfinite(r.orientation_rmse))
+    # determinism: the same inputs give the same ground truth
+    r2 = harness.run(short, "artaban", seed=0, config=QUICK)
+    assert np.array_equal(r.log.position, r2.log.position)
+
+
+@needs_planner
+def test_demo_command_writes_its_files(tmp_path: os.PathLike) -> None:
+    import argparse
+
+    from mmnav.sim import cli_commands
+
+    parser = argparse.ArgumentParser(prog="mmnav")
+    cli_commands.add_commands(parser.add_subparsers(dest="command"))
+    out = os.path.join(os.fspath(tmp_path), "demo")
+    args = parser.parse_args(["demo", "--quick", "--no-progress", "--out", out])
+    rc = args.func(args)
+    for name in ("report.md", "truth.csv", "reference.csv", "path.csv", "metrics.json", "topdown.png",
+                 "position.png", "orientation.png"):
+        assert os.path.getsize(os.path.join(out, name)) > 0, name
+    report = open(os.path.join(out, "report.md"), encoding="utf-8").read()
+    assert "time to goal" in report and "mode switches" in report
+    truth = np.genfromtxt(os.path.join(out, "truth.csv"), delimiter=",", names=True, dtype=None, encoding="utf-8")
+    assert len(truth) > 100
+    assert rc in (0, 1)
