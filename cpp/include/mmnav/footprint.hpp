@@ -1,0 +1,63 @@
+// Oriented rectangular footprint of a ground robot against obstacle points
+// (paper Sec. 2.1, collision cost; issue 3: heading-dependent collision).
+//
+// The body is a box of length L (body x) x width W (body y), centred on the
+// vertex in xy, spanning the vertical band [z_lo, z_hi] above the surface in
+// which obstacles touch the body.  Each obstacle point is a sphere of radius
+// `margin`.  A footprint collides when a sphere touches the box.
+//
+// Two implementations of the same geometry:
+//  * collides():      FCL (fcl::Box vs fcl::Sphere narrow phase) over the
+//                     candidate points of a uniform bucket grid.  Exact; used
+//                     on demand (start/goal headings between the 45 deg slots).
+//  * collides_fast(): the same box/sphere distance test written out, used to
+//                     precompute the 8 heading slots of every vertex during
+//                     build_graph().  tests/cpp/test_graph.cpp checks the two
+//                     agree on random queries.
+// FCL headers stay in cpp/src/footprint.cpp.
+//
+// Thread safety: immutable after construction; both queries are const and
+// may run concurrently.
+#pragma once
+
+#include "mmnav/types.hpp"
+
+#include <memory>
+#include <vector>
+
+namespace mmnav {
+
+class FootprintChecker {
+ public:
+  /// `points`: (M,3) [m] obstacle points, world frame.  `length`, `width`
+  /// [m] > 0; `margin` [m] >= 0.  `bucket_size` [m] > 0 is the broad-phase
+  /// grid cell edge.  Throws std::invalid_argument for bad sizes.
+  FootprintChecker(const Points3& points, double length, double width, double margin,
+                   double bucket_size);
+  ~FootprintChecker();
+  FootprintChecker(FootprintChecker&&) noexcept;
+  FootprintChecker& operator=(FootprintChecker&&) noexcept;
+  FootprintChecker(const FootprintChecker&) = delete;
+  FootprintChecker& operator=(const FootprintChecker&) = delete;
+
+  /// FCL check: does the box centred at (x, y) [m], yawed by `heading` [rad],
+  /// spanning z in [z_lo, z_hi] [m], touch any obstacle sphere?
+  bool collides(double x, double y, double z_lo, double z_hi, double heading) const;
+  /// Same answer without FCL (closed-form box/sphere distance).
+  bool collides_fast(double x, double y, double z_lo, double z_hi, double heading) const;
+
+  /// Smallest xy distance [m] from (x, y) to an obstacle point whose z lies
+  /// in [z_lo - margin, z_hi + margin], searching up to `radius` [m]; +inf if
+  /// none is that close.
+  double nearest_xy(double x, double y, double z_lo, double z_hi, double radius) const;
+
+  double length() const;
+  double width() const;
+  double margin() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace mmnav

@@ -1,0 +1,141 @@
+// Heading-aware A* on the traversability graph (paper Sec. 2.2, Algorithm 1,
+// Eqs. 4-7), and the two baselines that share its core.
+//
+// State space.  A state is (vertex v, arrival heading slot k).  On the
+// lattice graph every edge has one of 8 xy headings k*pi/4, so the heading of
+// the incoming edge is one of 8 values and the state (v, k) is exact, not a
+// heading bin.  Slot 8 means "the start heading": the start state (and, in
+// the aerial graph, states reached from it by vertical moves only, which keep
+// their heading).  Vertical aerial moves keep the current slot.
+//
+// Step cost (Eq. 6) of the move (v_c, k_c) -> (v_n, k_n) along an edge of
+// length l [m]:
+//   C_base  = c(v_n) + w_dist * l                     (Eq. 1 with Eq. 2)
+//   C_head  = w_psi * |wrap(psi(k_n) - psi(k_c))|      (Eq. 4, wrap to (-pi, pi])
+//   C_slope = w_terrain * sin(theta_c) * (1 + beta * cos(phi_c))   (Eq. 5, made >= 0)
+// where theta_c is the slope at v_c (Eq. 3) and phi_c the angle between the
+// edge's xy direction and the uphill direction at v_c.  With 0 <= beta <= 1
+// the term is never negative (A* needs that), is largest uphill
+// ((1 + beta) sin theta), smallest downhill ((1 - beta) sin theta), and zero
+// on flat ground.  Eq. 5 as printed, sin(theta) cos(phi) with phi measured to
+// the normal, is negative for half of the directions and ~0 for any motion
+// tangent to the surface; docs/planner.md explains the change.
+//
+// Goal heading psi_g (optional) has three modes:
+//   "soft":   a terminal cost w_goal * |wrap(psi_arrival - psi_g)| is added
+//             at the goal (this makes Eq. 7's heading term admissible);
+//   "hard":   the goal counts only with |wrap(psi_arrival - psi_g)| <= tol;
+//             an omnidirectional robot may instead turn in place at the goal,
+//             at cost w_psi * |wrap(psi_g - psi_arrival)|, if its footprint
+//             stays free through the turn;
+//   "ignore": no heading condition at the goal.
+//
+// Heuristic (Eq. 7):
+//   h(v, k) = eps * ( w_dist * D(p_v, p_goal) + w_h * dpsi_goal(k) )
+// D is the Euclidean distance (Eq. 7 as printed) or the lattice ("grid")
+// distance: octile in xy for the ground graph, its 3D analogue for the aerial
+// graph.  Both are lower bounds of the path length, the grid one tighter.
+// dpsi_goal is |wrap(psi(k) - psi_g)| ("soft"), max(0, that - tol) ("hard")
+// or 0 ("ignore").  w_h = min(w_goal, w_psi).
+// Admissibility condition: the distance term's weight may not exceed the
+// cheapest possible cost per metre.  Every step costs at least w_dist * l
+// because all other terms are >= 0, so w_dist is that bound, and with
+// w_h <= w_psi the heading term never exceeds the remaining turning plus
+// terminal cost (triangle inequality on the circle).  h is then also
+// consistent, so eps = 1 gives optimal paths; eps > 1 is weighted A*, at
+// most eps times the optimal cost.
+//
+// Algorithms:
+//   "heading_astar": A* over (vertex, heading slot) states.
+//   "dijkstra":      the same state space and costs with h = 0; the
+//                    optimality reference (stops once the goal is settled).
+//   "astar":         A* over vertices only (no heading state, so it cannot
+//                    weigh turns); C_base + C_slope per step.  Its result's
+//                    cost is still the full Eq. 6 cost of the path it found,
+//                    so the costs of the algorithms are comparable.
+//
+// Thread safety: plan() only reads the graph; any number of plans may run
+// concurrently on one graph.  Each thread keeps its own scratch buffers
+// (thread_local), allocated on its first query and reused afterwards.
+#pragma once
+
+#include "mmnav/graph.hpp"
+
+#include <Eigen/Core>
+
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace mmnav {
+
+/// Search parameters.  validate() names the field, the bound and the value.
+struct PlannerConfig {
+  double heading_weight = 0.1;       ///< w_psi of Eq. 4 [cost/rad]
+  double terrain_weight = 0.5;       ///< w_slope of Eq. 5 [cost per step at sin(theta) = 1]
+  double uphill_bias = 0.5;          ///< beta in [0, 1]: uphill costs (1+beta)/(1-beta) times downhill
+  double goal_heading_weight = 0.1;  ///< w_psi^goal of Eq. 7 [cost/rad]
+  std::string goal_heading_mode = "soft";  ///< "soft", "hard" or "ignore"
+  double goal_heading_tolerance = 0.2;     ///< [rad] "hard" mode tolerance
+  /// "hard" mode: an omnidirectional robot may turn in place at the goal.
+  bool goal_turn_in_place = true;
+  std::string distance_heuristic = "grid";  ///< "grid" (octile) or "euclidean" (Eq. 7 as printed)
+  double heuristic_inflation = 1.0;  ///< eps >= 1; 1 = admissible (optimal)
+  double snap_tolerance = 0.5;       ///< [m] start/goal snap to a vertex within this 3D distance
+  long long max_expansions = 200000000;  ///< stop with status Limit after this many expansions
+  double time_limit = 10.0;          ///< [s] stop with status Limit after this wall time
+
+  void validate() const;
+};
+
+enum class PlanStatus {
+  Found = 0,
+  NoPath = 1,        ///< the search space was exhausted
+  StartInvalid = 2,  ///< no valid vertex within snap_tolerance of the start (or start heading collides)
+  GoalInvalid = 3,   ///< no valid vertex within snap_tolerance of the goal (or goal heading collides)
+  Limit = 4,         ///< max_expansions or time_limit reached
+};
+
+/// "found", "no_path", "start_invalid", "goal_invalid", "limit".
+const char* to_string(PlanStatus status);
+
+struct PlanResult {
+  PlanStatus status = PlanStatus::NoPath;
+  std::string algorithm;
+  std::string message;          ///< human-readable outcome; names the invalid endpoint and its distance
+  Points3 path;                 ///< (K,3) [m] vertex positions, start to goal
+  Eigen::VectorXd headings;     ///< (K,) [rad] heading at each vertex (arrival; start: start heading or first edge's; last: after any in-place goal turn)
+  Eigen::VectorXi vertices;     ///< (K,) vertex indices
+  double cost = 0.0;            ///< total Eq. 6 cost (+ goal terminal cost) = base + heading + slope
+  double cost_base = 0.0;       ///< sum of C_base
+  double cost_heading = 0.0;    ///< sum of C_head, incl. the goal turn / soft goal term
+  double cost_slope = 0.0;      ///< sum of C_slope
+  double goal_turn = 0.0;       ///< [rad] signed in-place turn at the goal ("hard" mode), 0 otherwise
+  long long expansions = 0;     ///< states popped and expanded
+  double time_s = 0.0;          ///< [s] wall time of the query (snapping included)
+  int start_vertex = -1, goal_vertex = -1;
+  double start_distance = 0.0;  ///< [m] start point to its snapped vertex (or to the nearest vertex when invalid)
+  double goal_distance = 0.0;   ///< [m] same for the goal
+  std::size_t scratch_bytes = 0;  ///< bytes of per-state search buffers used by this query
+
+  bool found() const { return status == PlanStatus::Found; }
+  explicit operator bool() const { return found(); }
+};
+
+/// Plans from `start` to `goal` ((3,) [m], world frame).  `start_heading` /
+/// `goal_heading` [rad] are optional.  `algorithm` is "heading_astar",
+/// "astar" or "dijkstra".  Expected outcomes (no path, an endpoint off the
+/// graph, limits) are statuses; misuse (NaN/Inf coordinates or headings, an
+/// unknown algorithm, an invalid config) throws std::invalid_argument.
+PlanResult plan(const TraversabilityGraph& graph, const Eigen::Vector3d& start, const Eigen::Vector3d& goal,
+                std::optional<double> start_heading = std::nullopt,
+                std::optional<double> goal_heading = std::nullopt,
+                const std::string& algorithm = "heading_astar", const PlannerConfig& config = {});
+
+/// Algorithm names plan() accepts.
+std::vector<std::string> planner_algorithms();
+
+/// Normalises an angle [rad] to (-pi, pi].
+double wrap_angle(double a);
+
+}  // namespace mmnav

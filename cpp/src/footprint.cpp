@@ -1,0 +1,212 @@
+// Oriented-box footprint vs obstacle spheres: FCL narrow phase and the
+// equivalent closed form, over a uniform xy bucket grid broad phase.
+#include "mmnav/footprint.hpp"
+
+#include "mmnav/validation.hpp"
+
+#include <fcl/narrowphase/collision.h>
+#include <fcl/geometry/shape/box.h>
+#include <fcl/geometry/shape/sphere.h>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <numeric>
+
+namespace mmnav {
+
+namespace {
+constexpr double kInf = std::numeric_limits<double>::infinity();
+}  // namespace
+
+struct FootprintChecker::Impl {
+  double length = 0, width = 0, margin = 0;
+  double bucket = 0;       // [m] bucket edge
+  double bx0 = 0, by0 = 0; // [m] min corner of bucket (0,0)
+  int nbx = 0, nby = 0;
+  std::vector<int> start;  // (nbx*nby + 1) CSR offsets
+  std::vector<double> px, py, pz;  // points sorted by bucket
+
+  int bucket_of(double v, double o, int n) const {
+    const double f = std::floor((v - o) / bucket);
+    if (f < 0) return -1;
+    if (f >= n) return n;
+    return static_cast<int>(f);
+  }
+
+  // Calls fn(i) for each point index whose bucket intersects the xy square of
+  // half-size r around (x, y); stops early when fn returns true.
+  template <class Fn>
+  bool any_in_square(double x, double y, double r, Fn&& fn) const {
+    if (nbx == 0) return false;
+    const int ix0 = std::max(0, static_cast<int>(std::floor((x - r - bx0) / bucket)));
+    const int ix1 = std::min(nbx - 1, static_cast<int>(std::floor((x + r - bx0) / bucket)));
+    const int iy0 = std::max(0, static_cast<int>(std::floor((y - r - by0) / bucket)));
+    const int iy1 = std::min(nby - 1, static_cast<int>(std::floor((y + r - by0) / bucket)));
+    for (int iy = iy0; iy <= iy1; ++iy) {
+      const int row = iy * nbx;
+      for (int ix = ix0; ix <= ix1; ++ix) {
+        const int b = row + ix;
+        for (int i = start[b]; i < start[b + 1]; ++i)
+          if (fn(i)) return true;
+      }
+    }
+    return false;
+  }
+};
+
+FootprintChecker::FootprintChecker(const Points3& points, double length, double width, double margin,
+                                   double bucket_size)
+    : impl_(std::make_unique<Impl>()) {
+  using namespace validation;
+  require_positive("footprint.length", length, "m");
+  require_positive("footprint.width", width, "m");
+  require_non_negative("footprint.margin", margin, "m");
+  require_positive("footprint.bucket_size", bucket_size, "m");
+  Impl& m = *impl_;
+  m.length = length;
+  m.width = width;
+  m.margin = margin;
+  m.bucket = bucket_size;
+  std::vector<int> keep;
+  keep.reserve(static_cast<std::size_t>(points.rows()));
+  double xmin = kInf, ymin = kInf, xmax = -kInf, ymax = -kInf;
+  for (Eigen::Index i = 0; i < points.rows(); ++i) {
+    const double x = points(i, 0), y = points(i, 1), z = points(i, 2);
+    if (!std::isfinite(x) || !std::isfinite(y) || !std::isfinite(z)) continue;
+    keep.push_back(static_cast<int>(i));
+    xmin = std::min(xmin, x);
+    xmax = std::max(xmax, x);
+    ymin = std::min(ymin, y);
+    ymax = std::max(ymax, y);
+  }
+  if (keep.empty()) {
+    m.start.assign(1, 0);
+    return;
+  }
+  m.bx0 = xmin;
+  m.by0 = ymin;
+  const double span = std::max(xmax - xmin, ymax - ymin);
+  if (span / bucket_size > 1e5)  // keep the bucket count bounded for far-apart points
+    m.bucket = span / 1e5;
+  m.nbx = static_cast<int>(std::floor((xmax - xmin) / m.bucket)) + 1;
+  m.nby = static_cast<int>(std::floor((ymax - ymin) / m.bucket)) + 1;
+  const std::size_t nb = static_cast<std::size_t>(m.nbx) * static_cast<std::size_t>(m.nby);
+  if (nb > 200'000'000ULL) validation::fail("footprint: obstacle points span too large an area for the bucket grid");
+  std::vector<int> bucket_of(keep.size());
+  m.start.assign(nb + 1, 0);
+  for (std::size_t j = 0; j < keep.size(); ++j) {
+    const int ix = std::min(m.nbx - 1, m.bucket_of(points(keep[j], 0), m.bx0, m.nbx));
+    const int iy = std::min(m.nby - 1, m.bucket_of(points(keep[j], 1), m.by0, m.nby));
+    bucket_of[j] = iy * m.nbx + ix;
+    ++m.start[static_cast<std::size_t>(bucket_of[j]) + 1];
+  }
+  std::partial_sum(m.start.begin(), m.start.end(), m.start.begin());
+  std::vector<int> fill(m.start.begin(), m.start.end() - 1);
+  m.px.resize(keep.size());
+  m.py.resize(keep.size());
+  m.pz.resize(keep.size());
+  for (std::size_t j = 0; j < keep.size(); ++j) {  // stable: deterministic order
+    const int slot = fill[static_cast<std::size_t>(bucket_of[j])]++;
+    m.px[slot] = points(keep[j], 0);
+    m.py[slot] = points(keep[j], 1);
+    m.pz[slot] = points(keep[j], 2);
+  }
+}
+
+FootprintChecker::~FootprintChecker() = default;
+FootprintChecker::FootprintChecker(FootprintChecker&&) noexcept = default;
+FootprintChecker& FootprintChecker::operator=(FootprintChecker&&) noexcept = default;
+
+double FootprintChecker::length() const { return impl_->length; }
+double FootprintChecker::width() const { return impl_->width; }
+double FootprintChecker::margin() const { return impl_->margin; }
+
+bool FootprintChecker::collides(double x, double y, double z_lo, double z_hi, double heading) const {
+  const Impl& m = *impl_;
+  const double hz = 0.5 * std::max(z_hi - z_lo, 1e-9);
+  const double zc = 0.5 * (z_lo + z_hi);
+  const double reach = std::hypot(0.5 * m.length, 0.5 * m.width) + m.margin;
+  // FCL geometry: the body box and one sphere per obstacle point.  A zero
+  // margin becomes a tiny sphere (FCL needs a positive radius); 1e-9 m is far
+  // below any map resolution.
+  const fcl::Boxd box(m.length, m.width, 2.0 * hz);
+  const fcl::Sphered sphere(std::max(m.margin, 1e-9));
+  fcl::Transform3d tf_box = fcl::Transform3d::Identity();
+  tf_box.translation() << x, y, zc;
+  tf_box.linear() = Eigen::AngleAxisd(heading, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  const fcl::CollisionRequestd request;  // boolean answer, one contact
+  return m.any_in_square(x, y, reach, [&](int i) {
+    if (m.pz[i] < z_lo - m.margin || m.pz[i] > z_hi + m.margin) return false;
+    const double dx = m.px[i] - x, dy = m.py[i] - y;
+    if (dx * dx + dy * dy > reach * reach) return false;
+    fcl::Transform3d tf_pt = fcl::Transform3d::Identity();
+    tf_pt.translation() << m.px[i], m.py[i], m.pz[i];
+    fcl::CollisionResultd result;
+    return fcl::collide(&box, tf_box, &sphere, tf_pt, request, result) > 0;
+  });
+}
+
+bool FootprintChecker::collides_fast(double x, double y, double z_lo, double z_hi, double heading) const {
+  const Impl& m = *impl_;
+  const double hl = 0.5 * m.length, hw = 0.5 * m.width;
+  const double zc = 0.5 * (z_lo + z_hi), hz = 0.5 * std::max(z_hi - z_lo, 1e-9);
+  const double reach = std::hypot(hl, hw) + m.margin;
+  const double c = std::cos(heading), s = std::sin(heading);
+  const double m2 = m.margin * m.margin;
+  return m.any_in_square(x, y, reach, [&](int i) {
+    const double ez = std::max(std::abs(m.pz[i] - zc) - hz, 0.0);
+    if (ez > m.margin) return false;
+    const double dx = m.px[i] - x, dy = m.py[i] - y;
+    // Point in the body frame (x forward along the heading, y left).
+    const double bx = c * dx + s * dy, by = -s * dx + c * dy;
+    const double ex = std::max(std::abs(bx) - hl, 0.0), ey = std::max(std::abs(by) - hw, 0.0);
+    return ex * ex + ey * ey + ez * ez <= m2;
+  });
+}
+
+double FootprintChecker::nearest_xy(double x, double y, double z_lo, double z_hi, double radius) const {
+  const Impl& m = *impl_;
+  if (m.nbx == 0 || !(radius > 0)) return kInf;
+  // Ring search around the bucket containing (x, y): ring r holds buckets at
+  // Chebyshev distance r, whose points are at least (r - 1) * bucket away.
+  const double fx = (x - m.bx0) / m.bucket, fy = (y - m.by0) / m.bucket;
+  if (!std::isfinite(fx) || !std::isfinite(fy)) return kInf;
+  const long cx = static_cast<long>(std::floor(fx)), cy = static_cast<long>(std::floor(fy));
+  const long rmax = static_cast<long>(std::ceil(radius / m.bucket)) + 1;
+  double best2 = radius * radius;
+  bool found = false;
+  const double zl = z_lo - m.margin, zh = z_hi + m.margin;
+  auto scan = [&](long ix, long iy) {
+    if (ix < 0 || iy < 0 || ix >= m.nbx || iy >= m.nby) return;
+    const int b = static_cast<int>(iy) * m.nbx + static_cast<int>(ix);
+    for (int i = m.start[b]; i < m.start[b + 1]; ++i) {
+      if (m.pz[i] < zl || m.pz[i] > zh) continue;
+      const double dx = m.px[i] - x, dy = m.py[i] - y;
+      const double d2 = dx * dx + dy * dy;
+      if (d2 <= best2) {
+        best2 = d2;
+        found = true;
+      }
+    }
+  };
+  for (long r = 0; r <= rmax; ++r) {
+    const double lower = (static_cast<double>(r) - 1.0) * m.bucket;
+    if (lower > 0 && lower * lower > best2) break;
+    if (r == 0) {
+      scan(cx, cy);
+      continue;
+    }
+    for (long ix = cx - r; ix <= cx + r; ++ix) {
+      scan(ix, cy - r);
+      scan(ix, cy + r);
+    }
+    for (long iy = cy - r + 1; iy <= cy + r - 1; ++iy) {
+      scan(cx - r, iy);
+      scan(cx + r, iy);
+    }
+  }
+  return found ? std::sqrt(best2) : kInf;
+}
+
+}  // namespace mmnav

@@ -1,0 +1,365 @@
+// Traversability graph: config validation, lattice helpers, queries,
+// invariants, and the height-grid map helper.
+#include "mmnav/graph.hpp"
+
+#include "graph_detail.hpp"
+#include "mmnav/footprint.hpp"
+#include "mmnav/validation.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+
+namespace mmnav {
+
+using detail::kInf;
+
+void GraphConfig::validate() const {
+  using namespace validation;
+  require_non_negative("graph.collision_weight", collision_weight, "-");
+  require_non_negative("graph.distance_weight", distance_weight, "cost/m");
+  require_non_negative("graph.slope_weight", slope_weight, "-");
+  require_non_negative("graph.collision_penalty", collision_penalty, "-");
+  require_positive("graph.collision_decay", collision_decay, "m");
+  require_positive("graph.clearance_search_radius", clearance_search_radius, "m");
+  require_in_range("graph.clearance_search_radius", clearance_search_radius, 0.0, 100.0, "m");
+  require_non_negative("graph.obstacle_margin", obstacle_margin, "m");
+  require_finite("graph.obstacle_min_height", obstacle_min_height, "m");
+  require_positive("graph.aerial_resolution", aerial_resolution, "m");
+  require_finite("graph.aerial_min_altitude", aerial_min_altitude, "m");
+  require_finite("graph.aerial_max_altitude", aerial_max_altitude, "m");
+  if (!(aerial_max_altitude > aerial_min_altitude))
+    fail("graph.aerial_max_altitude must be > graph.aerial_min_altitude (" + std::to_string(aerial_min_altitude) +
+         ") [m], got " + std::to_string(aerial_max_altitude));
+  require_at_least("graph.num_threads", num_threads, 0);
+}
+
+namespace detail {
+
+const Dirs26& dirs26() {
+  static const Dirs26 d;
+  return d;
+}
+
+namespace {
+// 1D squared EDT (lower envelope of parabolas) of f (n samples, +inf =
+// empty) into d; v, z scratch of n and n+1 entries.
+void edt_1d(const double* f, int n, double* d, int* v, double* z) {
+  constexpr double inf = std::numeric_limits<double>::infinity();
+  int k = -1;
+  for (int q = 0; q < n; ++q) {
+    if (!std::isfinite(f[q])) continue;
+    if (k < 0) {
+      k = 0;
+      v[0] = q;
+      z[0] = -inf;
+      z[1] = inf;
+      continue;
+    }
+    double s;
+    while (true) {  // z[0] = -inf stops this at k = 0
+      const int p = v[k];
+      s = ((f[q] + double(q) * q) - (f[p] + double(p) * p)) / (2.0 * (q - p));
+      if (s <= z[k]) {
+        --k;
+        continue;
+      }
+      break;
+    }
+    ++k;
+    v[k] = q;
+    z[k] = s;
+    z[k + 1] = inf;
+  }
+  if (k < 0) {
+    for (int q = 0; q < n; ++q) d[q] = inf;
+    return;
+  }
+  k = 0;
+  for (int q = 0; q < n; ++q) {
+    while (z[k + 1] < q) ++k;
+    const double dq = q - v[k];
+    d[q] = dq * dq + f[v[k]];
+  }
+}
+}  // namespace
+
+void squared_edt(std::vector<float>& grid, const std::vector<int>& dims) {
+  const int nd = static_cast<int>(dims.size());
+  std::size_t total = 1;
+  for (int n : dims) total *= static_cast<std::size_t>(n);
+  if (total == 0) return;
+  int maxn = 0;
+  for (int n : dims) maxn = std::max(maxn, n);
+  std::vector<double> f(maxn), d(maxn), z(maxn + 1);
+  std::vector<int> v(maxn);
+  for (int axis = 0; axis < nd; ++axis) {
+    const int n = dims[axis];
+    std::size_t stride = 1;
+    for (int a = axis + 1; a < nd; ++a) stride *= static_cast<std::size_t>(dims[a]);
+    const std::size_t outer = total / (stride * n);
+    for (std::size_t o = 0; o < outer; ++o)
+      for (std::size_t in = 0; in < stride; ++in) {
+        const std::size_t base = o * stride * n + in;
+        for (int q = 0; q < n; ++q) f[q] = grid[base + q * stride];
+        edt_1d(f.data(), n, d.data(), v.data(), z.data());
+        for (int q = 0; q < n; ++q) grid[base + q * stride] = static_cast<float>(d[q]);
+      }
+  }
+}
+
+void build_cell_index(TraversabilityGraph& g) {
+  const std::size_t ncell = static_cast<std::size_t>(g.nx) * g.ny * g.nz;
+  g.cell_start = Eigen::VectorXi::Zero(static_cast<Eigen::Index>(ncell + 1));
+  for (Eigen::Index v = 0; v < g.vertex_cell.size(); ++v) ++g.cell_start[g.vertex_cell[v] + 1];
+  for (std::size_t c = 0; c < ncell; ++c) g.cell_start[c + 1] += g.cell_start[c];
+}
+
+void check_map(const TraversabilityMap& map) {
+  using validation::fail;
+  const TraversabilityGrid& gr = map.grid;
+  const auto L = gr.elevation.size();
+  auto need = [&](const char* name, Eigen::Index got, Eigen::Index want) {
+    if (got != want)
+      fail(std::string("tmap.grid.") + name + " has " + std::to_string(got) + " entries, expected " +
+           std::to_string(want));
+  };
+  if (gr.nx < 0 || gr.ny < 0) fail("tmap.grid.nx and ny must be >= 0, got " + std::to_string(gr.nx) + " x " + std::to_string(gr.ny));
+  if (static_cast<long long>(gr.nx) * gr.ny > 400'000'000LL)
+    fail("tmap.grid has " + std::to_string(static_cast<long long>(gr.nx) * gr.ny) + " cells, more than 4e8");
+  if (L > 0 || gr.nx * gr.ny > 0) {
+    if (!(gr.resolution > 0) || !std::isfinite(gr.resolution))
+      fail("tmap.grid.resolution must be > 0 [m], got " + std::to_string(gr.resolution));
+    if (!std::isfinite(gr.x0) || !std::isfinite(gr.y0)) fail("tmap.grid.x0/y0 must be finite");
+    need("cell_start", gr.cell_start.size(), static_cast<Eigen::Index>(gr.nx) * gr.ny + 1);
+    need("cell", gr.cell.size(), L);
+    need("slope", gr.slope.size(), L);
+    need("normal", gr.normal.rows(), L);
+    need("label", gr.label.size(), L);
+    if (gr.cell_start[0] != 0 || gr.cell_start[gr.cell_start.size() - 1] != L)
+      fail("tmap.grid.cell_start must run from 0 to the number of levels (" + std::to_string(L) + ")");
+    for (Eigen::Index c = 0; c + 1 < gr.cell_start.size(); ++c) {
+      if (gr.cell_start[c + 1] < gr.cell_start[c]) fail("tmap.grid.cell_start must be non-decreasing");
+      for (int l = gr.cell_start[c]; l < gr.cell_start[c + 1]; ++l)
+        if (gr.cell[l] != c)
+          fail("tmap.grid.cell[" + std::to_string(l) + "] is " + std::to_string(gr.cell[l]) + ", expected " +
+               std::to_string(c) + " from cell_start");
+    }
+  }
+  if (gr.clearance.size() != 0) need("clearance", gr.clearance.size(), L);
+  if (map.labels.size() != map.points.rows())
+    fail("tmap.labels has " + std::to_string(map.labels.size()) + " entries, expected one per point (" +
+         std::to_string(map.points.rows()) + ")");
+}
+
+}  // namespace detail
+
+long long TraversabilityGraph::num_edges() const {
+  long long n = 0;
+  for (auto e : neighbors) n += (e >= 0);
+  return n;
+}
+
+Eigen::Matrix<int, Eigen::Dynamic, 2, Eigen::RowMajor> TraversabilityGraph::edges() const {
+  Eigen::Matrix<int, Eigen::Dynamic, 2, Eigen::RowMajor> out(num_edges(), 2);
+  Eigen::Index r = 0;
+  const int V = num_vertices();
+  for (int v = 0; v < V; ++v)
+    for (int d = 0; d < num_dirs; ++d) {
+      const int n = neighbors[static_cast<std::size_t>(v) * num_dirs + d];
+      if (n < 0) continue;
+      out(r, 0) = v;
+      out(r, 1) = n;
+      ++r;
+    }
+  return out;
+}
+
+Eigen::Vector3i TraversabilityGraph::direction(int d) const {
+  if (d < 0 || d >= num_dirs) validation::fail("direction index must be in [0, " + std::to_string(num_dirs) + "), got " + std::to_string(d));
+  if (num_dirs == 8) return {detail::kDx8[d], detail::kDy8[d], 0};
+  const auto& t = detail::dirs26();
+  return {t.dx[d], t.dy[d], t.dz[d]};
+}
+
+int TraversabilityGraph::direction_slot(int d) const {
+  if (d < 0 || d >= num_dirs) validation::fail("direction index must be in [0, " + std::to_string(num_dirs) + "), got " + std::to_string(d));
+  return num_dirs == 8 ? d : detail::dirs26().slot[d];
+}
+
+int TraversabilityGraph::nearest_vertex(const Eigen::Vector3d& p, double radius, double* distance) const {
+  const int V = num_vertices();
+  double best = kInf;
+  int arg = -1;
+  if (V > 0 && p.allFinite() && radius >= 0 && resolution > 0) {
+    const double fx = (p.x() - x0) / resolution, fy = (p.y() - y0) / resolution, fz = (p.z() - z0) / resolution;
+    const long cx = static_cast<long>(std::floor(std::clamp(fx, -1e9, 1e9)));
+    const long cy = static_cast<long>(std::floor(std::clamp(fy, -1e9, 1e9)));
+    const long cz = static_cast<long>(std::floor(std::clamp(fz, -1e9, 1e9)));
+    const long r = static_cast<long>(std::ceil(std::min(radius, 1e6) / resolution)) + 1;
+    const long zlo = nz == 1 ? 0 : std::max(0L, cz - r), zhi = nz == 1 ? 0 : std::min<long>(nz - 1, cz + r);
+    const long ylo = std::max(0L, cy - r), yhi = std::min<long>(ny - 1, cy + r);
+    const long xlo = std::max(0L, cx - r), xhi = std::min<long>(nx - 1, cx + r);
+    for (long iz = zlo; iz <= zhi; ++iz)
+      for (long iy = ylo; iy <= yhi; ++iy)
+        for (long ix = xlo; ix <= xhi; ++ix) {
+          const long c = (iz * ny + iy) * nx + ix;
+          for (int v = cell_start[c]; v < cell_start[c + 1]; ++v) {
+            const double d = (positions.row(v).transpose() - p).norm();
+            if (d < best || (d == best && v < arg)) {
+              best = d;
+              arg = v;
+            }
+          }
+        }
+    if (best > radius) {
+      arg = -1;
+      best = kInf;
+      for (int v = 0; v < V; ++v) best = std::min(best, (positions.row(v).transpose() - p).norm());
+    }
+  }
+  if (distance) *distance = best;
+  return arg;
+}
+
+bool TraversabilityGraph::footprint_free(int v, double heading) const {
+  if (v < 0 || v >= num_vertices())
+    validation::fail("vertex index must be in [0, " + std::to_string(num_vertices()) + "), got " + std::to_string(v));
+  if (!std::isfinite(heading)) validation::fail("heading must be finite [rad], got " + std::to_string(heading));
+  if (kind == GraphKind::Aerial) return true;  // free voxels are free for every yaw (disk model)
+  const double c = clearance[v];
+  if (c > robot.circumscribed_radius()) return true;
+  if (c < robot.inscribed_radius()) return false;
+  const double z = positions(v, 2);
+  const double lo = z + detail::band_lo(*this), hi = z + detail::band_hi(*this);
+  if (footprint) return !footprint->collides(positions(v, 0), positions(v, 1), lo, hi, heading);
+  const FootprintChecker tmp(obstacles, robot.length, robot.width, config.obstacle_margin, resolution);
+  return !tmp.collides(positions(v, 0), positions(v, 1), lo, hi, heading);
+}
+
+void TraversabilityGraph::check() const {
+  using validation::fail;
+  const int V = num_vertices();
+  auto need = [&](const char* name, long long got, long long want) {
+    if (got != want)
+      fail(std::string("graph.") + name + " has " + std::to_string(got) + " entries, expected " + std::to_string(want));
+  };
+  if (num_dirs != (kind == GraphKind::Ground ? 8 : 26)) fail("graph.num_dirs is " + std::to_string(num_dirs) + ", expected 8 (ground) or 26 (aerial)");
+  if (V > 0 && !(resolution > 0 && std::isfinite(resolution))) fail("graph.resolution must be > 0 [m], got " + std::to_string(resolution));
+  if (nx < 0 || ny < 0 || nz < 0) fail("graph lattice dimensions must be >= 0");
+  if (static_cast<long long>(nx) * ny * nz > 2'000'000'000LL) fail("graph lattice has too many cells");
+  const long long ncell = static_cast<long long>(nx) * ny * nz;
+  need("cell_start", cell_start.size(), ncell + 1);
+  need("vertex_cell", vertex_cell.size(), V);
+  need("cost", cost.size(), V);
+  need("slope", slope.size(), V);
+  need("normals", normals.rows(), V);
+  need("clearance", clearance.size(), V);
+  need("heading_mask", static_cast<long long>(heading_mask.size()), V);
+  need("neighbors", static_cast<long long>(neighbors.size()), static_cast<long long>(V) * num_dirs);
+  if (cell_start[0] != 0 || cell_start[ncell] != V) fail("graph.cell_start must run from 0 to V");
+  for (long long c = 0; c < ncell; ++c)
+    if (cell_start[c + 1] < cell_start[c]) fail("graph.cell_start must be non-decreasing");
+  for (int v = 0; v < V; ++v) {
+    const int c = vertex_cell[v];
+    if (c < 0 || c >= ncell || v < cell_start[c] || v >= cell_start[c + 1])
+      fail("graph.vertex_cell[" + std::to_string(v) + "] disagrees with cell_start");
+    if (!positions.row(v).allFinite()) fail("graph.positions[" + std::to_string(v) + "] is not finite");
+    if (!(cost[v] >= 0) || !std::isfinite(cost[v])) fail("graph.cost[" + std::to_string(v) + "] must be finite and >= 0");
+    if (!std::isfinite(slope[v]) || !normals.row(v).allFinite()) fail("graph.slope/normals[" + std::to_string(v) + "] must be finite");
+    if (std::isnan(clearance[v])) fail("graph.clearance[" + std::to_string(v) + "] is NaN");
+  }
+  for (std::size_t i = 0; i < neighbors.size(); ++i)
+    if (neighbors[i] < -1 || neighbors[i] >= V)
+      fail("graph.neighbors[" + std::to_string(i) + "] = " + std::to_string(neighbors[i]) + " is not a vertex index or -1");
+  if (!obstacles.allFinite()) fail("graph.obstacles must be finite");
+}
+
+std::size_t TraversabilityGraph::memory_bytes() const {
+  const std::size_t V = static_cast<std::size_t>(num_vertices());
+  return V * (3 * 8 + 8 + 8 + 3 * 8 + 8 + 1 + 4) + neighbors.size() * 4 +
+         static_cast<std::size_t>(cell_start.size()) * 4 + static_cast<std::size_t>(obstacles.rows()) * 24;
+}
+
+TraversabilityGraph build_graph(const TraversabilityMap& map, const RobotProfile& robot, const GraphConfig& config) {
+  config.validate();
+  robot.validate();
+  detail::check_map(map);
+  TraversabilityGraph g = robot.aerial ? detail::build_aerial_graph(map, robot, config)
+                                       : detail::build_ground_graph(map, robot, config);
+  if (g.kind == GraphKind::Ground)
+    g.footprint = std::make_shared<const FootprintChecker>(g.obstacles, robot.length, robot.width,
+                                                           config.obstacle_margin,
+                                                           g.resolution > 0 ? g.resolution : 0.1);
+  return g;
+}
+
+TraversabilityMap heightmap_to_map(const Eigen::MatrixXd& elevation,
+                                   const Eigen::Matrix<std::uint8_t, Eigen::Dynamic, Eigen::Dynamic>& obstacle,
+                                   double resolution, double x0, double y0, const Points3& obstacle_points) {
+  using validation::fail;
+  validation::require_positive("heightmap.resolution", resolution, "m");
+  validation::require_finite("heightmap.x0", x0, "m");
+  validation::require_finite("heightmap.y0", y0, "m");
+  const int ny = static_cast<int>(elevation.rows()), nx = static_cast<int>(elevation.cols());
+  if (obstacle.size() != 0 && (obstacle.rows() != ny || obstacle.cols() != nx))
+    fail("heightmap.obstacle has shape (" + std::to_string(obstacle.rows()) + ", " + std::to_string(obstacle.cols()) +
+         "), expected the elevation's (" + std::to_string(ny) + ", " + std::to_string(nx) + ")");
+  if (!obstacle_points.allFinite()) fail("heightmap.obstacle_points must be finite");
+  TraversabilityMap m;
+  TraversabilityGrid& g = m.grid;
+  g.resolution = resolution;
+  g.x0 = x0;
+  g.y0 = y0;
+  g.nx = nx;
+  g.ny = ny;
+  g.cell_start = Eigen::VectorXi::Zero(static_cast<Eigen::Index>(nx) * ny + 1);
+  int L = 0;
+  for (int iy = 0; iy < ny; ++iy)
+    for (int ix = 0; ix < nx; ++ix) {
+      if (std::isfinite(elevation(iy, ix))) ++L;
+      g.cell_start[iy * nx + ix + 1] = L;
+    }
+  g.cell.resize(L);
+  g.elevation.resize(L);
+  g.slope.resize(L);
+  g.normal.resize(L, 3);
+  g.step = Eigen::VectorXd::Zero(L);
+  g.roughness = Eigen::VectorXd::Zero(L);
+  g.clearance = Eigen::VectorXd::Constant(L, kInf);
+  g.num_points = Eigen::VectorXi::Ones(L);
+  g.label.resize(L);
+  auto z_at = [&](int ix, int iy, double fallback) {
+    if (ix < 0 || iy < 0 || ix >= nx || iy >= ny || !std::isfinite(elevation(iy, ix))) return fallback;
+    return elevation(iy, ix);
+  };
+  int l = 0;
+  for (int iy = 0; iy < ny; ++iy)
+    for (int ix = 0; ix < nx; ++ix) {
+      const double z = elevation(iy, ix);
+      if (!std::isfinite(z)) continue;
+      // Central differences where both neighbours exist, one-sided otherwise.
+      const double zl = z_at(ix - 1, iy, z), zr = z_at(ix + 1, iy, z);
+      const double zd = z_at(ix, iy - 1, z), zu = z_at(ix, iy + 1, z);
+      const int sx = (std::isfinite(z_at(ix - 1, iy, kInf)) ? 1 : 0) + (std::isfinite(z_at(ix + 1, iy, kInf)) ? 1 : 0);
+      const int sy = (std::isfinite(z_at(ix, iy - 1, kInf)) ? 1 : 0) + (std::isfinite(z_at(ix, iy + 1, kInf)) ? 1 : 0);
+      const double a = sx ? (zr - zl) / (sx * resolution) : 0.0;  // dz/dx
+      const double b = sy ? (zu - zd) / (sy * resolution) : 0.0;  // dz/dy
+      Eigen::Vector3d n(-a, -b, 1.0);
+      g.cell[l] = iy * nx + ix;
+      g.elevation[l] = z;
+      g.slope[l] = std::acos(1.0 / std::sqrt(a * a + b * b + 1.0));  // Eq. 3
+      g.normal.row(l) = n.normalized().transpose();
+      const bool obs = obstacle.size() != 0 && obstacle(iy, ix) != 0;
+      g.label[l] = static_cast<std::uint8_t>(obs ? Label::Obstacle : Label::Free);
+      ++l;
+    }
+  m.points = obstacle_points;
+  m.labels = LabelVector::Constant(obstacle_points.rows(), static_cast<std::uint8_t>(Label::Obstacle));
+  m.normals = Points3::Zero(obstacle_points.rows(), 3);
+  m.slope = Eigen::VectorXd::Zero(obstacle_points.rows());
+  m.point_level = Eigen::VectorXi::Constant(obstacle_points.rows(), -1);
+  return m;
+}
+
+}  // namespace mmnav

@@ -1,0 +1,84 @@
+// Internal helpers shared by the graph builders and the planner (not
+// installed, not public API).
+#pragma once
+
+#include "mmnav/graph.hpp"
+
+#include <Eigen/Core>
+
+#include <array>
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <vector>
+
+namespace mmnav::detail {
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+constexpr double kPi = 3.14159265358979323846;
+
+/// Ground lattice directions: slot k has heading k*pi/4.
+constexpr std::array<int, 8> kDx8 = {1, 1, 0, -1, -1, -1, 0, 1};
+constexpr std::array<int, 8> kDy8 = {0, 1, 1, 1, 0, -1, -1, -1};
+
+/// Heading [rad] of slot k in (-pi, pi].
+inline double slot_heading(int k) {
+  static const std::array<double, 8> h = {0.0,         kPi / 4,      kPi / 2,  3 * kPi / 4,
+                                          kPi,         -3 * kPi / 4, -kPi / 2, -kPi / 4};
+  return h[static_cast<std::size_t>(k)];
+}
+
+/// Aerial lattice directions (26), enumerated dz, dy, dx in {-1, 0, 1}
+/// without (0, 0, 0).
+struct Dirs26 {
+  std::array<int, 26> dx{}, dy{}, dz{}, slot{};
+  Dirs26() {
+    int d = 0;
+    for (int z = -1; z <= 1; ++z)
+      for (int y = -1; y <= 1; ++y)
+        for (int x = -1; x <= 1; ++x) {
+          if (x == 0 && y == 0 && z == 0) continue;
+          dx[d] = x;
+          dy[d] = y;
+          dz[d] = z;
+          slot[d] = -1;
+          for (int k = 0; k < 8; ++k)
+            if (kDx8[k] == x && kDy8[k] == y) slot[d] = k;
+          ++d;
+        }
+  }
+};
+const Dirs26& dirs26();
+
+/// Vertical band [z + lo, z + hi] above a ground vertex in which obstacle
+/// points touch the body.
+inline double band_lo(const TraversabilityGraph& g) {
+  return g.config.obstacle_min_height < 0 ? g.robot.max_step : g.config.obstacle_min_height;
+}
+inline double band_hi(const TraversabilityGraph& g) { return g.robot.height; }
+
+/// Soft collision penalty A*exp(-(d/sigma)^2) (0 for d = +inf).
+inline double soft_penalty(const GraphConfig& c, double clearance) {
+  if (!std::isfinite(clearance)) return 0.0;
+  const double r = std::max(clearance, 0.0) / c.collision_decay;
+  return c.collision_penalty * std::exp(-r * r);
+}
+
+/// In-place exact squared Euclidean distance transform (Felzenszwalb and
+/// Huttenlocher) of an n-dimensional row-major grid of dims `dims` (fastest
+/// last); input cells are 0 (occupied) or +inf (empty); output squared
+/// distances in cell units.
+void squared_edt(std::vector<float>& grid, const std::vector<int>& dims);
+
+/// Throws std::invalid_argument if the map's arrays are inconsistent.
+void check_map(const TraversabilityMap& map);
+
+TraversabilityGraph build_ground_graph(const TraversabilityMap& map, const RobotProfile& robot,
+                                       const GraphConfig& config);
+TraversabilityGraph build_aerial_graph(const TraversabilityMap& map, const RobotProfile& robot,
+                                       const GraphConfig& config);
+
+/// Builds the cell -> vertex CSR from vertex_cell (sorted by cell).
+void build_cell_index(TraversabilityGraph& g);
+
+}  // namespace mmnav::detail

@@ -1,0 +1,196 @@
+// Ground graph: one vertex per free level of the multi-level 2.5D map,
+// 8-connected, with heading-dependent oriented-footprint masks.
+//
+// Collision classification of a vertex with clearance c (xy distance to the
+// nearest obstacle point in the body's vertical band, minus the margin):
+//   c <  inscribed radius   -> blocked for every heading (vertex dropped)
+//   c >  circumscribed r    -> free for every heading (mask 0xFF)
+//   otherwise               -> oriented box checked at the 8 edge headings
+// A coarse Euclidean distance transform of all obstacle points (any z) skips
+// the exact search for vertices that are certainly far from every obstacle.
+#include "graph_detail.hpp"
+#include "mmnav/footprint.hpp"
+#include "mmnav/validation.hpp"
+
+#include <omp.h>
+
+#include <algorithm>
+#include <cmath>
+
+namespace mmnav::detail {
+
+TraversabilityGraph build_ground_graph(const TraversabilityMap& map, const RobotProfile& robot,
+                                       const GraphConfig& config) {
+  const TraversabilityGrid& gr = map.grid;
+  TraversabilityGraph g;
+  g.kind = GraphKind::Ground;
+  g.robot = robot;
+  g.config = config;
+  g.num_dirs = 8;
+  g.resolution = gr.resolution;
+  g.x0 = gr.x0;
+  g.y0 = gr.y0;
+  g.z0 = 0.0;
+  g.nx = gr.nx;
+  g.ny = gr.ny;
+  g.nz = 1;
+  const int L = gr.num_levels();
+  const double res = gr.resolution;
+  const int nx = gr.nx, ny = gr.ny;
+  const double lo = band_lo(g), hi = band_hi(g);
+  if (!(hi > lo))
+    validation::fail("graph.obstacle_min_height (" + std::to_string(lo) + " m) must be below robot.height (" +
+                     std::to_string(hi) + " m)");
+  const int nthreads = config.num_threads > 0 ? config.num_threads : omp_get_max_threads();
+
+  // 1. Obstacle geometry: obstacle-labelled points, plus obstacle (or too
+  //    steep) levels as points at their cell centre and elevation.
+  std::vector<Eigen::Vector3d> obs;
+  obs.reserve(static_cast<std::size_t>(map.points.rows()));
+  for (Eigen::Index i = 0; i < map.points.rows(); ++i)
+    if (map.labels[i] == static_cast<std::uint8_t>(Label::Obstacle) && map.points.row(i).allFinite())
+      obs.emplace_back(map.points.row(i).transpose());
+  auto cell_centre = [&](int c, double& x, double& y) {
+    x = gr.x0 + (c % nx + 0.5) * res;
+    y = gr.y0 + (c / nx + 0.5) * res;
+  };
+  for (int l = 0; l < L; ++l) {
+    if (!std::isfinite(gr.elevation[l])) continue;
+    const bool obstacle = gr.label[l] == static_cast<std::uint8_t>(Label::Obstacle) ||
+                          !(gr.slope[l] <= robot.max_slope);
+    if (!obstacle) continue;
+    double x, y;
+    cell_centre(gr.cell[l], x, y);
+    obs.emplace_back(x, y, gr.elevation[l]);
+  }
+  g.obstacles.resize(static_cast<Eigen::Index>(obs.size()), 3);
+  for (std::size_t i = 0; i < obs.size(); ++i) g.obstacles.row(static_cast<Eigen::Index>(i)) = obs[i].transpose();
+
+  // 2. Candidate levels.
+  std::vector<std::uint8_t> cand(static_cast<std::size_t>(L), 0);
+  for (int l = 0; l < L; ++l) {
+    const bool overhead_ok = gr.clearance.size() == 0 || !(gr.clearance[l] < robot.height);
+    cand[l] = gr.label[l] == static_cast<std::uint8_t>(Label::Free) && std::isfinite(gr.elevation[l]) &&
+              gr.slope[l] <= robot.max_slope && overhead_ok;
+  }
+
+  // 3. Coarse distance transform on a padded raster of all obstacle points.
+  const double margin = config.obstacle_margin;
+  const double r_in = robot.inscribed_radius(), r_out = robot.circumscribed_radius();
+  const double R = std::max(config.clearance_search_radius, r_out);  // [m] exact search radius
+  const int P = static_cast<int>(std::ceil((R + margin) / std::max(res, 1e-9))) + 2;
+  const long long rx = static_cast<long long>(nx) + 2 * P, ry = static_cast<long long>(ny) + 2 * P;
+  std::vector<float> raster;
+  if (L > 0) {
+    raster.assign(static_cast<std::size_t>(rx * ry), std::numeric_limits<float>::infinity());
+    for (const auto& p : obs) {
+      const double fx = std::floor((p.x() - gr.x0) / res) + P, fy = std::floor((p.y() - gr.y0) / res) + P;
+      if (fx < 0 || fy < 0 || fx >= rx || fy >= ry) continue;
+      raster[static_cast<std::size_t>(static_cast<long long>(fy) * rx + static_cast<long long>(fx))] = 0.0f;
+    }
+    squared_edt(raster, {static_cast<int>(ry), static_cast<int>(rx)});
+  }
+
+  // 4. Clearance and heading masks per candidate level.
+  const FootprintChecker checker(g.obstacles, robot.length, robot.width, margin, res > 0 ? res : 0.1);
+  std::vector<double> clear(static_cast<std::size_t>(L), kInf);
+  std::vector<std::uint8_t> mask(static_cast<std::size_t>(L), 0);
+  const double half_diag = res * std::sqrt(0.5);
+#pragma omp parallel for schedule(dynamic, 256) num_threads(nthreads)
+  for (int l = 0; l < L; ++l) {
+    if (!cand[l]) continue;
+    const int c = gr.cell[l];
+    const int ix = c % nx, iy = c / nx;
+    double x, y;
+    cell_centre(c, x, y);
+    const double z = gr.elevation[l];
+    const float d2 = raster[static_cast<std::size_t>((iy + P) * rx + ix + P)];
+    const double lower = std::isfinite(d2) ? std::sqrt(static_cast<double>(d2)) * res - half_diag : kInf;
+    double cl = kInf;
+    if (lower <= R + margin) {
+      const double d = checker.nearest_xy(x, y, z + lo, z + hi, R + margin);
+      cl = std::isfinite(d) ? std::max(d - margin, 0.0) : kInf;
+      if (std::isfinite(d) && d - margin < 0) cl = 0.0;
+    }
+    clear[l] = cl;
+    std::uint8_t m = 0;
+    if (cl < r_in) {
+      m = 0;
+    } else if (cl > r_out) {
+      m = 0xFF;
+    } else {
+      for (int k = 0; k < 4; ++k)
+        if (!checker.collides_fast(x, y, z + lo, z + hi, slot_heading(k)))
+          m = static_cast<std::uint8_t>(m | (1u << k) | (1u << (k + 4)));
+    }
+    mask[l] = m;
+  }
+
+  // 5. Vertices, in level order (levels are grouped by cell, so vertex_cell
+  //    is sorted).
+  std::vector<int> vertex_of(static_cast<std::size_t>(L), -1);
+  int V = 0;
+  for (int l = 0; l < L; ++l)
+    if (cand[l] && mask[l] != 0) vertex_of[l] = V++;
+  g.positions.resize(V, 3);
+  g.cost.resize(V);
+  g.slope.resize(V);
+  g.normals.resize(V, 3);
+  g.clearance.resize(V);
+  g.vertex_cell.resize(V);
+  g.heading_mask.assign(static_cast<std::size_t>(V), 0);
+  for (int l = 0; l < L; ++l) {
+    const int v = vertex_of[l];
+    if (v < 0) continue;
+    double x, y;
+    cell_centre(gr.cell[l], x, y);
+    g.positions.row(v) << x, y, gr.elevation[l];
+    Eigen::Vector3d n = gr.normal.row(l).transpose();
+    if (!n.allFinite() || n.norm() < 1e-12) n = Eigen::Vector3d::UnitZ();
+    n.normalize();
+    if (n.z() < 0) n = -n;
+    g.normals.row(v) = n.transpose();
+    g.slope[v] = gr.slope[l];
+    g.clearance[v] = clear[l];
+    g.vertex_cell[v] = gr.cell[l];
+    g.heading_mask[v] = mask[l];
+    g.cost[v] = config.collision_weight * soft_penalty(config, clear[l]) +
+                config.slope_weight * gr.slope[l] / robot.max_slope;
+  }
+  build_cell_index(g);
+
+  // 6. Edges: 8 neighbours in xy, matched to the neighbouring cell's level
+  //    with the smallest height difference among the feasible ones.
+  g.neighbors.assign(static_cast<std::size_t>(V) * 8, -1);
+  const double tan_max = std::tan(robot.max_slope);
+#pragma omp parallel for schedule(static) num_threads(nthreads)
+  for (int v = 0; v < V; ++v) {
+    const int c = g.vertex_cell[v];
+    const int ix = c % nx, iy = c / nx;
+    const double z = g.positions(v, 2);
+    for (int k = 0; k < 8; ++k) {
+      const int jx = ix + kDx8[k], jy = iy + kDy8[k];
+      if (jx < 0 || jy < 0 || jx >= nx || jy >= ny) continue;
+      const int cn = jy * nx + jx;
+      const double run = (k & 1) ? res * std::sqrt(2.0) : res;
+      int best = -1;
+      double best_dz = kInf;
+      for (int u = g.cell_start[cn]; u < g.cell_start[cn + 1]; ++u) {
+        const double dz = std::abs(g.positions(u, 2) - z);
+        // A climbable step, or an incline no steeper than max_slope.
+        const bool ok = dz <= robot.max_step || dz <= tan_max * run;
+        if (ok && dz < best_dz) {
+          best_dz = dz;
+          best = u;
+        }
+      }
+      if (best < 0) continue;
+      const unsigned bit = 1u << k;
+      if ((g.heading_mask[v] & bit) && (g.heading_mask[best] & bit))
+        g.neighbors[static_cast<std::size_t>(v) * 8 + k] = best;
+    }
+  }
+  return g;
+}
+
+}  // namespace mmnav::detail

@@ -1,0 +1,537 @@
+// Heading-aware A*, its Dijkstra reference and the vertex-only A* baseline
+// (paper Algorithm 1, Eqs. 4-7).  See heading_astar.hpp for the cost model.
+#include "mmnav/heading_astar.hpp"
+
+#include "graph_detail.hpp"
+#include "mmnav/validation.hpp"
+
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <cmath>
+#include <cstdint>
+#include <sstream>
+
+namespace mmnav {
+
+using detail::kInf;
+using detail::kPi;
+
+double wrap_angle(double a) {
+  if (!std::isfinite(a)) return a;
+  double r = std::fmod(a + kPi, 2.0 * kPi);  // (-2pi, 2pi)
+  if (r < 0) r += 2.0 * kPi;                 // [0, 2pi)
+  r -= kPi;                                  // [-pi, pi)
+  return r == -kPi ? kPi : r;
+}
+
+const char* to_string(PlanStatus s) {
+  switch (s) {
+    case PlanStatus::Found: return "found";
+    case PlanStatus::NoPath: return "no_path";
+    case PlanStatus::StartInvalid: return "start_invalid";
+    case PlanStatus::GoalInvalid: return "goal_invalid";
+    case PlanStatus::Limit: return "limit";
+  }
+  return "unknown";
+}
+
+std::vector<std::string> planner_algorithms() { return {"heading_astar", "astar", "dijkstra"}; }
+
+void PlannerConfig::validate() const {
+  using namespace validation;
+  require_non_negative("planner.heading_weight", heading_weight, "cost/rad");
+  require_non_negative("planner.terrain_weight", terrain_weight, "-");
+  require_in_range("planner.uphill_bias", uphill_bias, 0.0, 1.0, "-");
+  require_non_negative("planner.goal_heading_weight", goal_heading_weight, "cost/rad");
+  if (goal_heading_mode != "soft" && goal_heading_mode != "hard" && goal_heading_mode != "ignore")
+    fail("planner.goal_heading_mode must be one of 'soft', 'hard', 'ignore', got '" + goal_heading_mode + "'");
+  require_in_range("planner.goal_heading_tolerance", goal_heading_tolerance, 0.0, kPi, "rad");
+  if (distance_heuristic != "grid" && distance_heuristic != "euclidean")
+    fail("planner.distance_heuristic must be 'grid' or 'euclidean', got '" + distance_heuristic + "'");
+  require_finite("planner.heuristic_inflation", heuristic_inflation, "-");
+  if (!(heuristic_inflation >= 1.0))
+    fail("planner.heuristic_inflation must be >= 1 [-], got " + std::to_string(heuristic_inflation));
+  require_non_negative("planner.snap_tolerance", snap_tolerance, "m");
+  require_finite("planner.snap_tolerance", snap_tolerance, "m");
+  require_at_least("planner.max_expansions", max_expansions, 1);
+  require_positive("planner.time_limit", time_limit, "s");
+}
+
+namespace {
+
+constexpr std::uint32_t kNone = 0xFFFFFFFFu;
+constexpr int kSlots = 9;  // 8 edge headings + "start heading"
+
+/// Is the in-place rotation from heading `from` to `to` [rad] free, judged at
+/// the 45 deg slots strictly inside the shorter arc (either arc for a half
+/// turn)?  `mask` bit k: footprint free at heading k*pi/4.
+bool turn_free(std::uint8_t mask, double from, double to) {
+  if (mask == 0xFF) return true;
+  const double delta = wrap_angle(to - from);
+  auto arc_ok = [&](double span) {  // span signed, |span| <= pi
+    for (int k = 0; k < 8; ++k) {
+      const double t = wrap_angle(detail::slot_heading(k) - from);
+      const bool inside = span > 0 ? (t > 1e-12 && t < span - 1e-12) : (t < -1e-12 && t > span + 1e-12);
+      if (inside && !((mask >> k) & 1u)) return false;
+    }
+    return true;
+  };
+  if (std::abs(delta) >= kPi - 1e-12) return arc_ok(kPi) || arc_ok(-kPi);
+  return arc_ok(delta);
+}
+
+struct TurnTable {
+  std::array<std::array<std::uint8_t, 64>, 256> ok{};
+  TurnTable() {
+    for (int m = 0; m < 256; ++m)
+      for (int a = 0; a < 8; ++a)
+        for (int b = 0; b < 8; ++b)
+          ok[m][a * 8 + b] = turn_free(static_cast<std::uint8_t>(m), detail::slot_heading(a), detail::slot_heading(b));
+  }
+};
+const TurnTable& turn_table() {
+  static const TurnTable t;
+  return t;
+}
+
+struct HeapEntry {
+  double f;
+  double g;
+  std::uint32_t s;
+};
+struct HeapLess {  // std heap is a max-heap: "less" = lower priority
+  bool operator()(const HeapEntry& a, const HeapEntry& b) const {
+    if (a.f != b.f) return a.f > b.f;
+    if (a.g != b.g) return a.g < b.g;  // ties: deeper first
+    return a.s > b.s;
+  }
+};
+
+/// Per-thread search buffers, reused across queries.  Invariant between
+/// queries: every g entry is +inf (reset via the touched list).
+struct Workspace {
+  std::vector<double> g;
+  std::vector<std::uint32_t> parent;
+  std::vector<std::uint32_t> touched;
+  std::vector<HeapEntry> heap;
+  void ensure(std::size_t n) {
+    if (g.size() < n) {
+      g.resize(n, kInf);
+      parent.resize(n, kNone);
+    }
+  }
+  void reset() {
+    for (auto s : touched) g[s] = kInf;
+    touched.clear();
+    heap.clear();
+  }
+  std::size_t bytes() const {
+    return g.capacity() * sizeof(double) + parent.capacity() * 4 + touched.capacity() * 4 +
+           heap.capacity() * sizeof(HeapEntry);
+  }
+};
+thread_local Workspace tls_workspace;
+
+struct WorkspaceGuard {
+  Workspace& w;
+  ~WorkspaceGuard() { w.reset(); }
+};
+
+/// Everything a query needs, precomputed once.
+struct Query {
+  const TraversabilityGraph& G;
+  const PlannerConfig& cfg;
+  int D;
+  int s = -1, t = -1;           // start and goal vertex
+  bool has_start_heading = false;
+  double start_heading = 0.0;
+  bool has_goal_heading = false;
+  double goal_heading = 0.0;
+  bool hard = false, soft = false;
+  double w_dist, w_psi, w_terrain, beta, eps, w_h;
+  bool grid_h;
+  std::array<int, 26> slot{};
+  std::array<double, 26> ux{}, uy{};  // unit xy direction of each lattice direction (0 for vertical)
+  std::array<std::array<double, kSlots>, kSlots> turn{};  // [rad] |turn| from slot a to slot b
+  std::array<std::uint8_t, 8> start_turn_ok{};
+  std::array<double, kSlots> h_head{};    // heuristic heading term per slot
+  std::array<double, kSlots> terminal{};  // goal terminal cost per arrival slot (inf = not a goal)
+  std::array<double, kSlots> final_turn{};  // [rad] signed in-place goal turn per arrival slot
+  Eigen::Vector3d pg;
+
+  Query(const TraversabilityGraph& g, const PlannerConfig& c) : G(g), cfg(c), D(g.num_dirs) {}
+
+  double slot_angle(int k) const { return k < 8 ? detail::slot_heading(k) : start_heading; }
+
+  double dist_h(int v) const {
+    const double dx = std::abs(G.positions(v, 0) - pg.x()), dy = std::abs(G.positions(v, 1) - pg.y()),
+                 dz = std::abs(G.positions(v, 2) - pg.z());
+    if (!grid_h) return std::sqrt(dx * dx + dy * dy + dz * dz);
+    if (G.kind == GraphKind::Ground) {
+      // Octile xy distance: the shortest 8-connected lattice path; 3D edge
+      // lengths are never shorter than their xy run.
+      const double a = std::max(dx, dy), b = std::min(dx, dy);
+      return a + (std::sqrt(2.0) - 1.0) * b;
+    }
+    double m[3] = {dx, dy, dz};
+    std::sort(m, m + 3);
+    return m[2] + (std::sqrt(2.0) - 1.0) * m[1] + (std::sqrt(3.0) - std::sqrt(2.0)) * m[0];
+  }
+
+  double h(int v, int k) const { return eps * (w_dist * dist_h(v) + w_h * h_head[k]); }
+
+  /// C_slope of leaving v along lattice direction d (Eq. 5, made >= 0).
+  double terrain(int v, int d) const {
+    if (w_terrain == 0.0) return 0.0;
+    const double th = G.slope[v];
+    if (th == 0.0) return 0.0;
+    const double nx = G.normals(v, 0), ny = G.normals(v, 1);
+    const double nxy = std::sqrt(nx * nx + ny * ny);
+    double cosphi = 0.0;  // cos of the angle between the move and the uphill direction
+    if (nxy > 1e-12) cosphi = -(ux[d] * nx + uy[d] * ny) / nxy;
+    return w_terrain * std::sin(th) * (1.0 + beta * cosphi);
+  }
+
+  double edge_len(int v, int n) const {
+    return (G.positions.row(n) - G.positions.row(v)).norm();
+  }
+
+  bool turn_allowed(int v, int a, int b) const {
+    const std::uint8_t m = G.heading_mask[v];
+    if (m == 0xFF || a == b) return true;
+    if (a < 8) return turn_table().ok[m][a * 8 + b] != 0;
+    if (!has_start_heading) return true;
+    return b < 8 ? start_turn_ok[b] != 0 : true;
+  }
+};
+
+}  // namespace
+
+PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, const Eigen::Vector3d& goal,
+                std::optional<double> start_heading, std::optional<double> goal_heading,
+                const std::string& algorithm, const PlannerConfig& cfg) {
+  const auto t0 = std::chrono::steady_clock::now();
+  auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
+  cfg.validate();
+  const bool heading_search = algorithm == "heading_astar" || algorithm == "dijkstra";
+  if (!heading_search && algorithm != "astar")
+    validation::fail("algorithm must be one of 'heading_astar', 'astar', 'dijkstra', got '" + algorithm + "'");
+  auto fmt_point = [](const Eigen::Vector3d& p) {
+    std::ostringstream o;
+    o.precision(6);
+    o << "(" << p.x() << ", " << p.y() << ", " << p.z() << ")";
+    return o.str();
+  };
+  if (!start.allFinite()) validation::fail("start must be finite [m], got " + fmt_point(start));
+  if (!goal.allFinite()) validation::fail("goal must be finite [m], got " + fmt_point(goal));
+  if (start_heading && !std::isfinite(*start_heading))
+    validation::fail("start_heading must be finite [rad], got " + std::to_string(*start_heading));
+  if (goal_heading && !std::isfinite(*goal_heading))
+    validation::fail("goal_heading must be finite [rad], got " + std::to_string(*goal_heading));
+
+  PlanResult res;
+  res.algorithm = algorithm;
+  const int V = G.num_vertices();
+  if (static_cast<double>(V) * kSlots + 1 >= 4.0e9) validation::fail("graph too large for 32-bit search states");
+
+  // Snap the endpoints.
+  auto snap_message = [&](const char* which, const Eigen::Vector3d& p, double d) {
+    std::ostringstream o;
+    o.precision(4);
+    o << which << " " << fmt_point(p) << " is ";
+    if (V == 0)
+      o << "not on valid terrain: the graph is empty";
+    else
+      o << d << " m from the nearest valid vertex (snap_tolerance " << cfg.snap_tolerance << " m)";
+    return o.str();
+  };
+  double ds = kInf, dg = kInf;
+  res.start_vertex = G.nearest_vertex(start, cfg.snap_tolerance, &ds);
+  res.start_distance = ds;
+  if (res.start_vertex < 0) {
+    res.status = PlanStatus::StartInvalid;
+    res.message = snap_message("start", start, ds);
+    res.time_s = elapsed();
+    return res;
+  }
+  res.goal_vertex = G.nearest_vertex(goal, cfg.snap_tolerance, &dg);
+  res.goal_distance = dg;
+  if (res.goal_vertex < 0) {
+    res.status = PlanStatus::GoalInvalid;
+    res.message = snap_message("goal", goal, dg);
+    res.time_s = elapsed();
+    return res;
+  }
+
+  Query q(G, cfg);
+  q.s = res.start_vertex;
+  q.t = res.goal_vertex;
+  q.pg = G.positions.row(q.t).transpose();
+  q.has_start_heading = start_heading.has_value();
+  q.start_heading = start_heading ? wrap_angle(*start_heading) : 0.0;
+  q.has_goal_heading = goal_heading.has_value() && cfg.goal_heading_mode != "ignore";
+  q.goal_heading = goal_heading ? wrap_angle(*goal_heading) : 0.0;
+  q.hard = q.has_goal_heading && cfg.goal_heading_mode == "hard";
+  q.soft = q.has_goal_heading && cfg.goal_heading_mode == "soft";
+  q.w_dist = G.config.distance_weight;
+  q.w_psi = cfg.heading_weight;
+  q.w_terrain = cfg.terrain_weight;
+  q.beta = cfg.uphill_bias;
+  q.eps = algorithm == "dijkstra" ? 0.0 : cfg.heuristic_inflation;
+  q.w_h = algorithm == "astar" ? 0.0 : std::min(cfg.goal_heading_weight, cfg.heading_weight);
+  q.grid_h = cfg.distance_heuristic == "grid";
+  for (int d = 0; d < q.D; ++d) {
+    q.slot[d] = G.direction_slot(d);
+    const Eigen::Vector3i o = G.direction(d);
+    const double n = std::hypot(double(o.x()), double(o.y()));
+    q.ux[d] = n > 0 ? o.x() / n : 0.0;
+    q.uy[d] = n > 0 ? o.y() / n : 0.0;
+  }
+
+  if (q.has_start_heading && !G.footprint_free(q.s, q.start_heading)) {
+    res.status = PlanStatus::StartInvalid;
+    std::ostringstream o;
+    o << "start heading " << q.start_heading << " rad puts the robot's footprint into an obstacle at vertex " << q.s
+      << " (clearance " << G.clearance[q.s] << " m)";
+    res.message = o.str();
+    res.time_s = elapsed();
+    return res;
+  }
+
+  // Per-slot tables.
+  for (int a = 0; a < kSlots; ++a)
+    for (int b = 0; b < kSlots; ++b) {
+      const bool a_def = a < 8 || q.has_start_heading;
+      q.turn[a][b] = (a == b || !a_def || b == 8) ? 0.0 : std::abs(wrap_angle(q.slot_angle(b) - q.slot_angle(a)));
+    }
+  for (int b = 0; b < 8; ++b)
+    q.start_turn_ok[b] = turn_free(G.heading_mask[q.s], q.start_heading, detail::slot_heading(b));
+  const bool can_turn_at_goal = q.hard && cfg.goal_turn_in_place && G.robot.omnidirectional &&
+                                G.footprint_free(q.t, q.goal_heading);
+  for (int k = 0; k < kSlots; ++k) {
+    const bool defined = k < 8 || q.has_start_heading;
+    const double dpsi = defined ? std::abs(wrap_angle(q.slot_angle(k) - q.goal_heading)) : 0.0;
+    q.final_turn[k] = 0.0;
+    if (!q.has_goal_heading) {
+      q.h_head[k] = 0.0;
+      q.terminal[k] = 0.0;
+    } else if (q.soft) {
+      q.h_head[k] = dpsi;
+      q.terminal[k] = cfg.goal_heading_weight * dpsi;
+    } else {  // hard
+      q.h_head[k] = std::max(0.0, dpsi - cfg.goal_heading_tolerance);
+      if (dpsi <= cfg.goal_heading_tolerance) {
+        q.terminal[k] = 0.0;
+      } else if (can_turn_at_goal && turn_free(G.heading_mask[q.t], q.slot_angle(k), q.goal_heading)) {
+        q.terminal[k] = cfg.heading_weight * dpsi;
+        q.final_turn[k] = wrap_angle(q.goal_heading - q.slot_angle(k));
+      } else {
+        q.terminal[k] = kInf;
+      }
+      if (!defined) q.final_turn[k] = 0.0;
+    }
+  }
+
+  Workspace& ws = tls_workspace;
+  WorkspaceGuard guard{ws};
+  const int D = q.D;
+  long long expansions = 0;
+  bool limit_hit = false;
+  std::string limit_msg;
+  auto over_limit = [&]() {
+    if (expansions >= cfg.max_expansions) {
+      limit_msg = "stopped after max_expansions = " + std::to_string(cfg.max_expansions) + " expansions";
+      return true;
+    }
+    if ((expansions & 4095) == 0 && elapsed() > cfg.time_limit) {
+      std::ostringstream o;
+      o << "stopped at time_limit = " << cfg.time_limit << " s after " << expansions << " expansions";
+      limit_msg = o.str();
+      return true;
+    }
+    return false;
+  };
+
+  // Reconstructed path as (vertex, slot) pairs, start first.
+  std::vector<std::pair<int, int>> states;
+  int goal_slot = -1;
+
+  if (heading_search) {
+    const std::size_t S = static_cast<std::size_t>(V) * kSlots;
+    const std::uint32_t GOAL = static_cast<std::uint32_t>(S);
+    ws.ensure(S + 1);
+    auto relax = [&](std::uint32_t st, double gnew, std::uint32_t par, double f) {
+      if (gnew < ws.g[st]) {
+        if (ws.g[st] == kInf) ws.touched.push_back(st);
+        ws.g[st] = gnew;
+        ws.parent[st] = par;
+        ws.heap.push_back({f, gnew, st});
+        std::push_heap(ws.heap.begin(), ws.heap.end(), HeapLess{});
+      }
+    };
+    const std::uint32_t s0 = static_cast<std::uint32_t>(q.s) * kSlots + 8;
+    relax(s0, 0.0, kNone, q.h(q.s, 8));
+    if (q.s == q.t && q.terminal[8] < kInf) relax(GOAL, q.terminal[8], s0, q.terminal[8]);
+    bool done = false;
+    while (!ws.heap.empty()) {
+      std::pop_heap(ws.heap.begin(), ws.heap.end(), HeapLess{});
+      const HeapEntry e = ws.heap.back();
+      ws.heap.pop_back();
+      if (e.g > ws.g[e.s]) continue;  // stale entry (lazy deletion)
+      if (e.s == GOAL) {
+        done = true;
+        break;
+      }
+      if (over_limit()) {
+        limit_hit = true;
+        break;
+      }
+      ++expansions;
+      const int v = static_cast<int>(e.s / kSlots), k = static_cast<int>(e.s % kSlots);
+      const std::int32_t* nb = &G.neighbors[static_cast<std::size_t>(v) * D];
+      for (int d = 0; d < D; ++d) {
+        const int n = nb[d];
+        if (n < 0) continue;
+        const int kn = q.slot[d] >= 0 ? q.slot[d] : k;
+        if (!q.turn_allowed(v, k, kn)) continue;
+        const double step = G.cost[n] + q.w_dist * q.edge_len(v, n) + q.w_psi * q.turn[k][kn] + q.terrain(v, d);
+        const double gnew = e.g + step;
+        const std::uint32_t sn = static_cast<std::uint32_t>(n) * kSlots + kn;
+        const bool improved = gnew < ws.g[sn];
+        relax(sn, gnew, e.s, gnew + q.h(n, kn));
+        if (improved && n == q.t && q.terminal[kn] < kInf) relax(GOAL, gnew + q.terminal[kn], sn, gnew + q.terminal[kn]);
+      }
+    }
+    res.expansions = expansions;
+    res.scratch_bytes = ws.bytes();
+    if (done) {
+      std::uint32_t st = ws.parent[GOAL];
+      goal_slot = static_cast<int>(st % kSlots);
+      while (st != kNone) {
+        states.emplace_back(static_cast<int>(st / kSlots), static_cast<int>(st % kSlots));
+        st = ws.parent[st];
+      }
+      std::reverse(states.begin(), states.end());
+    }
+  } else {  // vertex-only A*
+    ws.ensure(static_cast<std::size_t>(V));
+    auto relax = [&](std::uint32_t v, double gnew, std::uint32_t par, double f) {
+      if (gnew < ws.g[v]) {
+        if (ws.g[v] == kInf) ws.touched.push_back(v);
+        ws.g[v] = gnew;
+        ws.parent[v] = par;
+        ws.heap.push_back({f, gnew, v});
+        std::push_heap(ws.heap.begin(), ws.heap.end(), HeapLess{});
+      }
+    };
+    relax(static_cast<std::uint32_t>(q.s), 0.0, kNone, q.h(q.s, 8));
+    bool done = false;
+    while (!ws.heap.empty()) {
+      std::pop_heap(ws.heap.begin(), ws.heap.end(), HeapLess{});
+      const HeapEntry e = ws.heap.back();
+      ws.heap.pop_back();
+      if (e.g > ws.g[e.s]) continue;
+      if (static_cast<int>(e.s) == q.t) {
+        done = true;
+        break;
+      }
+      if (over_limit()) {
+        limit_hit = true;
+        break;
+      }
+      ++expansions;
+      const int v = static_cast<int>(e.s);
+      const std::int32_t* nb = &G.neighbors[static_cast<std::size_t>(v) * D];
+      for (int d = 0; d < D; ++d) {
+        const int n = nb[d];
+        if (n < 0) continue;
+        const double gnew = e.g + G.cost[n] + q.w_dist * q.edge_len(v, n) + q.terrain(v, d);
+        relax(static_cast<std::uint32_t>(n), gnew, e.s, gnew + q.h(n, 8));
+      }
+    }
+    res.expansions = expansions;
+    res.scratch_bytes = ws.bytes();
+    if (done) {
+      std::vector<int> vs;
+      for (std::uint32_t st = static_cast<std::uint32_t>(q.t); st != kNone; st = ws.parent[st])
+        vs.push_back(static_cast<int>(st));
+      std::reverse(vs.begin(), vs.end());
+      // Heading slots along the path: the slot of each incoming edge.
+      states.emplace_back(vs[0], 8);
+      for (std::size_t i = 1; i < vs.size(); ++i) {
+        int kn = states.back().second;
+        for (int d = 0; d < D; ++d)
+          if (G.neighbors[static_cast<std::size_t>(vs[i - 1]) * D + d] == vs[i]) {
+            if (q.slot[d] >= 0) kn = q.slot[d];
+            break;
+          }
+        states.emplace_back(vs[i], kn);
+      }
+      goal_slot = states.back().second;
+      if (q.terminal[goal_slot] == kInf) {
+        res.status = PlanStatus::NoPath;
+        std::ostringstream o;
+        o << "astar reached the goal with heading " << q.slot_angle(goal_slot)
+          << " rad, outside the hard goal heading tolerance, and cannot turn in place there; "
+             "astar has no heading state, use heading_astar";
+        res.message = o.str();
+        res.time_s = elapsed();
+        return res;
+      }
+    }
+  }
+
+  if (states.empty()) {
+    res.status = limit_hit ? PlanStatus::Limit : PlanStatus::NoPath;
+    res.message = limit_hit ? limit_msg
+                            : "no path: the search exhausted every state reachable from the start vertex " +
+                                  std::to_string(q.s) + " without reaching the goal vertex " + std::to_string(q.t);
+    res.time_s = elapsed();
+    return res;
+  }
+
+  // Path, headings and the Eq. 6 cost breakdown, evaluated the same way for
+  // every algorithm.
+  const std::size_t K = states.size();
+  res.path.resize(static_cast<Eigen::Index>(K), 3);
+  res.headings.resize(static_cast<Eigen::Index>(K));
+  res.vertices.resize(static_cast<Eigen::Index>(K));
+  double fallback = q.has_start_heading ? q.start_heading : (q.has_goal_heading ? q.goal_heading : 0.0);
+  if (!q.has_start_heading)
+    for (const auto& st : states)
+      if (st.second < 8) {
+        fallback = detail::slot_heading(st.second);
+        break;
+      }
+  for (std::size_t i = 0; i < K; ++i) {
+    const int v = states[i].first, k = states[i].second;
+    res.path.row(static_cast<Eigen::Index>(i)) = G.positions.row(v);
+    res.vertices[static_cast<Eigen::Index>(i)] = v;
+    res.headings[static_cast<Eigen::Index>(i)] = k < 8 ? detail::slot_heading(k) : fallback;
+    if (i == 0) continue;
+    const int u = states[i - 1].first, ku = states[i - 1].second;
+    int dir = -1;
+    for (int d = 0; d < D; ++d)
+      if (G.neighbors[static_cast<std::size_t>(u) * D + d] == v) {
+        dir = d;
+        break;
+      }
+    res.cost_base += G.cost[v] + q.w_dist * q.edge_len(u, v);
+    res.cost_heading += q.w_psi * q.turn[ku][k];
+    res.cost_slope += q.terrain(u, dir);
+  }
+  res.cost_heading += q.terminal[goal_slot];
+  res.goal_turn = q.final_turn[goal_slot];
+  if (res.goal_turn != 0.0) res.headings[static_cast<Eigen::Index>(K - 1)] = q.goal_heading;
+  else if (q.hard && goal_slot == 8 && !q.has_start_heading) res.headings[static_cast<Eigen::Index>(K - 1)] = q.goal_heading;
+  res.cost = res.cost_base + res.cost_heading + res.cost_slope;
+  res.status = PlanStatus::Found;
+  std::ostringstream o;
+  o << "found a path of " << K << " vertices, cost " << res.cost << ", after " << expansions << " expansions";
+  res.message = o.str();
+  res.time_s = elapsed();
+  return res;
+}
+
+}  // namespace mmnav
