@@ -516,7 +516,7 @@ def rollout(path_or_plan: PathLike, robot: RobotProfile, config: Optional[Contro
             z, nx, ny, nz = surf.ground(x, y, z)
             roll, pitch = roll_pitch_from_normal(nx, ny, nz, yaw)
         elif not ref._flat_z:
-            z = _path_z_xy(ref, x, y, zst, zwin)
+            z = _path_z_xy(ref, x, y, zst, math.inf)  # first call: the whole path (earliest on ties)
         else:
             z = ref._pz[0]
     flat = ref._flat_z

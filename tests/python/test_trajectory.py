@@ -288,6 +288,15 @@ def test_path_z_without_terrain_follows_the_path():
     assert "omni" in set(tr.model[before & (tr.position[:, 0] > 1.5)].tolist())  # the z step switches
 
 
+def test_initial_state_far_along_a_sloped_path_takes_the_path_z():
+    xs = np.linspace(0, 10, 101)
+    path = np.column_stack([xs, 0 * xs, 0.1 * xs])
+    tr = rollout(path, ARTABAN, initial_state=RobotState(position=[6.0, 0.0, 0.0]))
+    assert tr.position[0, 2] == pytest.approx(0.6)
+    assert tr.progress[0] == pytest.approx(math.hypot(6.0, 0.6), abs=0.05)
+    np.testing.assert_allclose(tr.position[:, 2], 0.1 * tr.position[:, 0], atol=1e-9)
+
+
 # --------------------------------------------------------------------------- exports
 @pytest.fixture(scope="module")
 def traj():
