@@ -1,0 +1,511 @@
+// Heading-aware A*: optimality against a brute-force Dijkstra written here
+// over the explicit (vertex, incoming edge) state graph, the documented cost
+// properties, goal-heading modes, the doorway scenario, statuses and threads.
+#include "mmnav/graph.hpp"
+#include "mmnav/heading_astar.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <functional>
+#include <queue>
+#include <random>
+#include <thread>
+#include <vector>
+
+using namespace mmnav;
+
+namespace {
+
+using Mask = Eigen::Matrix<std::uint8_t, Eigen::Dynamic, Eigen::Dynamic>;
+
+double wrap(double a) {
+  while (a > M_PI) a -= 2 * M_PI;
+  while (a <= -M_PI) a += 2 * M_PI;
+  return a;
+}
+
+Points3 to_points(const std::vector<Eigen::Vector3d>& v) {
+  Points3 p(static_cast<Eigen::Index>(v.size()), 3);
+  for (std::size_t i = 0; i < v.size(); ++i) p.row(static_cast<Eigen::Index>(i)) = v[i].transpose();
+  return p;
+}
+
+void add_wall(std::vector<Eigen::Vector3d>& pts, double xa, double ya, double xb, double yb) {
+  const double len = std::hypot(xb - xa, yb - ya);
+  const int n = std::max(1, static_cast<int>(std::ceil(len / 0.05)));
+  for (int i = 0; i <= n; ++i)
+    for (double z = 0.0; z <= 1.0; z += 0.1) pts.emplace_back(xa + (xb - xa) * i / n, ya + (yb - ya) * i / n, z);
+}
+
+// ---------------------------------------------------------------- reference
+// Brute-force Dijkstra over the explicit state graph: one state per directed
+// edge (the robot has just arrived through it), plus the start.  Headings
+// come from atan2 of the edge vectors; nothing is shared with the planner.
+struct RefResult {
+  bool found = false;
+  double cost = INFINITY;
+};
+
+bool ref_turn_ok(std::uint8_t mask, double from, double to) {
+  if (mask == 0xFF) return true;
+  const double delta = wrap(to - from);
+  auto arc = [&](double span) {
+    for (int k = 0; k < 8; ++k) {
+      const double t = wrap(k * M_PI / 4 - from);
+      const bool inside = span > 0 ? (t > 1e-9 && t < span - 1e-9) : (t < -1e-9 && t > span + 1e-9);
+      if (inside && !((mask >> k) & 1u)) return false;
+    }
+    return true;
+  };
+  if (std::abs(delta) > M_PI - 1e-9) return arc(M_PI) || arc(-M_PI);
+  return arc(delta);
+}
+
+RefResult brute_force(const TraversabilityGraph& g, int s, int t, std::optional<double> psi_s,
+                      std::optional<double> psi_g, const PlannerConfig& c) {
+  const auto E = g.edges();
+  const int ne = static_cast<int>(E.rows());
+  std::vector<std::vector<int>> out(g.num_vertices());
+  for (int e = 0; e < ne; ++e) out[E(e, 0)].push_back(e);
+  auto heading_of = [&](int e) {
+    const double dx = g.positions(E(e, 1), 0) - g.positions(E(e, 0), 0);
+    const double dy = g.positions(E(e, 1), 1) - g.positions(E(e, 0), 1);
+    return std::atan2(dy, dx);
+  };
+  auto step = [&](int e) {
+    const int u = E(e, 0), v = E(e, 1);
+    const Eigen::Vector3d d = (g.positions.row(v) - g.positions.row(u)).transpose();
+    double slope = 0;
+    const double nx = g.normals(u, 0), ny = g.normals(u, 1), nxy = std::hypot(nx, ny);
+    const double dxy = std::hypot(d.x(), d.y());
+    if (nxy > 1e-12 && dxy > 0) {
+      const double cosphi = -(d.x() * nx + d.y() * ny) / (dxy * nxy);
+      slope = c.terrain_weight * std::sin(g.slope[u]) * (1 + c.uphill_bias * cosphi);
+    }
+    return g.cost[v] + g.config.distance_weight * d.norm() + slope;
+  };
+  const bool soft = psi_g && c.goal_heading_mode == "soft";
+  const bool hard = psi_g && c.goal_heading_mode == "hard";
+  auto terminal = [&](std::optional<double> arrival) -> double {
+    if (!soft && !hard) return 0.0;
+    if (!arrival) return 0.0;
+    const double dpsi = std::abs(wrap(*arrival - *psi_g));
+    if (soft) return c.goal_heading_weight * dpsi;
+    if (dpsi <= c.goal_heading_tolerance) return 0.0;
+    if (c.goal_turn_in_place && g.robot.omnidirectional && g.footprint_free(t, *psi_g) &&
+        ref_turn_ok(g.heading_mask[t], *arrival, *psi_g))
+      return c.heading_weight * dpsi;
+    return INFINITY;
+  };
+  // State ne = start.
+  std::vector<double> dist(ne + 1, INFINITY);
+  using Item = std::pair<double, int>;
+  std::priority_queue<Item, std::vector<Item>, std::greater<Item>> pq;
+  dist[ne] = 0;
+  pq.push({0.0, ne});
+  double best = INFINITY;
+  while (!pq.empty()) {
+    auto [d, st] = pq.top();
+    pq.pop();
+    if (d > dist[st]) continue;
+    const int v = st == ne ? s : E(st, 1);
+    std::optional<double> psi = st == ne ? psi_s : std::optional<double>(heading_of(st));
+    if (v == t) best = std::min(best, d + terminal(psi));
+    for (int e : out[v]) {
+      const double h = heading_of(e);
+      double turn = 0;
+      if (psi) {
+        if (!ref_turn_ok(g.heading_mask[v], *psi, h)) continue;
+        turn = std::abs(wrap(h - *psi));
+      }
+      const double nd = d + step(e) + c.heading_weight * turn;
+      if (nd < dist[e]) {
+        dist[e] = nd;
+        pq.push({nd, e});
+      }
+    }
+  }
+  return {std::isfinite(best), best};
+}
+
+// Plain Dijkstra over vertices with edge cost c(v) + w_dist * l.
+double vertex_dijkstra(const TraversabilityGraph& g, int s, int t) {
+  const auto E = g.edges();
+  std::vector<std::vector<int>> out(g.num_vertices());
+  for (int e = 0; e < E.rows(); ++e) out[E(e, 0)].push_back(e);
+  std::vector<double> dist(g.num_vertices(), INFINITY);
+  using Item = std::pair<double, int>;
+  std::priority_queue<Item, std::vector<Item>, std::greater<Item>> pq;
+  dist[s] = 0;
+  pq.push({0, s});
+  while (!pq.empty()) {
+    auto [d, v] = pq.top();
+    pq.pop();
+    if (d > dist[v]) continue;
+    for (int e : out[v]) {
+      const int n = E(e, 1);
+      const double nd = d + g.cost[n] + g.config.distance_weight * (g.positions.row(n) - g.positions.row(v)).norm();
+      if (nd < dist[n]) {
+        dist[n] = nd;
+        pq.push({nd, n});
+      }
+    }
+  }
+  return dist[t];
+}
+
+RobotProfile small_robot() {
+  RobotProfile r;
+  r.length = 0.3;
+  r.width = 0.15;
+  r.height = 0.5;
+  r.max_step = 0.12;
+  return r;
+}
+
+// A random small terrain: bumpy heights with some cliffs, holes and clutter.
+TraversabilityGraph random_graph(std::mt19937& rng, bool omni) {
+  std::uniform_int_distribution<int> un(5, 11);
+  const int nx = un(rng), ny = un(rng);
+  std::uniform_real_distribution<double> u01(0.0, 1.0);
+  Eigen::MatrixXd z(ny, nx);
+  for (int iy = 0; iy < ny; ++iy)
+    for (int ix = 0; ix < nx; ++ix) {
+      z(iy, ix) = 0.03 * ix + 0.05 * std::sin(1.3 * iy) + (u01(rng) < 0.08 ? 0.3 : 0.0);
+      if (u01(rng) < 0.07) z(iy, ix) = NAN;
+    }
+  std::vector<Eigen::Vector3d> pts;
+  const int n_obs = std::uniform_int_distribution<int>(0, 6)(rng);
+  for (int i = 0; i < n_obs; ++i)
+    pts.emplace_back(u01(rng) * nx * 0.1, u01(rng) * ny * 0.1, 0.2 + 0.2 * u01(rng));
+  const auto map = heightmap_to_map(z, Mask(), 0.1, 0.0, 0.0, to_points(pts));
+  RobotProfile r = small_robot();
+  r.omnidirectional = omni;
+  r.unicycle = true;
+  r.max_slope = 1.2;  // keep most bumpy cells; slope still enters the costs
+  GraphConfig gc;
+  gc.collision_penalty = 2.0 * u01(rng);
+  gc.collision_decay = 0.05 + 0.3 * u01(rng);
+  gc.slope_weight = u01(rng);
+  gc.distance_weight = 0.5 + u01(rng);
+  gc.clearance_search_radius = 0.4;
+  return build_graph(map, r, gc);
+}
+
+}  // namespace
+
+TEST(HeadingAstar, EqualsDijkstraAndTheExplicitStateBruteForceOnRandomGraphs) {
+  std::mt19937 rng(2024);
+  std::uniform_real_distribution<double> u01(0.0, 1.0), uh(-M_PI, M_PI);
+  int found = 0, compared = 0;
+  const char* modes[] = {"soft", "hard", "ignore"};
+  for (int trial = 0; trial < 300; ++trial) {
+    const bool omni = trial % 2 == 0;
+    const auto g = random_graph(rng, omni);
+    if (g.num_vertices() < 2) continue;
+    std::uniform_int_distribution<int> uv(0, g.num_vertices() - 1);
+    const int s = uv(rng), t = uv(rng);
+    PlannerConfig c;
+    c.heading_weight = 2.0 * u01(rng);
+    c.terrain_weight = 2.0 * u01(rng);
+    c.uphill_bias = u01(rng);
+    c.goal_heading_weight = 2.0 * u01(rng);
+    c.goal_heading_mode = modes[trial % 3];
+    c.goal_heading_tolerance = 0.8 * u01(rng);
+    c.distance_heuristic = trial % 4 < 2 ? "grid" : "euclidean";
+    c.snap_tolerance = 1e-6;
+    std::optional<double> hs, hg;
+    if (u01(rng) < 0.6) hs = uh(rng);
+    if (u01(rng) < 0.7) hg = uh(rng);
+    const Eigen::Vector3d ps = g.positions.row(s).transpose(), pt = g.positions.row(t).transpose();
+    const auto a = plan(g, ps, pt, hs, hg, "heading_astar", c);
+    const auto d = plan(g, ps, pt, hs, hg, "dijkstra", c);
+    if (hs && !g.footprint_free(s, *hs)) {
+      EXPECT_EQ(a.status, PlanStatus::StartInvalid);
+      continue;
+    }
+    const auto ref = brute_force(g, s, t, hs, hg, c);
+    ++compared;
+    ASSERT_EQ(a.found(), ref.found) << "trial " << trial << " " << a.message;
+    ASSERT_EQ(d.found(), ref.found) << "trial " << trial;
+    if (!ref.found) {
+      EXPECT_EQ(a.status, PlanStatus::NoPath);
+      continue;
+    }
+    ++found;
+    EXPECT_NEAR(a.cost, ref.cost, 1e-9 * (1 + ref.cost)) << "trial " << trial;
+    EXPECT_NEAR(d.cost, ref.cost, 1e-9 * (1 + ref.cost)) << "trial " << trial;
+    EXPECT_NEAR(a.cost, a.cost_base + a.cost_heading + a.cost_slope, 1e-12 * (1 + a.cost));
+    EXPECT_LE(a.expansions, d.expansions);
+    EXPECT_EQ(a.vertices[0], s);
+    EXPECT_EQ(a.vertices[a.vertices.size() - 1], t);
+    // Consecutive path vertices are graph edges.
+    for (Eigen::Index i = 1; i < a.vertices.size(); ++i) {
+      bool edge = false;
+      for (int k = 0; k < 8; ++k) edge |= g.neighbors[static_cast<std::size_t>(a.vertices[i - 1]) * 8 + k] == a.vertices[i];
+      EXPECT_TRUE(edge);
+    }
+  }
+  EXPECT_GT(compared, 200);
+  EXPECT_GT(found, 100);
+}
+
+TEST(HeadingAstar, WithoutHeadingAndSlopeTermsEqualsPlainVertexDijkstra) {
+  std::mt19937 rng(99);
+  int exact_cases = 0;
+  for (int trial = 0; trial < 200; ++trial) {
+    const auto g = random_graph(rng, true);
+    if (g.num_vertices() < 2) continue;
+    std::uniform_int_distribution<int> uv(0, g.num_vertices() - 1);
+    const int s = uv(rng), t = uv(rng);
+    PlannerConfig c;
+    c.heading_weight = 0.0;
+    c.terrain_weight = 0.0;
+    c.goal_heading_weight = 0.0;
+    const double ref = vertex_dijkstra(g, s, t);
+    // Heading-dependent vertices forbid turning through blocked headings,
+    // which only the heading state can see: there the vertex Dijkstra is a
+    // lower bound; with every heading free the costs are equal.
+    bool all_free = true;
+    for (auto m : g.heading_mask) all_free &= m == 0xFF;
+    for (const char* alg : {"heading_astar", "astar", "dijkstra"}) {
+      const auto r = plan(g, g.positions.row(s).transpose(), g.positions.row(t).transpose(), std::nullopt,
+                          std::nullopt, alg, c);
+      const bool exact = all_free || std::string(alg) == "astar";
+      if (std::isinf(ref)) {
+        EXPECT_EQ(r.status, PlanStatus::NoPath) << alg;
+      } else if (exact) {
+        ASSERT_TRUE(r.found()) << alg << " " << r.message;
+        EXPECT_NEAR(r.cost, ref, 1e-9 * (1 + ref)) << alg << " trial " << trial;
+        ++exact_cases;
+      } else if (r.found()) {
+        EXPECT_GE(r.cost, ref - 1e-9 * (1 + ref)) << alg << " trial " << trial;
+      }
+    }
+  }
+  EXPECT_GT(exact_cases, 150);
+}
+
+namespace {
+// 10 x 10 m room, a 0.2 m thick wall at x = 5 with a 0.70 m door at y = 5.
+TraversabilityGraph doorway_graph(const RobotProfile& robot) {
+  std::vector<Eigen::Vector3d> pts;
+  for (double x = 4.9; x < 5.11; x += 0.05) {
+    add_wall(pts, x, 0.0, x, 4.65);
+    add_wall(pts, x, 5.35, x, 10.0);
+  }
+  const Eigen::MatrixXd z = Eigen::MatrixXd::Zero(100, 100);
+  return build_graph(heightmap_to_map(z, Mask(), 0.1, 0.0, 0.0, to_points(pts)), robot);
+}
+
+double total_turning(const PlanResult& r) {
+  double s = 0;
+  for (Eigen::Index i = 1; i < r.headings.size(); ++i) s += std::abs(wrap(r.headings[i] - r.headings[i - 1]));
+  return s;
+}
+}  // namespace
+
+TEST(HeadingAstar, DoorwayPassableOnlyAlignedAndWithLessTurningThanAstar) {
+  const RobotProfile artaban = RobotProfile::builtin("artaban");
+  const auto g = doorway_graph(artaban);
+  PlannerConfig c;
+  c.heading_weight = 0.3;
+  const Eigen::Vector3d s(2.0, 2.0, 0.0), t(8.0, 8.5, 0.0);
+  const auto a = plan(g, s, t, 0.0, std::nullopt, "heading_astar", c);
+  ASSERT_TRUE(a.found()) << a.message;
+  bool crossed = false;
+  for (Eigen::Index i = 0; i < a.path.rows(); ++i) {
+    const int v = a.vertices[i];
+    // Every path vertex is free for its heading (exact FCL check).
+    EXPECT_TRUE(g.footprint_free(v, a.headings[i])) << "vertex " << v;
+    if (std::abs(a.path(i, 0) - 5.0) < 0.15) {
+      crossed = true;
+      EXPECT_NEAR(std::abs(wrap(a.headings[i])), 0.0, 1e-9);  // aligned with the door axis (+x)
+      EXPECT_LT(std::abs(a.path(i, 1) - 5.0), 0.35);
+    }
+  }
+  EXPECT_TRUE(crossed);
+  const auto b = plan(g, s, t, 0.0, std::nullopt, "astar", c);
+  ASSERT_TRUE(b.found()) << b.message;
+  EXPECT_LT(total_turning(a), total_turning(b));
+  EXPECT_LE(a.cost, b.cost + 1e-9);  // heading_astar is optimal under the full Eq. 6 cost
+
+  RobotProfile wide = artaban;
+  wide.width = 0.8;
+  const auto gw = doorway_graph(wide);
+  const auto w = plan(gw, s, t, std::nullopt, std::nullopt, "heading_astar", c);
+  EXPECT_EQ(w.status, PlanStatus::NoPath) << w.message;
+}
+
+TEST(HeadingAstar, UphillCostsMoreThanTheSameRouteDownhill) {
+  // A 15 deg ramp along +x.
+  const int nx = 40, ny = 8;
+  Eigen::MatrixXd z(ny, nx);
+  for (int iy = 0; iy < ny; ++iy)
+    for (int ix = 0; ix < nx; ++ix) z(iy, ix) = std::tan(15 * M_PI / 180) * (ix + 0.5) * 0.1;
+  const auto g = build_graph(heightmap_to_map(z, Mask(), 0.1, 0.0, 0.0, Points3(0, 3)), small_robot());
+  const Eigen::Vector3d lo(0.55, 0.45, z(4, 5)), hi(3.45, 0.45, z(4, 34));
+  const PlannerConfig c;
+  const auto up = plan(g, lo, hi, std::nullopt, std::nullopt, "heading_astar", c);
+  const auto down = plan(g, hi, lo, std::nullopt, std::nullopt, "heading_astar", c);
+  ASSERT_TRUE(up.found() && down.found());
+  EXPECT_GT(up.cost_slope, down.cost_slope);
+  EXPECT_GT(up.cost, down.cost);
+  EXPECT_GE(down.cost_slope, 0.0);
+  // The exact form: (1 +- beta) sin(theta) per step along the fall line.
+  const double steps = 29;
+  EXPECT_NEAR(up.cost_slope, steps * c.terrain_weight * std::sin(15 * M_PI / 180) * (1 + c.uphill_bias), 1e-6);
+  EXPECT_NEAR(down.cost_slope, steps * c.terrain_weight * std::sin(15 * M_PI / 180) * (1 - c.uphill_bias), 1e-6);
+}
+
+TEST(HeadingAstar, HardGoalHeadingIsHonoured) {
+  const Eigen::MatrixXd z = Eigen::MatrixXd::Zero(30, 30);
+  PlannerConfig c;
+  c.goal_heading_mode = "hard";
+  c.goal_heading_tolerance = 0.05;
+  const Eigen::Vector3d s(0.55, 1.55, 0.0), t(2.55, 1.55, 0.0);
+  for (bool omni : {false, true}) {
+    RobotProfile r = small_robot();
+    r.omnidirectional = omni;
+    const auto g = build_graph(heightmap_to_map(z, Mask(), 0.1, 0.0, 0.0, Points3(0, 3)), r);
+    for (double goal_heading : {M_PI / 2, M_PI, -3 * M_PI / 4}) {
+      const auto a = plan(g, s, t, 0.0, goal_heading, "heading_astar", c);
+      ASSERT_TRUE(a.found()) << a.message;
+      EXPECT_NEAR(wrap(a.headings[a.headings.size() - 1] - goal_heading), 0.0, c.goal_heading_tolerance + 1e-12);
+      if (omni) {
+        // It drives straight and turns in place at the goal, paying for the turn.
+        EXPECT_NEAR(a.goal_turn, wrap(goal_heading - 0.0), 1e-12);
+        EXPECT_NEAR(a.cost_heading, c.heading_weight * std::abs(goal_heading), 1e-9);
+      } else {
+        EXPECT_EQ(a.goal_turn, 0.0);  // a unicycle must arrive aligned
+      }
+    }
+  }
+}
+
+TEST(HeadingAstar, UsesTheRampToReachTheBridgeDeck) {
+  // Ground z = 0 over x in [0, 6) m, y in [0, 1.2) m; a deck at z = 0.8 over
+  // x in [3, 4) reached only by a 21.8 deg ramp along x in [1, 3) on y >= 0.6.
+  const double res = 0.1;
+  const int nx = 60, ny = 12;
+  TraversabilityMap m;
+  auto& gr = m.grid;
+  gr.resolution = res;
+  gr.nx = nx;
+  gr.ny = ny;
+  gr.cell_start = Eigen::VectorXi::Zero(nx * ny + 1);
+  std::vector<int> cell;
+  std::vector<double> elev, slope;
+  for (int iy = 0; iy < ny; ++iy)
+    for (int ix = 0; ix < nx; ++ix) {
+      const double x = (ix + 0.5) * res;
+      auto add = [&](double zz, double s) {
+        cell.push_back(iy * nx + ix);
+        elev.push_back(zz);
+        slope.push_back(s);
+      };
+      if (x >= 1.0 && x < 3.0 && iy >= 6)
+        add(0.4 * (x - 1.0), std::atan(0.4));
+      else if (x >= 3.0 && x < 4.0) {
+        add(0.0, 0.0);
+        if (iy >= 6) add(0.8, 0.0);
+      } else
+        add(0.0, 0.0);
+      gr.cell_start[iy * nx + ix + 1] = static_cast<int>(cell.size());
+    }
+  const int L = static_cast<int>(cell.size());
+  gr.cell = Eigen::Map<Eigen::VectorXi>(cell.data(), L);
+  gr.elevation = Eigen::Map<Eigen::VectorXd>(elev.data(), L);
+  gr.slope = Eigen::Map<Eigen::VectorXd>(slope.data(), L);
+  gr.normal.resize(L, 3);
+  for (int l = 0; l < L; ++l) gr.normal.row(l) << -std::sin(slope[l]), 0.0, std::cos(slope[l]);
+  gr.label = LabelVector::Zero(L);
+  RobotProfile r = small_robot();
+  r.max_step = 0.1;
+  const auto g = build_graph(m, r);
+  const auto a = plan(g, {0.35, 0.35, 0.0}, {3.55, 0.95, 0.8}, std::nullopt, std::nullopt, "heading_astar", {});
+  ASSERT_TRUE(a.found()) << a.message;
+  EXPECT_NEAR(a.path(a.path.rows() - 1, 2), 0.8, 1e-12);
+  bool on_ramp = false;
+  for (Eigen::Index i = 0; i < a.path.rows(); ++i) on_ramp |= a.path(i, 2) > 0.2 && a.path(i, 2) < 0.6;
+  EXPECT_TRUE(on_ramp);
+  // Under the deck is a different vertex, reached without the ramp.
+  const auto b = plan(g, {0.35, 0.35, 0.0}, {3.55, 0.95, 0.0}, std::nullopt, std::nullopt, "heading_astar", {});
+  ASSERT_TRUE(b.found());
+  EXPECT_LT(b.path.col(2).maxCoeff(), 0.2);
+}
+
+TEST(Planner, BadQueriesGetStatusesAndBadInputThrows) {
+  const Eigen::MatrixXd z = Eigen::MatrixXd::Zero(20, 20);
+  const auto g = build_graph(heightmap_to_map(z, Mask(), 0.1, 0.0, 0.0, Points3(0, 3)), small_robot());
+  const auto out = plan(g, {10.0, 1.0, 0.0}, {1.0, 1.0, 0.0});
+  EXPECT_EQ(out.status, PlanStatus::StartInvalid);
+  EXPECT_NE(out.message.find("start"), std::string::npos);
+  EXPECT_NE(out.message.find("m from the nearest valid vertex"), std::string::npos) << out.message;
+  EXPECT_NEAR(out.start_distance, std::hypot(10.0 - 1.95, 1.0 - 1.05), 1e-9);
+  const auto gi = plan(g, {1.0, 1.0, 0.0}, {1.0, 1.0, 3.0});
+  EXPECT_EQ(gi.status, PlanStatus::GoalInvalid);
+  EXPECT_NE(gi.message.find("goal"), std::string::npos);
+  EXPECT_THROW(plan(g, {NAN, 1.0, 0.0}, {1.0, 1.0, 0.0}), std::invalid_argument);
+  EXPECT_THROW(plan(g, {1.0, 1.0, 0.0}, {1.0, 1.0, 0.0}, NAN), std::invalid_argument);
+  EXPECT_THROW(plan(g, {1.0, 1.0, 0.0}, {1.0, 1.0, 0.0}, std::nullopt, std::nullopt, "rrt"), std::invalid_argument);
+  PlannerConfig neg;
+  neg.heading_weight = -1;
+  try {
+    plan(g, {1.0, 1.0, 0.0}, {1.5, 1.0, 0.0}, std::nullopt, std::nullopt, "heading_astar", neg);
+    ADD_FAILURE();
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("planner.heading_weight must be >= 0"), std::string::npos) << e.what();
+  }
+  PlannerConfig lim;
+  lim.max_expansions = 5;
+  const auto l = plan(g, {0.05, 0.05, 0.0}, {1.95, 1.95, 0.0}, std::nullopt, std::nullopt, "dijkstra", lim);
+  EXPECT_EQ(l.status, PlanStatus::Limit);
+  EXPECT_EQ(l.expansions, 5);
+  const TraversabilityGraph empty = build_graph(TraversabilityMap{}, small_robot());
+  const auto e = plan(empty, {0.0, 0.0, 0.0}, {1.0, 0.0, 0.0});
+  EXPECT_EQ(e.status, PlanStatus::StartInvalid);
+  EXPECT_NE(e.message.find("empty"), std::string::npos);
+  // Start == goal.
+  const auto same = plan(g, {1.04, 1.04, 0.0}, {1.02, 1.01, 0.0});
+  ASSERT_TRUE(same.found());
+  EXPECT_EQ(same.path.rows(), 1);
+  EXPECT_EQ(same.cost, 0.0);
+}
+
+TEST(Planner, ConcurrentQueriesOnOneGraphAgreeWithSerialOnes) {
+  const auto g = doorway_graph(RobotProfile::builtin("artaban"));
+  std::vector<std::pair<Eigen::Vector3d, Eigen::Vector3d>> qs;
+  for (int i = 0; i < 8; ++i) qs.push_back({{1.0 + 0.3 * i, 1.5, 0.0}, {8.5, 2.0 + 0.7 * i, 0.0}});
+  std::vector<double> serial;
+  for (auto& q : qs) serial.push_back(plan(g, q.first, q.second).cost);
+  std::vector<double> par(qs.size());
+  std::vector<std::thread> th;
+  for (std::size_t i = 0; i < qs.size(); ++i)
+    th.emplace_back([&, i] {
+      for (int rep = 0; rep < 3; ++rep) par[i] = plan(g, qs[i].first, qs[i].second).cost;
+    });
+  for (auto& t : th) t.join();
+  for (std::size_t i = 0; i < qs.size(); ++i) EXPECT_EQ(par[i], serial[i]);
+}
+
+TEST(Planner, AerialPathClimbsThroughTheWindow) {
+  std::vector<Eigen::Vector3d> pts;
+  for (double x = 0; x <= 4.0; x += 0.1)
+    for (double y = 0; y <= 2.0; y += 0.1) pts.emplace_back(x, y, 0.0);
+  for (double y = 0; y <= 2.0; y += 0.05)
+    for (double zz = 0; zz <= 3.0; zz += 0.05)
+      if (!(zz > 1.5 && zz < 2.5 && y > 0.5 && y < 1.5)) pts.emplace_back(2.0, y, zz);
+  TraversabilityMap m;
+  m.points = to_points(pts);
+  m.labels = LabelVector::Zero(m.points.rows());
+  GraphConfig cfg;
+  cfg.aerial_max_altitude = 2.8;
+  const auto g = build_graph(m, RobotProfile::builtin("x3"), cfg);
+  const auto a = plan(g, {0.6, 1.0, 0.8}, {3.4, 1.0, 0.8}, std::nullopt, std::nullopt, "heading_astar", {});
+  ASSERT_TRUE(a.found()) << a.message;
+  EXPECT_GT(a.path.col(2).maxCoeff(), 1.5);
+  const auto d = plan(g, {0.6, 1.0, 0.8}, {3.4, 1.0, 0.8}, std::nullopt, std::nullopt, "dijkstra", {});
+  EXPECT_NEAR(a.cost, d.cost, 1e-9 * (1 + d.cost));
+}
