@@ -70,12 +70,15 @@ class ControllerConfig:
     is built: ``u_max_uni`` and ``u_max_omni`` from ``robot.max_speed``,
     ``omega_max`` from ``robot.max_yaw_rate``, ``search_window`` from L_d.
 
-    Chattering guard (``hysteresis``, ``min_dwell_time``) is **off** by
-    default, so the selection is exactly Eq. 18.  With ``hysteresis = h``, the
+    Chattering guard: with ``hysteresis = h`` (default **0.2, on**), the
     omnidirectional model returns to the unicycle only once
-    |Δψ| < (1 - h) δ_ψ and |z_disp| < (1 - h) δ_z; leaving the unicycle still
-    uses Eq. 18's thresholds.  With ``min_dwell_time = T`` a model, once
-    chosen, is kept at least T seconds of ``RobotState.t``.
+    |Δψ| < (1 - h) δ_ψ and |z_disp| < (1 - h) δ_z; leaving the unicycle uses
+    Eq. 18's thresholds unchanged, and the first decision on a path is plain
+    Eq. 18.  ``hysteresis = 0`` gives exactly Eq. 18 at every step (pure Eq. 18
+    flips model every step or two at a sharp corner: 84 switches on the
+    4-corner test path vs 24 with h = 0.2, see ``docs/controller.md``).  With
+    ``min_dwell_time = T`` (default 0, off: it needs ``RobotState.t``) a
+    model, once chosen, is kept at least T seconds.
     """
 
     lookahead_distance: float = 0.6  # [m] L_d, arc length from the projection to the lookahead point
@@ -89,7 +92,7 @@ class ControllerConfig:
     epsilon: float = 1e-3  # [m] ε, omni dead zone: u = 0 when D = ||e_R|| < ε (Eq. 19)
     goal_tolerance: float = 0.05  # [m] stop when the robot is this close to the last path point
     goal_heading_tolerance: float = 0.05  # [rad] final-turn tolerance on the goal heading
-    hysteresis: float = 0.0  # [-] in [0, 1): fraction of δ_ψ, δ_z to re-enter the unicycle model; 0 = off
+    hysteresis: float = 0.2  # [-] in [0, 1): re-enter the unicycle below (1 - h) δ_ψ, (1 - h) δ_z; 0 = pure Eq. 18
     min_dwell_time: float = 0.0  # [s] keep a model at least this long after a switch; 0 = off
     yaw_policy: str = "tangent"  # omni-mode yaw: "tangent" (turn to path direction at k_ω) or "hold"
     model: str = MULTI  # "multi" (Eq. 18 switching), or a forced baseline: "unicycle" or "omni"

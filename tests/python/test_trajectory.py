@@ -172,12 +172,15 @@ def test_same_input_same_trajectory():
             assert va == vb, f.name
 
 
+SWITCHY = np.array([[0, 0, 0], [4, 0, 0], [4, 3, 0], [6, 3, 0], [6, 3, 0.25], [9, 3, 0.25], [9, -1, 0.25]],
+                   float)
+
+
 def test_logged_switches_match_eq18_recomputed():
-    """Corners, a z step and an off-line start force switches; every non-goal row's model must
-    be the one Eq. 18 gives for its logged Δψ and z_disp (no hysteresis by default)."""
-    path = np.array([[0, 0, 0], [4, 0, 0], [4, 3, 0], [6, 3, 0], [6, 3, 0.25], [9, 3, 0.25],
-                     [9, -1, 0.25]], float)
-    cfg = ControllerConfig()
+    """Corners, a z step and an off-line start force switches; with the guard off every
+    non-goal row's model must be the one Eq. 18 gives for its logged Δψ and z_disp."""
+    path = SWITCHY
+    cfg = ControllerConfig(hysteresis=0.0)
     tr = rollout(path, ARTABAN, cfg, initial_state=RobotState(position=[0, -1.0, 0], yaw=-1.0))
     assert tr.reached
     rows = ~tr.goal_phase
@@ -191,12 +194,30 @@ def test_logged_switches_match_eq18_recomputed():
     np.testing.assert_allclose(tr.z_disp, tr.error[:, 2], atol=1e-12)
 
 
+def test_default_hysteresis_decisions_match_the_rule_recomputed():
+    """Default config (hysteresis h = 0.2): recompute the guarded Eq. 18 as a state machine from
+    the logged errors -- leave the unicycle at |Δψ| >= δ_ψ or |z_disp| >= δ_z, return to it only
+    below (1 - h) times the thresholds -- and compare with every logged non-goal decision."""
+    cfg = ControllerConfig()
+    assert cfg.hysteresis == 0.2
+    tr = rollout(SWITCHY, ARTABAN, cfg, initial_state=RobotState(position=[0, -1.0, 0], yaw=-1.0))
+    assert tr.reached and tr.switches >= 2
+    prev = None
+    for k in np.flatnonzero(~tr.goal_phase):
+        a, z = abs(tr.delta_psi[k]), abs(tr.z_disp[k])
+        f = 1.0 - cfg.hysteresis if prev == "omni" else 1.0
+        expected = "unicycle" if (a < f * cfg.delta_psi and z < f * cfg.delta_z) else "omni"
+        assert tr.model[k] == expected, k
+        prev = expected
+
+
 def test_hysteresis_reduces_switching():
     path = np.array([[0, 0, 0], [4, 0, 0], [4, 3, 0], [6, 3, 0], [6, 0, 0], [9, 0, 0]], float)
-    plain = rollout(path, ARTABAN, ControllerConfig())
+    plain = rollout(path, ARTABAN, ControllerConfig(hysteresis=0.0))
+    default = rollout(path, ARTABAN, ControllerConfig())
     guarded = rollout(path, ARTABAN, ControllerConfig(hysteresis=0.5, min_dwell_time=0.5))
-    assert plain.reached and guarded.reached
-    assert guarded.switches <= plain.switches
+    assert plain.reached and default.reached and guarded.reached
+    assert guarded.switches <= default.switches < plain.switches / 2  # pure Eq. 18 chatters at corners
     # dwell: no two switches closer than 0.5 s
     k = np.flatnonzero(guarded.model[1:] != guarded.model[:-1])
     assert np.all(np.diff(guarded.t[k]) >= 0.5 - 1e-9)
