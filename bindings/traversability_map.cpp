@@ -44,6 +44,8 @@ void bind_traversability_map(py::module_& m) {
       .def_readwrite("min_free_region_area", &TraversabilityConfig::min_free_region_area,
                      "[m^2] smaller free regions become obstacles; 0 = robot footprint L*W")
       .def_readwrite("num_threads", &TraversabilityConfig::num_threads, "OpenMP threads, 0 = default")
+      .def_readwrite("kdtree_search", &TraversabilityConfig::kdtree_search,
+                     "use PCL's FLANN kd-tree instead of the column index (reference, slower)")
       .def("validate", py::overload_cast<>(&TraversabilityConfig::validate, py::const_),
            "Raises ValueError naming the bad field, its bound and value.")
       .def("validate_for", py::overload_cast<const mmnav::RobotProfile&>(&TraversabilityConfig::validate, py::const_),

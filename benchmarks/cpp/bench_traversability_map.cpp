@@ -58,10 +58,18 @@ mmnav::Points3 terrain(std::size_t target) {
   return m;
 }
 
-void BM_BuildMap(benchmark::State& state) {
-  static const mmnav::Points3 pts = terrain(static_cast<std::size_t>(state.range(0)));
+const mmnav::Points3& cloud(std::size_t n) {
+  static const mmnav::Points3 pts = terrain(n);
+  return pts;
+}
+
+/// build_map with the default config; `kdtree` selects PCL's FLANN kd-tree
+/// for the neighbour searches (the peer of mmnav's column index).
+void run(benchmark::State& state, bool kdtree) {
+  const mmnav::Points3& pts = cloud(static_cast<std::size_t>(state.range(0)));
   const mmnav::RobotProfile robot = mmnav::RobotProfile::builtin("artaban");
   mmnav::TraversabilityConfig cfg;
+  cfg.kdtree_search = kdtree;
   std::vector<std::pair<std::string, double>> sum;
   std::size_t kept = 0;
   for (auto _ : state) {
@@ -76,7 +84,10 @@ void BM_BuildMap(benchmark::State& state) {
   state.counters["points_in"] = static_cast<double>(pts.rows());
   state.counters["points_kept"] = static_cast<double>(kept);
 }
+void BM_BuildMap(benchmark::State& state) { run(state, false); }
+void BM_BuildMap_PclKdTree(benchmark::State& state) { run(state, true); }
 BENCHMARK(BM_BuildMap)->Arg(1000000)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
+BENCHMARK(BM_BuildMap_PclKdTree)->Arg(1000000)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
 
 }  // namespace
 

@@ -13,6 +13,7 @@
 #include <pcl/sample_consensus/method_types.h>
 #include <pcl/sample_consensus/model_types.h>
 #include <pcl/segmentation/extract_clusters.h>
+#include <pcl/search/kdtree.h>
 #include <pcl/segmentation/sac_segmentation.h>
 
 #include <Eigen/Dense>
@@ -322,13 +323,34 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
   std::vector<int> kept;  // indices into *cloud of the non-isolated points
   pcl::PointCloud<pcl::Normal> normals;
   {
-    auto search = std::make_shared<detail::ColumnSearch>(cfg.normal_radius);
+    pcl::search::Search<pcl::PointXYZ>::Ptr search;
+    std::shared_ptr<detail::ColumnSearch> columns;
+    if (cfg.kdtree_search) {
+      search = std::make_shared<pcl::search::KdTree<pcl::PointXYZ>>(false);
+    } else {
+      columns = std::make_shared<detail::ColumnSearch>(cfg.normal_radius);
+      search = columns;
+    }
     search->setInputCloud(cloud);
     std::vector<char> isolated(static_cast<std::size_t>(n), 0);
     const int need = cfg.outlier_min_neighbors;
     if (need > 0) {
-#pragma omp parallel for num_threads(nthreads) schedule(dynamic, 4096)
-      for (int i = 0; i < n; ++i) isolated[static_cast<std::size_t>(i)] = search->countNeighbors(i, cfg.normal_radius, need) < need;
+#pragma omp parallel num_threads(nthreads)
+      {
+        pcl::Indices nn;
+        std::vector<float> d2;
+#pragma omp for schedule(dynamic, 4096)
+        for (int i = 0; i < n; ++i) {
+          int found;
+          if (columns) {
+            found = columns->countNeighbors(i, cfg.normal_radius, need);
+          } else {  // the query point itself is among the results
+            found = search->radiusSearch((*cloud)[static_cast<std::size_t>(i)], cfg.normal_radius, nn, d2,
+                                         static_cast<unsigned>(need + 1)) - 1;
+          }
+          isolated[static_cast<std::size_t>(i)] = found < need;
+        }
+      }
     }
     kept.reserve(static_cast<std::size_t>(n));
     for (int i = 0; i < n; ++i)
@@ -597,7 +619,11 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
         const auto& p = pts[static_cast<std::size_t>(obs_idx[q])];
         (*obs_cloud)[q] = pcl::PointXYZ(p.x(), p.y(), p.z());
       }
-      auto csearch = std::make_shared<detail::ColumnSearch>(cfg.cluster_tolerance);
+      pcl::search::Search<pcl::PointXYZ>::Ptr csearch;
+      if (cfg.kdtree_search)
+        csearch = std::make_shared<pcl::search::KdTree<pcl::PointXYZ>>(false);
+      else
+        csearch = std::make_shared<detail::ColumnSearch>(cfg.cluster_tolerance);
       pcl::EuclideanClusterExtraction<pcl::PointXYZ> ec;
       ec.setClusterTolerance(cfg.cluster_tolerance);
       ec.setMinClusterSize(1);

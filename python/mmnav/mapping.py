@@ -77,10 +77,16 @@ class TraversabilityConfig:
     min_obstacle_cluster_size: int = core_default(_C, "min_obstacle_cluster_size")  # [points]
     min_free_region_area: float = core_default(_C, "min_free_region_area")  # [m^2] 0 = robot L*W
     num_threads: int = core_default(_C, "num_threads")  # OpenMP threads, 0 = default
+    kdtree_search: bool = core_default(_C, "kdtree_search")  # PCL kd-tree instead of the column index
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
+            if f.type in ("bool", bool):
+                if not isinstance(v, (bool, np.bool_)):
+                    raise ValueError(f"config.{f.name} must be true or false, got {v!r}")
+                setattr(self, f.name, bool(v))
+                continue
             if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
                 raise ValueError(f"config.{f.name} must be a number, got {v!r}")
             if f.type in ("int", int):

@@ -568,3 +568,23 @@ TEST(TraversabilityMap, BadInputIsRefusedWithClearMessages) {
   EXPECT_EQ(m.num_nonfinite_dropped, 2u);
   EXPECT_EQ(m.num_input, static_cast<std::size_t>(ok.rows()));
 }
+
+TEST(TraversabilityMap, ColumnIndexFindsTheSameNeighboursAsPclKdTree) {
+  // The column index is exact: normals, outliers, clusters and labels match
+  // the stock FLANN kd-tree (up to float summation order in the normals).
+  Scene s = ramp_scene(15.0 * kDeg);
+  for (double x : {-2.0, 3.0, 7.5}) s.box(x, x + 0.8, 0.5, 1.3, 0.6);
+  for (int i = 0; i < 30; ++i) s.p.emplace_back(s.uni(-3.5, 8.5), s.uni(-1.8, 1.8), s.uni(0.3, 2.5));
+  TraversabilityConfig column, kdtree;
+  kdtree.kdtree_search = true;
+  const TraversabilityMap a = mmnav::build_map(s.matrix(), artaban(), column);
+  const TraversabilityMap b = mmnav::build_map(s.matrix(), artaban(), kdtree);
+  ASSERT_EQ(a.points.rows(), b.points.rows());
+  EXPECT_EQ(a.num_outliers_dropped, b.num_outliers_dropped);
+  EXPECT_GE(a.num_outliers_dropped, 25u);
+  EXPECT_TRUE(a.points == b.points);
+  EXPECT_LT((a.normals - b.normals).cwiseAbs().maxCoeff(), 1e-3);
+  int same = 0;
+  for (Eigen::Index i = 0; i < a.labels.size(); ++i) same += a.labels[i] == b.labels[i];
+  EXPECT_GE(static_cast<double>(same) / static_cast<double>(a.labels.size()), 0.999);
+}

@@ -78,6 +78,10 @@ struct TraversabilityConfig {
   /// footprint area L*W".
   double min_free_region_area = 0.0;
   int num_threads = 0;  ///< OpenMP threads; 0 = library default
+  /// Spatial index of the normal, outlier and clustering neighbour searches:
+  /// false = mmnav's exact xy-column index (fast on 2.5D clouds), true =
+  /// PCL's FLANN kd-tree (the stock reference; same neighbours, slower).
+  bool kdtree_search = false;
 
   /// Throws std::invalid_argument naming the field, the bound and the value,
   /// e.g. "config.voxel_size must be >= 0 [m], got -1".
