@@ -326,6 +326,24 @@ def _number_field(name: str, value: Any) -> float:
     return v
 
 
+def _parse_state(state: Any) -> tuple[float, float, float, float, float, float, float]:
+    """Slow path of :meth:`MultiModelPurePursuit.step`: read ``state`` with clear errors."""
+    if not all(hasattr(state, a) for a in ("position", "roll", "pitch", "yaw")):
+        raise ValueError(f"state must be an mmnav.RobotState, got {type(state).__name__}")
+    try:
+        p = np.asarray(state.position, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"state.position must be a float64 array of shape (3,), got {state.position!r}") from exc
+    if p.shape != (3,):
+        raise ValueError(f"state.position must be a float64 array of shape (3,), got shape {p.shape}")
+    vals = []
+    for name in ("roll", "pitch", "yaw", "t"):
+        v = getattr(state, name, 0.0)
+        vals.append(_number_field(f"state.{name}", v) if not isinstance(v, float) else v)
+    x, y, z = p.tolist()
+    return x, y, z, vals[0], vals[1], vals[2], vals[3]
+
+
 # --------------------------------------------------------------------------- controller
 class MultiModelPurePursuit:
     """Pure pursuit that switches between the unicycle and omnidirectional models.
@@ -421,8 +439,8 @@ class MultiModelPurePursuit:
         try:
             x, y, z = state.position.tolist()
             roll, pitch, yaw, t = float(state.roll), float(state.pitch), float(state.yaw), float(state.t)
-        except AttributeError as exc:
-            raise ValueError(f"state must be an mmnav.RobotState, got {type(state).__name__}") from exc
+        except (AttributeError, TypeError, ValueError):
+            x, y, z, roll, pitch, yaw, t = _parse_state(state)
         r = self._compute(x, y, z, roll, pitch, yaw, t)
         return Command(r[0], r[1], r[2], r[3], r[4], np.array(r[5]), np.array(r[6]), r[7], r[8], r[9],
                        r[10], r[11], r[12])

@@ -87,6 +87,7 @@ class TerrainSurface:
         self._px, self._py, self._pz = p[:, 0].tolist(), p[:, 1].tolist(), p[:, 2].tolist()
         self._nx, self._ny, self._nz = nrm[:, 0].tolist(), nrm[:, 1].tolist(), nrm[:, 2].tolist()
         self._max_ring = 4
+        self._near: dict[tuple[int, int], list[tuple[float, float, float, int]]] = {}
 
     @classmethod
     def from_any(cls, terrain: Any) -> TerrainSurface:
@@ -102,20 +103,47 @@ class TerrainSurface:
         c = self.cell
         ci = math.floor((x - self._x0) / c)
         cj = math.floor((y - self._y0) / c)
-        px, py, pz = self._px, self._py, self._pz
+        cand = self._near.get((ci, cj))
+        if cand is None:
+            cand = self._block(ci, cj)
         best = math.inf
         bk = -1
+        for vx, vy, vz, k in cand:
+            dx = vx - x
+            dy = vy - y
+            dz = vz - z
+            dd = dx * dx + dy * dy + dz * dz
+            if dd < best:
+                best = dd
+                bk = k
+        # the query lies in the centre cell of the 3x3 block: any vertex outside is >= cell away
+        if bk >= 0 and best <= c * c:
+            return bk
+        return self._nearest_far(x, y, z, ci, cj, best, bk)
+
+    def _block(self, ci: int, cj: int) -> list[tuple[float, float, float, int]]:
+        """Vertices of the 3x3 cells around (ci, cj), cached per cell."""
+        out = []
         b = self._buckets
-        for ring in range(self._max_ring + 1):
+        for i in (ci - 1, ci, ci + 1):
+            for j in (cj - 1, cj, cj + 1):
+                for k in b.get((i, j), ()):
+                    out.append((self._px[k], self._py[k], self._pz[k], k))
+        self._near[(ci, cj)] = out
+        return out
+
+    def _nearest_far(self, x: float, y: float, z: float, ci: int, cj: int, best: float, bk: int) -> int:
+        """Ring search beyond the 3x3 block, then brute force."""
+        c = self.cell
+        px, py, pz = self._px, self._py, self._pz
+        b = self._buckets
+        for ring in range(2, self._max_ring + 1):
             for i in range(ci - ring, ci + ring + 1):
                 edge_i = i == ci - ring or i == ci + ring
                 for j in range(cj - ring, cj + ring + 1):
                     if not edge_i and j != cj - ring and j != cj + ring:
                         continue
-                    ks = b.get((i, j))
-                    if ks is None:
-                        continue
-                    for k in ks:
+                    for k in b.get((i, j), ()):
                         dx = px[k] - x
                         dy = py[k] - y
                         dz = pz[k] - z
@@ -126,8 +154,6 @@ class TerrainSurface:
             # every vertex outside ring r lies >= r * cell away in x or y
             if bk >= 0 and best <= (ring * c) ** 2:
                 return bk
-        if bk >= 0 and best <= (self._max_ring * c) ** 2:
-            return bk
         d2 = ((self._p - np.array([x, y, z])) ** 2).sum(axis=1)
         return int(np.argmin(d2))
 
@@ -510,7 +536,7 @@ def rollout(path_or_plan: PathLike, robot: RobotProfile, config: Optional[Contro
     yaw = wrap_angle(yaw)
     aerial = bool(robot.aerial)
     zst = [0, 0.0]
-    zwin = max(2.0 * ctrl._window, 1.0)  # [m] arc-length window of the z projection
+    zwin = max(0.5 * ctrl._window, 5.0 * umax * dt)  # [m] arc-length window of the z projection (> travel per step)
     if not aerial:
         if surf is not None:
             z, nx, ny, nz = surf.ground(x, y, z)

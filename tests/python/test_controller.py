@@ -331,6 +331,18 @@ def test_nan_pose_raises(kwargs, name):
 def test_bad_state_shape_raises():
     with pytest.raises(ValueError, match="state.position"):
         RobotState(position=[0.0, 0.0])
+    c = MultiModelPurePursuit(ARTABAN)
+    st_ = RobotState(position=[0.0, 0.0, 0.0])
+    st_.position = [0.0, 0.0]  # reassigned after construction
+    with pytest.raises(ValueError, match=r"state.position .*shape \(3,\)"):
+        c.step(st_, LINE)
+    st_.position = [1.0, 0.0, 0.0]  # a plain list is read on the slow path
+    assert c.step(st_, LINE).progress == pytest.approx(1.0)
+    st_.yaw = "north"
+    with pytest.raises(ValueError, match="state.yaw"):
+        c.step(st_, LINE)
+    with pytest.raises(ValueError, match="state must be an mmnav.RobotState"):
+        c.step((0.0, 0.0, 0.0), LINE)
 
 
 def test_degenerate_path_of_repeated_points_turns_in_place():

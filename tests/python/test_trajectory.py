@@ -299,6 +299,20 @@ def test_terrain_multilevel_keeps_the_level_of_the_path():
     assert terrain.nearest(3.0, 0.0, 1.9) >= len(ground.positions)  # a query near the deck finds the deck
 
 
+def test_terrain_nearest_matches_brute_force():
+    rng = np.random.default_rng(7)
+    # clustered, multi-level and sparse vertices; queries inside, between and far outside
+    pos = np.vstack([rng.uniform([0, 0, 0], [5, 5, 0.2], (2000, 3)),
+                     rng.uniform([1, 1, 2], [3, 3, 2.1], (300, 3)),
+                     rng.uniform([-20, -20, -1], [25, 25, 1], (30, 3))])
+    surf = TerrainSurface(pos, np.tile([0.0, 0.0, 1.0], (len(pos), 1)))
+    q = np.vstack([rng.uniform([-1, -1, -0.5], [6, 6, 2.5], (500, 3)), rng.uniform(-40, 40, (100, 3))])
+    for x, y, z in q.tolist():
+        k = surf.nearest(x, y, z)
+        d2 = ((pos - [x, y, z]) ** 2).sum(axis=1)
+        assert d2[k] == pytest.approx(d2.min(), abs=1e-12)
+
+
 def test_path_z_without_terrain_follows_the_path():
     path = np.array([[0, 0, 0], [2, 0, 0], [2, 0, 0.2], [5, 0, 0.2]], float)
     tr = rollout(path, ARTABAN)
