@@ -207,6 +207,11 @@ class Command:
         return self.yaw_rate
 
     @property
+    def e_R(self) -> np.ndarray:
+        """[m] float64 (3,): the tracking error e_R of Eq. 14 (same array as ``error``)."""
+        return self.error
+
+    @property
     def body_velocity(self) -> np.ndarray:
         """[m/s] float64 (3,): (vx, vy, vz) in the body frame."""
         return np.array([self.vx, self.vy, self.vz])

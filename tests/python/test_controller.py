@@ -101,6 +101,7 @@ def test_error_is_world_offset_in_robot_frame(roll, pitch, yaw, px, py, pz):
     R = rot_zyx(roll, pitch, yaw)
     expected = R.T @ (cmd.lookahead - np.array([px, py, pz]))
     np.testing.assert_allclose(cmd.error, expected, atol=1e-12)
+    assert cmd.e_R is cmd.error
     ex, ey, ez = expected
     assert cmd.d == pytest.approx(math.hypot(ex, ey), abs=1e-12)  # Eq. 15
     assert cmd.delta_psi == pytest.approx(math.atan2(ey, ex), abs=1e-12)  # Eq. 16

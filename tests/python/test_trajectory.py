@@ -423,6 +423,9 @@ def test_quad_sdk_plan_layout(traj):
     ({"terrain": SimpleNamespace(positions=np.zeros((4, 3)), normals=np.zeros((3, 3)))}, "terrain.normals"),
     ({"terrain": SimpleNamespace(positions=np.full((4, 3), np.nan), normals=np.ones((4, 3)))}, "finite"),
     ({"config": ControllerConfig(model="omni"), "robot": DIFF_DRIVE}, "controller.model"),
+    ({"initial_state": RobotState(position=[0.0, np.nan, 0.0])}, r"state.position\[1\]"),
+    ({"initial_state": RobotState(position=[0.0, 0.0, 0.0], yaw=np.inf)}, "state.yaw"),
+    ({"goal_heading": float("nan")}, "path.goal_heading"),
 ])
 def test_rollout_bad_input(kwargs, match):
     robot = kwargs.pop("robot", ARTABAN)
