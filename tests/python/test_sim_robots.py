@@ -126,3 +126,25 @@ def test_drone_yaw_rate_command_and_reaction_torque_sign(drone_run: dict) -> Non
         mujoco.mj_step(model, data)
     assert robot.state().omega_body[2] > 0.1
     assert abs(robot.state().omega_body[0]) < 1e-6 and abs(robot.state().omega_body[1]) < 1e-6
+
+
+@pytest.mark.parametrize("rise,climbs", [(0.10, True), (0.25, False)])
+def test_quadruped_climbs_steps_within_its_limit_only(rise: float, climbs: bool) -> None:
+    """0.10 m stairs (within the artaban's 0.15 m step limit) are climbed; a 0.25 m step is not."""
+    n = round(0.5 / rise) - 1
+    boxes = scenes._stairs("s", 3.0 - n * 0.3, 0.0, 1.6, rise, 0.3, n)
+    boxes.append(scenes.Box("platform", (6.0, 0.0, 0.25), (3.0, 1.5, 0.25), scenes.GROUND))
+    scene = _flat()
+    scene.boxes = boxes
+    scene.start_heading = 0.0
+    scene.start = np.array([3.0 - n * 0.3 - 1.0, 0.0, 0.0])
+    robot = robots.QuadrupedProxy(mmnav.RobotProfile.builtin("artaban"))
+    robots.build_world(scene, robot)
+    _hold(robot, 0.5, (0, 0, 0, 0))
+    states = _hold(robot, 14.0, (0.5, 0, 0, 0))
+    final = states[-1]
+    on_platform = final.position[2] - robots.QuadrupedConfig().stand_height > 0.4
+    assert on_platform == climbs, final.position
+    assert max(max(abs(s.rpy[0]), abs(s.rpy[1])) for s in states) < 0.6  # never near tipping over
+    if climbs:
+        assert robot.stumbles >= 4  # the feet stepped up by the stumble reflex

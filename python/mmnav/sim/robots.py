@@ -69,6 +69,10 @@ def matrix_to_rpy(r: np.ndarray) -> np.ndarray:
     return np.array([roll, pitch, yaw])
 
 
+def _cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
 def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
     """Wrap to (-pi, pi]."""
     return np.pi - np.mod(np.pi - np.asarray(a), 2 * np.pi)
@@ -137,24 +141,49 @@ class QuadrupedConfig:
     stand_height: float = 0.45  # [m] trunk centre above flat ground when standing
     foot_radius: float = 0.05  # [m]
     foot_friction: float = 0.08  # Coulomb coefficient of the feet (low: the feet slide, servos give traction)
-    leg_stiffness: float = 4000.0  # [N/m] leg position servo kp (the leg spring)
-    leg_damping: float = 300.0  # [N s/m] leg joint damping
+    leg_stiffness: float = 3000.0  # [N/m] leg position servo kp (the leg spring, preloaded to carry the weight)
+    leg_damping: float = 180.0  # [N s/m] leg joint damping
     servo_gain_xy: float = 1500.0  # [N/(m/s)] body-frame x/y velocity servo
     servo_gain_yaw: float = 120.0  # [N m/(rad/s)] yaw-rate servo
-    servo_force_limit: float = 500.0  # [N]
+    servo_force_limit: float = 300.0  # [N]
     servo_torque_limit: float = 120.0  # [N m]
     integral_gain: float = 3.0  # [1/s] integral action of the velocity servos (ctrl offset)
-    gait_period: float = 0.8  # [s] crawl cycle; each leg swings for a quarter of it
-    step_height: float = 0.14  # [m] foot lift in swing
+    gait: str = "reflex"  # "reflex": a foot swings when it stumbles on a riser; "crawl": periodic LF-RH-RF-LH too
+    gait_period: float = 0.8  # [s] crawl cycle ("crawl" gait); each leg swings for a quarter of it
+    swing_time: float = 0.45  # [s] duration of one reflex foot swing (raise 30%, hold 40%, lower 30%)
+    step_height: float = 0.2  # [m] foot lift target in swing (the leg servo lag leaves ~0.16 m)
     moving_threshold: float = 0.03  # [m/s] (or rad/s) below this command the robot stands
+    stumble_normal_z: float = 0.7  # a foot contact whose normal has |n_z| below this hits a riser: swing that foot now
+    swing_speed_scale: float = 0.5  # the x/y velocity set-point is scaled by this while a stumbled foot swings
+    # Stride compliance: each foot can give +-stride_range along the trunk's x on a spring, so a foot jammed
+    # against a riser lets the trunk carry the swinging foot forward onto the step.
+    stride_range: float = 0.15  # [m]
+    stride_stiffness: float = 1200.0  # [N/m]
+    stride_damping: float = 60.0  # [N s/m]
+    # Balance (the locomotion controller's body-attitude control): roll/pitch torques pull the trunk's z axis
+    # towards the normal of the plane through the stance feet, so lifting a foot does not tip the trunk.
+    balance_stiffness: float = 600.0  # [N m/rad]
+    balance_damping: float = 25.0  # [N m s/rad]
+    balance_torque_limit: float = 150.0  # [N m]
+
+    def validate(self) -> None:
+        if self.gait not in ("reflex", "crawl"):
+            raise ValueError(f"quadruped.gait must be 'reflex' or 'crawl', got {self.gait!r}")
+        for name in ("trunk_mass", "stand_height", "foot_radius", "leg_stiffness", "servo_gain_xy",
+                     "servo_gain_yaw", "gait_period", "swing_time"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"quadruped.{name} must be > 0, got {getattr(self, name)}")
 
 
 class QuadrupedProxy(SimRobot):
     """Free-floating trunk (length x width from the profile) on 4 sprung legs.
 
     Actuators: 3 velocity servos on the trunk (body x, y, yaw), 4 leg position
-    servos (vertical slide joints) that hold the stance and lift the feet in a
-    crawl gait (LF, RH, RF, LH).
+    servos (vertical slide joints), preloaded so that each carries a quarter of
+    the weight at zero compression, soft enough that a foot on a step tilts
+    the trunk moderately.  A foot swings (one at a time) when it stumbles on
+    a near-vertical face, read from its contact normals; the optional "crawl"
+    gait also swings them periodically (LF, RH, RF, LH).
     """
 
     name = "quadruped"
@@ -164,8 +193,14 @@ class QuadrupedProxy(SimRobot):
         self.profile = profile
         self.cfg = config or QuadrupedConfig()
         self._integral = np.zeros(3)
+        self.cfg.validate()
         self._gait_phase = 0.0
         self._gait_amp = 0.0
+        self._swing_leg = -1  # leg in a reflex swing, -1 if none
+        self._swing_t = 0.0  # [s] time into that swing
+        self.stumbles = 0  # number of stumble reflexes triggered
+        self._last_swing = [-1.0] * 4  # [s] sim time each foot's last reflex swing began
+        self._preload = 0.0
 
     def hip_positions(self) -> np.ndarray:
         hl, hw = 0.5 * self.profile.length - 0.1, 0.5 * self.profile.width - 0.05
@@ -174,19 +209,25 @@ class QuadrupedProxy(SimRobot):
     def xml(self, position: np.ndarray, yaw: float) -> tuple[str, str]:
         c = self.cfg
         hx, hy, hz = 0.5 * self.profile.length, 0.5 * self.profile.width, 0.5 * c.trunk_height
-        static = c.trunk_mass * GRAVITY / 4 / c.leg_stiffness  # [m] static leg compression
-        leg_len = c.stand_height - hz - c.foot_radius + static
+        leg_len = c.stand_height - hz - c.foot_radius  # preloaded: zero compression when standing
+        total = c.trunk_mass + 4 * 1.1
+        self._preload = (total - 4 * 1.1) * GRAVITY / 4 / c.leg_stiffness  # [m] servo target offset
         z0 = float(position[2]) + c.stand_height + 0.02
         q = (math.cos(0.5 * yaw), 0.0, 0.0, math.sin(0.5 * yaw))
         legs = []
         for k, (x, y) in enumerate(self.hip_positions()):
             legs.append(f"""
-      <body name="leg{k}" pos="{x:.4f} {y:.4f} {-hz:.4f}">
-        <joint name="leg{k}" type="slide" axis="0 0 1" range="-0.05 0.32" damping="{c.leg_damping}"/>
-        <geom type="capsule" fromto="0 0 0 0 0 {-leg_len:.4f}" size="0.025" mass="0.8" contype="0" conaffinity="0"
-              rgba="0.2 0.2 0.2 1"/>
-        <geom name="foot{k}" type="sphere" pos="0 0 {-leg_len:.4f}" size="{c.foot_radius}" mass="0.3" priority="1"
-              friction="{c.foot_friction} 0.005 0.0001" rgba="0.1 0.1 0.1 1"/>
+      <body name="hip{k}" pos="{x:.4f} {y:.4f} {-hz:.4f}">
+        <joint name="stride{k}" type="slide" axis="1 0 0" range="{-c.stride_range} {c.stride_range}"
+               stiffness="{c.stride_stiffness}" damping="{c.stride_damping}"/>
+        <geom type="sphere" size="0.03" mass="0.2" contype="0" conaffinity="0" rgba="0.2 0.2 0.2 1"/>
+        <body name="leg{k}">
+          <joint name="leg{k}" type="slide" axis="0 0 1" range="-0.05 0.32" damping="{c.leg_damping}"/>
+          <geom type="capsule" fromto="0 0 0 0 0 {-leg_len:.4f}" size="0.025" mass="0.6" contype="0"
+                conaffinity="0" rgba="0.2 0.2 0.2 1"/>
+          <geom name="foot{k}" type="sphere" pos="0 0 {-leg_len:.4f}" size="{c.foot_radius}" mass="0.3"
+                priority="1" friction="{c.foot_friction} 0.005 0.0001" rgba="0.1 0.1 0.1 1"/>
+        </body>
       </body>""")
         body = f"""
     <body name="base" pos="{position[0]:.4f} {position[1]:.4f} {z0:.4f}" quat="{q[0]:.6f} 0 0 {q[3]:.6f}">
@@ -201,6 +242,11 @@ class QuadrupedProxy(SimRobot):
                f'<velocity name="servo_yaw" site="imu" gear="0 0 0 0 0 1" kv="{c.servo_gain_yaw}" '
                f'forcelimited="true" forcerange="{-c.servo_torque_limit} {c.servo_torque_limit}"/>']
         act += [f'<position name="leg{k}" joint="leg{k}" kp="{c.leg_stiffness}"/>' for k in range(4)]
+        lim = c.balance_torque_limit
+        act += [f'<motor name="balance_{ax}" site="imu" gear="{g}" ctrllimited="true" ctrlrange="{-lim} {lim}"/>'
+                for ax, g in (("roll", "0 0 0 1 0 0"), ("pitch", "0 0 0 0 1 0"))]
+        act += [f'<velocity name="balance_damp_{ax}" site="imu" gear="{g}" kv="{c.balance_damping}"/>'
+                for ax, g in (("roll", "0 0 0 1 0 0"), ("pitch", "0 0 0 0 1 0"))]
         return body, "<actuator>\n" + "\n".join(act) + "\n</actuator>"
 
     def set_command(self, vx: float, vy: float, vz: float, yaw_rate: float) -> None:
@@ -212,18 +258,87 @@ class QuadrupedProxy(SimRobot):
         cmd = self.command[[0, 1, 3]]
         meas = np.array([s.velocity_body[0], s.velocity_body[1], s.omega_body[2]])
         moving = np.any(np.abs(cmd) > c.moving_threshold)
+        if self._swing_leg >= 0:  # stepping up: push gently, or the jammed foot tips the trunk forward
+            cmd = cmd * np.array([c.swing_speed_scale, c.swing_speed_scale, 1.0])
         self._integral += (cmd - meas) * dt
         lim = np.array([0.4, 0.4, 0.6])
         self._integral = np.clip(self._integral, -lim, lim) if moving else self._integral * 0.9
+        if self._swing_leg >= 0:
+            self._integral[:2] = np.minimum(np.abs(self._integral[:2]), 0.05) * np.sign(self._integral[:2])
         d.ctrl[0:3] = cmd + c.integral_gain * self._integral
-        # Gait: amplitude fades in/out over ~0.25 s so starting and stopping is smooth.
-        target_amp = c.step_height if moving else 0.0
+        # Crawl gait (optional): amplitude fades in/out over ~0.25 s so starting and stopping is smooth.
+        target_amp = c.step_height if (moving and c.gait == "crawl") else 0.0
         self._gait_amp += float(np.clip(target_amp - self._gait_amp, -dt * c.step_height * 4, dt * c.step_height * 4))
         self._gait_phase = (self._gait_phase + dt / c.gait_period) % 1.0
-        for k in range(4):
-            ph = (self._gait_phase - 0.25 * k) % 1.0
-            lift = math.sin(math.pi * ph / 0.25) ** 2 if ph < 0.25 else 0.0
-            d.ctrl[3 + k] = self._gait_amp * lift
+        lifts = np.zeros(4)
+        if self._gait_amp > 0:
+            for k in range(4):
+                ph = (self._gait_phase - 0.25 * k) % 1.0
+                lifts[k] = self._gait_amp * (math.sin(math.pi * ph / 0.25) ** 2 if ph < 0.25 else 0.0)
+        # Stumble reflex (proprioceptive: the direction of a foot's contact force): a stance foot pushing
+        # against a near-vertical face swings now, one foot at a time.
+        if self._swing_leg >= 0:
+            self._swing_t += dt
+            if self._swing_t >= c.swing_time:
+                self._swing_leg = -1
+        if moving and self._swing_leg < 0:
+            k = self._riser_foot()
+            if k is not None:
+                self._swing_leg, self._swing_t = k, 0.0
+                self._last_swing[k] = float(d.time)
+                self.stumbles += 1
+                if c.gait == "crawl":  # re-phase the crawl so this leg is the swing leg
+                    self._gait_phase = (0.25 * k + 0.01) % 1.0
+        if self._swing_leg >= 0:
+            k = self._swing_leg
+            tau = self._swing_t / c.swing_time
+            shape = min(1.0, tau / 0.3, (1.0 - tau) / 0.3)
+            lifts[k] = max(lifts[k], c.step_height * math.sin(0.5 * math.pi * max(shape, 0.0)) ** 2)
+        d.ctrl[3:7] = lifts - self._preload
+        # balance: torque about body x, y towards the stance-feet plane normal
+        feet = d.geom_xpos[self.foot_geoms]  # LF, RH, RF, LH
+        stance = [k for k in range(4) if k != self._swing_leg and lifts[k] < 0.02]
+        if len(stance) == 4:  # the diagonals span the feet's mean plane
+            n = _cross3(feet[0] - feet[1], feet[2] - feet[3])
+        elif len(stance) == 3:
+            a, b, cc = feet[stance[0]], feet[stance[1]], feet[stance[2]]
+            n = _cross3(b - a, cc - a)
+        else:
+            n = None
+        if n is not None:
+            norm = math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
+            if norm > 1e-9:
+                self._feet_normal = (n if n[2] > 0 else -n) / norm
+        normal = self._feet_normal
+        r = s.rotation
+        err = r.T @ _cross3(r[:, 2], normal)  # body-frame rotation vector taking the trunk z to the normal
+        d.ctrl[7] = c.balance_stiffness * err[0]
+        d.ctrl[8] = c.balance_stiffness * err[1]
+
+    def _riser_foot(self) -> int | None:
+        """Index of a foot touching a near-vertical surface, or None."""
+        d = self.data
+        n = d.ncon
+        if n == 0:
+            return None
+        side = (np.abs(d.contact.frame[:n, 2]) < self.cfg.stumble_normal_z) & (d.contact.dist[:n] <= 0.002)
+        if not side.any():
+            return None
+        idx = np.concatenate([self._foot_of_geom[d.contact.geom1[:n][side]], self._foot_of_geom[d.contact.geom2[:n][side]]])
+        jammed = sorted(set(int(k) for k in idx if k >= 0))
+        if not jammed:
+            return None
+        # the jammed foot that swung longest ago goes first, so no foot is starved
+        return min(jammed, key=lambda k: self._last_swing[k])
+
+    def attach(self, model, data) -> None:  # noqa: ANN001
+        import mujoco
+
+        super().attach(model, data)
+        self.foot_geoms = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"foot{k}") for k in range(4)])
+        self._foot_of_geom = np.full(model.ngeom, -1, dtype=np.int64)
+        self._foot_of_geom[self.foot_geoms] = np.arange(4)
+        self._feet_normal = np.array([0.0, 0.0, 1.0])
 
     def advance(self, duration: float) -> float:
         """Physics for ``duration`` [s]; the servo set-points and the gait are

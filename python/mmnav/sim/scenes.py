@@ -341,7 +341,7 @@ def terrain(seed: int = 0) -> Scene:
             GROUND, rgba=(0.6, 0.62, 0.66, 1.0)),
         _ramp("ramp", plat_x0 - ramp_run, plat_x0, y_ramp, 1.6, 0.0, plat_h),
         # 0.10 m rise: within the artaban's 0.15 m step limit.
-        *_stairs("stairs_ok", plat_x0 - 5 * 0.35, y_easy, 1.6, 0.10, 0.35, 4),
+        *_stairs("stairs_ok", plat_x0 - 4 * 0.30, y_easy, 1.6, 0.10, 0.30, 4),
         # 0.25 m rise: beyond the step limit (only 1 step below the platform).
         *_stairs("stairs_steep", plat_x0 - 0.4, y_steep, 1.6, 0.25, 0.4, 1),
         _wall("wall_south", xmin, ymin - 0.1, xmax, ymin - 0.1, 1.0),
