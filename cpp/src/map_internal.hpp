@@ -51,9 +51,12 @@ class ColumnSearch : public pcl::search::Search<pcl::PointXYZ> {
   std::int64_t max_columns_;
   double xmin_ = 0.0, ymin_ = 0.0;
   int ncx_ = 0, ncy_ = 0;
-  std::vector<int> col_start_;  // (ncx*ncy + 1,) CSR offsets into the sorted arrays
-  std::vector<float> sx_, sy_, sz_;  // points sorted by (column, z)
-  std::vector<int> sidx_;            // original index of each sorted point
+  struct Entry {
+    float x, y, z;
+    int index;  // in the input cloud
+  };
+  std::vector<int> col_start_;  // (ncx*ncy + 1,) CSR offsets into sorted_
+  std::vector<Entry> sorted_;   // points sorted by (column, z), 16 bytes each
 };
 
 /// Voxel-grid downsampling with PCL's semantics (voxel ijk = floor(p / leaf)

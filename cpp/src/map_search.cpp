@@ -12,6 +12,14 @@
 
 namespace mmnav::detail {
 
+namespace {
+/// First entry of the z-sorted range [b, e) with z >= zlo.
+template <class It>
+It lower_z(It b, It e, float zlo) {
+  return std::lower_bound(b, e, zlo, [](const auto& entry, float z) { return entry.z < z; });
+}
+}  // namespace
+
 ColumnSearch::ColumnSearch(double cell, std::int64_t max_columns)
     : pcl::search::Search<pcl::PointXYZ>("ColumnSearch", false), cell_(cell), max_columns_(max_columns) {}
 
@@ -21,10 +29,7 @@ void ColumnSearch::setInputCloud(const PointCloudConstPtr& cloud, const IndicesC
   const auto& pts = *cloud;
   const std::size_t n = indices ? indices->size() : pts.size();
   auto at = [&](std::size_t k) -> const pcl::PointXYZ& { return pts[indices ? (*indices)[k] : k]; };
-  sx_.assign(n, 0.f);
-  sy_.assign(n, 0.f);
-  sz_.assign(n, 0.f);
-  sidx_.assign(n, 0);
+  sorted_.assign(n, Entry{0.f, 0.f, 0.f, 0});
   if (n == 0) {
     ncx_ = ncy_ = 0;
     col_start_.assign(1, 0);
@@ -76,11 +81,8 @@ void ColumnSearch::setInputCloud(const PointCloudConstPtr& cloud, const IndicesC
       });
   }
   for (std::size_t s = 0; s < n; ++s) {
-    const auto& p = at(order[s]);
-    sx_[s] = p.x;
-    sy_[s] = p.y;
-    sz_[s] = p.z;
-    sidx_[s] = indices ? (*indices)[order[s]] : order[s];
+    const auto& p = at(static_cast<std::size_t>(order[s]));
+    sorted_[s] = Entry{p.x, p.y, p.z, indices ? (*indices)[static_cast<std::size_t>(order[s])] : order[s]};
   }
 }
 
@@ -94,34 +96,45 @@ int ColumnSearch::radiusSearch(const pcl::PointXYZ& point, double radius, pcl::I
   const int ix1 = std::min(ncx_ - 1, static_cast<int>(std::floor((point.x + radius - xmin_) / cell_)));
   const int iy0 = std::max(0, static_cast<int>(std::floor((point.y - radius - ymin_) / cell_)));
   const int iy1 = std::min(ncy_ - 1, static_cast<int>(std::floor((point.y + radius - ymin_) / cell_)));
+  if (ix0 > ix1 || iy0 > iy1) return 0;
   const float zlo = point.z - r, zhi = point.z + r;
+  // Size the outputs for every candidate, then fill them branch-free: each
+  // candidate is written and kept (count advanced) only if within radius.
+  std::size_t total = 0;
+  for (int iy = iy0; iy <= iy1; ++iy)
+    total += static_cast<std::size_t>(col_start_[iy * ncx_ + ix1 + 1] - col_start_[iy * ncx_ + ix0]);
+  k_indices.resize(total);
+  k_sqr_distances.resize(total);
+  std::size_t count = 0;
   for (int iy = iy0; iy <= iy1; ++iy) {
+    // The columns ix0..ix1 of one row are contiguous in sorted_.
     for (int ix = ix0; ix <= ix1; ++ix) {
       const int c = iy * ncx_ + ix;
-      const auto b = sz_.begin() + col_start_[c], e = sz_.begin() + col_start_[c + 1];
-      for (auto it = std::lower_bound(b, e, zlo); it != e && *it <= zhi; ++it) {
-        const std::size_t s = static_cast<std::size_t>(it - sz_.begin());
-        const float dx = sx_[s] - point.x, dy = sy_[s] - point.y, dz = sz_[s] - point.z;
+      auto b = sorted_.begin() + col_start_[c];
+      const auto e = sorted_.begin() + col_start_[c + 1];
+      if (e - b > 24) b = lower_z(b, e, zlo);  // tall columns (walls): skip to the z window
+      for (auto it = b; it != e && it->z <= zhi; ++it) {
+        const float dx = it->x - point.x, dy = it->y - point.y, dz = it->z - point.z;
         const float d2 = dx * dx + dy * dy + dz * dz;
-        if (d2 <= r2) {
-          k_indices.push_back(sidx_[s]);
-          k_sqr_distances.push_back(d2);
-          if (max_nn > 0 && k_indices.size() >= max_nn) goto done;
-        }
+        k_indices[count] = it->index;
+        k_sqr_distances[count] = d2;
+        count += d2 <= r2;
       }
     }
   }
-done:
+  if (max_nn > 0 && count > max_nn) count = max_nn;
+  k_indices.resize(count);
+  k_sqr_distances.resize(count);
   if (sorted_results_) sortResults(k_indices, k_sqr_distances);
-  return static_cast<int>(k_indices.size());
+  return static_cast<int>(count);
 }
 
 int ColumnSearch::nearestKSearch(const pcl::PointXYZ& point, int k, pcl::Indices& k_indices,
                                  std::vector<float>& k_sqr_distances) const {
   k_indices.clear();
   k_sqr_distances.clear();
-  if (k <= 0 || sidx_.empty()) return 0;
-  const std::size_t want = std::min<std::size_t>(static_cast<std::size_t>(k), sidx_.size());
+  if (k <= 0 || sorted_.empty()) return 0;
+  const std::size_t want = std::min<std::size_t>(static_cast<std::size_t>(k), sorted_.size());
   // Grow the radius until it holds k points; the k nearest then lie inside it.
   double radius = cell_;
   pcl::Indices idx;
@@ -149,20 +162,26 @@ int ColumnSearch::countNeighbors(int index, double radius, int cap) const {
   const int ix1 = std::min(ncx_ - 1, static_cast<int>(std::floor((point.x + radius - xmin_) / cell_)));
   const int iy0 = std::max(0, static_cast<int>(std::floor((point.y - radius - ymin_) / cell_)));
   const int iy1 = std::min(ncy_ - 1, static_cast<int>(std::floor((point.y + radius - ymin_) / cell_)));
+  const int own_x = std::min(ncx_ - 1, std::max(0, static_cast<int>((point.x - xmin_) / cell_)));
+  const int own_y = std::min(ncy_ - 1, std::max(0, static_cast<int>((point.y - ymin_) / cell_)));
   const float zlo = point.z - r, zhi = point.z + r;
   int count = 0;
-  for (int iy = iy0; iy <= iy1; ++iy) {
-    for (int ix = ix0; ix <= ix1; ++ix) {
-      const int c = iy * ncx_ + ix;
-      const auto b = sz_.begin() + col_start_[c], e = sz_.begin() + col_start_[c + 1];
-      for (auto it = std::lower_bound(b, e, zlo); it != e && *it <= zhi; ++it) {
-        const std::size_t s = static_cast<std::size_t>(it - sz_.begin());
-        if (sidx_[s] == index) continue;
-        const float dx = sx_[s] - point.x, dy = sy_[s] - point.y, dz = sz_[s] - point.z;
-        if (dx * dx + dy * dy + dz * dz <= r2 && ++count >= cap) return count;
-      }
+  auto scan = [&](int c) {
+    auto b = sorted_.begin() + col_start_[c];
+    const auto e = sorted_.begin() + col_start_[c + 1];
+    if (e - b > 24) b = lower_z(b, e, zlo);
+    for (auto it = b; it != e && it->z <= zhi; ++it) {
+      if (it->index == index) continue;
+      const float dx = it->x - point.x, dy = it->y - point.y, dz = it->z - point.z;
+      if (dx * dx + dy * dy + dz * dz <= r2 && ++count >= cap) return true;
     }
-  }
+    return false;
+  };
+  // The point's own column first: on a dense surface it settles the answer.
+  if (scan(own_y * ncx_ + own_x)) return count;
+  for (int iy = iy0; iy <= iy1; ++iy)
+    for (int ix = ix0; ix <= ix1; ++ix)
+      if ((ix != own_x || iy != own_y) && scan(iy * ncx_ + ix)) return count;
   return count;
 }
 

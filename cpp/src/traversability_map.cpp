@@ -376,6 +376,7 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
   std::vector<Eigen::Vector3f> nrm(static_cast<std::size_t>(m));
   std::vector<std::uint8_t> nclass(static_cast<std::size_t>(m));
   std::vector<Eigen::Vector3f> pts(static_cast<std::size_t>(m));  // recentred frame
+  const double cos_max_slope = std::cos(robot.max_slope), cos_obstacle_tilt = std::cos(cfg.obstacle_normal_tilt);
   for (int k = 0; k < m; ++k) {
     const auto& p = (*cloud)[static_cast<std::size_t>(kept[static_cast<std::size_t>(k)])];
     pts[static_cast<std::size_t>(k)] = Eigen::Vector3f(p.x, p.y, p.z);
@@ -389,9 +390,10 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
     v.normalize();
     if (v.z() < 0.0f) v = -v;
     nrm[static_cast<std::size_t>(k)] = v;
-    const double tilt = std::acos(std::min(1.0, static_cast<double>(v.z())));
+    // tilt = acos(n_z): tilt <= max_slope <=> n_z >= cos(max_slope), etc.
+    const double nz = v.z();
     nclass[static_cast<std::size_t>(k)] =
-        tilt <= robot.max_slope ? kCandidate : (tilt >= cfg.obstacle_normal_tilt ? kObstacleNormal : kUndecided);
+        nz >= cos_max_slope ? kCandidate : (nz <= cos_obstacle_tilt ? kObstacleNormal : kUndecided);
   }
   cloud.reset();
   timer.lap("classify_normals");
@@ -551,9 +553,10 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
           A += u * u.transpose();
           rhs += u * q.z();
         }
-        Eigen::FullPivLU<Eigen::Matrix3d> lu(A);
-        if (lu.rank() == 3) {
-          const Eigen::Vector3d abc = lu.solve(rhs);
+        // Normal equations of the fit; singular when the cells are collinear.
+        const double det = A.determinant();
+        if (std::fabs(det) > 1e-9 * std::pow(res, 4) * static_cast<double>(nb.size()) * static_cast<double>(nb.size())) {
+          const Eigen::Vector3d abc = A.inverse() * rhs;
           double ss = 0.0;
           for (const auto& q : nb) {
             const double r = q.z() - (abc.x() * q.x() + abc.y() * q.y() + abc.z());
