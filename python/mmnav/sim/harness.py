@@ -50,6 +50,8 @@ class SimConfig:
     controller_config: Any = None  # mmnav.ControllerConfig (its ``model`` is overridden by ``controller=``)
     clearance_margin: float = 0.6  # [m] obstacles farther than this (centre distance - radius) skip the exact check
     fall_angle: float = 1.0  # [rad] |roll| or |pitch| beyond this ends the run as "fell"
+    settle_at_goal: float = 1.5  # [s] inside the goal tolerance this long ends the run (if the controller has not)
+    goal_heading_tolerance: float = 0.2  # [rad] heading tolerance of that check (ground robots with a goal heading)
 
     def validate(self) -> None:
         if not self.control_rate > 0:
@@ -116,6 +118,7 @@ class SimResult:
     graph: Any = None  # mmnav.TraversabilityGraph
     cloud: np.ndarray | None = None
     scene_obj: Any = None
+    goal_heading_error: float = math.nan  # [rad] final |yaw - goal heading| (nan without a goal heading)
     extra: dict = field(default_factory=dict)
 
     def metrics(self) -> dict[str, Any]:
@@ -127,7 +130,8 @@ class SimResult:
             "travelled_m": self.travelled_length, "goal_error_m": self.goal_error,
             "rmse_x_m": self.position_rmse[0], "rmse_y_m": self.position_rmse[1], "rmse_z_m": self.position_rmse[2],
             "rmse_roll_rad": self.orientation_rmse[0], "rmse_pitch_rad": self.orientation_rmse[1],
-            "rmse_yaw_rad": self.orientation_rmse[2], "mode_switches": self.mode_switches,
+            "rmse_yaw_rad": self.orientation_rmse[2], "goal_heading_error_rad": self.goal_heading_error,
+            "mode_switches": self.mode_switches,
             "energy_J": self.energy, "min_clearance_m": self.min_clearance, "contact_s": self.contact_time,
             "sim_time_s": self.sim_time, "real_time_factor": self.real_time_factor,
             **{f"t_{k}_s": v for k, v in self.stage_times.items()},
@@ -286,11 +290,12 @@ def closed_loop(scene: scenes_mod.Scene, profile: Any, path: Any, *, controller:
             goal_time = t
             rows_pow.append(0.0)
             break
-        # parked within the scene's tolerance with (almost) no command for 1 s: done
+        # within the scene's tolerance (and facing the goal heading, if any) for settle_at_goal: done
         near = float(np.linalg.norm(ref_point - goal)) <= scene.goal_tolerance
-        still = max(abs(cmd.vx), abs(cmd.vy), abs(cmd.vz)) < 0.02 and abs(cmd.yaw_rate) < 0.02
-        parked = parked + 1 if (near and still) else 0
-        if parked >= cfg.control_rate:
+        if near and scene.goal_heading is not None and not profile.aerial:
+            near = abs(float(robots_mod.wrap_angle(s.rpy[2] - scene.goal_heading))) <= cfg.goal_heading_tolerance
+        parked = parked + 1 if near else 0
+        if parked >= cfg.settle_at_goal * cfg.control_rate:
             status = "goal"
             rows_pow.append(0.0)
             break
@@ -313,7 +318,9 @@ def closed_loop(scene: scenes_mod.Scene, profile: Any, path: Any, *, controller:
         status = "goal"
     elif status == "goal":
         status = "missed_goal"  # the controller stopped, but not within the scene's tolerance
-    summary = {"status": status, "energy": energy, "wall": wall, "sim_time": float(log.t[-1]) if len(log.t) else 0.0,
+    heading_err = abs(float(robots_mod.wrap_angle(log.rpy[-1, 2] - scene.goal_heading))) \
+        if scene.goal_heading is not None and len(log.t) else math.nan
+    summary = {"status": status, "energy": energy, "goal_heading_error": heading_err, "wall": wall, "sim_time": float(log.t[-1]) if len(log.t) else 0.0,
                "goal_time": goal_time, "goal_error": final_err, "model": model, "data": data, "robot": robot}
     return log, summary
 
@@ -464,7 +471,8 @@ def run_prepared(prep: Prepared, *, planner: str = "heading_astar", controller: 
         min_clearance=float(np.min(log.clearance)) if len(log.clearance) else math.nan,
         contact_time=contact_time, stage_times=times, sim_time=summary["sim_time"],
         real_time_factor=summary["sim_time"] / max(summary["wall"], 1e-9),
-        log=log if keep else None, reference=reference if keep else None, **base)
+        log=log if keep else None, reference=reference if keep else None,
+        goal_heading_error=summary["goal_heading_error"], **base)
 
 
 def _fmt(v: Any) -> str:
@@ -535,6 +543,7 @@ def save_run(result: SimResult, outdir: str, *, figures: bool = True) -> list[st
             ("success (goal within tolerance, no obstacle contact)", result.success),
             ("time to goal [s]", result.time_to_goal), ("planned path length [m]", result.path_length),
             ("travelled length [m]", result.travelled_length), ("final goal error [m]", result.goal_error),
+            ("final goal heading error [deg]", math.degrees(result.goal_heading_error)),
             ("position RMSE x / y / z [m]", " / ".join(_fmt(v) for v in result.position_rmse)),
             ("orientation RMSE roll / pitch / yaw [deg]",
              " / ".join(_fmt(v) for v in np.degrees(result.orientation_rmse))),
