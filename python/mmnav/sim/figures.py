@@ -159,6 +159,35 @@ def plot_drone(result: Any) -> Any:
     return fig
 
 
+def render_final(result: Any, path: str, width: int = 960, height: int = 720) -> str | None:
+    """Render the run's final MuJoCo state to ``path`` (PNG) with an oblique
+    camera over the scene.  Needs an OpenGL context (``MUJOCO_GL=egl`` or
+    ``osmesa``); returns None, rendering nothing, where none is available."""
+    model, data = result.extra.get("model"), result.extra.get("data")
+    if model is None or data is None or not os.environ.get("MUJOCO_GL"):
+        return None
+    try:
+        import mujoco
+
+        renderer = mujoco.Renderer(model, height, width)
+        cam = mujoco.MjvCamera()
+        sc = result.scene_obj
+        centre = 0.5 * (np.asarray(sc.start) + np.asarray(sc.goal)) if sc is not None else np.zeros(3)
+        span = float(np.linalg.norm(np.asarray(sc.goal) - np.asarray(sc.start))) if sc is not None else 5.0
+        cam.lookat[:] = centre
+        cam.distance = 1.4 * span + 3.0
+        cam.elevation = -50.0
+        cam.azimuth = 235.0
+        renderer.update_scene(data, cam)
+        image = renderer.render()
+        renderer.close()
+    except Exception:  # no GL context on this machine: the picture is optional
+        return None
+    plt = _plt()
+    plt.imsave(path, image)
+    return path
+
+
 def save_figures(result: Any, outdir: str | os.PathLike[str], prefix: str = "") -> list[str]:
     """Write every applicable figure of ``result`` as PNG; returns the paths."""
     plt = _plt()
@@ -175,4 +204,7 @@ def save_figures(result: Any, outdir: str | os.PathLike[str], prefix: str = "") 
         fig.savefig(path, dpi=110)
         plt.close(fig)
         out.append(path)
+    rendered = render_final(result, os.path.join(os.fspath(outdir), f"{prefix}final_state.png"))
+    if rendered:
+        out.append(rendered)
     return out

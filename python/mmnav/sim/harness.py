@@ -472,7 +472,8 @@ def run_prepared(prep: Prepared, *, planner: str = "heading_astar", controller: 
         contact_time=contact_time, stage_times=times, sim_time=summary["sim_time"],
         real_time_factor=summary["sim_time"] / max(summary["wall"], 1e-9),
         log=log if keep else None, reference=reference if keep else None,
-        goal_heading_error=summary["goal_heading_error"], **base)
+        goal_heading_error=summary["goal_heading_error"],
+        extra={"model": summary["model"], "data": summary["data"]} if keep else {}, **base)
 
 
 def _fmt(v: Any) -> str:
