@@ -32,22 +32,32 @@ STAGES = ["sanitise", "recentre", "height_filter", "downsample", "ground_plane",
 TARGET_S = 1.0
 
 
-def run(exe: str, repeats: int, name: str) -> tuple[dict[str, list[float]], list[float], dict, float]:
-    """Per-stage seconds and total real time (s) of each repetition; counters; peak RSS [MiB]."""
-    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+def run(exe: str, repeats: int) -> tuple[dict[str, dict[str, list[float]]], dict[str, list[float]], dict, float]:
+    """Both benchmarks in one process, repetitions interleaved at random so
+    that background load hits ours and the peer alike.  Returns per benchmark
+    the per-stage seconds and the total real time [s] of each repetition, the
+    counters of one run, and the peak RSS [MiB] of the process."""
     out = subprocess.run(
-        [exe, f"--benchmark_filter=^{name}/", f"--benchmark_repetitions={repeats}", "--benchmark_format=json"],
+        [exe, "--benchmark_filter=^BM_BuildMap", f"--benchmark_repetitions={repeats}",
+         "--benchmark_enable_random_interleaving=true", "--benchmark_format=json"],
         check=True, capture_output=True, text=True,
     ).stdout
-    peak_kib = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    peak_mib = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
     data = json.loads(out)
-    runs = [b for b in data["benchmarks"] if b.get("run_type") == "iteration"]
-    stages = {s: [float(b[s]) for b in runs] for s in STAGES}
-    unit = {"ms": 1e-3, "us": 1e-6, "ns": 1e-9, "s": 1.0}[runs[0]["time_unit"]]
-    totals = [float(b["real_time"]) * unit for b in runs]
-    # ru_maxrss of children is the max over all children so far: report it
-    # only when this run raised it (the first run sets it).
-    return stages, totals, runs[0], max(peak_kib, before) / 1024.0
+    stages: dict[str, dict[str, list[float]]] = {}
+    totals: dict[str, list[float]] = {}
+    counters: dict = {}
+    for b in data["benchmarks"]:
+        if b.get("run_type") != "iteration":
+            continue
+        name = b["run_name"].split("/")[0]
+        unit = {"ms": 1e-3, "us": 1e-6, "ns": 1e-9, "s": 1.0}[b["time_unit"]]
+        stages.setdefault(name, {s: [] for s in STAGES})
+        for s in STAGES:
+            stages[name][s].append(float(b[s]))
+        totals.setdefault(name, []).append(float(b["real_time"]) * unit)
+        counters = b
+    return stages, totals, counters, peak_mib
 
 
 def main() -> int:
@@ -59,8 +69,9 @@ def main() -> int:
     if not os.path.exists(exe):
         print(f"{exe} not found: build with MMNAV_BUILD_BENCHMARKS=ON (./dev.sh build)", file=sys.stderr)
         return 2
-    ours, our_totals, counters, peak_ours = run(exe, args.repeats, "BM_BuildMap")
-    peer, peer_totals, _, peak_all = run(exe, args.repeats, "BM_BuildMap_PclKdTree")
+    stages, totals, counters, peak_all = run(exe, args.repeats)
+    ours, our_totals = stages["BM_BuildMap"], totals["BM_BuildMap"]
+    peer, peer_totals = stages["BM_BuildMap_PclKdTree"], totals["BM_BuildMap_PclKdTree"]
     med = {s: statistics.median(v) for s, v in ours.items()}
     med_peer = {s: statistics.median(v) for s, v in peer.items()}
     total, total_peer = statistics.median(our_totals), statistics.median(peer_totals)
@@ -78,8 +89,9 @@ def main() -> int:
         "# Traversability map speed (build_map, 1,000,000 points)",
         "",
         f"`benchmarks/bench_traversability_map.py` running `benchmarks/cpp/bench_traversability_map.cpp`; "
-        f"{platform.machine()}, {os.cpu_count()} CPUs, {args.repeats} repetitions (median), {when}. "
-        "Other work shared the machine; read the medians, not single runs.",
+        f"{platform.machine()}, {os.cpu_count()} CPUs, {args.repeats} repetitions (median), {when}; "
+        f"load average {os.getloadavg()[0]:.1f} at the end. Repetitions of ours and the peer are interleaved "
+        "at random, so background load hits both alike.",
         "",
         f"Terrain: 50 m x 50 m, 5 mm noise, a 15 deg ramp to a plateau, 40 boxes, a wall; "
         f"{int(counters['points_in']):,} points in, {int(counters['points_kept']):,} after the 5 cm voxel grid "
@@ -101,7 +113,7 @@ def main() -> int:
         f"{max(our_totals) * 1e3:.1f} | {total_peer * 1e3:.1f} | {total_peer / total:.1f} |",
         "",
         f"Target <= {TARGET_S:.1f} s: {status} it. Peak resident memory of the benchmark process "
-        f"(input cloud, both runs): {peak_all:.0f} MiB.",
+        f"(input cloud and both pipelines): {peak_all:.0f} MiB.",
         "",
     ]
     with open(os.path.join(RESULTS, "traversability_map.md"), "w") as fh:
