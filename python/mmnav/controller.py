@@ -391,6 +391,8 @@ class MultiModelPurePursuit:
         self._hold = c.yaw_policy == "hold"
         self._window = float(c.search_window if c.search_window is not None else c.lookahead_distance)
         self._rmin = float(robot.min_turning_radius) if robot.unicycle else 0.0
+        self._aerial = bool(robot.aerial)
+        self._min_look2 = (0.5 * self._ld) ** 2  # [m^2] closest the lookahead point may be to the robot
         if c.model == MULTI:
             models = robot.models
         else:
@@ -529,6 +531,45 @@ class MultiModelPurePursuit:
         if bs > s0:
             self._s = bs
 
+    def _walk_lookahead(self, j: int, tau: float, x: float, y: float,
+                        z: float) -> tuple[int, float, float, float, float, bool]:
+        """From (segment j, offset tau [m]) walk on to the first path point >= L_d / 2 from the robot.
+
+        Returns (segment, offset, x, y, z, at_end); at_end when there is none (then the goal).
+        Distances are horizontal for a ground robot, 3D for an aerial one.
+        """
+        ref = self._ref
+        assert ref is not None
+        n = ref._nseg
+        px, py, pz, L = ref._px, ref._py, ref._pz, ref._len
+        ux, uy, uz = ref._ux, ref._uy, ref._uz
+        r2 = self._min_look2
+        wz = 1.0 if self._aerial else 0.0
+        while j < n:
+            ax = px[j] - x
+            ay = py[j] - y
+            az = (pz[j] - z) * wz
+            ex = ux[j]
+            ey = uy[j]
+            ez = uz[j] * wz
+            qx = ax + tau * ex
+            qy = ay + tau * ey
+            qz = az + tau * ez
+            if qx * qx + qy * qy + qz * qz >= r2:
+                return j, tau, px[j] + tau * ex, py[j] + tau * ey, pz[j] + tau * uz[j], False
+            # inside at tau: the segment's line leaves the circle at the larger root of
+            # |A + t e|^2 = r^2, i.e. a t^2 + 2 b t + c = 0
+            a = ex * ex + ey * ey + ez * ez
+            if a > 1e-12:
+                b = ax * ex + ay * ey + az * ez
+                c = ax * ax + ay * ay + az * az - r2
+                t_out = (-b + math.sqrt(max(b * b - a * c, 0.0))) / a
+                if t_out <= L[j]:
+                    return j, t_out, px[j] + t_out * ex, py[j] + t_out * ey, pz[j] + t_out * uz[j], False
+            j += 1
+            tau = 0.0
+        return n - 1, L[n - 1], px[-1], py[-1], pz[-1], True
+
     def _compute(self, x: float, y: float, z: float, roll: float, pitch: float, yaw: float,
                  t: float) -> tuple:
         """The control law on floats; returns the fields of :class:`Command` as a tuple."""
@@ -571,6 +612,23 @@ class MultiModelPurePursuit:
             lx = ref._px[jl] + tau * ref._ux[jl]
             ly = ref._py[jl] + tau * ref._uy[jl]
             lz = ref._pz[jl] + tau * ref._uz[jl]
+            # Where the path folds back within L_d (an acute corner, a reversal) the point at arc
+            # length L_d can sit on the robot, leaving nothing to steer by.  Then the lookahead
+            # walks on along the path to the first point at least L_d / 2 away (horizontally for
+            # a ground robot, in 3D for an aerial one), or to the goal, and the progress is
+            # raised to L_d before it.  Progress stays monotone, so this cannot oscillate.
+            ddx = lx - x
+            ddy = ly - y
+            ddz = lz - z if self._aerial else 0.0
+            if ddx * ddx + ddy * ddy + ddz * ddz < self._min_look2:
+                jl, tl, lx, ly, lz, at_end = self._walk_lookahead(jl, tau, x, y, z)
+                s_floor = (S[jl] + tl if not at_end else total) - self._ld
+                if s_floor > s_p:
+                    j = self._seg
+                    while j + 1 < n and S[j + 1] <= s_floor:
+                        j += 1
+                    self._seg = j
+                    self._s = s_p = s_floor
 
         # 3. error in the robot frame, e_R = R_RW^T (p_l - p_r), R = Rz(yaw) Ry(pitch) Rx(roll)
         cr = math.cos(roll)
@@ -599,12 +657,17 @@ class MultiModelPurePursuit:
         zdisp = ez  # Eq. 17
         wmax = self._wmax
 
-        # 4. goal: stop within tolerance of the last point, then turn to the goal heading
+        # 4. goal: stop within tolerance of the last point, then turn to the goal heading.
+        # An aerial robot measures the distance in 3D; a ground robot, whose z the terrain sets,
+        # horizontally, and only on the goal's level (|dz| < δ_z).
         if at_end:
             gx = ref._px[-1] - x
             gy = ref._py[-1] - y
             gz = ref._pz[-1] - z
-            gdist = math.sqrt(gx * gx + gy * gy + gz * gz)
+            if self._aerial:
+                gdist = math.sqrt(gx * gx + gy * gy + gz * gz)
+            else:
+                gdist = math.sqrt(gx * gx + gy * gy) if abs(gz) < self._dz else math.inf
             if self._at_goal:
                 if gdist > 2.0 * self._gtol:
                     self._at_goal = False

@@ -536,7 +536,7 @@ def rollout(path_or_plan: PathLike, robot: RobotProfile, config: Optional[Contro
     yaw = wrap_angle(yaw)
     aerial = bool(robot.aerial)
     zst = [0, 0.0]
-    zwin = max(0.5 * ctrl._window, 5.0 * umax * dt)  # [m] arc-length window of the z projection (> travel per step)
+    zwin = ctrl._window + 5.0 * umax * dt  # [m] arc-length window of the z projection, past the controller's
     if not aerial:
         if surf is not None:
             z, nx, ny, nz = surf.ground(x, y, z)
@@ -603,6 +603,8 @@ def rollout(path_or_plan: PathLike, robot: RobotProfile, config: Optional[Contro
         elif flat:
             z = z_flat
         else:
+            zst[0] = ctrl._seg  # search from the controller's (monotone) projection
+            zst[1] = ctrl._s
             z = _path_z_xy(ref, x, y, zst, zwin)
         k += 1
         t = k * dt

@@ -11,6 +11,8 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import mmnav
 from mmnav.controller import ControllerConfig, RobotState
@@ -249,6 +251,33 @@ def test_world_velocity_and_kinematics_are_consistent():
     dyaw = np.remainder(np.diff(tr.yaw) + math.pi, 2 * math.pi) - math.pi
     np.testing.assert_allclose(dyaw, tr.yaw_rate[:-1] * dt, atol=1e-9)
     assert np.all(tr.yaw > -math.pi) and np.all(tr.yaw <= math.pi)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    pts=st.lists(st.tuples(st.floats(-4, 4), st.floats(-4, 4), st.floats(-0.3, 0.3)), min_size=2, max_size=6),
+    robot=st.sampled_from([ARTABAN, DIFF_DRIVE, X3]),
+    h=st.sampled_from([0.0, 0.2]),
+)
+def test_random_paths_end_in_a_status_within_limits(pts, robot, h):
+    """Any finite polyline, acute corners and reversals included: the rollout reaches the goal,
+    progress never decreases, every command respects its saturation, and the robot only uses
+    the models it has."""
+    path = np.array(pts, dtype=np.float64)
+    cfg = ControllerConfig(hysteresis=h)
+    tr = rollout(path, robot, cfg)
+    assert tr.status in ("goal_reached", "timeout")
+    assert tr.reached  # every polyline here is reachable well within the default time limit
+    assert np.all(np.diff(tr.progress) >= 0.0)
+    assert set(tr.model.tolist()) <= set(robot.models)
+    uni = tr.model == "unicycle"
+    assert np.all(np.abs(tr.body_velocity[uni, 0]) <= robot.max_speed + 1e-12)
+    assert np.all(np.linalg.norm(tr.body_velocity[~uni], axis=1) <= robot.max_speed + 1e-12)
+    assert np.all(np.abs(tr.yaw_rate) <= robot.max_yaw_rate + 1e-12)
+    assert np.isfinite(tr.position).all() and np.isfinite(tr.yaw).all()
+    if tr.reached:  # a ground robot's goal distance is horizontal (the terrain sets its z)
+        err = tr.position[-1] - path[-1]
+        assert np.linalg.norm(err if robot.aerial else err[:2]) < cfg.goal_tolerance
 
 
 # --------------------------------------------------------------------------- terrain
