@@ -1,5 +1,70 @@
+// Bindings of cpp/include/mmnav/heading_astar.hpp.  The search releases the
+// GIL; concurrent plans on one graph from several Python threads are safe.
+#include "mmnav/heading_astar.hpp"
+
+#include <pybind11/eigen.h>
 #include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
 
 namespace py = pybind11;
+using mmnav::PlannerConfig;
+using mmnav::PlanResult;
 
-void bind_planner(py::module_& /*m*/) {}
+void bind_planner(py::module_& m) {
+  py::class_<PlannerConfig>(m, "PlannerConfig",
+                            "Search parameters (C++ mmnav::PlannerConfig); mirrored by the Python dataclass "
+                            "mmnav.PlannerConfig.")
+      .def(py::init<>())
+      .def_readwrite("heading_weight", &PlannerConfig::heading_weight, "w_psi of Eq. 4 [cost/rad]")
+      .def_readwrite("terrain_weight", &PlannerConfig::terrain_weight, "w_slope of Eq. 5 [cost per step]")
+      .def_readwrite("uphill_bias", &PlannerConfig::uphill_bias, "beta in [0, 1] of the non-negative Eq. 5")
+      .def_readwrite("goal_heading_weight", &PlannerConfig::goal_heading_weight, "w_psi^goal of Eq. 7 [cost/rad]")
+      .def_readwrite("goal_heading_mode", &PlannerConfig::goal_heading_mode, "'soft', 'hard' or 'ignore'")
+      .def_readwrite("goal_heading_tolerance", &PlannerConfig::goal_heading_tolerance, "[rad] 'hard' tolerance")
+      .def_readwrite("goal_turn_in_place", &PlannerConfig::goal_turn_in_place,
+                     "'hard': an omnidirectional robot may turn in place at the goal")
+      .def_readwrite("distance_heuristic", &PlannerConfig::distance_heuristic, "'grid' (octile) or 'euclidean' (Eq. 7)")
+      .def_readwrite("heuristic_inflation", &PlannerConfig::heuristic_inflation, "eps >= 1; 1 = optimal")
+      .def_readwrite("snap_tolerance", &PlannerConfig::snap_tolerance, "[m] endpoint snap distance")
+      .def_readwrite("max_expansions", &PlannerConfig::max_expansions, "expansion limit -> status 'limit'")
+      .def_readwrite("time_limit", &PlannerConfig::time_limit, "[s] time budget -> status 'limit'")
+      .def("validate", &PlannerConfig::validate, "Raises ValueError naming the bad field, its bound and value.");
+
+  py::class_<PlanResult>(m, "PlanResult", "Result of plan (C++ mmnav::PlanResult).")
+      .def_property_readonly("status", [](const PlanResult& r) { return std::string(mmnav::to_string(r.status)); },
+                             "'found', 'no_path', 'start_invalid', 'goal_invalid' or 'limit'")
+      .def_readonly("algorithm", &PlanResult::algorithm)
+      .def_readonly("message", &PlanResult::message)
+      .def_readonly("path", &PlanResult::path, "float64 (K, 3) [m] vertex positions, start to goal")
+      .def_readonly("headings", &PlanResult::headings, "float64 (K,) [rad] heading at each path vertex")
+      .def_readonly("vertices", &PlanResult::vertices, "int32 (K,) vertex indices")
+      .def_readonly("cost", &PlanResult::cost, "total Eq. 6 cost = cost_base + cost_heading + cost_slope")
+      .def_readonly("cost_base", &PlanResult::cost_base, "sum of C_base = c(v_n) + w_dist*l")
+      .def_readonly("cost_heading", &PlanResult::cost_heading, "sum of C_head (Eq. 4) plus the goal heading term")
+      .def_readonly("cost_slope", &PlanResult::cost_slope, "sum of C_slope (non-negative Eq. 5)")
+      .def_readonly("goal_turn", &PlanResult::goal_turn, "[rad] signed in-place turn at the goal ('hard' mode)")
+      .def_readonly("expansions", &PlanResult::expansions)
+      .def_readonly("time_s", &PlanResult::time_s, "[s] query wall time")
+      .def_readonly("start_vertex", &PlanResult::start_vertex)
+      .def_readonly("goal_vertex", &PlanResult::goal_vertex)
+      .def_readonly("start_distance", &PlanResult::start_distance, "[m] start to its snapped (or nearest) vertex")
+      .def_readonly("goal_distance", &PlanResult::goal_distance, "[m] goal to its snapped (or nearest) vertex")
+      .def_readonly("scratch_bytes", &PlanResult::scratch_bytes, "bytes of this thread's search buffers");
+
+  m.def(
+      "plan",
+      [](const mmnav::TraversabilityGraph& g, const Eigen::Vector3d& start, const Eigen::Vector3d& goal,
+         std::optional<double> start_heading, std::optional<double> goal_heading, const std::string& algorithm,
+         const PlannerConfig& config) {
+        py::gil_scoped_release release;
+        return mmnav::plan(g, start, goal, start_heading, goal_heading, algorithm, config);
+      },
+      py::arg("graph"), py::arg("start"), py::arg("goal"), py::arg("start_heading") = py::none(),
+      py::arg("goal_heading") = py::none(), py::arg("algorithm") = "heading_astar",
+      py::arg("config") = PlannerConfig(),
+      "Heading-aware A* (paper Algorithm 1; step cost Eq. 6 = Eq. 1 + Eq. 4 + non-negative Eq. 5; heuristic Eq. 7) "
+      "or a baseline ('astar', 'dijkstra'). start, goal: float64 (3,) [m]; headings [rad] or None. "
+      "Releases the GIL.");
+  m.def("planner_algorithms", &mmnav::planner_algorithms);
+  m.def("wrap_angle", &mmnav::wrap_angle, py::arg("angle"), "angle [rad] normalised to (-pi, pi]");
+}

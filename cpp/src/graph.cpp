@@ -324,6 +324,7 @@ TraversabilityMap heightmap_to_map(const Eigen::MatrixXd& elevation,
   g.elevation.resize(L);
   g.slope.resize(L);
   g.normal.resize(L, 3);
+  g.bottom.resize(L);
   g.step = Eigen::VectorXd::Zero(L);
   g.roughness = Eigen::VectorXd::Zero(L);
   g.clearance = Eigen::VectorXd::Constant(L, kInf);
@@ -348,6 +349,12 @@ TraversabilityMap heightmap_to_map(const Eigen::MatrixXd& elevation,
       Eigen::Vector3d n(-a, -b, 1.0);
       g.cell[l] = iy * nx + ix;
       g.elevation[l] = z;
+      g.bottom[l] = z;
+      for (int k = 0; k < 8; ++k) {
+        static constexpr int ddx[8] = {1, 1, 0, -1, -1, -1, 0, 1}, ddy[8] = {0, 1, 1, 1, 0, -1, -1, -1};
+        const double zn = z_at(ix + ddx[k], iy + ddy[k], z);
+        g.step[l] = std::max(g.step[l], std::abs(zn - z));
+      }
       g.slope[l] = std::acos(1.0 / std::sqrt(a * a + b * b + 1.0));  // Eq. 3
       g.normal.row(l) = n.normalized().transpose();
       const bool obs = obstacle.size() != 0 && obstacle(iy, ix) != 0;

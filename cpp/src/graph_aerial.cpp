@@ -87,13 +87,10 @@ TraversabilityGraph build_aerial_graph(const TraversabilityMap& map, const Robot
   for (Eigen::Index i = 0; i < map.points.rows(); ++i)
     if (map.points.row(i).allFinite()) pts.push_back(static_cast<int>(i));
   const TraversabilityGrid& gr = map.grid;
+  // xy extent: the points' bounding box (what the drone must avoid), else
+  // the map grid's.
   double xmin, xmax, ymin, ymax;
-  if (gr.nx > 0 && gr.ny > 0) {
-    xmin = gr.x0;
-    ymin = gr.y0;
-    xmax = gr.x0 + gr.nx * gr.resolution;
-    ymax = gr.y0 + gr.ny * gr.resolution;
-  } else if (!pts.empty()) {
+  if (!pts.empty()) {
     xmin = ymin = kInf;
     xmax = ymax = -kInf;
     for (int i : pts) {
@@ -102,6 +99,11 @@ TraversabilityGraph build_aerial_graph(const TraversabilityMap& map, const Robot
       ymin = std::min(ymin, map.points(i, 1));
       ymax = std::max(ymax, map.points(i, 1));
     }
+  } else if (gr.nx > 0 && gr.ny > 0) {
+    xmin = gr.x0;
+    ymin = gr.y0;
+    xmax = gr.x0 + gr.nx * gr.resolution;
+    ymax = gr.y0 + gr.ny * gr.resolution;
   } else {
     g.nx = g.ny = g.nz = 0;
     build_cell_index(g);

@@ -14,10 +14,13 @@ from .mapping import FREE, OBSTACLE, TraversabilityConfig, TraversabilityMap, bu
 from .robot import OMNI, UNICYCLE, RobotProfile
 from .controller import Command, ControllerConfig, MultiModelPurePursuit, ReferencePath, RobotState
 from .trajectory import TerrainSurface, Trajectory, rollout
+from .planning import GraphConfig, PlannerConfig, PlanResult, TraversabilityGraph, build_graph, heightmap_to_map, plan
 
 __version__ = "0.1.0"
 
 __all__ = ["OMNI", "UNICYCLE", "RobotProfile", "_core", "__version__", "load_cloud", "save_cloud",
            "FREE", "OBSTACLE", "TraversabilityConfig", "TraversabilityMap", "build_map",
            "Command", "ControllerConfig", "MultiModelPurePursuit", "ReferencePath", "RobotState", "TerrainSurface",
-           "Trajectory", "rollout"]
+           "Trajectory", "rollout",
+           "GraphConfig", "PlannerConfig", "PlanResult", "TraversabilityGraph", "build_graph", "heightmap_to_map",
+           "plan"]
