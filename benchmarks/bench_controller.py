@@ -83,13 +83,20 @@ class NumpyPurePursuit:
         return ("omni", v[0], v[1], v[2], 0.0)
 
 
+CPU_TIMES: dict[int, float] = {}
+
+
 def median_time(fn, repeats: int) -> float:
+    """Median wall time [s] (perf_counter) of ``fn``; the median CPU time goes to CPU_TIMES[id(fn)]."""
     fn()  # warm-up
-    times = []
+    times, cpu = [], []
     for _ in range(repeats):
+        c0 = time.process_time()
         t0 = time.perf_counter()
         fn()
         times.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    CPU_TIMES[id(fn)] = statistics.median(cpu)
     return statistics.median(times)
 
 
@@ -135,9 +142,10 @@ def main() -> None:
     t_step = median_time(bench_step, args.repeats) / n
     t_state = median_time(bench_step_with_state, args.repeats) / n
     t_peer = median_time(bench_peer, args.repeats) / n
-    for name, t in (("step", t_step), ("step incl. RobotState()", t_state), ("peer: numpy pure pursuit", t_peer)):
+    for name, t, fn in (("step", t_step, bench_step), ("step incl. RobotState()", t_state, bench_step_with_state),
+                        ("peer: numpy pure pursuit", t_peer, bench_peer)):
         rows.append({"case": f"controller {name}", "robot": robot.name, "path": "100 m S-curve, 1001 pts",
-                     "median_s": t, "rate_per_s": 1.0 / t, "steps": n,
+                     "median_s": t, "cpu_s": CPU_TIMES[id(fn)] / n, "rate_per_s": 1.0 / t, "steps": n,
                      "ratio_vs_peer": t_peer / t, "target": ">= 20000 steps/s"})
 
     # rollouts of the 100 m path at dt = 0.02 s
@@ -161,7 +169,7 @@ def main() -> None:
         t = median_time(run, args.repeats)
         tr = holder["tr"]
         rows.append({"case": name, "robot": rb.name, "path": "100 m S-curve, dt 0.02 s",
-                     "median_s": t, "rate_per_s": len(tr) / t, "steps": len(tr),
+                     "median_s": t, "cpu_s": CPU_TIMES[id(run)], "rate_per_s": len(tr) / t, "steps": len(tr),
                      "ratio_vs_peer": "", "target": "<= 0.1 s", "status": tr.status})
     t0 = time.perf_counter()
     mmnav.TerrainSurface(terrain.positions, terrain.normals)
@@ -170,14 +178,15 @@ def main() -> None:
                  "median_s": t_build, "rate_per_s": "", "steps": "", "ratio_vs_peer": "", "target": ""})
 
     os.makedirs(RESULTS, exist_ok=True)
-    cols = ["case", "robot", "path", "steps", "median_s", "rate_per_s", "ratio_vs_peer", "target", "status"]
+    cols = ["case", "robot", "path", "steps", "median_s", "cpu_s", "rate_per_s", "ratio_vs_peer", "target", "status"]
     with open(os.path.join(RESULTS, "controller.csv"), "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=cols)
         w.writeheader()
         for r in rows:
             w.writerow({k: r.get(k, "") for k in cols})
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     env = (f"Python {platform.python_version()}, numpy {np.__version__}, {platform.machine()}, "
-           f"{os.cpu_count()} CPUs, {args.repeats} repeats (median), "
+           f"{os.cpu_count()} CPUs, load average {load:.1f} at the end, {args.repeats} repeats (median), "
            f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}")
     with open(os.path.join(RESULTS, "controller.md"), "w") as fh:
         fh.write("# Controller and rollout speed\n\n")
@@ -185,15 +194,22 @@ def main() -> None:
         fh.write("Peer: a straightforward numpy pure pursuit with the same laws, global nearest point per step, "
                  "written in the benchmark (same run, same states).  Nav2's Regulated Pure Pursuit (C++) reports "
                  "\"well over 1 kHz\" for scale; it is not run here.\n\n")
-        fh.write("| case | robot | steps | median | rate | x faster than peer | target | status |\n")
-        fh.write("|---|---|---|---|---|---|---|---|\n")
+        fh.write("Wall time is the median of `perf_counter`; CPU is the median of `process_time` (less "
+                 "sensitive to other jobs on the machine).\n\n")
+        fh.write("| case | robot | steps | median wall | median CPU | rate (wall) | x faster than peer | target "
+                 "| status |\n")
+        fh.write("|---|---|---|---|---|---|---|---|---|\n")
         for r in rows:
-            med = r["median_s"]
-            med_s = f"{med * 1e6:.2f} µs/step" if r["case"].startswith("controller") else f"{med * 1e3:.1f} ms"
+            per_step = r["case"].startswith("controller")
+
+            def fmt(v: float) -> str:
+                return f"{v * 1e6:.2f} µs/step" if per_step else f"{v * 1e3:.1f} ms"
+
+            cpu = fmt(r["cpu_s"]) if "cpu_s" in r else ""
             rate = f"{r['rate_per_s']:,.0f}/s" if r["rate_per_s"] != "" else ""
             ratio = f"{r['ratio_vs_peer']:.1f}" if r["ratio_vs_peer"] != "" else ""
-            fh.write(f"| {r['case']} | {r['robot']} | {r['steps']} | {med_s} | {rate} | {ratio} | {r['target']} | "
-                     f"{r.get('status', '')} |\n")
+            fh.write(f"| {r['case']} | {r['robot']} | {r['steps']} | {fmt(r['median_s'])} | {cpu} | {rate} | {ratio} "
+                     f"| {r['target']} | {r.get('status', '')} |\n")
     for r in rows:
         print({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
 
