@@ -46,7 +46,7 @@ def plot_topdown(result: Any, ax: Any = None) -> Any:
     plt = _plt()
     fig = None
     if ax is None:
-        fig, ax = plt.subplots(figsize=(8, 6))
+        fig, ax = plt.subplots(figsize=(10, 6))
     tmap = result.tmap
     if tmap is not None:
         import mmnav
@@ -85,7 +85,8 @@ def plot_topdown(result: Any, ax: Any = None) -> Any:
     ax.set_ylabel("y [m]")
     ax.set_aspect("equal")
     ax.set_title(f"{result.scene}: {result.robot}, {result.planner} + {result.controller} ({result.status})")
-    ax.legend(loc="best", fontsize=7)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, borderaxespad=0.0)
+    (fig if fig is not None else ax.figure).tight_layout()
     return fig if fig is not None else ax.figure
 
 
@@ -143,8 +144,14 @@ def plot_drone(result: Any) -> Any:
     ax = fig.add_subplot(1, 2, 2)
     if result.tmap is not None:
         pts = np.asarray(result.tmap.points)
+        if result.plan is not None and getattr(result.plan, "found", False):
+            # only the slab of the map within 0.3 m (in y) of the path: a section along the flight
+            p = np.asarray(result.plan.path)
+            order = np.argsort(p[:, 0])
+            y_path = np.interp(pts[:, 0], p[order, 0], p[order, 1])
+            pts = pts[np.abs(pts[:, 1] - y_path) < 0.3]
         step = max(1, len(pts) // 60000)
-        ax.scatter(pts[::step, 0], pts[::step, 2], s=0.3, c="0.7", rasterized=True)
+        ax.scatter(pts[::step, 0], pts[::step, 2], s=0.5, c="0.5", rasterized=True)
     if result.plan is not None and getattr(result.plan, "found", False):
         p = np.asarray(result.plan.path)
         ax.plot(p[:, 0], p[:, 2], "k--", lw=1.0, label="planned path")
@@ -153,7 +160,7 @@ def plot_drone(result: Any) -> Any:
     ax.set_ylabel("z [m]")
     ax.set_aspect("equal")
     ax.legend(fontsize=8)
-    ax.set_title("side view")
+    ax.set_title("section along the path (map points within 0.3 m)")
     fig.suptitle(f"Drone position tracking vs. reference ({result.scene}, {result.status})")
     fig.tight_layout()
     return fig

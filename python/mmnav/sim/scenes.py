@@ -414,7 +414,7 @@ def drone(seed: int = 0) -> Scene:
     xmin, xmax, ymin, ymax, ceil = -1.0, 11.0, -3.0, 3.0, 4.0
     cross_x = 5.0
     win_y = float(rng.uniform(-1.5, 1.5))
-    win_z0, win_z1, win_w = 2.4, 3.2, 1.2
+    win_z0, win_z1, win_w = 2.1, 3.3, 1.4  # [m] wide enough for the x3 (0.66 m diameter) with margin
     boxes = [
         _wall("wall_south", xmin, ymin - 0.1, xmax, ymin - 0.1, ceil),
         _wall("wall_north", xmin, ymax + 0.1, xmax, ymax + 0.1, ceil),
