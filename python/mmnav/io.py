@@ -84,6 +84,8 @@ def _load_npy(path: str) -> np.ndarray:
         raise _fail(path, f"not a readable numeric .npy array ({exc})") from None
     except (OSError, EOFError) as exc:  # truncated data, bad magic
         raise _fail(path, f"not a readable .npy file ({exc})") from None
+    except Exception as exc:  # numpy's header parser also raises tokenize/syntax errors on a garbled header
+        raise _fail(path, f"not a readable .npy file ({type(exc).__name__}: {exc})") from None
     if not isinstance(arr, np.ndarray):
         raise _fail(path, "holds several arrays (.npz?); save one (N, 3) array")
     if arr.dtype.names is not None:
