@@ -34,7 +34,7 @@ from .controller import (
     _number_field,
     wrap_angle,
 )
-from .robot import OMNI, UNICYCLE, RobotProfile
+from .robot import RobotProfile
 
 #: Quad-SDK phase label for a walking (non-leaping) plan segment (global_body_planner ``Phase``).
 QUAD_SDK_CONNECT = 0
@@ -633,4 +633,4 @@ def _config_dict(c: ControllerConfig) -> dict[str, Any]:
 
 
 __all__ = ["Trajectory", "TerrainSurface", "rollout", "rpy_to_quaternion", "roll_pitch_from_normal",
-           "QUAD_SDK_CONNECT", "QUAD_SDK_PLAN_DT", "CSV_COLUMNS", "UNICYCLE", "OMNI"]
+           "QUAD_SDK_CONNECT", "QUAD_SDK_PLAN_DT", "CSV_COLUMNS"]
