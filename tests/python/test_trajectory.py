@@ -342,6 +342,30 @@ def test_terrain_nearest_matches_brute_force():
         assert d2[k] == pytest.approx(d2.min(), abs=1e-12)
 
 
+@pytest.mark.skipif(not all(hasattr(mmnav, n) for n in ("build_map", "build_graph", "plan")),
+                    reason="the map/graph/plan stages are not in this build")
+def test_rollout_of_a_real_plan_follows_the_graph_ramp():
+    """Whole chain on a synthetic scan: flat ground, a 12° ramp, a plateau.  The rollout of the
+    heading-aware plan, with the graph as terrain, pitches with the ramp (REP-103: nose-up is
+    negative pitch) and ends on the plateau."""
+    rng = np.random.default_rng(0)
+    gx, gy = np.meshgrid(np.arange(0, 10, 0.04), np.arange(0, 6, 0.04), indexing="ij")
+    x, y = gx.ravel(), gy.ravel()
+    slope = math.radians(12)
+    z = np.clip((x - 4) * math.tan(slope), 0, 3 * math.tan(slope))
+    cloud = np.column_stack([x, y, z + rng.normal(0, 0.003, len(x))])
+    graph = mmnav.build_graph(mmnav.build_map(cloud, ARTABAN), ARTABAN)
+    plan = mmnav.plan(graph, np.array([1.0, 3.0, 0.0]), np.array([9.0, 3.0, z.max()]))
+    assert plan.found
+    tr = rollout(plan, ARTABAN, terrain=graph)
+    assert tr.reached
+    assert tr.position[-1, 2] == pytest.approx(z.max(), abs=0.05)
+    on_ramp = (tr.position[:, 0] > 4.6) & (tr.position[:, 0] < 6.4)
+    assert on_ramp.sum() > 50
+    np.testing.assert_allclose(tr.pitch[on_ramp], -slope, atol=0.03)
+    np.testing.assert_allclose(tr.roll[on_ramp], 0.0, atol=0.03)
+
+
 def test_path_z_without_terrain_follows_the_path():
     path = np.array([[0, 0, 0], [2, 0, 0], [2, 0, 0.2], [5, 0, 0.2]], float)
     tr = rollout(path, ARTABAN)
