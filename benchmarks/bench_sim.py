@@ -125,7 +125,8 @@ def main() -> int:
         for r_ in rows:
             fh.write(f"| {r_['metric']} | {r_['median']:.3g} | {r_['min']:.3g} | {r_['max']:.3g} | {r_['n']} | "
                      f"{r_['unit']} | {r_['note']} |\n")
-    print(open(md_path, encoding="utf-8").read())
+    with open(md_path, encoding="utf-8") as fh:
+        print(fh.read())
     return 0
 
 

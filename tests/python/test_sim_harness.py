@@ -104,8 +104,9 @@ def test_demo_command_writes_its_files(tmp_path: os.PathLike) -> None:
     for name in ("report.md", "truth.csv", "reference.csv", "path.csv", "metrics.json", "topdown.png",
                  "position.png", "orientation.png"):
         assert os.path.getsize(os.path.join(out, name)) > 0, name
-    report = open(os.path.join(out, "report.md"), encoding="utf-8").read()
+    with open(os.path.join(out, "report.md"), encoding="utf-8") as fh:
+        report = fh.read()
     assert "time to goal" in report and "mode switches" in report
     truth = np.genfromtxt(os.path.join(out, "truth.csv"), delimiter=",", names=True, dtype=None, encoding="utf-8")
     assert len(truth) > 100
-    assert rc in (0, 1)
+    assert rc == 0  # the demo's doorway run succeeds (goal reached, no contact)
