@@ -54,6 +54,15 @@ def _simulate(scene: str, robot: Any, planner: str, controller: str, seed: int, 
     result = harness.run(scene, robot, planner=planner, controller=controller, seed=seed, config=_config(quick),
                          progress=bar.stage)
     written = harness.save_run(result, out, figures=figures)
+    if figures and result.tmap is not None:
+        try:  # the map picture of paper Fig. 2 style, from the map stage's plotting
+            from ..plotting import save_map_png
+        except ImportError:
+            save_map_png = None
+        if save_map_png is not None:
+            written.append(str(save_map_png(result.tmap, os.path.join(out, "map.png"), color="slope",
+                                            robot=harness._profile(robot),
+                                            title=f"{scene} (seed {seed}): map from the simulated LiDAR")))
     _print_summary(result, written, time.perf_counter() - t0)
     return 0 if result.success else 1
 
@@ -146,48 +155,40 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
-def add_commands(subparsers: Any) -> None:
-    """Register ``demo``, ``sim``, ``plan`` and ``bench`` on ``subparsers``."""
+UNITS = "Units: metres, seconds, radians; frames ENU (x east/forward, y north/left, z up)."
+
+
+def _common(p: argparse.ArgumentParser, out_default: str | None) -> None:
+    p.add_argument("--seed", type=int, default=0, help="scene layout and LiDAR noise seed (default 0)")
+    p.add_argument("--out", default=out_default, help=f"output directory (default {out_default or 'per run'})")
+    p.add_argument("--quick", action="store_true",
+                   help="reduced LiDAR resolution (360 azimuth samples, 88 beams) for CI; the same full chain")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def add_demo_arguments(p: argparse.ArgumentParser) -> None:
+    _common(p, os.path.join("out", "demo"))
+    p.add_argument("--robot", default="artaban", help="built-in profile name (default artaban)")
+
+
+def add_sim_arguments(p: argparse.ArgumentParser) -> None:
     from . import harness, scenes
 
-    units = ("Units: metres, seconds, radians; frames ENU (x east/forward, y north/left, z up).")
-
-    def common(p: argparse.ArgumentParser, out_default: str | None) -> None:
-        p.add_argument("--seed", type=int, default=0, help="scene layout and LiDAR noise seed (default 0)")
-        p.add_argument("--out", default=out_default, help=f"output directory (default {out_default or 'per run'})")
-        p.add_argument("--quick", action="store_true",
-                       help="reduced LiDAR resolution (360 azimuth samples, 88 beams) for CI; the same full chain")
-        p.add_argument("--no-progress", action="store_true", help="no progress bar")
-
-    p = subparsers.add_parser(
-        "demo", help="run the doorway scene end to end in MuJoCo and write out/demo/",
-        description="The paper's quadruped scenario: simulated LiDAR survey -> traversability map -> graph -> "
-                    "heading-aware A* -> multi-model pure pursuit at 50 Hz -> MuJoCo quadruped proxy. Writes "
-                    "figures, truth/reference/path CSVs and report.md with the metrics. " + units)
-    common(p, os.path.join("out", "demo"))
-    p.add_argument("--robot", default="artaban", help="built-in profile name (default artaban)")
-    p.set_defaults(func=cmd_demo)
-
-    p = subparsers.add_parser(
-        "sim", help="run one scene with one planner and controller in MuJoCo",
-        description="Closed-loop simulation of one scene. Exit status 0 on success (goal within tolerance, "
-                    "no obstacle contact), 1 otherwise. " + units)
     p.add_argument("scene", choices=scenes.SCENE_NAMES, help="scene name")
     p.add_argument("--robot", default=None,
                    help="built-in profile name or a YAML profile path (default: the scene's robot)")
-    p.add_argument("--planner", choices=harness.PLANNERS, default="heading_astar", help="search (default heading_astar)")
+    p.add_argument("--planner", choices=harness.PLANNERS, default="heading_astar",
+                   help="search (default heading_astar)")
     p.add_argument("--controller", choices=harness.CONTROLLERS, default="multi",
                    help="pure pursuit model: multi (Eq. 18 switching) or a forced baseline (default multi)")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
-    common(p, None)
-    p.set_defaults(func=cmd_sim)
+    _common(p, None)
 
-    p = subparsers.add_parser(
-        "plan", help="plan on your own point cloud and write the path, trajectory and a picture",
-        description="Load CLOUD (PCD, PLY, npy, xyz/txt/csv; metres), build the map and graph, plan from "
-                    "--start to --goal and write the path CSV (x_m,y_m,z_m,heading_rad), the 50 Hz kinematic "
-                    "trajectory (<output stem>_trajectory.csv) and a top-down picture. " + units)
-    p.add_argument("cloud", help="point cloud file [m]")
+
+def add_plan_arguments(p: argparse.ArgumentParser) -> None:
+    from . import harness
+
+    p.add_argument("cloud", help="point cloud file [m]: .pcd, .ply, .npy, .xyz, .txt or .csv")
     p.add_argument("--start", nargs=3, type=float, required=True, metavar=("X", "Y", "Z"), help="start [m]")
     p.add_argument("--goal", nargs=3, type=float, required=True, metavar=("X", "Y", "Z"), help="goal [m]")
     p.add_argument("--start-heading", type=float, default=None, help="start heading [rad] in (-pi, pi]")
@@ -198,18 +199,43 @@ def add_commands(subparsers: Any) -> None:
     p.add_argument("-o", "--output", default="path.csv", help="path CSV (default path.csv)")
     p.add_argument("--figure", default=None, help="picture path (default <output stem>.png)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=cmd_plan)
 
-    p = subparsers.add_parser(
-        "bench", help="the simulation experiments over seeds, planners and controllers",
-        description="doorway and terrain (quadruped) over N seeds x {heading_astar, astar} x {multi, unicycle, "
-                    "omni}, plus the drone scene; writes <out>/sim_experiments.csv and .md. " + units)
+
+def add_bench_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seeds", type=int, default=5, help="number of seeds (default 5)")
     p.add_argument("--first-seed", type=int, default=0, help="first seed (default 0)")
-    p.add_argument("--scenes", nargs="+", default=list(("doorway", "terrain")), choices=("doorway", "terrain",
-                   "multilevel"), help="ground scenes (default doorway terrain)")
+    p.add_argument("--scenes", nargs="+", default=["doorway", "terrain"], choices=("doorway", "terrain", "multilevel"),
+                   help="ground scenes (default doorway terrain)")
     p.add_argument("--no-drone", action="store_true", help="skip the drone scene")
     p.add_argument("--out", default=os.path.join("benchmarks", "results"), help="output directory")
     p.add_argument("--quick", action="store_true", help="reduced LiDAR resolution (same full chain)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=cmd_bench)
+
+
+#: (name, one-line help, description, add_arguments, run) of each subcommand.
+COMMANDS = (
+    ("demo", "run the doorway scene end to end in MuJoCo and write out/demo/",
+     "The paper's quadruped scenario: simulated LiDAR survey -> traversability map -> graph -> heading-aware "
+     "A* -> multi-model pure pursuit at 50 Hz -> MuJoCo quadruped proxy. Writes figures, truth/reference/path "
+     "CSVs and report.md with the metrics. Exit status 0 when the run succeeds. " + UNITS,
+     add_demo_arguments, cmd_demo),
+    ("sim", "run one scene with one planner and controller in MuJoCo",
+     "Closed-loop simulation of one scene. Exit status 0 on success (goal within tolerance, no obstacle "
+     "contact), 1 otherwise. " + UNITS, add_sim_arguments, cmd_sim),
+    ("plan", "plan on your own point cloud; writes the path, the trajectory and a picture",
+     "Load CLOUD, build the map and graph, plan from --start to --goal and write the path CSV "
+     "(x_m,y_m,z_m,heading_rad), the 50 Hz kinematic trajectory (<output stem>_trajectory.csv) and a top-down "
+     "picture. Exit status 2 when no path exists. " + UNITS, add_plan_arguments, cmd_plan),
+    ("bench", "the simulation experiments over seeds, planners and controllers",
+     "doorway and terrain (quadruped) over N seeds x {heading_astar, astar} x {multi, unicycle, omni}, plus the "
+     "drone scene; writes <out>/sim_experiments.csv and .md. " + UNITS, add_bench_arguments, cmd_bench),
+)
+
+
+def add_commands(subparsers: Any) -> None:
+    """Register ``demo``, ``sim``, ``plan`` and ``bench`` on ``subparsers``
+    (each sets both ``func`` and ``_run`` to its handler)."""
+    for name, help_, description, add_args, run in COMMANDS:
+        p = subparsers.add_parser(name, help=help_, description=description)
+        add_args(p)
+        p.set_defaults(func=run, _run=run)
