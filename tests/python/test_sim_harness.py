@@ -110,3 +110,34 @@ def test_demo_command_writes_its_files(tmp_path: os.PathLike) -> None:
     truth = np.genfromtxt(os.path.join(out, "truth.csv"), delimiter=",", names=True, dtype=None, encoding="utf-8")
     assert len(truth) > 100
     assert rc == 0  # the demo's doorway run succeeds (goal reached, no contact)
+
+
+@needs_planner
+def test_plan_command_on_a_users_cloud(tmp_path: os.PathLike) -> None:
+    """``mmnav plan CLOUD``: the path starts and ends where asked, the files exist."""
+    import argparse
+
+    from mmnav.sim import cli_commands
+
+    scene = scenes.make_scene("doorway", 3)
+    cloud = lidar.scan_scene(scene, QUICK.lidar).points
+    cloud_path = os.path.join(os.fspath(tmp_path), "scan.npy")
+    np.save(cloud_path, cloud)
+    out = os.path.join(os.fspath(tmp_path), "plan", "path.csv")
+    parser = argparse.ArgumentParser(prog="mmnav")
+    cli_commands.add_commands(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(["plan", cloud_path, "--start", *map(str, scene.start), "--goal", *map(str, scene.goal),
+                              "--goal-heading", "1.0", "-o", out, "--no-progress"])
+    assert args.func(args) == 0
+    path = np.loadtxt(out, delimiter=",", skiprows=1)
+    assert path.shape[1] == 4
+    assert np.linalg.norm(path[0, :2] - scene.start[:2]) < 0.2
+    assert np.linalg.norm(path[-1, :2] - scene.goal[:2]) < 0.2
+    # the path never enters an obstacle box (ground truth from the scene definition)
+    assert scene.obstacle_distance(path[:, :3] + [0.0, 0.0, 0.3]).min() > 0.0
+    assert os.path.getsize(out.replace(".csv", "_trajectory.csv")) > 0
+    assert os.path.getsize(out.replace(".csv", ".png")) > 0
+    # an unreachable goal is a status (exit 2), not a crash
+    args = parser.parse_args(["plan", cloud_path, "--start", *map(str, scene.start), "--goal", "50", "50", "0",
+                              "-o", out, "--no-progress"])
+    assert args.func(args) == 2

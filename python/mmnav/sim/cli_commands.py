@@ -132,6 +132,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
     ax.plot(args.start[0], args.start[1], "g^", ms=10)
     ax.plot(args.goal[0], args.goal[1], "r*", ms=14)
     ax.set_title(f"{os.path.basename(args.cloud)}: {robot.name}, {args.planner}")
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, borderaxespad=0.0)
+    fig.tight_layout()
     fig.savefig(fig_path, dpi=110)
     bar(1.0, "done")
     print(f"path: {len(path)} points, {float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1))):.2f} m -> "

@@ -56,8 +56,7 @@ def plot_topdown(result: Any, ax: Any = None) -> Any:
         obstacle = labels == getattr(mmnav, "OBSTACLE", 1)
         free = ~obstacle
         step = max(1, int(np.count_nonzero(free) // 60000))
-        ax.scatter(pts[free][::step, 0], pts[free][::step, 1], s=0.5, c=pts[free][::step, 2], cmap="Greys",
-                   alpha=0.5, rasterized=True)
+        ax.scatter(pts[free][::step, 0], pts[free][::step, 1], s=0.5, c="0.72", alpha=0.6, rasterized=True)
         ax.plot([], [], "o", color="0.6", ms=4, label="free terrain")
         step = max(1, int(np.count_nonzero(obstacle) // 30000))
         ax.scatter(pts[obstacle][::step, 0], pts[obstacle][::step, 1], s=0.6, c="tab:red", alpha=0.6,
