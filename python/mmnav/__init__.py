@@ -8,7 +8,7 @@ SI units and radians throughout; points are (N, 3) float64 arrays.
 
 from __future__ import annotations
 
-from . import _core
+from . import _core, scenes
 from .io import load_cloud, save_cloud
 from .mapping import FREE, OBSTACLE, TraversabilityConfig, TraversabilityMap, build_map
 from .robot import OMNI, UNICYCLE, RobotProfile
@@ -18,7 +18,7 @@ from .planning import GraphConfig, PlannerConfig, PlanResult, TraversabilityGrap
 
 __version__ = "0.1.0"
 
-__all__ = ["OMNI", "UNICYCLE", "RobotProfile", "_core", "__version__", "load_cloud", "save_cloud",
+__all__ = ["OMNI", "UNICYCLE", "RobotProfile", "_core", "__version__", "load_cloud", "save_cloud", "scenes",
            "FREE", "OBSTACLE", "TraversabilityConfig", "TraversabilityMap", "build_map",
            "Command", "ControllerConfig", "MultiModelPurePursuit", "ReferencePath", "RobotState", "TerrainSurface",
            "Trajectory", "rollout",
