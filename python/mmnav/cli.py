@@ -6,6 +6,9 @@ Subcommands:
   file and draw it from above (paper Fig. 2).
 - ``mmnav demo [--out out/demo]``: run the pipeline on the built-in scene
   and write pictures and a ``report.md``.
+- ``mmnav sim``, ``mmnav plan``, ``mmnav bench``: from
+  :mod:`mmnav.sim.cli_commands` (closed-loop MuJoCo runs, planning on your
+  own cloud, the simulation experiments), when that layer imports.
 
 Adding a subcommand: write ``_add_<name>(parser)`` and ``_run_<name>(args) -> int``
 and list them in :func:`commands`.  Adding a demo stage: write a function
@@ -40,6 +43,7 @@ class Command:
     help: str
     add_arguments: Callable[[argparse.ArgumentParser], None]
     run: Callable[[argparse.Namespace], int]
+    description: str | None = None  # longer text for ``mmnav NAME --help`` (default: help)
 
 
 class InputError(Exception):
@@ -217,11 +221,26 @@ def _run_demo(args: argparse.Namespace) -> int:
 # ---------------------------------------------------------------- entry point
 
 
+def _sim_commands() -> tuple[Command, ...]:
+    """``sim``, ``plan`` and ``bench`` from :mod:`mmnav.sim.cli_commands` (its
+    ``demo`` is not taken: ``mmnav demo`` is the map-stage demo above)."""
+    try:
+        from .sim import cli_commands
+    except ImportError:  # the simulation layer is optional
+        return ()
+    return tuple(
+        Command(name, help_, add_args, run, description)
+        for name, help_, description, add_args, run in cli_commands.COMMANDS
+        if name != "demo"
+    )
+
+
 def commands() -> tuple[Command, ...]:
     """Every subcommand, in the order ``--help`` lists them."""
     return (
         Command("map", "build a cloud's traversability map and draw it (paper Fig. 2)", _add_map, _run_map),
         Command("demo", "run the pipeline on the built-in scene; writes pictures and report.md", _add_demo, _run_demo),
+        *_sim_commands(),
     )
 
 
@@ -233,7 +252,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for cmd in commands():
-        p = sub.add_parser(cmd.name, help=cmd.help, description=cmd.help)
+        p = sub.add_parser(cmd.name, help=cmd.help, description=cmd.description or cmd.help)
         cmd.add_arguments(p)
         p.set_defaults(_run=cmd.run)
     return parser
