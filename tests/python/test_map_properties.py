@@ -1,0 +1,329 @@
+"""Properties of ``mmnav.build_map`` checked against independent references.
+
+References: the analytic geometry and per-point truth of the synthetic
+scenes (``mmnav.scenes``), a flat noisy scan that must come out free
+(ANYbotics grid_map ``grid_map_pcl/data/input_cloud.pcd``, BSD-3), and the
+reference ground of two ISPRS filter-test samples (PointCloudLibrary/data
+``terrain/samp11-utm*.pcd``, ``samp12-utm*.pcd``, BSD-3; original data
+Sithole & Vosselman 2004).
+
+The map's output is voxel-downsampled, so scene points are matched to map
+points by nearest neighbour (``mmnav._spatial.nearest_neighbor``, an exact
+search within a radius, itself tested here against brute force).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import mmnav
+from mmnav import scenes
+from mmnav._spatial import nearest_neighbor
+from mmnav.scenes import Part
+
+DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data"
+ARTABAN = mmnav.RobotProfile.builtin("artaban")
+MATCH_RADIUS = 0.1  # [m] > the voxel diagonal (0.087 m at the default 5 cm voxels)
+
+
+def labels_at(points: np.ndarray, m: mmnav.TraversabilityMap, radius: float = MATCH_RADIUS) -> np.ndarray:
+    """Label of the nearest map point to each of ``points``; -1 where none lies within ``radius``."""
+    _, idx = nearest_neighbor(points, m.points, radius)
+    out = np.full(len(points), -1, dtype=np.int64)
+    out[idx >= 0] = m.labels[idx[idx >= 0]]
+    return out
+
+
+def cell_centres(m: mmnav.TraversabilityMap) -> tuple[np.ndarray, np.ndarray]:
+    """(ny, nx) x and y [m] of the grid cell centres."""
+    g = m.grid
+    xs = g.x0 + (np.arange(g.nx) + 0.5) * g.resolution
+    ys = g.y0 + (np.arange(g.ny) + 0.5) * g.resolution
+    return np.meshgrid(xs, ys)
+
+
+def free_path_exists(m: mmnav.TraversabilityMap, start_xy: tuple[float, float], goal_xy: tuple[float, float]) -> bool:
+    """4-connected breadth-first search over the cells whose top level is FREE."""
+    free = m.layer("label") == mmnav.FREE
+    g = m.grid
+    ny, nx = free.shape
+
+    def cell(p: tuple[float, float]) -> tuple[int, int]:
+        return int((p[1] - g.y0) // g.resolution), int((p[0] - g.x0) // g.resolution)
+
+    s, t = cell(start_xy), cell(goal_xy)
+    assert free[s] and free[t], "start and goal cells must be free for the question to make sense"
+    seen = np.zeros_like(free)
+    seen[s] = True
+    queue = deque([s])
+    while queue:
+        iy, ix = queue.popleft()
+        if (iy, ix) == t:
+            return True
+        for jy, jx in ((iy + 1, ix), (iy - 1, ix), (iy, ix + 1), (iy, ix - 1)):
+            if 0 <= jy < ny and 0 <= jx < nx and free[jy, jx] and not seen[jy, jx]:
+                seen[jy, jx] = True
+                queue.append((jy, jx))
+    return False
+
+
+# ---------------------------------------------------------------- the reference itself
+
+
+def test_nearest_neighbor_matches_brute_force() -> None:
+    rng = np.random.default_rng(0)
+    for d, radius in ((2, 0.07), (3, 0.3), (3, 2.0)):
+        ref = rng.uniform(0, 3, size=(600, d))
+        query = rng.uniform(-0.5, 3.5, size=(700, d))
+        dist, idx = nearest_neighbor(query, ref, radius)
+        full = np.sqrt(((query[:, None, :] - ref[None]) ** 2).sum(-1))
+        best = full.min(axis=1)
+        within = best <= radius
+        assert np.all(idx[~within] == -1) and np.all(np.isinf(dist[~within]))
+        np.testing.assert_allclose(dist[within], best[within])
+        np.testing.assert_array_equal(full[np.flatnonzero(within), idx[within]], best[within])
+
+
+# ---------------------------------------------------------------- slope (paper Eq. 3)
+
+
+@pytest.mark.parametrize("slope_deg", [10.0, 15.0, 20.0])
+def test_ramp_slope_within_one_degree(slope_deg: float) -> None:
+    """Interior cells of a ramp (0.5 m from its edges, away from the fit
+    window's reach over the foot and crest) measure the analytic slope."""
+    scene = scenes.ramp(slope_deg)
+    m = mmnav.build_map(scene.points, ARTABAN)
+    x, y = cell_centres(m)
+    run, half_w = scene.params["run"], 0.5 * scene.params["width"]
+    inner = (x > 0.5) & (x < run - 0.5) & (np.abs(y) < half_w - 0.5)
+    measured = np.degrees(m.layer("slope")[inner])
+    assert np.isfinite(measured).mean() > 0.95
+    measured = measured[np.isfinite(measured)]
+    assert abs(np.median(measured) - slope_deg) < 1.0
+    assert np.mean(np.abs(measured - slope_deg) < 1.0) >= 0.9
+    # Per-point normals agree too.
+    on_ramp = labels_at(m.points, m) >= 0
+    _, src = nearest_neighbor(m.points, scene.points, MATCH_RADIUS)
+    p = m.points
+    ramp_pts = on_ramp & (src >= 0) & (scene.part[np.maximum(src, 0)] == Part.RAMP)
+    ramp_pts &= (p[:, 0] > 0.5) & (p[:, 0] < run - 0.5) & (np.abs(p[:, 1]) < half_w - 0.5)
+    assert abs(np.degrees(np.median(m.slope[ramp_pts])) - slope_deg) < 1.0
+    # Below the robot's 25 deg limit the ramp is free.
+    assert np.mean(m.layer("label")[inner] == mmnav.FREE) > 0.95
+
+
+def test_ramp_steeper_than_max_slope_is_obstacle() -> None:
+    scene = scenes.ramp(30.0)
+    m = mmnav.build_map(scene.points, ARTABAN)
+    x, y = cell_centres(m)
+    inner = (x > 0.5) & (x < scene.params["run"] - 0.5) & (np.abs(y) < 0.5 * scene.params["width"] - 0.5)
+    assert np.mean(m.layer("label")[inner] == mmnav.OBSTACLE) > 0.95
+
+
+# ---------------------------------------------------------------- steps
+
+
+def test_step_of_10cm_is_traversable_for_max_step_15cm() -> None:
+    scene = scenes.stairs(rise=0.10, n_steps=3)
+    assert ARTABAN.max_step == pytest.approx(0.15)
+    m = mmnav.build_map(scene.points, ARTABAN)
+    assert free_path_exists(m, (-1.5, 0.0), tuple(scene.goal[:2]))
+    labels = labels_at(scene.points, m)
+    treads = scene.mask(Part.TREAD, Part.PLATFORM) & (np.abs(scene.points[:, 1]) < 0.5 * scene.params["width"] - 0.3)
+    assert np.mean(labels[treads] == mmnav.FREE) > 0.9
+    risers = scene.mask(Part.RISER) & (np.abs(scene.points[:, 1]) < 0.5 * scene.params["width"] - 0.3)
+    assert np.mean(labels[risers] == mmnav.FREE) > 0.9
+
+
+def test_step_of_30cm_is_not_traversable() -> None:
+    scene = scenes.stairs(rise=0.30, n_steps=3)
+    m = mmnav.build_map(scene.points, ARTABAN)
+    goal = tuple(scene.goal[:2])
+    assert m.layer("label")[int((goal[1] - m.grid.y0) // m.grid.resolution),
+                            int((goal[0] - m.grid.x0) // m.grid.resolution)] == mmnav.FREE
+    assert not free_path_exists(m, (-1.5, 0.0), goal)
+    labels = labels_at(scene.points, m)
+    assert np.mean(labels[scene.mask(Part.RISER)] == mmnav.OBSTACLE) > 0.95
+
+
+# ---------------------------------------------------------------- obstacles and free floor
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_wall_faces_are_obstacles(seed: int) -> None:
+    """Every vertical face of the doorway's wall (above the floor's noise band)."""
+    scene = scenes.doorway(seed=seed, noise_std=0.005)
+    m = mmnav.build_map(scene.points, ARTABAN)
+    on_wall = np.zeros(len(scene), dtype=bool)
+    for wall in scene.boxes[:2]:
+        on_wall |= wall.footprint_contains(scene.points, margin=0.01)
+    faces = on_wall & scene.mask(Part.OBSTACLE) & (scene.points[:, 2] > 0.03)
+    faces &= scene.points[:, 2] < scene.params["wall_height"] - 0.03
+    labels = labels_at(scene.points, m)
+    assert np.mean(labels[faces] == mmnav.OBSTACLE) >= 0.99
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_wall_tops_are_obstacles(seed: int) -> None:
+    """The 0.2 m wide top of the 2 m wall is no place to stand."""
+    scene = scenes.doorway(seed=seed)
+    m = mmnav.build_map(scene.points, ARTABAN)
+    tops = scene.mask(Part.OBSTACLE) & (scene.points[:, 2] > scene.params["wall_height"] - 0.01)
+    assert np.mean(labels_at(scene.points, m)[tops] == mmnav.OBSTACLE) >= 0.99
+
+
+FLOOR_SCENES = {
+    "flat_boxes": lambda: scenes.flat_boxes(seed=3),
+    "flat_boxes_noisy": lambda: scenes.flat_boxes(seed=4, noise_std=0.01),
+    "doorway": lambda: scenes.doorway(seed=0),
+    "doorway_noisy": lambda: scenes.default_scene(),
+    "ramp": lambda: scenes.ramp(15.0),
+    "stairs": lambda: scenes.stairs(rise=0.10),
+    "bridge": lambda: scenes.bridge(),
+}
+
+
+@pytest.mark.parametrize("name", sorted(FLOOR_SCENES))
+def test_floor_far_from_obstacles_is_free(name: str) -> None:
+    """>= 99 % of floor points farther than r_robot (xy) from every truth obstacle are free."""
+    scene = FLOOR_SCENES[name]()
+    m = mmnav.build_map(scene.points, ARTABAN)
+    floor = scene.mask(Part.FLOOR)
+    far = floor & (scene.distance_to_obstacles_xy(scene.points) > ARTABAN.circumscribed_radius)
+    assert far.sum() > 10000
+    labels = labels_at(scene.points[far], m)
+    assert np.mean(labels == mmnav.FREE) >= 0.99
+
+
+@pytest.mark.parametrize("make", [scenes.flat_boxes, scenes.doorway])
+def test_isolated_outliers_create_no_obstacles(make) -> None:
+    """0.3 % spurious points anywhere from 0.5 m below the floor to 1.5 m
+    above the highest surface: no obstacle appears away from the real ones,
+    and the floor stays as free as without them."""
+    clean = make(seed=5)
+    noisy = make(seed=5, outlier_fraction=0.003)
+    assert (noisy.part == Part.OUTLIER).sum() > 100
+    m_clean = mmnav.build_map(clean.points, ARTABAN)
+    m_noisy = mmnav.build_map(noisy.points, ARTABAN)
+    r = ARTABAN.circumscribed_radius
+    # No obstacle-labelled map point farther than r_robot from the true obstacles.
+    obstacle = m_noisy.obstacle_points
+    assert np.count_nonzero(noisy.distance_to_obstacles_xy(obstacle) > r) == 0
+    # The floor keeps its labels.
+    floor = clean.mask(Part.FLOOR)
+    lab_clean = labels_at(clean.points[floor], m_clean)
+    lab_noisy = labels_at(clean.points[floor], m_noisy)
+    assert np.mean(lab_clean != lab_noisy) < 0.002
+
+
+# ---------------------------------------------------------------- multi-level
+
+
+def test_bridge_has_two_levels_over_the_passage() -> None:
+    scene = scenes.bridge()
+    m = mmnav.build_map(scene.points, ARTABAN)
+    x, y = cell_centres(m)
+    under = (np.abs(x) < 0.5 * scene.params["passage_width"] - 0.3) & (np.abs(y) < 0.5 * scene.params["deck_width"] - 0.2)
+    levels = m.grid.levels_per_cell[under]
+    assert np.mean(levels >= 2) > 0.9
+    two = under & (m.grid.levels_per_cell >= 2)
+    np.testing.assert_allclose(np.nanmedian(m.layer("elevation", "bottom")[two]), 0.0, atol=0.02)
+    np.testing.assert_allclose(np.nanmedian(m.layer("elevation", "top")[two]), scene.params["deck_height"], atol=0.02)
+    clearance = m.layer("clearance", "bottom")[two]
+    np.testing.assert_allclose(np.nanmedian(clearance), scene.params["clearance"], atol=0.03)
+
+
+@pytest.mark.xfail(strict=False, reason="known gap: a neighbour cell with no floor level (sparse sampling) makes "
+                                        "the deck 1.2 m above count as a step, so ~20 % of both levels block")
+def test_bridge_both_levels_free() -> None:
+    scene = scenes.bridge()
+    m = mmnav.build_map(scene.points, ARTABAN)
+    half_p, half_w = 0.5 * scene.params["passage_width"] - 0.3, 0.5 * scene.params["deck_width"] - 0.3
+    p = scene.points
+    inner = (np.abs(p[:, 0]) < half_p) & (np.abs(p[:, 1]) < half_w)
+    labels = labels_at(p, m)
+    deck = scene.mask(Part.DECK) & inner
+    passage = scene.mask(Part.FLOOR) & inner
+    assert np.mean(labels[deck] == mmnav.FREE) >= 0.95
+    assert np.mean(labels[passage] == mmnav.FREE) >= 0.95
+
+
+# ---------------------------------------------------------------- real data
+
+
+def test_noisy_flat_scan_is_free() -> None:
+    """ANYbotics grid_map input_cloud.pcd: nearly flat ground, z noise ~2.6 cm."""
+    points = mmnav.load_cloud(DATA / "grid_map" / "input_cloud.pcd")
+    m = mmnav.build_map(points, ARTABAN)
+    assert len(m.points) > 0.5 * m.num_after_downsample
+    assert np.mean(m.labels == mmnav.FREE) >= 0.99
+    assert np.mean(labels_at(points, m) == mmnav.FREE) >= 0.99
+
+
+#: A "ground" profile for the airborne samples: ground segmentation asks
+#: which returns are terrain, whatever a quadruped could climb.  45 deg
+#: admits the samples' steep natural slopes; a 1 m step at 1 m cells is the
+#: same 45 deg; 2 m of clearance keeps ground under canopies.
+GROUND_PROFILE = mmnav.RobotProfile(name="ground", max_slope=math.radians(45.0), max_step=1.0, height=2.0)
+#: Coarse config for 0.1-1 points/m^2 (the map's docstring), with the
+#: roughness limit opened to 0.5 m: at 1 m cells natural ground and ~0.15 m
+#: airborne ranging noise give RMS residuals of decimetres.
+AIRBORNE = dict(voxel_size=0, normal_radius=3, grid_resolution=1, slope_fit_radius=2.5, cluster_tolerance=3,
+                max_roughness=0.5)
+
+
+def isprs_error_rates(sample: str) -> dict[str, float]:
+    full = mmnav.load_cloud(DATA / "isprs_terrain" / f"{sample}-utm.pcd")
+    ground = mmnav.load_cloud(DATA / "isprs_terrain" / f"{sample}-utm-ground.pcd")
+    # The reference ground is a subset of the full cloud: match exact float32 coordinates.
+    as_keys = lambda a: np.ascontiguousarray(a.astype(np.float32)).view(np.dtype((np.void, 12))).ravel()  # noqa: E731
+    is_ground = np.isin(as_keys(full), as_keys(ground))
+    assert np.isin(as_keys(ground), as_keys(full)).all()  # (the full cloud repeats a few points)
+    m = mmnav.build_map(full, GROUND_PROFILE, mmnav.TraversabilityConfig(**AIRBORNE))
+    labels = labels_at(full, m, radius=3.0)
+    matched = labels >= 0
+    return {
+        "type_I": float(np.mean(labels[is_ground & matched] == mmnav.OBSTACLE)),
+        "type_II": float(np.mean(labels[~is_ground & matched] == mmnav.FREE)),
+        "unmatched": float(np.mean(~matched)),
+        "ground_fraction": float(np.mean(is_ground)),
+    }
+
+
+@pytest.mark.parametrize("sample", ["samp11", "samp12"])
+def test_isprs_ground_segmentation_error_rates(sample: str, record_property) -> None:
+    """Type I (reference ground labelled obstacle) and Type II (non-ground
+    labelled free) on ISPRS samp11 / samp12 (PCL data, BSD-3).
+
+    Bound: Type I + Type II < 0.9 on each sample.  A labelling that ignores
+    the geometry (each point free with some probability p) has Type I =
+    1 - p and Type II = p, a sum of exactly 1 whatever p; a sum below 0.9
+    means the map separates ground from objects at least 10 points better
+    than chance.  That is deliberately weak, a guard against regressions:
+    the map is a traversability filter for a ground robot, not a tuned
+    airborne ground filter.  The rates are printed (``pytest -s``) and
+    recorded as test properties; the target of a usable ground filter is the
+    xfail test below.  Unmatched points (dropped by the map as isolated)
+    must stay under 2 %.
+    """
+    rates = isprs_error_rates(sample)
+    print(f"ISPRS {sample}: " + ", ".join(f"{k} = {v:.3f}" for k, v in rates.items()))
+    for k, v in rates.items():
+        record_property(f"{sample}_{k}", round(v, 4))
+    assert rates["unmatched"] < 0.02
+    assert rates["type_I"] + rates["type_II"] < 0.9, rates
+
+
+@pytest.mark.xfail(strict=False, reason="known gap: at 1 pt/m^2 the step check compares ground cells with neighbour "
+                                        "cells holding only vegetation/roof returns, rejecting much of the ground")
+@pytest.mark.parametrize("sample", ["samp11", "samp12"])
+def test_isprs_usable_ground_filter(sample: str) -> None:
+    """The target for a usable ground filter on these samples: both error
+    rates at most 25 %."""
+    rates = isprs_error_rates(sample)
+    assert rates["type_I"] <= 0.25 and rates["type_II"] <= 0.25, rates
