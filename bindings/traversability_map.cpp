@@ -95,6 +95,7 @@ void bind_traversability_map(py::module_& m) {
       .def_readonly("num_height_filtered", &TraversabilityMap::num_height_filtered)
       .def_readonly("num_after_downsample", &TraversabilityMap::num_after_downsample)
       .def_readonly("num_outliers_dropped", &TraversabilityMap::num_outliers_dropped)
+      .def_readonly("num_tops_filled", &TraversabilityMap::num_tops_filled)
       .def_readonly("num_noise_reclassified", &TraversabilityMap::num_noise_reclassified)
       .def_readonly("num_small_regions_blocked", &TraversabilityMap::num_small_regions_blocked)
       .def_readonly("downsample_method", &TraversabilityMap::downsample_method, "'pcl', 'hashed' or 'none'")

@@ -77,6 +77,37 @@ struct DisjointSets {
   }
 };
 
+/// First and second moments of a set of points (x, y, z): the sums the
+/// least-squares plane fit of Eq. 3 needs, so neighbourhoods add up in O(1).
+struct Moments {
+  double n = 0, sx = 0, sy = 0, sz = 0, sxx = 0, sxy = 0, sxz = 0, syy = 0, syz = 0, szz = 0;
+  void add(double x, double y, double z) {
+    n += 1;
+    sx += x;
+    sy += y;
+    sz += z;
+    sxx += x * x;
+    sxy += x * y;
+    sxz += x * z;
+    syy += y * y;
+    syz += y * z;
+    szz += z * z;
+  }
+  /// Adds `o`'s points translated by (ox, oy, oz).
+  void add_shifted(const Moments& o, double ox, double oy, double oz) {
+    n += o.n;
+    sx += o.sx + o.n * ox;
+    sy += o.sy + o.n * oy;
+    sz += o.sz + o.n * oz;
+    sxx += o.sxx + 2 * ox * o.sx + o.n * ox * ox;
+    syy += o.syy + 2 * oy * o.sy + o.n * oy * oy;
+    szz += o.szz + 2 * oz * o.sz + o.n * oz * oz;
+    sxy += o.sxy + ox * o.sy + oy * o.sx + o.n * ox * oy;
+    sxz += o.sxz + ox * o.sz + oz * o.sx + o.n * ox * oz;
+    syz += o.syz + oy * o.sz + oz * o.sy + o.n * oy * oz;
+  }
+};
+
 /// Stage 3: drop points far below / above a local ground reference.  Returns
 /// the kept indices of `cloud`.
 std::vector<int> height_filter(const Cloud& cloud, const TraversabilityConfig& cfg) {
@@ -475,6 +506,10 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
   std::vector<Eigen::Vector3f> mean_normal(static_cast<std::size_t>(L));
   // Lowest point of the level with a near-horizontal normal (+inf if none).
   std::vector<float> lowest_face(static_cast<std::size_t>(L), std::numeric_limits<float>::infinity());
+  // Moments of the level's top-surface points (within max_step of its top),
+  // relative to (cell centre x, cell centre y, level elevation).
+  std::vector<Moments> moments(static_cast<std::size_t>(L));
+  std::vector<double> moments_z(static_cast<std::size_t>(L));  // the z the moments are relative to
 #pragma omp parallel for num_threads(nthreads) schedule(dynamic, 1024)
   for (int cc = 0; cc < ncell; ++cc) {
     const int b = cstart[static_cast<std::size_t>(cc)], e = cstart[static_cast<std::size_t>(cc) + 1];
@@ -497,6 +532,16 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
       g.cell[lv] = cc;
       g.bottom[lv] = pts[static_cast<std::size_t>(order[static_cast<std::size_t>(first)])].z();
       g.elevation[lv] = pts[static_cast<std::size_t>(order[static_cast<std::size_t>(s)])].z();
+      {
+        const double cx = xmin + (cc % nx + 0.5) * res, cy = ymin + (cc / nx + 0.5) * res, top = g.elevation[lv];
+        Moments& mo = moments[static_cast<std::size_t>(lv)];
+        moments_z[static_cast<std::size_t>(lv)] = top;
+        for (int t = s; t >= first; --t) {  // z-sorted: walk down from the top
+          const auto& q = pts[static_cast<std::size_t>(order[static_cast<std::size_t>(t)])];
+          if (q.z() < top - robot.max_step) break;
+          mo.add(q.x() - cx, q.y() - cy, q.z() - top);
+        }
+      }
       g.num_points[lv] = s - first + 1;
       lev_first[static_cast<std::size_t>(lv)] = first;
       mean_normal[static_cast<std::size_t>(lv)] = nsum.squaredNorm() > 0.f ? nsum.normalized() : Eigen::Vector3f::UnitZ();
@@ -526,63 +571,108 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
         if ((dx * dx + dy * dy) * res * res <= cfg.slope_fit_radius * cfg.slope_fit_radius + 1e-12)
           fit_off.emplace_back(dx, dy);
   }
+  // Undersampled tops: a level whose top lies more than max_step under the
+  // tops of at least 6 of its 8 neighbours, while those neighbours' points
+  // reach down to its own bottom, is a patch of the neighbours' structure
+  // whose top surface got no sample (sparse scans: the underside of a deck
+  // seen through a cell with no return from the deck's top).  Its top is
+  // raised to the median of theirs; its points then lie under the top (not
+  // standable).  A pit (neighbours do not reach down) or a floor cell
+  // beside a wall (at most 5 wall neighbours) is not affected.
+  {
+    std::vector<double> filled(static_cast<std::size_t>(L), std::numeric_limits<double>::quiet_NaN());
+#pragma omp parallel num_threads(nthreads)
+    {
+      std::vector<double> tops;
+#pragma omp for schedule(dynamic, 1024)
+      for (int l = 0; l < L; ++l) {
+        const int cc = g.cell[l], ix = cc % nx, iy = cc / nx;
+        const double z0 = g.elevation[l], b0 = g.bottom[l];
+        tops.clear();
+        for (int dy = -1; dy <= 1; ++dy)
+          for (int dx = -1; dx <= 1; ++dx) {
+            const int jx = ix + dx, jy = iy + dy;
+            if ((dx == 0 && dy == 0) || jx < 0 || jy < 0 || jx >= nx || jy >= ny) continue;
+            const int ml = nearest_level(jy * nx + jx, z0);
+            if (ml >= 0 && g.elevation[ml] - z0 > robot.max_step && g.elevation[ml] - z0 <= robot.height &&
+                g.bottom[ml] <= b0 + 0.5 * robot.max_step)
+              tops.push_back(g.elevation[ml]);
+          }
+        if (tops.size() >= 6) {
+          std::nth_element(tops.begin(), tops.begin() + static_cast<std::ptrdiff_t>(tops.size() / 2), tops.end());
+          filled[static_cast<std::size_t>(l)] = tops[tops.size() / 2];
+        }
+      }
+    }
+    for (int l = 0; l < L; ++l)
+      if (!std::isnan(filled[static_cast<std::size_t>(l)])) {
+        g.elevation[l] = filled[static_cast<std::size_t>(l)];
+        moments[static_cast<std::size_t>(l)] = Moments{};  // it has no top-surface sample
+        ++out.num_tops_filled;
+      }
+  }
   const double fit_dz_max = robot.height;
 #pragma omp parallel num_threads(nthreads)
   {
-    std::vector<Eigen::Vector3d> nb;
-    nb.reserve(fit_off.size());
 #pragma omp for schedule(dynamic, 1024)
     for (int l = 0; l < L; ++l) {
       const int cc = g.cell[l], ix = cc % nx, iy = cc / nx;
       const double z0 = g.elevation[l];
-      // Plane fit z = a x + b y + c over the neighbourhood, origin at this level (Eq. 3).
-      nb.clear();
+      // Eq. 3: least-squares plane z = a x + b y + c through the top-surface
+      // points of the neighbourhood, translated so this level's cell centre
+      // and elevation are the origin.
+      Moments sum;
       for (const auto& o : fit_off) {
         const int jx = ix + o.x(), jy = iy + o.y();
         if (jx < 0 || jy < 0 || jx >= nx || jy >= ny) continue;
         const int ml = nearest_level(jy * nx + jx, z0);
         if (ml < 0 || std::fabs(g.elevation[ml] - z0) > fit_dz_max) continue;
-        nb.emplace_back(o.x() * res, o.y() * res, g.elevation[ml] - z0);
+        sum.add_shifted(moments[static_cast<std::size_t>(ml)], o.x() * res, o.y() * res,
+                        moments_z[static_cast<std::size_t>(ml)] - z0);
       }
       bool fitted = false;
-      if (nb.size() >= 3) {
-        Eigen::Matrix3d A = Eigen::Matrix3d::Zero();
-        Eigen::Vector3d rhs = Eigen::Vector3d::Zero();
-        for (const auto& q : nb) {
-          const Eigen::Vector3d u(q.x(), q.y(), 1.0);
-          A += u * u.transpose();
-          rhs += u * q.z();
-        }
-        // Normal equations of the fit; singular when the cells are collinear.
-        const double det = A.determinant();
-        if (std::fabs(det) > 1e-9 * std::pow(res, 4) * static_cast<double>(nb.size()) * static_cast<double>(nb.size())) {
+      if (sum.n >= 3) {
+        Eigen::Matrix3d A;
+        A << sum.sxx, sum.sxy, sum.sx, sum.sxy, sum.syy, sum.sy, sum.sx, sum.sy, sum.n;
+        const Eigen::Vector3d rhs(sum.sxz, sum.syz, sum.sz);
+        // Singular when the points are (nearly) collinear: det(A/n) is the
+        // xy spread's variance product, ~res^4/144 for one filled cell.
+        if ((A / sum.n).determinant() > 1e-6 * res * res * res * res) {
           const Eigen::Vector3d abc = A.inverse() * rhs;
-          double ss = 0.0;
-          for (const auto& q : nb) {
-            const double r = q.z() - (abc.x() * q.x() + abc.y() * q.y() + abc.z());
-            ss += r * r;
-          }
-          const double a = abc.x(), bb = abc.y(), len = std::sqrt(a * a + bb * bb + 1.0);
+          const double a = abc.x(), b = abc.y(), c0 = abc.z();
+          const double ss = sum.szz - 2.0 * (a * sum.sxz + b * sum.syz + c0 * sum.sz) + a * a * sum.sxx +
+                            2.0 * a * b * sum.sxy + 2.0 * a * c0 * sum.sx + b * b * sum.syy + 2.0 * b * c0 * sum.sy +
+                            c0 * c0 * sum.n;
+          const double len = std::sqrt(a * a + b * b + 1.0);
           g.slope[l] = std::acos(1.0 / len);  // Eq. 3
-          g.normal.row(l) << -a / len, -bb / len, 1.0 / len;
-          g.roughness[l] = std::sqrt(ss / static_cast<double>(nb.size()));
+          g.normal.row(l) << -a / len, -b / len, 1.0 / len;
+          g.roughness[l] = std::sqrt(std::max(0.0, ss) / sum.n);
           fitted = true;
         }
       }
-      if (!fitted) {  // too few cells: fall back on the level's mean point normal
+      if (!fitted) {  // too few or collinear points: fall back on the level's mean point normal
         const Eigen::Vector3f& mn = mean_normal[static_cast<std::size_t>(l)];
         g.slope[l] = std::acos(std::min(1.0, static_cast<double>(mn.z())));
         g.normal.row(l) << mn.x(), mn.y(), mn.z();
         g.roughness[l] = 0.0;
       }
-      // Step: nearest-in-elevation level of each 8-neighbour cell.
+      // Step: nearest-in-elevation level of each 8-neighbour cell, among the
+      // levels that reach down to within robot.height of this one.  A level
+      // whose bottom is higher is an overhang the robot passes under (a deck
+      // over an unsampled patch of floor, a canopy): it says nothing about
+      // the ground there.  Drops (cliffs) and walls always count.
       double step = 0.0;
       for (int dy = -1; dy <= 1; ++dy)
         for (int dx = -1; dx <= 1; ++dx) {
           const int jx = ix + dx, jy = iy + dy;
           if ((dx == 0 && dy == 0) || jx < 0 || jy < 0 || jx >= nx || jy >= ny) continue;
-          const int ml = nearest_level(jy * nx + jx, z0);
-          if (ml >= 0) step = std::max(step, std::fabs(g.elevation[ml] - z0));
+          const int nc = jy * nx + jx;
+          double best = kInf;
+          for (int ml = g.cell_start[nc]; ml < g.cell_start[nc + 1]; ++ml) {
+            if (g.bottom[ml] > z0 + robot.height) break;  // levels are sorted upwards
+            best = std::min(best, std::fabs(g.elevation[ml] - z0));
+          }
+          if (best < kInf) step = std::max(step, best);
         }
       g.step[l] = step;
       g.clearance[l] = (l + 1 < g.cell_start[cc + 1]) ? g.bottom[l + 1] - z0 : kInf;

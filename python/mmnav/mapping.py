@@ -250,6 +250,9 @@ class TraversabilityMap:
     num_height_filtered = property(lambda self: int(self._core.num_height_filtered), doc="points cut by the height filter")
     num_after_downsample = property(lambda self: int(self._core.num_after_downsample), doc="points after the voxel grid")
     num_outliers_dropped = property(lambda self: int(self._core.num_outliers_dropped), doc="isolated points dropped")
+    num_tops_filled = property(
+        lambda self: int(self._core.num_tops_filled), doc="undersampled levels whose top was raised to their neighbours'"
+    )
     num_noise_reclassified = property(
         lambda self: int(self._core.num_noise_reclassified), doc="obstacle points made free (tiny clusters)"
     )

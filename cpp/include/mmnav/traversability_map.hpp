@@ -146,6 +146,7 @@ struct TraversabilityMap {
   std::size_t num_height_filtered = 0;   ///< points dropped by the height filter
   std::size_t num_after_downsample = 0;  ///< points left by the voxel grid
   std::size_t num_outliers_dropped = 0;  ///< isolated points dropped (see outlier_min_neighbors)
+  std::size_t num_tops_filled = 0;          ///< undersampled levels whose top was raised to their neighbours' (stage 8)
   std::size_t num_noise_reclassified = 0;   ///< obstacle points made free by stage 9 (tiny clusters)
   std::size_t num_small_regions_blocked = 0; ///< free levels made obstacles by stage 9 (small regions)
   /// "pcl" (pcl::VoxelGrid), "hashed" (64-bit fallback, PCL's index would
