@@ -88,7 +88,10 @@ def plot_map(
     title: str | None = None,
     max_points: int = 400_000,
 ) -> Figure:
-    """Draw ``m`` from above into ``ax`` (a new 8 x 7 inch figure if None); returns the figure.
+    """Draw ``m`` from above into ``ax`` (a new figure shaped to the map if None); returns the figure.
+
+    Coordinates beyond 10 km (UTM) are drawn relative to a 100 m-rounded
+    origin that the axis labels name (``x - 512700 [m]``).
 
     ``color``: ``"slope"`` (theta [deg]), ``"elevation"`` (z [m]) or
     ``"cost"`` (see :func:`map_cost`; needs ``robot``, default artaban).
@@ -97,13 +100,19 @@ def plot_map(
     if color not in COLOR_MODES:
         raise ValueError(f"color must be one of {COLOR_MODES}, got {color!r}")
     robot = robot if robot is not None else RobotProfile.builtin("artaban")
+    pts = m.points
+    lo = pts[:, :2].min(axis=0) if len(pts) else np.zeros(2)
+    hi = pts[:, :2].max(axis=0) if len(pts) else np.ones(2)
     if ax is None:
-        fig = Figure(figsize=(8, 7), layout="constrained")
+        aspect = float((hi[1] - lo[1] + 1e-9) / (hi[0] - lo[0] + 1e-9))
+        size = (max(4.5, 9.0 / aspect + 2.0), 9.0) if aspect > 1 else (10.0, max(4.0, 8.0 * aspect + 1.5))
+        fig = Figure(figsize=size, layout="constrained")
         FigureCanvasAgg(fig)
         ax = fig.add_subplot()
     else:
         fig = ax.figure
-    pts = m.points
+    # Large (UTM-sized) coordinates: draw relative to a round origin, named in the labels.
+    origin = np.where(np.abs(lo) > 1e4, np.floor(lo / 100.0) * 100.0, 0.0)
     free = m.labels == FREE
     if color == "slope":
         values, label = np.degrees(m.slope), "slope θ [deg] (paper Eq. 3)"
@@ -122,16 +131,17 @@ def plot_map(
     order = np.argsort(pts[:, 2], kind="stable")  # low first: upper levels end on top
     if len(order) > max_points:
         order = order[np.linspace(0, len(order) - 1, max_points).astype(np.int64)]
-    xy = pts[order, :2]
+    xy = pts[order, :2] - origin
     if len(xy):
-        span = np.ptp(xy, axis=0).max() if len(xy) > 1 else 1.0
-        spacing = math.sqrt(max(np.prod(np.ptp(xy, axis=0)), 1e-6) / len(xy))  # [m] mean point spacing
-        width_pt = fig.get_figwidth() * 72.0 * 0.8  # plot width in points
-        size = float(np.clip((2.2 * spacing * width_pt / max(span, 1e-6)) ** 2, 0.05, 30.0))
+        dx, dy = (max(float(v), 1e-6) for v in np.ptp(xy, axis=0)) if len(xy) > 1 else (1.0, 1.0)
+        spacing = math.sqrt(dx * dy / len(xy))  # [m] mean point spacing over the bounding box
+        # [points/m] with equal aspect: the axes get about 75 % x 85 % of the figure
+        scale = min(0.75 * fig.get_figwidth() * 72.0 / dx, 0.85 * fig.get_figheight() * 72.0 / dy)
+        size = float(np.clip((1.3 * spacing * scale) ** 2, 0.05, 30.0))
         ax.scatter(xy[:, 0], xy[:, 1], c=rgba[order], s=size, marker="s", linewidths=0, rasterized=True)
     ax.set_aspect("equal")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
+    ax.set_xlabel(f"x - {origin[0]:.0f} [m]" if origin[0] else "x [m]")
+    ax.set_ylabel(f"y - {origin[1]:.0f} [m]" if origin[1] else "y [m]")
     n_free = int(free.sum())
     ax.set_title(title or f"traversability map: {n_free} free, {len(pts) - n_free} obstacle points")
     fig.colorbar(mappable, ax=ax, label=label, shrink=0.85)
