@@ -588,3 +588,63 @@ TEST(TraversabilityMap, ColumnIndexFindsTheSameNeighboursAsPclKdTree) {
   for (Eigen::Index i = 0; i < a.labels.size(); ++i) same += a.labels[i] == b.labels[i];
   EXPECT_GE(static_cast<double>(same) / static_cast<double>(a.labels.size()), 0.999);
 }
+
+TEST(TraversabilityMap, SparseSamplingUnderAndOnADeckDoesNotBlockIt) {
+  // Knock out the passage floor under the deck in some cells and the deck's
+  // top in others (what a sparse scan does): a cell holding only the deck
+  // overhead is not a step for the floor beside it, and a cell holding only
+  // the deck's underside is not a pit in the deck.
+  const Scene full = bridge_scene();
+  Scene s(99);
+  std::mt19937 pick(5);
+  std::set<std::pair<int, int>> no_floor, no_top;
+  for (int k = 0; k < 60; ++k) {
+    no_floor.emplace(std::uniform_int_distribution<int>(-40, 39)(pick), std::uniform_int_distribution<int>(-10, 9)(pick));
+    no_top.emplace(std::uniform_int_distribution<int>(-40, 39)(pick), std::uniform_int_distribution<int>(-10, 9)(pick));
+  }
+  for (const auto& q : full.p) {
+    const std::pair<int, int> cell(static_cast<int>(std::floor(q.x() / 0.1)), static_cast<int>(std::floor(q.y() / 0.1)));
+    if (q.z() < 0.05 && no_floor.count(cell)) continue;
+    if (std::fabs(q.z() - 2.0) < 0.05 && no_top.count(cell)) continue;
+    s.p.push_back(q);
+  }
+  const TraversabilityMap m = mmnav::build_map(s.matrix(), artaban());
+  EXPECT_GT(m.num_tops_filled, 20u);
+  auto deck_top = [](const auto& q) { return std::fabs(q(0)) < 4.0 && std::fabs(q(1)) < 1.0 && q(2) > 1.95; };
+  auto passage = [](const auto& q) { return std::fabs(q(0)) < 4.0 && std::fabs(q(1)) < 1.0 && q(2) < 0.05; };
+  EXPECT_GE(fraction(m, deck_top, kFree), 0.99);
+  EXPECT_GE(fraction(m, passage, kFree), 0.99);
+}
+
+TEST(TraversabilityMap, APitIsNotFilledIn) {
+  // A 0.4 m x 0.4 m pit, 0.3 m deep, walls sampled: its floor and rim block.
+  Scene s(31);
+  Scene floor(32);
+  floor.flat(-3.0, 3.0, -3.0, 3.0, 0.0);
+  for (const auto& q : floor.p)
+    if (!(std::fabs(q.x()) < 0.2 && std::fabs(q.y()) < 0.2)) s.p.push_back(q);
+  s.flat(-0.2, 0.2, -0.2, 0.2, -0.3);
+  s.wall_x(-0.2, -0.2, 0.2, -0.3, 0.0);
+  s.wall_x(0.2, -0.2, 0.2, -0.3, 0.0);
+  s.wall_y(-0.2, -0.2, 0.2, -0.3, 0.0);
+  s.wall_y(0.2, -0.2, 0.2, -0.3, 0.0);
+  const TraversabilityMap m = mmnav::build_map(s.matrix(), artaban());
+  EXPECT_EQ(fraction(m, [](const auto& q) { return q(2) < -0.25; }, kObs), 1.0);
+  EXPECT_EQ(m.num_tops_filled, 0u);
+  // A ring of obstacles around it: every direction out of the pit meets one.
+  for (int a = 0; a < 16; ++a) {
+    const double ang = a * M_PI / 8.0;
+    int n = 0;
+    const double hit = fraction(
+        m,
+        [ang](const auto& q) {
+          const double r = std::hypot(q(0), q(1)), d = std::remainder(std::atan2(q(1), q(0)) - ang, 2 * M_PI);
+          return r > 0.15 && r < 0.45 && std::fabs(d) < 0.2 && q(2) > -0.05;
+        },
+        kObs, &n);
+    EXPECT_GT(n, 0);
+    EXPECT_GT(hit, 0.0) << "direction " << a;
+  }
+  EXPECT_GE(fraction(m, [](const auto& q) { return std::hypot(q(0), q(1)) > 0.9 && std::fabs(q(0)) < 2.8 && std::fabs(q(1)) < 2.8; }, kFree),
+            0.99);
+}
