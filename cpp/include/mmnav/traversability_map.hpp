@@ -108,11 +108,18 @@ struct TraversabilityGrid {
 
   // One entry per level (L levels in total):
   Eigen::VectorXi cell;          ///< (L,) linear cell index of the level
-  Eigen::VectorXd elevation;     ///< (L,) [m] top surface z of the level (its highest point), input frame
+  /// (L,) [m] top surface z of the level, input frame: its highest point, or
+  /// its neighbours' top where its own top got no sample (num_tops_filled).
+  Eigen::VectorXd elevation;
   Eigen::VectorXd bottom;        ///< (L,) [m] lowest point z of the level, input frame
-  Eigen::VectorXd slope;         ///< (L,) [rad] theta of Eq. 3 from the least-squares plane fit
+  /// (L,) [rad] theta of Eq. 3 from the least-squares plane fit of the
+  /// top-surface points of the cells within slope_fit_radius.
+  Eigen::VectorXd slope;
   Points3 normal;                ///< (L,3) unit upward normal (-a, -b, 1)/|.| of the fitted plane
-  Eigen::VectorXd step;          ///< (L,) [m] largest |elevation difference| to the nearest-in-elevation level of each 8-neighbour cell
+  /// (L,) [m] largest |elevation difference| to the nearest-in-elevation
+  /// level of each 8-neighbour cell (overhangs, whose bottom is more than
+  /// robot.height above, excluded).
+  Eigen::VectorXd step;
   Eigen::VectorXd roughness;     ///< (L,) [m] RMS residual of the plane fit
   Eigen::VectorXd clearance;     ///< (L,) [m] next level's bottom - this elevation (inf if open sky)
   Eigen::VectorXi num_points;    ///< (L,) points supporting the level
