@@ -46,6 +46,16 @@ def _fail(path: str, what: str) -> ValueError:
     return ValueError(f"cloud file '{path}': {what}")
 
 
+def _fspath(path: PathLike) -> str:
+    """``os.fspath(path)``, refusing an embedded NUL (C++ would silently cut the name there)."""
+    p = os.fspath(path)
+    if isinstance(p, bytes):
+        p = os.fsdecode(p)
+    if "\0" in p:
+        raise ValueError(f"cloud file path must not contain a NUL byte, got {p!r}")
+    return p
+
+
 def _check_input_file(path: str) -> str:
     """Existence and kind checks shared by every format; returns the extension."""
     if not os.path.exists(path):
@@ -68,7 +78,7 @@ def load_cloud(path: PathLike) -> np.ndarray:
     See the module docstring for the formats and errors.  A well-formed file
     holding zero points gives an array of shape (0, 3).
     """
-    p = os.fspath(path)
+    p = _fspath(path)
     ext = _check_input_file(p)
     if ext in (".pcd", ".ply"):
         return np.ascontiguousarray(_core.read_cloud(p), dtype=np.float64)
@@ -156,7 +166,7 @@ def save_cloud(
     Raises ``ValueError`` for a bad array, option or extension, or a path
     that cannot be written.
     """
-    p = os.fspath(path)
+    p = _fspath(path)
     arr = np.asarray(points)
     if arr.dtype.kind not in "iuf" or arr.ndim != 2 or arr.shape[1] != 3:
         raise ValueError(f"points must be a numeric array of shape (N, 3), got {arr.dtype} {arr.shape}")

@@ -102,15 +102,21 @@ class RobotProfile:
         path = os.fspath(path)
         if not os.path.exists(path):
             raise FileNotFoundError(f"robot profile file not found: {path}")
+        if not os.path.isfile(path):
+            raise ValueError(f"{path}: a robot profile must be a regular file (a directory or device given)")
         try:
             with open(path, encoding="utf-8") as fh:
                 data = yaml.safe_load(fh)
         except yaml.YAMLError as exc:
             raise ValueError(f"{path}: not valid YAML: {exc}") from exc
+        except UnicodeDecodeError as exc:
+            raise ValueError(f"{path}: not UTF-8 text: {exc}") from exc
         if not isinstance(data, dict):
             raise ValueError(f"{path}: a robot profile must be a YAML mapping of field: value")
         data = dict(data)
         base = data.pop("base", None)
+        if base is not None and not isinstance(base, str):
+            raise ValueError(f"{path}: base must be a built-in profile name {cls.builtin_names()}, got {base!r}")
         kwargs: dict[str, Any] = dataclasses.asdict(cls.builtin(base)) if base is not None else {}
         if "max_slope_deg" in data:
             if "max_slope" in data:

@@ -35,3 +35,30 @@ def test_regression_npy_garbled_header_is_value_error(tmp_path: Path) -> None:
     path.write_bytes(data)
     with pytest.raises(ValueError, match=r"garbled\.npy.*not a readable \.npy file"):
         mmnav.load_cloud(path)
+
+
+# ---------------------------------------------------------------- probe regressions (found by hand-written probes)
+
+
+def test_regression_nul_in_cloud_path_is_value_error(tmp_path: Path) -> None:
+    # The C++ writer took the name up to the NUL: save_cloud("a\0.pcd") silently
+    # wrote a file called "a" and returned as if it had written "a\0.pcd".
+    pts = np.zeros((3, 3))
+    with pytest.raises(ValueError, match="NUL byte"):
+        mmnav.save_cloud(str(tmp_path / "a\0.pcd"), pts)
+    assert list(tmp_path.iterdir()) == []
+    with pytest.raises(ValueError, match="NUL byte"):
+        mmnav.load_cloud(str(tmp_path / "a\0.pcd"))
+
+
+def test_regression_robot_yaml_directory_binary_and_bad_base(tmp_path: Path) -> None:
+    # These escaped from_yaml as IsADirectoryError, a path-less UnicodeDecodeError
+    # and a pybind11 TypeError.
+    with pytest.raises(ValueError, match="must be a regular file"):
+        mmnav.RobotProfile.from_yaml(tmp_path)
+    (tmp_path / "b.yaml").write_bytes(b"\xff\xfe\x00width: 1\n")
+    with pytest.raises(ValueError, match=r"b\.yaml: not UTF-8 text"):
+        mmnav.RobotProfile.from_yaml(tmp_path / "b.yaml")
+    (tmp_path / "base.yaml").write_text("base: 3\n")
+    with pytest.raises(ValueError, match=r"base must be a built-in profile name .*got 3"):
+        mmnav.RobotProfile.from_yaml(tmp_path / "base.yaml")
