@@ -501,7 +501,6 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
   g.clearance.resize(L);
   g.num_points.resize(L);
   g.label.resize(L);
-  std::vector<int> lev_first(static_cast<std::size_t>(L));  // level -> first position in `order`
   std::vector<int> plevel(static_cast<std::size_t>(m));
   std::vector<Eigen::Vector3f> mean_normal(static_cast<std::size_t>(L));
   // Lowest point of the level with a near-horizontal normal (+inf if none).
@@ -543,7 +542,6 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
         }
       }
       g.num_points[lv] = s - first + 1;
-      lev_first[static_cast<std::size_t>(lv)] = first;
       mean_normal[static_cast<std::size_t>(lv)] = nsum.squaredNorm() > 0.f ? nsum.normalized() : Eigen::Vector3f::UnitZ();
       ++lv;
       first = s + 1;
