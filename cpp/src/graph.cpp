@@ -277,7 +277,7 @@ void TraversabilityGraph::check() const {
 
 std::size_t TraversabilityGraph::memory_bytes() const {
   const std::size_t V = static_cast<std::size_t>(num_vertices());
-  return V * (3 * 8 + 8 + 8 + 3 * 8 + 8 + 1 + 4) + neighbors.size() * 4 +
+  return V * (3 * 8 + 8 + 8 + 3 * 8 + 8 + 1 + 4) + neighbors.size() * 4 + search_data.size() * 8 +
          static_cast<std::size_t>(cell_start.size()) * 4 + static_cast<std::size_t>(obstacles.rows()) * 24;
 }
 
@@ -287,11 +287,32 @@ TraversabilityGraph build_graph(const TraversabilityMap& map, const RobotProfile
   detail::check_map(map);
   TraversabilityGraph g = robot.aerial ? detail::build_aerial_graph(map, robot, config)
                                        : detail::build_ground_graph(map, robot, config);
-  if (g.kind == GraphKind::Ground)
-    g.footprint = std::make_shared<const FootprintChecker>(g.obstacles, robot.length, robot.width,
-                                                           config.obstacle_margin,
-                                                           g.resolution > 0 ? g.resolution : 0.1);
+  g.finalize(/*rebuild_footprint=*/false);  // the ground builder made it already
   return g;
+}
+
+void TraversabilityGraph::finalize(bool rebuild_footprint) {
+  if (rebuild_footprint || (kind == GraphKind::Ground && !footprint)) footprint.reset();
+  if (kind == GraphKind::Ground && !footprint)
+    footprint = std::make_shared<const FootprintChecker>(obstacles, robot.length, robot.width, config.obstacle_margin,
+                                                         resolution > 0 ? resolution : 0.1);
+  const int V = num_vertices();
+  search_data.assign(static_cast<std::size_t>(V) * 8, 0.0);
+  for (int v = 0; v < V; ++v) {
+    double* h = &search_data[static_cast<std::size_t>(v) * 8];
+    h[0] = positions(v, 0);
+    h[1] = positions(v, 1);
+    h[2] = positions(v, 2);
+    h[3] = cost[v];
+    const double nx = normals(v, 0), ny = normals(v, 1), nxy = std::sqrt(nx * nx + ny * ny);
+    const double s = std::sin(slope[v]);
+    h[4] = s;
+    // The normal leans downhill, so the uphill unit direction is -n_xy/|n_xy|.
+    if (nxy > 1e-12 && s != 0.0) {
+      h[5] = -s * nx / nxy;
+      h[6] = -s * ny / nxy;
+    }
+  }
 }
 
 TraversabilityMap heightmap_to_map(const Eigen::MatrixXd& elevation,

@@ -92,7 +92,10 @@ TraversabilityGraph build_ground_graph(const TraversabilityMap& map, const Robot
   }
 
   // 4. Clearance and heading masks per candidate level.
-  const FootprintChecker checker(g.obstacles, robot.length, robot.width, margin, res > 0 ? res : 0.1);
+  auto checker_ptr = std::make_shared<const FootprintChecker>(g.obstacles, robot.length, robot.width, margin,
+                                                              res > 0 ? res : 0.1);
+  const FootprintChecker& checker = *checker_ptr;
+  g.footprint = checker_ptr;
   std::vector<double> clear(static_cast<std::size_t>(L), kInf);
   std::vector<std::uint8_t> mask(static_cast<std::size_t>(L), 0);
   const double half_diag = res * std::sqrt(0.5);

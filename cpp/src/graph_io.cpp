@@ -213,9 +213,7 @@ TraversabilityGraph load_graph(const std::string& path) {
   } catch (const std::invalid_argument& e) {
     validation::fail("graph file '" + path + "' is inconsistent: " + e.what());
   }
-  if (g.kind == GraphKind::Ground)
-    g.footprint = std::make_shared<const FootprintChecker>(g.obstacles, g.robot.length, g.robot.width,
-                                                           g.config.obstacle_margin, g.resolution > 0 ? g.resolution : 0.1);
+  g.finalize();
   return g;
 }
 

@@ -96,10 +96,11 @@ const TurnTable& turn_table() {
 }
 
 struct HeapEntry {
-  double f;
-  double g;
+  double f;       // g + h
+  float g;        // for tie-breaking only
   std::uint32_t s;
 };
+static_assert(sizeof(HeapEntry) == 16, "compact heap entries");
 struct HeapLess {  // std heap is a max-heap: "less" = lower priority
   bool operator()(const HeapEntry& a, const HeapEntry& b) const {
     if (a.f != b.f) return a.f > b.f;
@@ -111,27 +112,34 @@ struct HeapLess {  // std heap is a max-heap: "less" = lower priority
 /// Per-thread search buffers, reused across queries.  Invariant between
 /// queries: every g entry is +inf (reset via the touched list).
 struct Workspace {
-  std::vector<double> g;
-  std::vector<std::uint32_t> parent;
-  std::vector<std::uint32_t> touched;
-  std::vector<HeapEntry> heap;
+  std::vector<double> g;               // best cost so far per state (+inf = unseen)
+  std::vector<std::uint32_t> parent;   // predecessor state
+  std::vector<std::uint8_t> closed;    // expanded (A* with a consistent h never reopens)
+  std::vector<std::uint32_t> touched;  // states whose g was set, to reset them
+  std::vector<HeapEntry> heap;         // binary heap with lazy deletion
   void ensure(std::size_t n) {
     if (g.size() < n) {
       g.resize(n, kInf);
       parent.resize(n, kNone);
+      closed.resize(n, 0);
     }
   }
   void reset() {
-    for (auto s : touched) g[s] = kInf;
+    for (auto s : touched) {
+      g[s] = kInf;
+      closed[s] = 0;
+    }
     touched.clear();
     heap.clear();
   }
   std::size_t bytes() const {
-    return g.capacity() * sizeof(double) + parent.capacity() * 4 + touched.capacity() * 4 +
+    return g.capacity() * sizeof(double) + parent.capacity() * 4 + closed.capacity() + touched.capacity() * 4 +
            heap.capacity() * sizeof(HeapEntry);
   }
 };
-thread_local Workspace tls_workspace;
+// Two buffer sets per thread: (vertex, heading) states and plain vertices.
+thread_local Workspace tls_states;
+thread_local Workspace tls_vertices;
 
 struct WorkspaceGuard {
   Workspace& w;
@@ -159,14 +167,16 @@ struct Query {
   std::array<double, kSlots> terminal{};  // goal terminal cost per arrival slot (inf = not a goal)
   std::array<double, kSlots> final_turn{};  // [rad] signed in-place goal turn per arrival slot
   Eigen::Vector3d pg;
+  const double* hot = nullptr;  // graph.search_data: 8 doubles per vertex
+  std::array<double, 26> run2{};  // [m^2] squared xy run of each lattice direction
 
   Query(const TraversabilityGraph& g, const PlannerConfig& c) : G(g), cfg(c), D(g.num_dirs) {}
 
   double slot_angle(int k) const { return k < 8 ? detail::slot_heading(k) : start_heading; }
 
   double dist_h(int v) const {
-    const double dx = std::abs(G.positions(v, 0) - pg.x()), dy = std::abs(G.positions(v, 1) - pg.y()),
-                 dz = std::abs(G.positions(v, 2) - pg.z());
+    const double* p = hot + static_cast<std::size_t>(v) * 8;
+    const double dx = std::abs(p[0] - pg.x()), dy = std::abs(p[1] - pg.y()), dz = std::abs(p[2] - pg.z());
     if (!grid_h) return std::sqrt(dx * dx + dy * dy + dz * dz);
     if (G.kind == GraphKind::Ground) {
       // Octile xy distance: the shortest 8-connected lattice path; 3D edge
@@ -181,20 +191,19 @@ struct Query {
 
   double h(int v, int k) const { return eps * (w_dist * dist_h(v) + w_h * h_head[k]); }
 
-  /// C_slope of leaving v along lattice direction d (Eq. 5, made >= 0).
+  /// C_slope of leaving v along lattice direction d (Eq. 5, made >= 0):
+  /// w_terrain * sin(theta) * (1 + beta * cos(phi)), phi the angle between
+  /// the move's xy direction and the uphill direction at v.
   double terrain(int v, int d) const {
-    if (w_terrain == 0.0) return 0.0;
-    const double th = G.slope[v];
-    if (th == 0.0) return 0.0;
-    const double nx = G.normals(v, 0), ny = G.normals(v, 1);
-    const double nxy = std::sqrt(nx * nx + ny * ny);
-    double cosphi = 0.0;  // cos of the angle between the move and the uphill direction
-    if (nxy > 1e-12) cosphi = -(ux[d] * nx + uy[d] * ny) / nxy;
-    return w_terrain * std::sin(th) * (1.0 + beta * cosphi);
+    const double* p = hot + static_cast<std::size_t>(v) * 8;
+    return w_terrain * (p[4] + beta * (ux[d] * p[5] + uy[d] * p[6]));
   }
 
   double edge_len(int v, int n) const {
-    return (G.positions.row(n) - G.positions.row(v)).norm();
+    const double dz = hot[static_cast<std::size_t>(n) * 8 + 2] - hot[static_cast<std::size_t>(v) * 8 + 2];
+    const double dx = hot[static_cast<std::size_t>(n) * 8] - hot[static_cast<std::size_t>(v) * 8];
+    const double dy = hot[static_cast<std::size_t>(n) * 8 + 1] - hot[static_cast<std::size_t>(v) * 8 + 1];
+    return std::sqrt(dx * dx + dy * dy + dz * dz);
   }
 
   bool turn_allowed(int v, int a, int b) const {
@@ -281,6 +290,15 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
   q.eps = algorithm == "dijkstra" ? 0.0 : cfg.heuristic_inflation;
   q.w_h = algorithm == "astar" ? 0.0 : std::min(cfg.goal_heading_weight, cfg.heading_weight);
   q.grid_h = cfg.distance_heuristic == "grid";
+  std::vector<double> local_hot;  // graphs edited without finalize()
+  if (G.search_data.size() == static_cast<std::size_t>(V) * 8) {
+    q.hot = G.search_data.data();
+  } else {
+    TraversabilityGraph copy = G;
+    copy.finalize();
+    local_hot = std::move(copy.search_data);
+    q.hot = local_hot.data();
+  }
   for (int d = 0; d < q.D; ++d) {
     q.slot[d] = G.direction_slot(d);
     const Eigen::Vector3i o = G.direction(d);
@@ -333,8 +351,9 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
     }
   }
 
-  Workspace& ws = tls_workspace;
-  WorkspaceGuard guard{ws};
+  Workspace& ws = tls_states;
+  Workspace& wv = tls_vertices;
+  WorkspaceGuard guard_states{ws}, guard_vertices{wv};
   const int D = q.D;
   long long expansions = 0;
   bool limit_hit = false;
@@ -352,59 +371,143 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
     }
     return false;
   };
+  const double* hot = q.hot;
+  const double w_dist = q.w_dist, w_psi = q.w_psi, w_t = q.w_terrain, beta = q.beta;
+
+  // A* over vertices only, step cost C_base + C_slope, distance heuristic
+  // times eps.  Returns whether the goal vertex was reached; wv holds g,
+  // parents and the closed set.
+  auto vertex_astar = [&](double eps) {
+    wv.ensure(static_cast<std::size_t>(V));
+    auto relax = [&](std::uint32_t v, double gnew, std::uint32_t par, double f) {
+      if (gnew < wv.g[v]) {
+        if (wv.g[v] == kInf) wv.touched.push_back(v);
+        wv.g[v] = gnew;
+        wv.parent[v] = par;
+        wv.heap.push_back({f, static_cast<float>(gnew), v});
+        std::push_heap(wv.heap.begin(), wv.heap.end(), HeapLess{});
+      }
+    };
+    relax(static_cast<std::uint32_t>(q.s), 0.0, kNone, eps * w_dist * q.dist_h(q.s));
+    while (!wv.heap.empty()) {
+      std::pop_heap(wv.heap.begin(), wv.heap.end(), HeapLess{});
+      const std::uint32_t cur = wv.heap.back().s;
+      wv.heap.pop_back();
+      if (wv.closed[cur]) continue;
+      wv.closed[cur] = 1;
+      if (static_cast<int>(cur) == q.t) return true;
+      if (over_limit()) {
+        limit_hit = true;
+        return false;
+      }
+      ++expansions;
+      const int v = static_cast<int>(cur);
+      const double gc = wv.g[cur];
+      const double* pv = hot + static_cast<std::size_t>(v) * 8;
+      const double tv = pv[4], wx = pv[5], wy = pv[6];
+      const std::int32_t* nb = &G.neighbors[static_cast<std::size_t>(v) * D];
+      for (int d = 0; d < D; ++d) {
+        const int n = nb[d];
+        if (n < 0 || wv.closed[n]) continue;
+        const double* pn = hot + static_cast<std::size_t>(n) * 8;
+        const double dx = pn[0] - pv[0], dy = pn[1] - pv[1], dz = pn[2] - pv[2];
+        const double gnew = gc + pn[3] + w_dist * std::sqrt(dx * dx + dy * dy + dz * dz) +
+                            w_t * (tv + beta * (q.ux[d] * wx + q.uy[d] * wy));
+        if (!(gnew < wv.g[n])) continue;
+        relax(static_cast<std::uint32_t>(n), gnew, cur, gnew + eps * w_dist * q.dist_h(n));
+      }
+    }
+    return false;
+  };
 
   // Reconstructed path as (vertex, slot) pairs, start first.
   std::vector<std::pair<int, int>> states;
   int goal_slot = -1;
 
   if (heading_search) {
+    // heading_astar, phase 1: the vertex-only A* gives C0, the optimal cost
+    // without heading terms, and g0(v) for the vertices it closed.  Every
+    // heading-state path costs at least its vertex path (turn costs are >= 0
+    // and blocked turns only remove moves), so
+    //   h0(v) = C0 - g0(v) if v was closed, else w_dist * D(v)
+    // is an admissible and consistent cost-to-go bound for the heading
+    // search (the bound used by real-time adaptive A*), much tighter than the
+    // distance alone where obstacle penalties make the path cost exceed it.
+    // If the vertex graph has no path, neither has the heading graph.
+    bool vertex_path = true;
+    double C0 = 0.0;
+    const bool two_phase = algorithm == "heading_astar";
+    if (two_phase) {
+      vertex_path = vertex_astar(1.0);
+      if (vertex_path) C0 = wv.g[q.t];
+    }
     const std::size_t S = static_cast<std::size_t>(V) * kSlots;
     const std::uint32_t GOAL = static_cast<std::uint32_t>(S);
-    ws.ensure(S + 1);
-    auto relax = [&](std::uint32_t st, double gnew, std::uint32_t par, double f) {
-      if (gnew < ws.g[st]) {
-        if (ws.g[st] == kInf) ws.touched.push_back(st);
-        ws.g[st] = gnew;
-        ws.parent[st] = par;
-        ws.heap.push_back({f, gnew, st});
-        std::push_heap(ws.heap.begin(), ws.heap.end(), HeapLess{});
-      }
-    };
-    const std::uint32_t s0 = static_cast<std::uint32_t>(q.s) * kSlots + 8;
-    relax(s0, 0.0, kNone, q.h(q.s, 8));
-    if (q.s == q.t && q.terminal[8] < kInf) relax(GOAL, q.terminal[8], s0, q.terminal[8]);
     bool done = false;
-    while (!ws.heap.empty()) {
-      std::pop_heap(ws.heap.begin(), ws.heap.end(), HeapLess{});
-      const HeapEntry e = ws.heap.back();
-      ws.heap.pop_back();
-      if (e.g > ws.g[e.s]) continue;  // stale entry (lazy deletion)
-      if (e.s == GOAL) {
-        done = true;
-        break;
-      }
-      if (over_limit()) {
-        limit_hit = true;
-        break;
-      }
-      ++expansions;
-      const int v = static_cast<int>(e.s / kSlots), k = static_cast<int>(e.s % kSlots);
-      const std::int32_t* nb = &G.neighbors[static_cast<std::size_t>(v) * D];
-      for (int d = 0; d < D; ++d) {
-        const int n = nb[d];
-        if (n < 0) continue;
-        const int kn = q.slot[d] >= 0 ? q.slot[d] : k;
-        if (!q.turn_allowed(v, k, kn)) continue;
-        const double step = G.cost[n] + q.w_dist * q.edge_len(v, n) + q.w_psi * q.turn[k][kn] + q.terrain(v, d);
-        const double gnew = e.g + step;
-        const std::uint32_t sn = static_cast<std::uint32_t>(n) * kSlots + kn;
-        const bool improved = gnew < ws.g[sn];
-        relax(sn, gnew, e.s, gnew + q.h(n, kn));
-        if (improved && n == q.t && q.terminal[kn] < kInf) relax(GOAL, gnew + q.terminal[kn], sn, gnew + q.terminal[kn]);
+    if (vertex_path && !limit_hit) {
+      ws.ensure(S + 1);
+      const double eps = q.eps;
+      auto h = [&](int v, int k) {
+        double hd = w_dist * q.dist_h(v);
+        if (two_phase && wv.closed[v]) hd = std::max(hd, C0 - wv.g[v]);
+        return eps * (hd + q.w_h * q.h_head[k]);
+      };
+      auto relax = [&](std::uint32_t st, double gnew, std::uint32_t par, double f) {
+        if (gnew < ws.g[st]) {
+          if (ws.g[st] == kInf) ws.touched.push_back(st);
+          ws.g[st] = gnew;
+          ws.parent[st] = par;
+          ws.heap.push_back({f, static_cast<float>(gnew), st});
+          std::push_heap(ws.heap.begin(), ws.heap.end(), HeapLess{});
+        }
+      };
+      const std::uint32_t s0 = static_cast<std::uint32_t>(q.s) * kSlots + 8;
+      relax(s0, 0.0, kNone, q.eps > 0 ? h(q.s, 8) : 0.0);
+      if (q.s == q.t && q.terminal[8] < kInf) relax(GOAL, q.terminal[8], s0, q.terminal[8]);
+      const std::uint8_t* masks = G.heading_mask.data();
+      while (!ws.heap.empty()) {
+        std::pop_heap(ws.heap.begin(), ws.heap.end(), HeapLess{});
+        const std::uint32_t cur = ws.heap.back().s;
+        ws.heap.pop_back();
+        if (ws.closed[cur]) continue;  // stale duplicate (lazy deletion)
+        ws.closed[cur] = 1;
+        if (cur == GOAL) {
+          done = true;
+          break;
+        }
+        if (over_limit()) {
+          limit_hit = true;
+          break;
+        }
+        ++expansions;
+        const double gc = ws.g[cur];
+        const int v = static_cast<int>(cur / kSlots), k = static_cast<int>(cur % kSlots);
+        const double* pv = hot + static_cast<std::size_t>(v) * 8;
+        const double tv = pv[4], wx = pv[5], wy = pv[6];
+        const std::uint8_t mv = masks[v];
+        const std::int32_t* nb = &G.neighbors[static_cast<std::size_t>(v) * D];
+        const double* turn_k = q.turn[k].data();
+        for (int d = 0; d < D; ++d) {
+          const int n = nb[d];
+          if (n < 0) continue;
+          const int kn = q.slot[d] >= 0 ? q.slot[d] : k;
+          if (mv != 0xFF && !q.turn_allowed(v, k, kn)) continue;
+          const std::uint32_t sn = static_cast<std::uint32_t>(n) * kSlots + kn;
+          if (ws.closed[sn]) continue;
+          const double* pn = hot + static_cast<std::size_t>(n) * 8;
+          const double dx = pn[0] - pv[0], dy = pn[1] - pv[1], dz = pn[2] - pv[2];
+          const double len = std::sqrt(dx * dx + dy * dy + dz * dz);
+          const double step =
+              pn[3] + w_dist * len + w_psi * turn_k[kn] + w_t * (tv + beta * (q.ux[d] * wx + q.uy[d] * wy));
+          const double gnew = gc + step;
+          if (!(gnew < ws.g[sn])) continue;
+          relax(sn, gnew, cur, eps > 0 ? gnew + h(n, kn) : gnew);
+          if (n == q.t && q.terminal[kn] < kInf) relax(GOAL, gnew + q.terminal[kn], sn, gnew + q.terminal[kn]);
+        }
       }
     }
     res.expansions = expansions;
-    res.scratch_bytes = ws.bytes();
+    res.scratch_bytes = ws.bytes() + wv.bytes();
     if (done) {
       std::uint32_t st = ws.parent[GOAL];
       goal_slot = static_cast<int>(st % kSlots);
@@ -415,46 +518,12 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
       std::reverse(states.begin(), states.end());
     }
   } else {  // vertex-only A*
-    ws.ensure(static_cast<std::size_t>(V));
-    auto relax = [&](std::uint32_t v, double gnew, std::uint32_t par, double f) {
-      if (gnew < ws.g[v]) {
-        if (ws.g[v] == kInf) ws.touched.push_back(v);
-        ws.g[v] = gnew;
-        ws.parent[v] = par;
-        ws.heap.push_back({f, gnew, v});
-        std::push_heap(ws.heap.begin(), ws.heap.end(), HeapLess{});
-      }
-    };
-    relax(static_cast<std::uint32_t>(q.s), 0.0, kNone, q.h(q.s, 8));
-    bool done = false;
-    while (!ws.heap.empty()) {
-      std::pop_heap(ws.heap.begin(), ws.heap.end(), HeapLess{});
-      const HeapEntry e = ws.heap.back();
-      ws.heap.pop_back();
-      if (e.g > ws.g[e.s]) continue;
-      if (static_cast<int>(e.s) == q.t) {
-        done = true;
-        break;
-      }
-      if (over_limit()) {
-        limit_hit = true;
-        break;
-      }
-      ++expansions;
-      const int v = static_cast<int>(e.s);
-      const std::int32_t* nb = &G.neighbors[static_cast<std::size_t>(v) * D];
-      for (int d = 0; d < D; ++d) {
-        const int n = nb[d];
-        if (n < 0) continue;
-        const double gnew = e.g + G.cost[n] + q.w_dist * q.edge_len(v, n) + q.terrain(v, d);
-        relax(static_cast<std::uint32_t>(n), gnew, e.s, gnew + q.h(n, 8));
-      }
-    }
+    const bool done = vertex_astar(cfg.heuristic_inflation);
     res.expansions = expansions;
-    res.scratch_bytes = ws.bytes();
+    res.scratch_bytes = wv.bytes();
     if (done) {
       std::vector<int> vs;
-      for (std::uint32_t st = static_cast<std::uint32_t>(q.t); st != kNone; st = ws.parent[st])
+      for (std::uint32_t st = static_cast<std::uint32_t>(q.t); st != kNone; st = wv.parent[st])
         vs.push_back(static_cast<int>(st));
       std::reverse(vs.begin(), vs.end());
       // Heading slots along the path: the slot of each incoming edge.

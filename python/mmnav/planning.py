@@ -351,6 +351,7 @@ class PlanResult:
     goal_vertex: int
     start_distance: float  # [m] start point to its snapped (or nearest) vertex
     goal_distance: float  # [m] goal point to its snapped (or nearest) vertex
+    scratch_bytes: int = 0  # bytes of the per-state search buffers of the thread that ran the query
 
     @property
     def found(self) -> bool:
@@ -461,4 +462,5 @@ def plan(
         goal_vertex=int(r.goal_vertex),
         start_distance=float(r.start_distance),
         goal_distance=float(r.goal_distance),
+        scratch_bytes=int(r.scratch_bytes),
     )

@@ -314,8 +314,12 @@ TEST(GroundGraph, BridgeDeckAndPassageAreSeparateLevelsJoinedByTheRamp) {
   for (int k = 0; k < 8; ++k) {
     const int n_low = g.neighbors[static_cast<std::size_t>(low) * 8 + k];
     const int n_high = g.neighbors[static_cast<std::size_t>(high) * 8 + k];
-    if (n_low >= 0) EXPECT_NEAR(g.positions(n_low, 2), 0.0, 1e-12);
-    if (n_high >= 0) EXPECT_GT(g.positions(n_high, 2), 0.7);
+    if (n_low >= 0) {
+      EXPECT_NEAR(g.positions(n_low, 2), 0.0, 1e-12);
+    }
+    if (n_high >= 0) {
+      EXPECT_GT(g.positions(n_high, 2), 0.7);
+    }
   }
 }
 
@@ -343,7 +347,9 @@ TEST(AerialGraph, FreeVoxelsKeepTheInflatedClearanceAndEdgesStayClear) {
     double best = INFINITY;
     for (const auto& p : pts) best = std::min(best, (p - g.positions.row(v).transpose()).norm());
     EXPECT_GT(best, r);
-    if (best <= cfg.clearance_search_radius) EXPECT_NEAR(g.clearance[v], best, 1e-9);
+    if (best <= cfg.clearance_search_radius) {
+      EXPECT_NEAR(g.clearance[v], best, 1e-9);
+    }
     EXPECT_GE(g.positions(v, 2), 0.4 - 1e-9);
     EXPECT_LE(g.positions(v, 2), 2.8 + 1e-9);
   }

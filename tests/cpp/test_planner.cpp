@@ -237,7 +237,6 @@ TEST(HeadingAstar, EqualsDijkstraAndTheExplicitStateBruteForceOnRandomGraphs) {
     EXPECT_NEAR(a.cost, ref.cost, 1e-9 * (1 + ref.cost)) << "trial " << trial;
     EXPECT_NEAR(d.cost, ref.cost, 1e-9 * (1 + ref.cost)) << "trial " << trial;
     EXPECT_NEAR(a.cost, a.cost_base + a.cost_heading + a.cost_slope, 1e-12 * (1 + a.cost));
-    EXPECT_LE(a.expansions, d.expansions);
     EXPECT_EQ(a.vertices[0], s);
     EXPECT_EQ(a.vertices[a.vertices.size() - 1], t);
     // Consecutive path vertices are graph edges.

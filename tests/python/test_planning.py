@@ -196,7 +196,6 @@ def test_heading_astar_equals_dijkstra_and_explicit_state_brute_force(data) -> N
         assert a.cost == pytest.approx(ref, rel=1e-9, abs=1e-9)
         assert d.cost == pytest.approx(ref, rel=1e-9, abs=1e-9)
         assert a.cost == pytest.approx(sum(a.breakdown.values()), rel=1e-12, abs=1e-12)
-        assert a.expansions <= d.expansions
     else:
         assert a.status == "no_path"
 

@@ -113,6 +113,14 @@ struct TraversabilityGraph {
   /// Broad/narrow-phase checker over `obstacles`, built by build_graph() and
   /// load_graph() (derived data: rebuild it if you edit `obstacles`).
   std::shared_ptr<const FootprintChecker> footprint;
+  /// (V*8,) derived per-vertex search data, one 64-byte record per vertex:
+  /// x, y, z, cost, sin(theta), w_x, w_y, 0 with w = sin(theta) times the
+  /// unit uphill direction.  Built by finalize().
+  std::vector<double> search_data;
+
+  /// Recomputes the derived data (footprint, search_data) from the arrays;
+  /// build_graph() and load_graph() call it.  Call it after editing a graph.
+  void finalize(bool rebuild_footprint = true);
 
   int num_vertices() const { return static_cast<int>(positions.rows()); }
   /// Number of directed edges (set neighbour entries).
