@@ -187,8 +187,13 @@ def _demo_map(ctx: DemoContext) -> None:
 
 
 def demo_stages() -> tuple[Callable[[DemoContext], None], ...]:
-    """The demo's stages, in order.  Later pipeline stages (graph, plan, sim) go here."""
-    return (_demo_map,)
+    """The demo's stages, in order: the map picture, then (when the simulation
+    layer imports) the doorway scene end to end in MuJoCo."""
+    try:
+        from .sim.cli_commands import demo_sim
+    except ImportError:  # the simulation layer is optional
+        return (_demo_map,)
+    return (_demo_map, demo_sim)
 
 
 def _add_demo(p: argparse.ArgumentParser) -> None:

@@ -92,24 +92,28 @@ def test_short_doorway_run_reaches_goal_without_contact() -> None:
 
 @needs_planner
 def test_demo_command_writes_its_files(tmp_path: os.PathLike) -> None:
-    import argparse
+    """``mmnav demo`` runs the doorway scene end to end and writes figures, trajectories and the report."""
+    from mmnav import cli
 
-    from mmnav.sim import cli_commands
-
-    parser = argparse.ArgumentParser(prog="mmnav")
-    cli_commands.add_commands(parser.add_subparsers(dest="command"))
     out = os.path.join(os.fspath(tmp_path), "demo")
-    args = parser.parse_args(["demo", "--quick", "--no-progress", "--out", out])
-    rc = args.func(args)
+    assert cli.main(["demo", "--out", out]) == 0
     for name in ("report.md", "truth.csv", "reference.csv", "path.csv", "metrics.json", "topdown.png",
                  "position.png", "orientation.png"):
         assert os.path.getsize(os.path.join(out, name)) > 0, name
     with open(os.path.join(out, "report.md"), encoding="utf-8") as fh:
         report = fh.read()
-    assert "time to goal" in report and "mode switches" in report
+    assert "mmnav simulation: doorway" in report and "time to goal" in report and "mode switches" in report
+    import json
+
+    with open(os.path.join(out, "metrics.json"), encoding="utf-8") as fh:
+        metrics = json.load(fh)
+    assert metrics["success"] is True  # the demo's doorway run reaches the goal without contact
     truth = np.genfromtxt(os.path.join(out, "truth.csv"), delimiter=",", names=True, dtype=None, encoding="utf-8")
     assert len(truth) > 100
-    assert rc == 0  # the demo's doorway run succeeds (goal reached, no contact)
+    # the logged ground truth ends at the goal that metrics.json reports
+    goal = scenes.make_scene("doorway", 0).goal
+    end = np.array([truth["x_m"][-1], truth["y_m"][-1], truth["z_m"][-1]])
+    assert np.linalg.norm(end - goal) == pytest.approx(metrics["goal_error_m"], abs=1e-3)
 
 
 @needs_planner

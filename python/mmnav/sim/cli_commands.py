@@ -67,6 +67,31 @@ def _simulate(scene: str, robot: Any, planner: str, controller: str, seed: int, 
     return 0 if result.success else 1
 
 
+def demo_sim(ctx: Any) -> None:
+    """A stage of ``mmnav demo`` (``mmnav.cli.DemoContext``): the doorway scene
+    end to end in MuJoCo with the demo's robot and seed.  Writes the figures,
+    ``truth.csv``, ``reference.csv``, ``path.csv`` and ``metrics.json`` into
+    ``ctx.out_dir`` and appends its metrics to the demo's report."""
+    import importlib.util
+
+    from . import harness
+    from .progress import ProgressBar
+
+    if importlib.util.find_spec("mujoco") is None:
+        ctx.report += ["## Closed loop in MuJoCo", "", "Skipped: the optional `mujoco` package is not installed "
+                       "(`pip install mmnav[sim]`).", ""]
+        return
+    bar = ProgressBar()
+    result = harness.run("doorway", ctx.robot, seed=ctx.seed, progress=bar.stage)
+    written = harness.save_run(result, str(ctx.out_dir), figures=True, report=False)
+    for w in written:
+        ctx.files[os.path.basename(w)] = w
+    figs = [w for w in written if w.endswith(".png")]
+    ctx.report += [harness.report_markdown(result, figs, level=2)]
+    print(f"doorway closed loop: {result.status}, time to goal {result.time_to_goal:.2f} s, "
+          f"{result.mode_switches} mode switches, real-time factor {result.real_time_factor:.1f}x")
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     return _simulate("doorway", args.robot, "heading_astar", "multi", args.seed, args.out, args.quick,
                      not args.no_progress)

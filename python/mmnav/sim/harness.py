@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -493,10 +493,57 @@ def _fmt(v: Any) -> str:
     return str(v)
 
 
-def save_run(result: SimResult, outdir: str, *, figures: bool = True) -> list[str]:
+def report_markdown(result: SimResult, figures: Sequence[str] = (), level: int = 1) -> str:
+    """The run's metrics as markdown (what ``report.md`` holds); ``level`` is
+    the heading level of its title."""
+    import os
+
+    figs = list(figures)
+    out: list[str] = []
+    h = "#" * level
+    out.append(f"{h} mmnav simulation: {result.scene} (seed {result.seed})\n\n")
+    if result.scene_obj is not None:
+        out.append(f"Scene: {result.scene_obj.description}.\n\n")
+    out.append(f"Robot `{result.robot}`, planner `{result.planner}`, controller `{result.controller}`. "
+               f"Outcome: **{result.status}**.\n\n")
+    out.append("| metric | value |\n|---|---|\n")
+    rows = [
+        ("success (goal within tolerance, no obstacle contact)", result.success),
+        ("time to goal [s]", result.time_to_goal), ("planned path length [m]", result.path_length),
+        ("travelled length [m]", result.travelled_length), ("final goal error [m]", result.goal_error),
+        ("final goal heading error [deg]", math.degrees(result.goal_heading_error)),
+        ("position RMSE x / y / z [m]", " / ".join(_fmt(v) for v in result.position_rmse)),
+        ("orientation RMSE roll / pitch / yaw [deg]",
+         " / ".join(_fmt(v) for v in np.degrees(result.orientation_rmse))),
+        ("mode switches", result.mode_switches), ("energy proxy ∫Σ|F·v|dt [J]", result.energy),
+        ("min clearance to obstacles [m]", result.min_clearance),
+        ("time in contact with obstacles [s]", result.contact_time),
+        ("simulated time [s]", result.sim_time), ("closed-loop real-time factor", result.real_time_factor),
+    ]
+    for k, v in rows:
+        out.append(f"| {k} | {_fmt(v)} |\n")
+    out.append(f"\n{h}# Wall-clock per stage [s]\n\n| stage | time |\n|---|---|\n")
+    for k, v in result.stage_times.items():
+        out.append(f"| {k} | {v:.3f} |\n")
+    out.append(f"| total | {sum(result.stage_times.values()):.3f} |\n")
+    if result.log is not None and len(result.log.model):
+        names, counts = np.unique(result.log.model, return_counts=True)
+        share = ", ".join(f"{n} {100.0 * c / len(result.log.model):.0f}%" for n, c in zip(names, counts))
+        out.append(f"\nActive model share of control ticks: {share}.\n")
+    out.append("\nRMSEs compare the ground truth with the kinematic reference rollout at equal time stamps; "
+               "positions are the robot's reference point (ground contact point for the quadruped, body "
+               "centre for the drone).\n")
+    if figs:
+        out.append(f"\n{h}# Figures\n\n"
+                   + "\n".join(f"![{os.path.basename(f)}]({os.path.basename(f)})" for f in figs) + "\n")
+    return "".join(out)
+
+
+def save_run(result: SimResult, outdir: str, *, figures: bool = True, report: bool = True) -> list[str]:
     """Write a run's files into ``outdir``: ``truth.csv`` (ground truth at the
     control rate), ``reference.csv`` (the kinematic rollout), ``path.csv``
-    (the planned path and headings), ``metrics.json``, ``report.md`` and,
+    (the planned path and headings), ``metrics.json``, ``report.md`` (unless
+    ``report=False``) and,
     unless ``figures=False``, the PNG figures.  Returns the paths."""
     import json
     import os
@@ -541,42 +588,9 @@ def save_run(result: SimResult, outdir: str, *, figures: bool = True) -> list[st
 
         figs = figures_mod.save_figures(result, outdir)
         written += figs
-    p = os.path.join(outdir, "report.md")
-    with open(p, "w", encoding="utf-8") as fh:
-        fh.write(f"# mmnav simulation: {result.scene} (seed {result.seed})\n\n")
-        if result.scene_obj is not None:
-            fh.write(f"Scene: {result.scene_obj.description}.\n\n")
-        fh.write(f"Robot `{result.robot}`, planner `{result.planner}`, controller `{result.controller}`. "
-                 f"Outcome: **{result.status}**.\n\n")
-        fh.write("| metric | value |\n|---|---|\n")
-        rows = [
-            ("success (goal within tolerance, no obstacle contact)", result.success),
-            ("time to goal [s]", result.time_to_goal), ("planned path length [m]", result.path_length),
-            ("travelled length [m]", result.travelled_length), ("final goal error [m]", result.goal_error),
-            ("final goal heading error [deg]", math.degrees(result.goal_heading_error)),
-            ("position RMSE x / y / z [m]", " / ".join(_fmt(v) for v in result.position_rmse)),
-            ("orientation RMSE roll / pitch / yaw [deg]",
-             " / ".join(_fmt(v) for v in np.degrees(result.orientation_rmse))),
-            ("mode switches", result.mode_switches), ("energy proxy ∫Σ|F·v|dt [J]", result.energy),
-            ("min clearance to obstacles [m]", result.min_clearance),
-            ("time in contact with obstacles [s]", result.contact_time),
-            ("simulated time [s]", result.sim_time), ("closed-loop real-time factor", result.real_time_factor),
-        ]
-        for k, v in rows:
-            fh.write(f"| {k} | {_fmt(v)} |\n")
-        fh.write("\n## Wall-clock per stage [s]\n\n| stage | time |\n|---|---|\n")
-        for k, v in result.stage_times.items():
-            fh.write(f"| {k} | {v:.3f} |\n")
-        fh.write(f"| total | {sum(result.stage_times.values()):.3f} |\n")
-        if result.log is not None and len(result.log.model):
-            names, counts = np.unique(result.log.model, return_counts=True)
-            share = ", ".join(f"{n} {100.0 * c / len(result.log.model):.0f}%" for n, c in zip(names, counts))
-            fh.write(f"\nActive model share of control ticks: {share}.\n")
-        fh.write("\nRMSEs compare the ground truth with the kinematic reference rollout at equal time stamps; "
-                 "positions are the robot's reference point (ground contact point for the quadruped, body "
-                 "centre for the drone).\n")
-        if figs:
-            fh.write("\n## Figures\n\n" + "\n".join(f"![{os.path.basename(f)}]({os.path.basename(f)})" for f in figs)
-                     + "\n")
-    written.append(p)
+    if report:
+        p = os.path.join(outdir, "report.md")
+        with open(p, "w", encoding="utf-8") as fh:
+            fh.write(report_markdown(result, figs))
+        written.append(p)
     return written
