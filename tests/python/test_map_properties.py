@@ -238,9 +238,8 @@ def test_bridge_has_two_levels_over_the_passage() -> None:
     np.testing.assert_allclose(np.nanmedian(clearance), scene.params["clearance"], atol=0.03)
 
 
-@pytest.mark.xfail(strict=False, reason="known gap: a neighbour cell with no floor level (sparse sampling) makes "
-                                        "the deck 1.2 m above count as a step, so ~20 % of both levels block")
 def test_bridge_both_levels_free() -> None:
+    """Deck top and the passage floor under it, 0.3 m in from the edges, are both >= 95 % free."""
     scene = scenes.bridge()
     m = mmnav.build_map(scene.points, ARTABAN)
     half_p, half_w = 0.5 * scene.params["passage_width"] - 0.3, 0.5 * scene.params["deck_width"] - 0.3
