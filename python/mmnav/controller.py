@@ -371,6 +371,8 @@ class MultiModelPurePursuit:
     def __init__(self, robot: RobotProfile, config: Optional[ControllerConfig] = None) -> None:
         if not hasattr(robot, "models"):
             raise ValueError(f"robot must be an mmnav.RobotProfile, got {type(robot).__name__}")
+        if config is not None and not isinstance(config, ControllerConfig):
+            raise ValueError(f"config must be an mmnav.ControllerConfig, got {type(config).__name__}")
         self.robot = robot
         self.config = ControllerConfig() if config is None else config
         self.config.validate(robot)

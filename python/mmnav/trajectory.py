@@ -493,6 +493,10 @@ def _path_z_xy(ref: ReferencePath, x: float, y: float, st: list, window: float) 
     return pz[bj] + btau * uz[bj]
 
 
+#: Largest number of control steps one rollout may log (~11 h at 50 Hz; the log takes ~1.5 GB).
+MAX_ROLLOUT_STEPS = 2_000_000
+
+
 def rollout(path_or_plan: PathLike, robot: RobotProfile, config: Optional[ControllerConfig] = None,
             dt: float = 0.02, terrain: Any = None, max_time: Optional[float] = None,
             initial_state: Optional[RobotState] = None, goal_heading: Optional[float] = None) -> Trajectory:
@@ -520,6 +524,9 @@ def rollout(path_or_plan: PathLike, robot: RobotProfile, config: Optional[Contro
     max_time = _number_field("max_time", max_time)
     if max_time <= 0:
         raise ValueError(f"max_time must be > 0 [s], got {max_time}")
+    if max_time / dt > MAX_ROLLOUT_STEPS:  # the log would exhaust memory long before the loop ends
+        raise ValueError(f"max_time / dt must be <= {MAX_ROLLOUT_STEPS} steps, got {max_time:g} s / {dt:g} s "
+                         f"= {max_time / dt:.3g}; raise dt or lower max_time")
     surf = TerrainSurface.from_any(terrain) if terrain is not None and not robot.aerial else None
 
     if initial_state is not None:

@@ -62,3 +62,20 @@ def test_regression_robot_yaml_directory_binary_and_bad_base(tmp_path: Path) -> 
     (tmp_path / "base.yaml").write_text("base: 3\n")
     with pytest.raises(ValueError, match=r"base must be a built-in profile name .*got 3"):
         mmnav.RobotProfile.from_yaml(tmp_path / "base.yaml")
+
+
+def test_regression_rollout_with_a_tiny_dt_is_refused_not_run_out_of_memory() -> None:
+    # dt = 1e-300 s made rollout loop ~1e301 times, logging every step, until memory ran out.
+    path = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [2.0, 0.0, 0.0]])
+    robot = mmnav.RobotProfile.builtin("artaban")
+    with pytest.raises(ValueError, match=r"max_time / dt must be <= 2000000 steps"):
+        mmnav.rollout(path, robot, dt=1e-300)
+    with pytest.raises(ValueError, match=r"max_time / dt must be <= 2000000 steps"):
+        mmnav.rollout(path, robot, max_time=1e300)
+    assert mmnav.rollout(path, robot, dt=0.02).reached  # the ordinary case still runs
+
+
+def test_regression_controller_config_of_the_wrong_type_is_value_error() -> None:
+    # A dict as config raised AttributeError ('dict' object has no attribute 'validate').
+    with pytest.raises(ValueError, match="config must be an mmnav.ControllerConfig, got dict"):
+        mmnav.MultiModelPurePursuit(mmnav.RobotProfile.builtin("artaban"), {"lookahead_distance": 0.5})
