@@ -32,7 +32,8 @@ import time
 import numpy as np
 
 
-def physics_only_rtf(scene_name: str, robot_name: str, seconds: float = 10.0) -> float:
+def physics_only_rtf(scene_name: str, robot_name: str, seconds: float = 10.0) -> tuple[float, float]:
+    """(wall-clock, CPU-time) real-time factors of the robot model alone."""
     import mmnav
     from mmnav.sim import robots, scenes
 
@@ -40,10 +41,10 @@ def physics_only_rtf(scene_name: str, robot_name: str, seconds: float = 10.0) ->
     robot = robots.make_robot(mmnav.RobotProfile.builtin(robot_name))
     robots.build_world(scene, robot)
     robot.set_command(0.3, 0.0, 0.0, 0.1)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for _ in range(round(seconds / 0.02)):
         robot.advance(0.02)
-    return seconds / (time.perf_counter() - t0)
+    return seconds / (time.perf_counter() - t0), seconds / (time.process_time() - c0)
 
 
 def main() -> int:
@@ -58,13 +59,14 @@ def main() -> int:
     from mmnav.sim import harness
 
     rows: list[dict[str, object]] = []
+    load0 = os.getloadavg()
 
     def add(metric: str, values: list[float], unit: str, note: str = "") -> None:
         rows.append({"metric": metric, "median": statistics.median(values), "min": min(values), "max": max(values),
                      "n": len(values), "unit": unit, "note": note})
 
     # closed loop + demo work (doorway, quadruped)
-    rtf, phys, demo, stages = [], [], [], []
+    rtf, rtf_cpu, phys, phys_cpu, demo, stages = [], [], [], [], [], []
     for _ in range(args.repeats):
         out = tempfile.mkdtemp(prefix="mmnav_bench_")
         t0 = time.perf_counter()
@@ -73,23 +75,31 @@ def main() -> int:
         demo.append(time.perf_counter() - t0)
         shutil.rmtree(out, ignore_errors=True)
         rtf.append(r.real_time_factor)
+        rtf_cpu.append(r.real_time_factor_cpu)
         stages.append(r.stage_times)
-        phys.append(physics_only_rtf("doorway", "artaban"))
-    add("quadruped closed-loop real-time factor (doorway)", rtf, "x", f"status {r.status}, sim {r.sim_time:.1f} s")
-    add("quadruped physics-only real-time factor (peer)", phys, "x", "constant command, no controller/monitor")
-    add("ratio closed-loop / physics-only", [a / b for a, b in zip(rtf, phys)], "-")
+        w, c = physics_only_rtf("doorway", "artaban")
+        phys.append(w)
+        phys_cpu.append(c)
+    add("quadruped closed-loop real-time factor (doorway), wall clock", rtf, "x",
+        f"status {r.status}, sim {r.sim_time:.1f} s")
+    add("quadruped closed-loop real-time factor (doorway), CPU time", rtf_cpu, "x", "sim time / process CPU time")
+    add("quadruped physics-only real-time factor (peer), CPU time", phys_cpu, "x",
+        "same robot, constant command, no controller/monitor")
+    add("ratio closed-loop / physics-only (CPU time)", [a / b for a, b in zip(rtf_cpu, phys_cpu)], "-")
     add("demo work (run + save_run), in process", demo, "s", "doorway seed 0, full LiDAR")
     for k in stages[0]:
         add(f"stage: {k}", [s[k] for s in stages], "s", "doorway seed 0")
 
     # drone
-    drtf, dphys = [], []
+    drtf, drtf_cpu, dphys = [], [], []
     for _ in range(args.repeats):
         r = harness.run("drone", "x3", seed=0, keep=False)
         drtf.append(r.real_time_factor)
-        dphys.append(physics_only_rtf("drone", "x3"))
-    add("quadrotor closed-loop real-time factor (drone)", drtf, "x", f"status {r.status}")
-    add("quadrotor physics-only real-time factor (peer)", dphys, "x", "attitude loop in Python at 500 Hz")
+        drtf_cpu.append(r.real_time_factor_cpu)
+        dphys.append(physics_only_rtf("drone", "x3")[1])
+    add("quadrotor closed-loop real-time factor (drone), wall clock", drtf, "x", f"status {r.status}")
+    add("quadrotor closed-loop real-time factor (drone), CPU time", drtf_cpu, "x", "sim time / process CPU time")
+    add("quadrotor physics-only real-time factor (peer), CPU time", dphys, "x", "attitude loop in Python at 500 Hz")
 
     exe = shutil.which("mmnav", path=os.path.dirname(sys.executable) + os.pathsep + os.environ.get("PATH", ""))
     if exe:
@@ -97,10 +107,10 @@ def main() -> int:
         for _ in range(args.repeats):
             out = tempfile.mkdtemp(prefix="mmnav_demo_")
             t0 = time.perf_counter()
-            proc = subprocess.run([exe, "demo", "--out", out, "--no-progress"], capture_output=True, text=True)
+            proc = subprocess.run([exe, "demo", "--out", out], capture_output=True, text=True)
             walls.append(time.perf_counter() - t0)
             shutil.rmtree(out, ignore_errors=True)
-            if proc.returncode not in (0, 1):
+            if proc.returncode != 0:
                 print(proc.stderr, file=sys.stderr)
                 walls = []
                 break
@@ -120,7 +130,9 @@ def main() -> int:
         fh.write("# MuJoCo harness speed\n\n")
         fh.write(f"mmnav {mmnav.__version__}, mujoco {mujoco.__version__}, numpy {np.__version__}, "
                  f"Python {platform.python_version()}, {platform.machine()} with {os.cpu_count()} CPUs; "
-                 f"{args.repeats} repeats, medians. Control 50 Hz, physics 500 Hz.\n\n")
+                 f"{args.repeats} repeats, medians. Control 50 Hz, physics 500 Hz. Load average at the start "
+                 f"{load0[0]:.1f} and the end {os.getloadavg()[0]:.1f} (a shared, busy machine: the wall-clock "
+                 f"factors are lower than the CPU-time ones by that contention).\n\n")
         fh.write("| metric | median | min | max | n | unit | note |\n|---|---|---|---|---|---|---|\n")
         for r_ in rows:
             fh.write(f"| {r_['metric']} | {r_['median']:.3g} | {r_['min']:.3g} | {r_['max']:.3g} | {r_['n']} | "

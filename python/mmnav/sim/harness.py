@@ -123,6 +123,7 @@ class SimResult:
     cloud: np.ndarray | None = None
     scene_obj: Any = None
     goal_heading_error: float = math.nan  # [rad] final |yaw - goal heading| (nan without a goal heading)
+    real_time_factor_cpu: float = math.nan  # sim_time / CPU time of the closed loop (robust to a busy machine)
     extra: dict = field(default_factory=dict)
 
     def metrics(self) -> dict[str, Any]:
@@ -138,6 +139,7 @@ class SimResult:
             "mode_switches": self.mode_switches,
             "energy_J": self.energy, "min_clearance_m": self.min_clearance, "contact_s": self.contact_time,
             "sim_time_s": self.sim_time, "real_time_factor": self.real_time_factor,
+            "real_time_factor_cpu": self.real_time_factor_cpu,
             **{f"t_{k}_s": v for k, v in self.stage_times.items()},
         }
 
@@ -194,6 +196,11 @@ class _ContactMonitor:
         self.radius = float(np.max(np.linalg.norm(data.geom_xpos[self.robot_geoms] - centre, axis=1)
                                    + model.geom_rbound[self.robot_geoms]))
         self.margin = margin
+        # obstacle boxes stacked for one vectorised coarse distance query
+        if self.obstacles:
+            self._centres = np.array([b.center for b in self.obstacles])  # (B,3)
+            self._rot = np.array([b.rotation for b in self.obstacles])  # (B,3,3) box -> world
+            self._half = np.array([b.half_size for b in self.obstacles])  # (B,3)
 
     def contact(self) -> bool:
         d = self.data
@@ -209,7 +216,10 @@ class _ContactMonitor:
     def clearance(self, centre: np.ndarray) -> float:
         if len(self.obstacles) == 0:
             return math.inf
-        coarse = np.array([b.signed_distance(centre[None, :])[0] for b in self.obstacles]) - self.radius
+        local = np.einsum("bji,bj->bi", self._rot, centre[None, :] - self._centres)  # world -> box frames
+        q = np.abs(local) - self._half
+        sd = np.linalg.norm(np.maximum(q, 0.0), axis=1) + np.minimum(q.max(axis=1), 0.0)
+        coarse = sd - self.radius
         near = np.nonzero(coarse < self.margin)[0]
         if len(near) == 0:
             return float(coarse.min())  # a lower bound: every obstacle is farther than the margin
@@ -268,6 +278,7 @@ def closed_loop(scene: scenes_mod.Scene, profile: Any, path: Any, *, controller:
     status = "timeout"
     goal_time = math.nan
     t0 = time.perf_counter()
+    c0 = time.process_time()
     goal = np.asarray(scene.goal, dtype=np.float64)
     parked = 0
     for k in range(n_max):
@@ -315,6 +326,7 @@ def closed_loop(scene: scenes_mod.Scene, profile: Any, path: Any, *, controller:
         if progress is not None and k % 25 == 0:
             progress(min(1.0, t / max(reference_duration or limit, 1e-6)))
     wall = time.perf_counter() - t0
+    cpu = time.process_time() - c0
     log = SimLog(t=np.array(rows_t), position=np.array(rows_p), rpy=np.array(rows_rpy),
                  velocity_body=np.array(rows_v), omega_body=np.array(rows_w), command=np.array(rows_cmd),
                  model=np.array(rows_model), lookahead=np.array(rows_look), clearance=np.array(rows_clr),
@@ -329,7 +341,8 @@ def closed_loop(scene: scenes_mod.Scene, profile: Any, path: Any, *, controller:
         status = "missed_goal"  # the controller stopped, but not within the scene's tolerance
     heading_err = abs(float(robots_mod.wrap_angle(log.rpy[-1, 2] - scene.goal_heading))) \
         if scene.goal_heading is not None and len(log.t) else math.nan
-    summary = {"status": status, "energy": energy, "goal_heading_error": heading_err, "wall": wall, "sim_time": float(log.t[-1]) if len(log.t) else 0.0,
+    summary = {"status": status, "energy": energy, "goal_heading_error": heading_err, "wall": wall, "cpu": cpu,
+               "sim_time": float(log.t[-1]) if len(log.t) else 0.0,
                "goal_time": goal_time, "goal_error": final_err, "model": model, "data": data, "robot": robot}
     return log, summary
 
@@ -482,6 +495,7 @@ def run_prepared(prep: Prepared, *, planner: str = "heading_astar", controller: 
         real_time_factor=summary["sim_time"] / max(summary["wall"], 1e-9),
         log=log if keep else None, reference=reference if keep else None,
         goal_heading_error=summary["goal_heading_error"],
+        real_time_factor_cpu=summary["sim_time"] / max(summary["cpu"], 1e-9),
         extra={"model": summary["model"], "data": summary["data"]} if keep else {}, **base)
 
 
