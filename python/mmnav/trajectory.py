@@ -80,9 +80,15 @@ class TerrainSurface:
         self._x0 = float(p[:, 0].min())
         self._y0 = float(p[:, 1].min())
         ij = np.floor((p[:, :2] - [self._x0, self._y0]) / cell).astype(np.int64)
-        self._buckets: dict[tuple[int, int], list[int]] = {}
-        for k, (i, j) in enumerate(ij.tolist()):
-            self._buckets.setdefault((i, j), []).append(k)
+        # bucket the vertices by cell with one sort (a Python loop over V costs ~1 µs a vertex)
+        key = ij[:, 0] * (int(ij[:, 1].max()) + 1) + ij[:, 1]
+        order = np.argsort(key, kind="stable")
+        uniq, first = np.unique(key[order], return_index=True)
+        cells = ij[order[first]].tolist()
+        groups = np.split(order, first[1:])
+        self._buckets: dict[tuple[int, int], list[int]] = {
+            (c[0], c[1]): g.tolist() for c, g in zip(cells, groups)}
+        del uniq
         self._p = p
         self._px, self._py, self._pz = p[:, 0].tolist(), p[:, 1].tolist(), p[:, 2].tolist()
         self._nx, self._ny, self._nz = nrm[:, 0].tolist(), nrm[:, 1].tolist(), nrm[:, 2].tolist()
@@ -447,13 +453,13 @@ def _check_ros(v: int) -> None:
 
 
 # --------------------------------------------------------------------------- rollout
-def _path_z_xy(ref: ReferencePath, x: float, y: float, st: list, window: float) -> float:
+def _path_z_xy(ref: ReferencePath, x: float, y: float, st: list, window: float, snap: float = 0.0) -> float:
     """Path z under (x, y) [m]: monotone horizontal projection on the path, z interpolated.
 
     ``st`` = [segment, arc length] of the previous call; only segments that
     start within ``window`` [m] of arc length ahead are searched.  Vertical
     segments (a step in z) have no horizontal extent and are skipped, so z
-    changes where the robot passes the step.
+    changes where the robot comes within ``snap`` [m] of the step.
     """
     n = ref._nseg
     if n == 0:
@@ -486,10 +492,22 @@ def _path_z_xy(ref: ReferencePath, x: float, y: float, st: list, window: float) 
                 bj = j
                 btau = tau
         j += 1
+    if best == math.inf:  # only vertical segments ahead in the window: the top of that run
+        k = st[0]
+        while k < n and H[k] <= 1e-9:
+            k += 1
+        return pz[k]
     st[0] = bj
     s_new = S[bj] + btau
     if s_new > st[1]:
         st[1] = s_new
+    if bj + 1 < n and H[bj + 1] <= 1e-9 and (L[bj] - btau) * H[bj] <= snap * L[bj]:
+        # within ``snap`` [m] (horizontal) of the end of a segment followed by a vertical step:
+        # the robot is at the step, so on top of it (else a step at the goal is never reached)
+        k = bj + 1
+        while k < n and H[k] <= 1e-9:
+            k += 1
+        return pz[k]
     return pz[bj] + btau * uz[bj]
 
 
@@ -544,12 +562,13 @@ def rollout(path_or_plan: PathLike, robot: RobotProfile, config: Optional[Contro
     aerial = bool(robot.aerial)
     zst = [0, 0.0]
     zwin = ctrl._window + 5.0 * umax * dt  # [m] arc-length window of the z projection, past the controller's
+    zsnap = 0.5 * ctrl._gtol  # [m] a vertical step counts as reached this close (horizontally)
     if not aerial:
         if surf is not None:
             z, nx, ny, nz = surf.ground(x, y, z)
             roll, pitch = roll_pitch_from_normal(nx, ny, nz, yaw)
         elif not ref._flat_z:
-            z = _path_z_xy(ref, x, y, zst, math.inf)  # first call: the whole path (earliest on ties)
+            z = _path_z_xy(ref, x, y, zst, math.inf, 0.5 * ctrl._gtol)  # first call: the whole path
         else:
             z = ref._pz[0]
     flat = ref._flat_z
@@ -612,7 +631,7 @@ def rollout(path_or_plan: PathLike, robot: RobotProfile, config: Optional[Contro
         else:
             zst[0] = ctrl._seg  # search from the controller's (monotone) projection
             zst[1] = ctrl._s
-            z = _path_z_xy(ref, x, y, zst, zwin)
+            z = _path_z_xy(ref, x, y, zst, zwin, zsnap)
         k += 1
         t = k * dt
 

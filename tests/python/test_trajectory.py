@@ -342,6 +342,21 @@ def test_terrain_nearest_matches_brute_force():
         assert d2[k] == pytest.approx(d2.min(), abs=1e-12)
 
 
+@pytest.mark.parametrize("path", [
+    [[0, 0, 0], [0, 0, 0.25]],  # found by hypothesis: a purely vertical path
+    [[0, 0, 0], [3, 0, 0], [3, 0, 0.2]],  # a step at the goal
+    [[0, 0, 0], [2, 0, 0], [2, 0, 0.1], [2, 0, 0.2], [4, 0, 0.2]],  # a two-segment step
+])
+def test_ground_robot_reaches_goals_across_vertical_steps(path):
+    """Regression: a ground robot (z from the path) climbs a vertical step when it reaches it,
+    so a step at the goal does not leave it below the goal level for ever."""
+    p = np.array(path, float)
+    tr = rollout(p, ARTABAN)
+    assert tr.reached
+    assert tr.position[-1, 2] == pytest.approx(p[-1, 2])
+    assert tr.duration < 2 * np.linalg.norm(np.diff(p[:, :2], axis=0), axis=1).sum() / 0.6 + 1.0
+
+
 @pytest.mark.skipif(not all(hasattr(mmnav, n) for n in ("build_map", "build_graph", "plan")),
                     reason="the map/graph/plan stages are not in this build")
 def test_rollout_of_a_real_plan_follows_the_graph_ramp():
