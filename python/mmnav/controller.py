@@ -27,6 +27,7 @@ not thread-safe.  All arithmetic in the hot path is on Python floats (the
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass, field
 from typing import Any, Optional, Union
 
@@ -39,6 +40,8 @@ MODEL_CHOICES = (MULTI, UNICYCLE, OMNI)
 YAW_POLICIES = ("tangent", "hold")
 
 _TWO_PI = 2.0 * math.pi
+# slots make the per-step objects cheaper; dataclass(slots=...) needs Python 3.10
+_SLOTS: dict[str, bool] = {"slots": True} if sys.version_info >= (3, 10) else {}
 
 
 def wrap_angle(a: float) -> float:
@@ -141,7 +144,7 @@ class ControllerConfig:
 
 
 # --------------------------------------------------------------------------- state / command
-@dataclass(slots=True)
+@dataclass(**_SLOTS)
 class RobotState:
     """Robot pose and velocity in the world frame (REP-103 ENU).
 
@@ -168,7 +171,7 @@ class RobotState:
             setattr(self, name, a)
 
 
-@dataclass(slots=True)
+@dataclass(**_SLOTS)
 class Command:
     """One controller output.  Velocities are in the robot (body) frame.
 
