@@ -674,25 +674,28 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
         }
       g.step[l] = step;
       g.clearance[l] = (l + 1 < g.cell_start[cc + 1]) ? g.bottom[l + 1] - z0 : kInf;
-      // A near-vertical face reaching lower than max_step under the top runs
-      // through the cell (the rim of a box, the edge of a deck): not standable.
-      const bool tall_face = lowest_face[static_cast<std::size_t>(l)] < z0 - robot.max_step;
       const bool blocked = g.slope[l] > robot.max_slope || step > robot.max_step ||
-                           g.roughness[l] > cfg.max_roughness || g.clearance[l] < robot.height || tall_face;
+                           g.roughness[l] > cfg.max_roughness || g.clearance[l] < robot.height;
       g.label[l] = static_cast<std::uint8_t>(blocked ? Label::Obstacle : Label::Free);
     }
   }
   // Point labels: an obstacle level blocks all its points; in a free level,
   // points more than max_step under the top surface (the inside/underside of
   // a structure, a floor under a low table) are not standable.  A point with
-  // a near-horizontal normal on a free level is a face lower than max_step
-  // (climbable riser or curb) and stays free.
+  // a near-horizontal normal on a free level stays free when every such face
+  // in the cell is lower than max_step under the top (a climbable riser or
+  // curb); where a taller face runs through the cell (the side of a box just
+  // under its top edge, an abutment under a deck) its points are obstacles,
+  // while the top surface above it stays free.
   std::vector<std::uint8_t> plabel(static_cast<std::size_t>(m));
   const Label kFree = Label::Free, kObs = Label::Obstacle;
   for (int k = 0; k < m; ++k) {
     const int l = plevel[static_cast<std::size_t>(k)];
-    const bool obs = g.label[l] == static_cast<std::uint8_t>(kObs) ||
-                     pts[static_cast<std::size_t>(k)].z() < g.elevation[l] - robot.max_step;
+    const double floor_z = g.elevation[l] - robot.max_step;
+    const bool tall_face = nclass[static_cast<std::size_t>(k)] == kObstacleNormal &&
+                           lowest_face[static_cast<std::size_t>(l)] < floor_z;
+    const bool obs = g.label[l] == static_cast<std::uint8_t>(kObs) || pts[static_cast<std::size_t>(k)].z() < floor_z ||
+                     tall_face;
     plabel[static_cast<std::size_t>(k)] = static_cast<std::uint8_t>(obs ? kObs : kFree);
   }
   timer.lap("grid");
@@ -794,10 +797,30 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
     std::vector<int> size(static_cast<std::size_t>(L), 0);
     for (int l = 0; l < L; ++l)
       if (g.label[l] == static_cast<std::uint8_t>(kFree)) ++size[static_cast<std::size_t>(ds.find(l))];
+    // A region must also be wide enough somewhere: it needs a "core" level
+    // whose (2k+1) x (2k+1) cell square, k = floor(inscribed radius / res),
+    // lies wholly in the region (the robot's width fits there).  A long
+    // 0.2 m wall top has the area of a footprint but no core.
+    const int k_core = static_cast<int>(std::floor(robot.inscribed_radius() / res + 1e-9));
+    std::vector<char> has_core(static_cast<std::size_t>(L), 0);
+    for (int l = 0; l < L; ++l) {
+      if (g.label[l] != static_cast<std::uint8_t>(kFree)) continue;
+      const int root = ds.find(l);
+      if (has_core[static_cast<std::size_t>(root)]) continue;
+      const int cc = g.cell[l], ix = cc % nx, iy = cc / nx;
+      bool core = ix - k_core >= 0 && iy - k_core >= 0 && ix + k_core < nx && iy + k_core < ny;
+      for (int dy = -k_core; dy <= k_core && core; ++dy)
+        for (int dx = -k_core; dx <= k_core && core; ++dx) {
+          const int ml = nearest_level((iy + dy) * nx + ix + dx, g.elevation[l]);
+          core = ml >= 0 && g.label[ml] == static_cast<std::uint8_t>(kFree) && ds.find(ml) == root;
+        }
+      if (core) has_core[static_cast<std::size_t>(root)] = 1;
+    }
     const double cell_area = res * res;
     for (int l = 0; l < L; ++l) {
       if (g.label[l] != static_cast<std::uint8_t>(kFree)) continue;
-      if (size[static_cast<std::size_t>(ds.find(l))] * cell_area < min_area) {
+      const int root = ds.find(l);
+      if (size[static_cast<std::size_t>(root)] * cell_area < min_area || !has_core[static_cast<std::size_t>(root)]) {
         g.label[l] = static_cast<std::uint8_t>(kObs);
         ++out.num_small_regions_blocked;
       }
