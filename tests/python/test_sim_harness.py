@@ -145,3 +145,44 @@ def test_plan_command_on_a_users_cloud(tmp_path: os.PathLike) -> None:
     args = parser.parse_args(["plan", cloud_path, "--start", *map(str, scene.start), "--goal", "50", "50", "0",
                               "-o", out, "--no-progress"])
     assert args.func(args) == 2
+
+
+@pytest.mark.parametrize("gap", [0.05, 0.3, 0.55, 2.0])
+def test_clearance_is_the_exact_body_to_wall_distance(gap: float) -> None:
+    """The monitor's clearance equals the analytic gap between the trunk's front face and a wall."""
+    from mmnav.sim import robots
+
+    wall = scenes._wall("wall", 3.0, -2.0, 3.0, 2.0, 1.5, thickness=0.2)
+    robot = robots.QuadrupedProxy(mmnav.RobotProfile.builtin("artaban"))
+    x = 3.0 - 0.1 - gap - 0.5 * robot.profile.length
+    scene = scenes.Scene(name="wall", seed=0, boxes=[wall], start=np.array([x, 0.0, 0.0]), goal=np.ones(3),
+                         start_heading=0.0, goal_heading=None, sensor_poses=np.zeros((1, 3)))
+    model, data = robots.build_world(scene, robot)
+    monitor = harness._ContactMonitor(scene, model, data, robot, margin=0.6)
+    clearance = monitor.clearance(robot.state().position)
+    if gap <= 0.6:
+        assert clearance == pytest.approx(gap, abs=1e-6)
+    else:  # beyond the margin the monitor reports a lower bound
+        assert 0.0 < clearance <= gap
+    assert not monitor.contact()
+
+
+def test_energy_proxy_grows_with_motion() -> None:
+    """Standing still costs (almost) nothing in the |F v| proxy; walking costs more."""
+    from mmnav.sim import robots
+
+    flat = scenes.Scene(name="flat", seed=0, boxes=[], start=np.zeros(3), goal=np.ones(3), start_heading=0.0,
+                        goal_heading=None, sensor_poses=np.zeros((1, 3)), floor_half_extent=(20.0, 20.0))
+    robot = robots.QuadrupedProxy(mmnav.RobotProfile.builtin("artaban"))
+    robots.build_world(flat, robot)
+    robot.set_command(0, 0, 0, 0)
+    robot.advance(1.0)
+    standing = robot.advance(2.0)
+    robot.set_command(0.6, 0, 0, 0)
+    robot.advance(1.0)
+    walking = robot.advance(2.0)
+    assert standing < 1.0  # [J] over 2 s
+    # walking at 0.6 m/s against the feet's sliding friction (mu = 0.08) costs about mu m g v t
+    mu, mass = robots.QuadrupedConfig().foot_friction, robot.model.body_subtreemass[robot.body_id]
+    expected = mu * mass * robots.GRAVITY * 0.6 * 2.0
+    assert 0.5 * expected < walking < 2.0 * expected
