@@ -136,7 +136,7 @@ def _cell(v: Any) -> str:
 
 
 def write_results(rows: list[dict[str, Any]], outdir: str, stem: str = "sim_experiments",
-                  seeds: Sequence[int] = (), wall_s: float | None = None) -> tuple[str, str]:
+                  seeds: Sequence[int] = (), wall_s: float | None = None, note: str = "") -> tuple[str, str]:
     """``<stem>.csv`` (every run) and ``<stem>.md`` (the summary table)."""
     os.makedirs(outdir, exist_ok=True)
     fields: list[str] = []
@@ -162,6 +162,8 @@ def write_results(rows: list[dict[str, Any]], outdir: str, stem: str = "sim_expe
                  + ", ".join(f"{k} {v}" for k, v in ver.items()) + ".\n")
         if wall_s is not None:
             fh.write(f"Total wall time: {wall_s:.1f} s.\n")
+        if note:
+            fh.write(f"Pure pursuit: {note}.\n")
         fh.write("\nSuccess = goal reached within the scene tolerance with no robot/obstacle contact. Times, "
                  "energy and RMSEs are medians over the successful runs; RMSEs are against the kinematic "
                  "reference rollout at equal time stamps.\n\n")

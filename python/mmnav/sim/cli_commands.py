@@ -173,9 +173,16 @@ def cmd_bench(args: argparse.Namespace) -> int:
     bar = ProgressBar(enabled=not args.no_progress)
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
     t0 = time.perf_counter()
-    rows = bench.run_experiments(seeds, scenes=args.scenes, drone=not args.no_drone, config=_config(args.quick),
-                                 progress=bar)
-    csv_path, md_path = bench.write_results(rows, args.out, seeds=seeds, wall_s=time.perf_counter() - t0)
+    config = _config(args.quick)
+    if args.lookahead is not None:
+        if args.lookahead < 0:
+            raise ValueError(f"--lookahead must be >= 0 [m], got {args.lookahead}")
+        config.lookahead_distance = args.lookahead if args.lookahead > 0 else None
+    rows = bench.run_experiments(seeds, scenes=args.scenes, drone=not args.no_drone, config=config, progress=bar)
+    note = ("L_d = the controller's default" if config.lookahead_distance is None
+            else f"L_d = {config.lookahead_distance} m")
+    csv_path, md_path = bench.write_results(rows, args.out, stem=args.stem, seeds=seeds,
+                                            wall_s=time.perf_counter() - t0, note=note)
     with open(md_path, encoding="utf-8") as fh:
         print(fh.read())
     print(f"wrote {csv_path} and {md_path}")
@@ -236,6 +243,10 @@ def add_bench_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-drone", action="store_true", help="skip the drone scene")
     p.add_argument("--out", default=os.path.join("benchmarks", "results"), help="output directory")
     p.add_argument("--quick", action="store_true", help="reduced LiDAR resolution (same full chain)")
+    p.add_argument("--lookahead", type=float, default=None, metavar="L_D",
+                   help="pure pursuit lookahead L_d [m] for every run (default: the harness's 0.4 m; "
+                        "0 = the controller's own default)")
+    p.add_argument("--stem", default="sim_experiments", help="output file stem (default sim_experiments)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
