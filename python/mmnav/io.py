@@ -120,12 +120,46 @@ def _parse_row(tokens: list[str]) -> list[float] | None:
         return None
 
 
+def _parse_table_fast(text: str) -> np.ndarray | None:
+    """The common case in one vectorised conversion: no comments, the same
+    number (>= 3) of numeric columns on every line, an optional header line.
+    Returns None when the text is anything else (the caller then parses line
+    by line and reports the first bad line)."""
+    if "#" in text:
+        return None
+    lines = [ln for ln in text.replace(",", " ").splitlines() if ln.strip()]
+    if not lines:
+        return None
+    counts = {len(ln.split()) for ln in lines[1:]} or {len(lines[0].split())}
+    if len(counts) != 1:
+        return None
+    ncols = counts.pop()
+    if ncols < 3:
+        return None
+    first = lines[0].split()
+    if len(first) == ncols and _parse_row(first) is not None:
+        body = lines
+    elif len(lines) > 1 and _parse_row(first) is None and len(first) >= 3:
+        body = lines[1:]  # a header line
+    else:
+        return None
+    try:
+        values = np.array(" ".join(body).split(), dtype=np.float64)
+    except ValueError:  # a non-numeric value somewhere (perhaps in an extra column)
+        return None
+    return np.ascontiguousarray(values.reshape(len(body), ncols)[:, :3])
+
+
 def _load_text(path: str) -> np.ndarray:
     try:
         with open(path, encoding="utf-8") as f:
             text = f.read()
     except UnicodeDecodeError:
         raise _fail(path, "is not UTF-8 text (a binary file with a text extension?)") from None
+    fast = _parse_table_fast(text)
+    if fast is not None:
+        return fast
+    # Line by line: slower, but names the first bad line.
     rows: list[list[float]] = []
     first = True
     for line_no, raw in enumerate(text.splitlines(), start=1):

@@ -394,3 +394,38 @@ def test_save_cloud_bad_arguments(tmp_path: Path) -> None:
         with pytest.raises(ValueError, match="directory .* does not exist"):
             mmnav.save_cloud(tmp_path / "no_such_dir" / name, np.zeros((3, 3)))
     assert not os.path.exists(tmp_path / "no_such_dir")
+
+
+# ---------------------------------------------------------------- property: any float64 survives a round trip
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+from hypothesis.extra.numpy import arrays  # noqa: E402
+
+_LOSSLESS = [
+    ("c.pcd", {"encoding": "ascii"}),
+    ("c.pcd", {"encoding": "binary"}),
+    ("c.pcd", {"encoding": "binary_compressed"}),
+    ("c.ply", {"encoding": "ascii"}),
+    ("c.ply", {"encoding": "binary"}),
+    ("c.npy", {}),
+    ("c.xyz", {}),
+    ("c.csv", {}),
+]
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    pts=arrays(np.float64, st.tuples(st.integers(0, 40), st.just(3)),
+               elements=st.floats(allow_nan=True, allow_infinity=True, width=64)),
+    which=st.integers(0, len(_LOSSLESS) - 1),
+)
+def test_float64_round_trip_is_exact(tmp_path_factory: pytest.TempPathFactory, pts: np.ndarray, which: int) -> None:
+    """NaN, +-inf, subnormals, +-1e308: float64 storage gives every value back bit for bit
+    (up to the sign of zero and NaN payloads)."""
+    name, kw = _LOSSLESS[which]
+    path = tmp_path_factory.mktemp("rt") / name
+    mmnav.save_cloud(path, pts, **kw)
+    back = mmnav.load_cloud(path)
+    assert back.shape == pts.shape
+    np.testing.assert_array_equal(back, pts, err_msg=f"{name} {kw}")
