@@ -29,6 +29,7 @@ from mmnav.scenes import Part
 DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data"
 ARTABAN = mmnav.RobotProfile.builtin("artaban")
 MATCH_RADIUS = 0.1  # [m] > the voxel diagonal (0.087 m at the default 5 cm voxels)
+THINNING = 0.015  # [m] most by which Scene.distance_to_obstacles_xy overstates a distance
 
 
 def labels_at(points: np.ndarray, m: mmnav.TraversabilityMap, radius: float = MATCH_RADIUS) -> np.ndarray:
@@ -194,7 +195,7 @@ def test_floor_far_from_obstacles_is_free(name: str) -> None:
     scene = FLOOR_SCENES[name]()
     m = mmnav.build_map(scene.points, ARTABAN)
     floor = scene.mask(Part.FLOOR)
-    far = floor & (scene.distance_to_obstacles_xy(scene.points) > ARTABAN.circumscribed_radius)
+    far = floor & (scene.distance_to_obstacles_xy(scene.points) > ARTABAN.circumscribed_radius + THINNING)
     assert far.sum() > 10000
     labels = labels_at(scene.points[far], m)
     assert np.mean(labels == mmnav.FREE) >= 0.99
@@ -213,7 +214,7 @@ def test_isolated_outliers_create_no_obstacles(make) -> None:
     r = ARTABAN.circumscribed_radius
     # No obstacle-labelled map point farther than r_robot from the true obstacles.
     obstacle = m_noisy.obstacle_points
-    assert np.count_nonzero(noisy.distance_to_obstacles_xy(obstacle) > r) == 0
+    assert np.count_nonzero(noisy.distance_to_obstacles_xy(obstacle) > r + THINNING) == 0
     # The floor keeps its labels.
     floor = clean.mask(Part.FLOOR)
     lab_clean = labels_at(clean.points[floor], m_clean)
