@@ -365,10 +365,12 @@ class MultiModelPurePursuit:
     single-model baseline.
 
     Call :meth:`step` once per control cycle.  Progress along the path is
-    kept between calls and never goes back; passing a different path object
-    starts over on it (projection searched over the whole new path), and
-    :meth:`reset` forgets the progress.  The path is read when first seen:
-    modifying an array in place afterwards is not noticed (pass a new one).
+    kept between calls and never goes back.  Passing the same object again
+    costs nothing; an equal copy (same points, headings, goal heading; found
+    by comparing them) keeps the progress; a different path starts over on
+    it (projection searched over the whole new path).  :meth:`reset` forgets
+    the progress.  The path is read when first seen: modifying the same
+    array in place afterwards is not noticed (pass a new one).
     """
 
     def __init__(self, robot: RobotProfile, config: Optional[ControllerConfig] = None) -> None:
@@ -447,7 +449,10 @@ class MultiModelPurePursuit:
         non-finite state; reaching the goal is reported in the command.
         """
         if path is not self._path_key:
-            self.set_path(path)
+            if self._same_path(path):
+                self._path_key = path  # an equal copy (e.g. np.asarray each cycle): keep the progress
+            else:
+                self.set_path(path)
         try:
             x, y, z = state.position.tolist()
             roll, pitch, yaw, t = float(state.roll), float(state.pitch), float(state.yaw), float(state.t)
@@ -458,6 +463,34 @@ class MultiModelPurePursuit:
                        r[10], r[11], r[12])
 
     # ------------------------------------------------------------------ internals
+    def _same_path(self, path: PathLike) -> bool:
+        """True when ``path`` holds the same points, headings and goal heading as the current path."""
+        ref = self._ref
+        if ref is None:
+            return False
+        if isinstance(path, ReferencePath):
+            pts, hd, gh = path.points, path.headings, path.goal_heading
+        elif hasattr(path, "path"):
+            pts, hd, gh = path.path, getattr(path, "headings", None), getattr(path, "goal_heading", None)
+            if gh is None and hd is not None:
+                gh = ref.goal_heading  # derived from the headings, compared with them below
+        else:
+            pts, hd, gh = path, None, None
+        try:
+            p = np.asarray(pts, dtype=np.float64)
+        except (TypeError, ValueError):
+            return False
+        if p.shape != ref.points.shape or not np.array_equal(p, ref.points):
+            return False
+        if (hd is None) != (ref.headings is None):
+            return False
+        if hd is not None:
+            h = np.asarray(hd, dtype=np.float64).reshape(-1)
+            if h.shape != ref.headings.shape or not np.array_equal(h, ref.headings):  # type: ignore[union-attr]
+                return False
+        gh = None if gh is None else wrap_angle(float(gh))
+        return gh == ref.goal_heading
+
     def _check_state(self, x: float, y: float, z: float, roll: float, pitch: float, yaw: float, t: float) -> None:
         for name, v in (("position[0]", x), ("position[1]", y), ("position[2]", z), ("roll", roll),
                         ("pitch", pitch), ("yaw", yaw), ("t", t)):

@@ -216,9 +216,22 @@ def test_new_path_object_restarts_and_reset_forgets():
     c.reset()
     c.step(RobotState(position=[2.0, 0, 0]), LINE)
     assert c.progress == pytest.approx(2.0)
-    other = LINE.copy()
-    c.step(RobotState(position=[1.0, 0, 0]), other)
+    other = LINE + [0.0, 0.5, 0.0]  # a different path: start over on it
+    c.step(RobotState(position=[1.0, 0.5, 0]), other)
     assert c.progress == pytest.approx(1.0)
+
+
+def test_equal_copies_of_the_path_keep_the_progress():
+    """A caller that rebuilds the array every cycle (np.asarray, a slice) must not reset progress."""
+    path = hairpin(0.3)
+    c = MultiModelPurePursuit(ARTABAN)
+    for x in np.arange(0.0, 4.5, 0.05):
+        c.step(RobotState(position=[x, 0.14, 0.0]), path.copy())
+    cmd = c.step(RobotState(position=[4.5, 0.2, 0.0]), np.array(path.tolist()))
+    assert cmd.progress == pytest.approx(4.5, abs=1e-9)  # no restart: the return leg was not taken
+    moved = path + [0.0, 1.0, 0.0]  # a different path starts over on it
+    cmd = c.step(RobotState(position=[1.0, 1.0, 0.0]), moved)
+    assert cmd.progress == pytest.approx(1.0, abs=1e-9)
 
 
 def test_plan_like_objects_are_accepted():
