@@ -297,6 +297,19 @@ void TraversabilityGraph::finalize(bool rebuild_footprint) {
     footprint = std::make_shared<const FootprintChecker>(obstacles, robot.length, robot.width, config.obstacle_margin,
                                                          resolution > 0 ? resolution : 0.1);
   const int V = num_vertices();
+  std::vector<int> opp(static_cast<std::size_t>(num_dirs), -1);
+  for (int d = 0; d < num_dirs; ++d)
+    for (int e = 0; e < num_dirs; ++e)
+      if (direction(e) == -direction(d)) opp[d] = e;
+  symmetric_edges = true;
+  for (int v = 0; v < V && symmetric_edges; ++v)
+    for (int d = 0; d < num_dirs; ++d) {
+      const int n = neighbors[static_cast<std::size_t>(v) * num_dirs + d];
+      if (n >= 0 && neighbors[static_cast<std::size_t>(n) * num_dirs + opp[d]] != v) {
+        symmetric_edges = false;
+        break;
+      }
+    }
   search_data.assign(static_cast<std::size_t>(V) * 8, 0.0);
   for (int v = 0; v < V; ++v) {
     double* h = &search_data[static_cast<std::size_t>(v) * 8];

@@ -101,13 +101,46 @@ struct HeapEntry {
   std::uint32_t s;
 };
 static_assert(sizeof(HeapEntry) == 16, "compact heap entries");
-struct HeapLess {  // std heap is a max-heap: "less" = lower priority
-  bool operator()(const HeapEntry& a, const HeapEntry& b) const {
-    if (a.f != b.f) return a.f > b.f;
-    if (a.g != b.g) return a.g < b.g;  // ties: deeper first
-    return a.s > b.s;
+
+/// 4-ary min-heap of HeapEntry on a vector (shallower than a binary heap:
+/// fewer cache misses per pop).  Lazy deletion: no decrease-key.
+inline bool before(const HeapEntry& a, const HeapEntry& b) {  // a has priority over b
+  if (a.f != b.f) return a.f < b.f;
+  if (a.g != b.g) return a.g > b.g;  // ties: deeper first
+  return a.s < b.s;
+}
+inline void heap_push(std::vector<HeapEntry>& h, const HeapEntry& e) {
+  std::size_t i = h.size();
+  h.push_back(e);
+  while (i > 0) {
+    const std::size_t p = (i - 1) >> 2;
+    if (!before(e, h[p])) break;
+    h[i] = h[p];
+    i = p;
   }
-};
+  h[i] = e;
+}
+inline HeapEntry heap_pop(std::vector<HeapEntry>& h) {
+  const HeapEntry top = h[0];
+  const HeapEntry last = h.back();
+  h.pop_back();
+  const std::size_t n = h.size();
+  if (n == 0) return top;
+  std::size_t i = 0;
+  while (true) {
+    const std::size_t c = 4 * i + 1;
+    if (c >= n) break;
+    std::size_t best = c;
+    const std::size_t end = std::min(c + 4, n);
+    for (std::size_t j = c + 1; j < end; ++j)
+      if (before(h[j], h[best])) best = j;
+    if (!before(h[best], last)) break;
+    h[i] = h[best];
+    i = best;
+  }
+  h[i] = last;
+  return top;
+}
 
 /// Per-thread search buffers, reused across queries.  Invariant between
 /// queries: every g entry is +inf (reset via the touched list).
@@ -168,15 +201,19 @@ struct Query {
   std::array<double, kSlots> final_turn{};  // [rad] signed in-place goal turn per arrival slot
   Eigen::Vector3d pg;
   const double* hot = nullptr;  // graph.search_data: 8 doubles per vertex
-  std::array<double, 26> run2{};  // [m^2] squared xy run of each lattice direction
+  std::array<int, 26> opp{};  // lattice direction opposite to d
 
   Query(const TraversabilityGraph& g, const PlannerConfig& c) : G(g), cfg(c), D(g.num_dirs) {}
 
   double slot_angle(int k) const { return k < 8 ? detail::slot_heading(k) : start_heading; }
 
-  double dist_h(int v) const {
+  double dist_h(int v) const { return dist_to(v, pg); }
+
+  /// Lower bound D of the path length from vertex v to point p [m].
+  double dist_to(int v, const Eigen::Vector3d& target) const {
     const double* p = hot + static_cast<std::size_t>(v) * 8;
-    const double dx = std::abs(p[0] - pg.x()), dy = std::abs(p[1] - pg.y()), dz = std::abs(p[2] - pg.z());
+    const double dx = std::abs(p[0] - target.x()), dy = std::abs(p[1] - target.y()),
+                 dz = std::abs(p[2] - target.z());
     if (!grid_h) return std::sqrt(dx * dx + dy * dy + dz * dz);
     if (G.kind == GraphKind::Ground) {
       // Octile xy distance: the shortest 8-connected lattice path; 3D edge
@@ -299,6 +336,9 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
     local_hot = std::move(copy.search_data);
     q.hot = local_hot.data();
   }
+  for (int d = 0; d < q.D; ++d)
+    for (int e = 0; e < q.D; ++e)
+      if (G.direction(e) == -G.direction(d)) q.opp[d] = e;
   for (int d = 0; d < q.D; ++d) {
     q.slot[d] = G.direction_slot(d);
     const Eigen::Vector3i o = G.direction(d);
@@ -384,15 +424,12 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
         if (wv.g[v] == kInf) wv.touched.push_back(v);
         wv.g[v] = gnew;
         wv.parent[v] = par;
-        wv.heap.push_back({f, static_cast<float>(gnew), v});
-        std::push_heap(wv.heap.begin(), wv.heap.end(), HeapLess{});
+        heap_push(wv.heap, {f, static_cast<float>(gnew), v});
       }
     };
     relax(static_cast<std::uint32_t>(q.s), 0.0, kNone, eps * w_dist * q.dist_h(q.s));
     while (!wv.heap.empty()) {
-      std::pop_heap(wv.heap.begin(), wv.heap.end(), HeapLess{});
-      const std::uint32_t cur = wv.heap.back().s;
-      wv.heap.pop_back();
+      const std::uint32_t cur = heap_pop(wv.heap).s;
       if (wv.closed[cur]) continue;
       wv.closed[cur] = 1;
       if (static_cast<int>(cur) == q.t) return true;
@@ -420,6 +457,53 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
     return false;
   };
 
+  // Backward A* over vertices from the goal towards the start (needs
+  // symmetric edges to enumerate in-edges): wv.g[v] becomes the exact
+  // vertex-graph cost-to-go d(v) for every closed v.  Returns whether the
+  // start was reached.
+  auto backward_vertex_astar = [&]() {
+    wv.ensure(static_cast<std::size_t>(V));
+    const Eigen::Vector3d ps = G.positions.row(q.s).transpose();
+    auto h_start = [&](int v) { return w_dist * q.dist_to(v, ps); };
+    auto relax = [&](std::uint32_t v, double gnew, std::uint32_t par, double f) {
+      if (gnew < wv.g[v]) {
+        if (wv.g[v] == kInf) wv.touched.push_back(v);
+        wv.g[v] = gnew;
+        wv.parent[v] = par;
+        heap_push(wv.heap, {f, static_cast<float>(gnew), v});
+      }
+    };
+    relax(static_cast<std::uint32_t>(q.t), 0.0, kNone, h_start(q.t));
+    while (!wv.heap.empty()) {
+      const std::uint32_t cur = heap_pop(wv.heap).s;
+      if (wv.closed[cur]) continue;
+      wv.closed[cur] = 1;
+      if (static_cast<int>(cur) == q.s) return true;
+      if (over_limit()) {
+        limit_hit = true;
+        return false;
+      }
+      ++expansions;
+      const int v = static_cast<int>(cur);
+      const double gc = wv.g[cur];
+      const double* pv = hot + static_cast<std::size_t>(v) * 8;
+      const double cv = pv[3];
+      const std::int32_t* nb = &G.neighbors[static_cast<std::size_t>(v) * D];
+      for (int e = 0; e < D; ++e) {
+        const int u = nb[e];  // edge u -> v runs in direction d = opp[e]
+        if (u < 0 || wv.closed[u]) continue;
+        const int d = q.opp[e];
+        const double* pu = hot + static_cast<std::size_t>(u) * 8;
+        const double dx = pv[0] - pu[0], dy = pv[1] - pu[1], dz = pv[2] - pu[2];
+        const double gnew = gc + cv + w_dist * std::sqrt(dx * dx + dy * dy + dz * dz) +
+                            w_t * (pu[4] + beta * (q.ux[d] * pu[5] + q.uy[d] * pu[6]));
+        if (!(gnew < wv.g[u])) continue;
+        relax(static_cast<std::uint32_t>(u), gnew, cur, gnew + h_start(u));
+      }
+    }
+    return false;
+  };
+
   // Reconstructed path as (vertex, slot) pairs, start first.
   std::vector<std::pair<int, int>> states;
   int goal_slot = -1;
@@ -437,19 +521,40 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
     bool vertex_path = true;
     double C0 = 0.0;
     const bool two_phase = algorithm == "heading_astar";
-    if (two_phase) {
+    const bool backward = two_phase && G.symmetric_edges;
+    if (backward) {
+      vertex_path = backward_vertex_astar();
+      if (vertex_path) C0 = wv.g[q.s];
+    } else if (two_phase) {
       vertex_path = vertex_astar(1.0);
       if (vertex_path) C0 = wv.g[q.t];
     }
+    const Eigen::Vector3d p_start = G.positions.row(q.s).transpose();
     const std::size_t S = static_cast<std::size_t>(V) * kSlots;
     const std::uint32_t GOAL = static_cast<std::uint32_t>(S);
     bool done = false;
     if (vertex_path && !limit_hit) {
       ws.ensure(S + 1);
       const double eps = q.eps;
+      // Distance part of h:
+      //  backward phase: closed v -> the exact vertex cost-to-go d(v); any
+      //    other v had d(v) + w_dist*D(v, start) >= C0 when the backward
+      //    search stopped, so max(w_dist*D(v, goal), C0 - w_dist*D(v, start));
+      //  forward phase: closed v -> max(w_dist*D(v, goal), C0 - g0(v)).
+      // Admissible either way; mixing closed and open vertices can make the
+      // backward bound inconsistent, so this loop re-expands a state whose g
+      // improves (no closed set).
       auto h = [&](int v, int k) {
         double hd = w_dist * q.dist_h(v);
-        if (two_phase && wv.closed[v]) hd = std::max(hd, C0 - wv.g[v]);
+        if (backward) {
+          if (wv.closed[v]) {
+            hd = std::max(hd, wv.g[v]);
+          } else {
+            hd = std::max(hd, C0 - w_dist * q.dist_to(v, p_start));
+          }
+        } else if (two_phase && wv.closed[v]) {
+          hd = std::max(hd, C0 - wv.g[v]);
+        }
         return eps * (hd + q.w_h * q.h_head[k]);
       };
       auto relax = [&](std::uint32_t st, double gnew, std::uint32_t par, double f) {
@@ -457,8 +562,7 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
           if (ws.g[st] == kInf) ws.touched.push_back(st);
           ws.g[st] = gnew;
           ws.parent[st] = par;
-          ws.heap.push_back({f, static_cast<float>(gnew), st});
-          std::push_heap(ws.heap.begin(), ws.heap.end(), HeapLess{});
+          heap_push(ws.heap, {f, static_cast<float>(gnew), st});
         }
       };
       const std::uint32_t s0 = static_cast<std::uint32_t>(q.s) * kSlots + 8;
@@ -466,11 +570,9 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
       if (q.s == q.t && q.terminal[8] < kInf) relax(GOAL, q.terminal[8], s0, q.terminal[8]);
       const std::uint8_t* masks = G.heading_mask.data();
       while (!ws.heap.empty()) {
-        std::pop_heap(ws.heap.begin(), ws.heap.end(), HeapLess{});
-        const std::uint32_t cur = ws.heap.back().s;
-        ws.heap.pop_back();
-        if (ws.closed[cur]) continue;  // stale duplicate (lazy deletion)
-        ws.closed[cur] = 1;
+        const HeapEntry top = heap_pop(ws.heap);
+        const std::uint32_t cur = top.s;
+        if (static_cast<float>(ws.g[cur]) != top.g) continue;  // stale: g improved since the push
         if (cur == GOAL) {
           done = true;
           break;
@@ -493,7 +595,6 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
           const int kn = q.slot[d] >= 0 ? q.slot[d] : k;
           if (mv != 0xFF && !q.turn_allowed(v, k, kn)) continue;
           const std::uint32_t sn = static_cast<std::uint32_t>(n) * kSlots + kn;
-          if (ws.closed[sn]) continue;
           const double* pn = hot + static_cast<std::size_t>(n) * 8;
           const double dx = pn[0] - pv[0], dy = pn[1] - pv[1], dz = pn[2] - pv[2];
           const double len = std::sqrt(dx * dx + dy * dy + dz * dz);

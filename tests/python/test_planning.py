@@ -291,14 +291,20 @@ def test_ramp_scene_path_climbs_the_ramp_and_uphill_costs_more() -> None:
     assert up.cost > down.cost
 
 
-@pytest.mark.xfail(strict=True, reason="build_map labels a column of deck cells at each abutment as obstacles, "
-                   "which cuts the deck off its ramps (reported to the map stage)")
-def test_bridge_scene_deck_is_reached_over_a_ramp() -> None:
+def test_bridge_scene_deck_is_reached_over_a_ramp_and_the_passage_under_it() -> None:
     sc = scenes.bridge()
     g = build_graph(mmnav.build_map(sc.points, "artaban"), "artaban")
     r = plan(g, sc.start, sc.goal)
     assert r.found, r.message
     assert r.path[-1, 2] == pytest.approx(sc.params["deck_height"], abs=0.05)
+    # The deck is reached over a ramp: the path rises steadily, never jumps.
+    assert np.all(np.abs(np.diff(r.path[:, 2])) <= mmnav.RobotProfile.builtin("artaban").max_step + 1e-9)
+    half = 0.5 * sc.params["passage_width"]
+    on_ramp = (np.abs(r.path[:, 0]) > half + 0.5) & (r.path[:, 2] > 0.2) & (r.path[:, 2] < sc.params["deck_height"] - 0.2)
+    assert on_ramp.any()
+    # The passage under the deck is a separate level, reached on the floor.
+    under = plan(g, sc.start, [0.0, 0.0, 0.0])
+    assert under.found and under.path[:, 2].max() < 0.2
 
 
 def test_hard_goal_heading_is_honoured() -> None:

@@ -117,6 +117,9 @@ struct TraversabilityGraph {
   /// x, y, z, cost, sin(theta), w_x, w_y, 0 with w = sin(theta) times the
   /// unit uphill direction.  Built by finalize().
   std::vector<double> search_data;
+  /// Derived: every edge u -> v (direction d) has its reverse v -> u
+  /// (direction opposite to d).  Enables the backward phase of heading_astar.
+  bool symmetric_edges = false;
 
   /// Recomputes the derived data (footprint, search_data) from the arrays;
   /// build_graph() and load_graph() call it.  Call it after editing a graph.
