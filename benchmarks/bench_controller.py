@@ -171,11 +171,13 @@ def main() -> None:
         rows.append({"case": name, "robot": rb.name, "path": "100 m S-curve, dt 0.02 s",
                      "median_s": t, "cpu_s": CPU_TIMES[id(run)], "rate_per_s": len(tr) / t, "steps": len(tr),
                      "ratio_vs_peer": "", "target": "<= 0.1 s", "status": tr.status})
-    t0 = time.perf_counter()
-    mmnav.TerrainSurface(terrain.positions, terrain.normals)
-    t_build = time.perf_counter() - t0
+    def build() -> None:
+        mmnav.TerrainSurface(terrain.positions, terrain.normals)
+
+    t_build = median_time(build, max(3, args.repeats // 3))
     rows.append({"case": "TerrainSurface build (once per graph)", "robot": "", "path": f"{gx.size} vertices",
-                 "median_s": t_build, "rate_per_s": "", "steps": "", "ratio_vs_peer": "", "target": ""})
+                 "median_s": t_build, "cpu_s": CPU_TIMES[id(build)], "rate_per_s": "", "steps": "",
+                 "ratio_vs_peer": "", "target": ""})
 
     os.makedirs(RESULTS, exist_ok=True)
     cols = ["case", "robot", "path", "steps", "median_s", "cpu_s", "rate_per_s", "ratio_vs_peer", "target", "status"]

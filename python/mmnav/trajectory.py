@@ -80,15 +80,16 @@ class TerrainSurface:
         self._x0 = float(p[:, 0].min())
         self._y0 = float(p[:, 1].min())
         ij = np.floor((p[:, :2] - [self._x0, self._y0]) / cell).astype(np.int64)
-        # bucket the vertices by cell with one sort (a Python loop over V costs ~1 µs a vertex)
+        # bucket the vertices by cell with one sort, then list slices (1.5x faster than appending
+        # vertex by vertex, 3x faster than np.split for one-vertex cells)
         key = ij[:, 0] * (int(ij[:, 1].max()) + 1) + ij[:, 1]
         order = np.argsort(key, kind="stable")
-        uniq, first = np.unique(key[order], return_index=True)
+        first = np.unique(key[order], return_index=True)[1]
         cells = ij[order[first]].tolist()
-        groups = np.split(order, first[1:])
+        ol = order.tolist()
+        fl = first.tolist() + [len(ol)]
         self._buckets: dict[tuple[int, int], list[int]] = {
-            (c[0], c[1]): g.tolist() for c, g in zip(cells, groups)}
-        del uniq
+            (c[0], c[1]): ol[fl[m]:fl[m + 1]] for m, c in enumerate(cells)}
         self._p = p
         self._px, self._py, self._pz = p[:, 0].tolist(), p[:, 1].tolist(), p[:, 2].tolist()
         self._nx, self._ny, self._nz = nrm[:, 0].tolist(), nrm[:, 1].tolist(), nrm[:, 2].tolist()
