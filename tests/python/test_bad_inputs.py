@@ -263,3 +263,42 @@ def test_controller_catalogue() -> None:
     # Far from the path and on a degenerate path the controller still answers with a command.
     assert np.isfinite(c.step(S(np.array([1e9, 1e9, 0.0])), path).v)
     assert np.isfinite(mmnav.MultiModelPurePursuit(ARTABAN).step(S(np.zeros(3)), np.zeros((5, 3))).v)
+
+
+# ---------------------------------------------------------------- limits
+
+
+@pytest.fixture(scope="module")
+def walled_goal_graph():
+    """A 200 x 200 flat grid (0.1 m) whose goal cell sits in a walled-in pocket: no path exists,
+    so a search only ends at its limits or after exhausting the whole start component."""
+    planning = pytest.importorskip("mmnav.planning")
+    z = np.zeros((200, 200))
+    obstacle = np.zeros_like(z, dtype=bool)
+    obstacle[180:, 180:] = True
+    obstacle[185:195, 185:195] = False
+    m = planning.heightmap_to_map(z, resolution=0.1, obstacle=obstacle)
+    return planning.build_graph(m, ARTABAN, planning.GraphConfig(clearance_search_radius=0.3))
+
+
+def test_every_search_honours_its_time_and_expansion_limits(walled_goal_graph) -> None:
+    planning = pytest.importorskip("mmnav.planning")
+    g = walled_goal_graph
+    start, goal = [0.55, 0.55, 0.0], [19.0, 19.0, 0.0]
+    algorithms = list(mmnav._core.planner_algorithms())
+    assert {"heading_astar", "astar", "dijkstra"} <= set(algorithms)
+    full = planning.plan(g, start, goal, algorithm="dijkstra")
+    assert full.status == "no_path" and full.expansions > 1000
+    for algorithm in algorithms:
+        # A time limit far below what the exhaustive search needs: status "limit", on time
+        # (a generous 0.5 s slack for a loaded machine; the searches check the clock every
+        # 4096 expansions, the OMPL planners take it as their budget).
+        budget = 0.02
+        r = planning.plan(g, start, goal, algorithm=algorithm, config=planning.PlannerConfig(time_limit=budget))
+        if algorithm in ("heading_astar", "astar", "dijkstra") and full.time_s < 4 * budget:
+            continue  # this machine searches the whole grid faster than the budget: nothing to limit
+        assert r.status == "limit", (algorithm, r.status, r.message)
+        assert r.time_s < budget + 0.5, (algorithm, r.time_s)
+    for algorithm in ("heading_astar", "astar", "dijkstra"):
+        r = planning.plan(g, start, goal, algorithm=algorithm, config=planning.PlannerConfig(max_expansions=500))
+        assert r.status == "limit" and r.expansions == 500, (algorithm, r.status, r.expansions)
