@@ -505,8 +505,8 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
   std::vector<Eigen::Vector3f> mean_normal(static_cast<std::size_t>(L));
   // Lowest point of the level with a near-horizontal normal (+inf if none).
   std::vector<float> lowest_face(static_cast<std::size_t>(L), std::numeric_limits<float>::infinity());
-  // Moments of the level's top-surface points (within max_step of its top),
-  // relative to (cell centre x, cell centre y, level elevation).
+  // Moments of the level's top-surface points, relative to (cell centre x,
+  // cell centre y, level elevation).
   std::vector<Moments> moments(static_cast<std::size_t>(L));
   std::vector<double> moments_z(static_cast<std::size_t>(L));  // the z the moments are relative to
 #pragma omp parallel for num_threads(nthreads) schedule(dynamic, 1024)
@@ -535,10 +535,16 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
         const double cx = xmin + (cc % nx + 0.5) * res, cy = ymin + (cc / nx + 0.5) * res, top = g.elevation[lv];
         Moments& mo = moments[static_cast<std::size_t>(lv)];
         moments_z[static_cast<std::size_t>(lv)] = top;
-        for (int t = s; t >= first; --t) {  // z-sorted: walk down from the top
+        // z-sorted: walk down from the top through the top surface, i.e.
+        // while within max_step of the top and no vertical gap exceeds
+        // max_step / 2 (a deck's underside is another sheet, a riser's
+        // points are contiguous).
+        float prev = static_cast<float>(top);
+        for (int t = s; t >= first; --t) {
           const auto& q = pts[static_cast<std::size_t>(order[static_cast<std::size_t>(t)])];
-          if (q.z() < top - robot.max_step) break;
+          if (q.z() < top - robot.max_step || prev - q.z() > 0.5 * robot.max_step) break;
           mo.add(q.x() - cx, q.y() - cy, q.z() - top);
+          prev = q.z();
         }
       }
       g.num_points[lv] = s - first + 1;

@@ -648,3 +648,57 @@ TEST(TraversabilityMap, APitIsNotFilledIn) {
   EXPECT_GE(fraction(m, [](const auto& q) { return std::hypot(q(0), q(1)) > 0.9 && std::fabs(q(0)) < 2.8 && std::fabs(q(1)) < 2.8; }, kFree),
             0.99);
 }
+
+TEST(TraversabilityMap, RampOntoADeckOverAPassageStaysConnected) {
+  // A solid 12 deg ramp climbs to a deck (top 1.0 m, underside 0.85 m) over a
+  // passage; the ramp's abutment wall faces the passage under the deck.  The
+  // top surface must be free all the way from the ramp onto the deck.
+  Scene s(41);
+  const double t = std::tan(12.0 * kDeg), h = 1.0, run = h / t, x_top = -2.0, x_foot = x_top - run;
+  Scene floor(42);
+  floor.flat(x_foot - 2.0, 5.0, -3.0, 3.0, 0.0);
+  for (const auto& q : floor.p)
+    if (!(q.x() > x_foot && q.x() < x_top && std::fabs(q.y()) < 1.0)) s.p.push_back(q);  // under the ramp
+  s.surface(x_foot, x_top, -1.0, 1.0, [&](double x, double) { return (x - x_foot) * t; });
+  s.flat(x_top, 2.0, -1.0, 1.0, h);           // deck top
+  s.flat(x_top, 2.0, -1.0, 1.0, h - 0.15);    // deck underside
+  s.wall_x(x_top, -1.0, 1.0, 0.0, h - 0.15);  // abutment, facing the passage
+  const TraversabilityMap m = mmnav::build_map(s.matrix(), artaban());
+  const auto& g = m.grid;
+  for (double x = x_foot + 0.3; x < 1.7; x += 0.1) {
+    const double z_surface = x < x_top ? (x - x_foot) * t : h;
+    for (double y : {-0.3, 0.0, 0.3}) {
+      const int cc = g.cell_index(x, y);
+      ASSERT_GE(cc, 0);
+      int found = -1;
+      for (int l = g.cell_start[cc]; l < g.cell_start[cc + 1]; ++l)
+        if (std::fabs(g.elevation[l] - z_surface) < 0.06) found = l;
+      ASSERT_GE(found, 0) << "no level at the surface, x = " << x;
+      EXPECT_EQ(g.label[found], kFree) << "x = " << x << " y = " << y;
+    }
+  }
+  // The abutment wall itself is an obstacle.
+  EXPECT_GE(fraction(m, [&](const auto& q) { return std::fabs(q(0) - x_top) < 0.02 && q(2) > 0.05 && q(2) < h - 0.2 && std::fabs(q(1)) < 0.9; }, kObs),
+            0.99);
+}
+
+TEST(TraversabilityMap, ANarrowWallTopIsNotFree) {
+  // A 0.2 m thick, 1 m tall, 6 m long wall: its top has the area of several
+  // footprints but is narrower than the robot.
+  Scene s(43);
+  s.flat(-4.0, 4.0, -4.0, 4.0, 0.0);
+  s.flat(-3.0, 3.0, -0.1, 0.1, 1.0);
+  s.wall_y(-0.1, -3.0, 3.0, 0.0, 1.0);
+  s.wall_y(0.1, -3.0, 3.0, 0.0, 1.0);
+  const TraversabilityMap m = mmnav::build_map(s.matrix(), artaban());
+  int n = 0;
+  EXPECT_EQ(fraction(m, [](const auto& q) { return q(2) > 0.95; }, kObs, &n), 1.0);
+  EXPECT_GT(n, 500);
+  // A 1 m thick wall's top is a plateau the robot fits on.
+  Scene w(44);
+  w.flat(-4.0, 4.0, -4.0, 4.0, 0.0);
+  w.box(-3.0, 3.0, -0.5, 0.5, 1.0);
+  const TraversabilityMap mw = mmnav::build_map(w.matrix(), artaban());
+  EXPECT_GE(fraction(mw, [](const auto& q) { return q(2) > 0.95 && std::fabs(q(0)) < 2.7 && std::fabs(q(1)) < 0.25; }, kFree),
+            0.99);
+}
