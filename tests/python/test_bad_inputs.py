@@ -287,16 +287,17 @@ def test_every_search_honours_its_time_and_expansion_limits(walled_goal_graph) -
     start, goal = [0.55, 0.55, 0.0], [19.0, 19.0, 0.0]
     algorithms = list(mmnav._core.planner_algorithms())
     assert {"heading_astar", "astar", "dijkstra"} <= set(algorithms)
-    full = planning.plan(g, start, goal, algorithm="dijkstra")
-    assert full.status == "no_path" and full.expansions > 1000
+    budget = 0.02
     for algorithm in algorithms:
+        if algorithm in ("heading_astar", "astar", "dijkstra"):
+            full = planning.plan(g, start, goal, algorithm=algorithm)
+            assert full.status == "no_path" and full.expansions > 1000, (algorithm, full.status)
+            if full.time_s < 4 * budget:
+                continue  # this machine searches the whole grid within the budget: nothing to limit
         # A time limit far below what the exhaustive search needs: status "limit", on time
         # (a generous 0.5 s slack for a loaded machine; the searches check the clock every
         # 4096 expansions, the OMPL planners take it as their budget).
-        budget = 0.02
         r = planning.plan(g, start, goal, algorithm=algorithm, config=planning.PlannerConfig(time_limit=budget))
-        if algorithm in ("heading_astar", "astar", "dijkstra") and full.time_s < 4 * budget:
-            continue  # this machine searches the whole grid faster than the budget: nothing to limit
         assert r.status == "limit", (algorithm, r.status, r.message)
         assert r.time_s < budget + 0.5, (algorithm, r.time_s)
     for algorithm in ("heading_astar", "astar", "dijkstra"):
