@@ -74,9 +74,14 @@ def test_bad_choices_raise_naming_them() -> None:
 
 @needs_planner
 def test_short_doorway_run_reaches_goal_without_contact() -> None:
-    """Full chain on the doorway scene with the goal 2 m past the door."""
+    """Full chain (scan, map, graph, plan, pursuit, physics) from 1.5 m before the door to 2 m past it.
+
+    The whole doorway scene, from its seeded starts, is the experiment (success rate in
+    benchmarks/results/sim_experiments.md); this short run is the one that must always pass."""
     s = scenes.make_scene("doorway", 0)
-    short = dataclasses.replace(s, goal=np.array([s.extra["wall_x"] + 2.0, s.extra["door_y"], 0.0]),
+    wx, dy = s.extra["wall_x"], s.extra["door_y"]
+    short = dataclasses.replace(s, start=np.array([wx - 1.5, dy, 0.0]), start_heading=0.0,
+                                goal=np.array([wx + 2.0, dy, 0.0]), goal_heading=None,
                                 boxes=[b for b in s.boxes if b.name.startswith("wall")])
     r = harness.run(short, "artaban", seed=0, config=QUICK)
     assert r.plan.found

@@ -244,8 +244,8 @@ def add_bench_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default=os.path.join("benchmarks", "results"), help="output directory")
     p.add_argument("--quick", action="store_true", help="reduced LiDAR resolution (same full chain)")
     p.add_argument("--lookahead", type=float, default=None, metavar="L_D",
-                   help="pure pursuit lookahead L_d [m] for every run (default: the harness's 0.4 m; "
-                        "0 = the controller's own default)")
+                   help="pure pursuit lookahead L_d [m] for every run (default and 0: the controller's own "
+                        "default, 0.6 m)")
     p.add_argument("--stem", default="sim_experiments", help="output file stem (default sim_experiments)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 

@@ -48,10 +48,9 @@ class SimConfig:
     graph_config: Any = None  # mmnav.GraphConfig
     planner_config: Any = None  # mmnav.PlannerConfig
     controller_config: Any = None  # mmnav.ControllerConfig (its ``model`` is overridden by ``controller=``)
-    # [m] L_d used when controller_config is None; None = the controller's default (0.6 m).  0.4 m because
-    # the doorway leaves 0.125 m per side and the 0.6 m default cuts the corner before it into the frame
-    # (docs/simulation.md); the same value serves every planner and controller.
-    lookahead_distance: float | None = 0.4
+    # [m] L_d used when controller_config is None; None = the controller's default (0.6 m).  A 0.4 m
+    # variant was tried and measured (benchmarks/results/sim_experiments_lookahead_0.4.md): no better.
+    lookahead_distance: float | None = None
     clearance_margin: float = 0.6  # [m] obstacles farther than this (centre distance - radius) skip the exact check
     fall_angle: float = 1.0  # [rad] |roll| or |pitch| beyond this ends the run as "fell"
     settle_at_goal: float = 1.5  # [s] inside the goal tolerance this long ends the run (if the controller has not)
