@@ -170,12 +170,37 @@ struct Workspace {
            heap.capacity() * sizeof(HeapEntry);
   }
 };
+/// Vertex-search buffers: one 16-byte node per vertex, so a relaxation
+/// touches one cache line for g, parent and the closed flag.
+struct VNode {
+  double g = kInf;
+  std::uint32_t parent = kNone;
+  std::uint32_t closed = 0;
+};
+struct VertexWorkspace {
+  std::vector<VNode> node;
+  std::vector<std::uint32_t> touched;
+  std::vector<HeapEntry> heap;
+  void ensure(std::size_t n) {
+    if (node.size() < n) node.resize(n);
+  }
+  void reset() {
+    for (auto v : touched) node[v] = VNode{};
+    touched.clear();
+    heap.clear();
+  }
+  std::size_t bytes() const {
+    return node.capacity() * sizeof(VNode) + touched.capacity() * 4 + heap.capacity() * sizeof(HeapEntry);
+  }
+};
+
 // Two buffer sets per thread: (vertex, heading) states and plain vertices.
 thread_local Workspace tls_states;
-thread_local Workspace tls_vertices;
+thread_local VertexWorkspace tls_vertices;
 
+template <class W>
 struct WorkspaceGuard {
-  Workspace& w;
+  W& w;
   ~WorkspaceGuard() { w.reset(); }
 };
 
@@ -392,8 +417,9 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
   }
 
   Workspace& ws = tls_states;
-  Workspace& wv = tls_vertices;
-  WorkspaceGuard guard_states{ws}, guard_vertices{wv};
+  VertexWorkspace& wv = tls_vertices;
+  WorkspaceGuard<Workspace> guard_states{ws};
+  WorkspaceGuard<VertexWorkspace> guard_vertices{wv};
   const int D = q.D;
   long long expansions = 0;
   bool limit_hit = false;
@@ -420,18 +446,19 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
   auto vertex_astar = [&](double eps) {
     wv.ensure(static_cast<std::size_t>(V));
     auto relax = [&](std::uint32_t v, double gnew, std::uint32_t par, double f) {
-      if (gnew < wv.g[v]) {
-        if (wv.g[v] == kInf) wv.touched.push_back(v);
-        wv.g[v] = gnew;
-        wv.parent[v] = par;
+      VNode& nd = wv.node[v];
+      if (gnew < nd.g) {
+        if (nd.g == kInf) wv.touched.push_back(v);
+        nd.g = gnew;
+        nd.parent = par;
         heap_push(wv.heap, {f, static_cast<float>(gnew), v});
       }
     };
     relax(static_cast<std::uint32_t>(q.s), 0.0, kNone, eps * w_dist * q.dist_h(q.s));
     while (!wv.heap.empty()) {
       const std::uint32_t cur = heap_pop(wv.heap).s;
-      if (wv.closed[cur]) continue;
-      wv.closed[cur] = 1;
+      if (wv.node[cur].closed) continue;
+      wv.node[cur].closed = 1;
       if (static_cast<int>(cur) == q.t) return true;
       if (over_limit()) {
         limit_hit = true;
@@ -439,26 +466,31 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
       }
       ++expansions;
       const int v = static_cast<int>(cur);
-      const double gc = wv.g[cur];
+      const double gc = wv.node[cur].g;
       const double* pv = hot + static_cast<std::size_t>(v) * 8;
       const double tv = pv[4], wx = pv[5], wy = pv[6];
       const std::int32_t* nb = &G.neighbors[static_cast<std::size_t>(v) * D];
       for (int d = 0; d < D; ++d) {
         const int n = nb[d];
-        if (n < 0 || wv.closed[n]) continue;
+        if (n < 0) continue;
+        VNode& nn = wv.node[n];
+        if (nn.closed) continue;
         const double* pn = hot + static_cast<std::size_t>(n) * 8;
         const double dx = pn[0] - pv[0], dy = pn[1] - pv[1], dz = pn[2] - pv[2];
         const double gnew = gc + pn[3] + w_dist * std::sqrt(dx * dx + dy * dy + dz * dz) +
                             w_t * (tv + beta * (q.ux[d] * wx + q.uy[d] * wy));
-        if (!(gnew < wv.g[n])) continue;
-        relax(static_cast<std::uint32_t>(n), gnew, cur, gnew + eps * w_dist * q.dist_h(n));
+        if (!(gnew < nn.g)) continue;
+        if (nn.g == kInf) wv.touched.push_back(static_cast<std::uint32_t>(n));
+        nn.g = gnew;
+        nn.parent = cur;
+        heap_push(wv.heap, {gnew + eps * w_dist * q.dist_h(n), static_cast<float>(gnew), static_cast<std::uint32_t>(n)});
       }
     }
     return false;
   };
 
   // Backward A* over vertices from the goal towards the start (needs
-  // symmetric edges to enumerate in-edges): wv.g[v] becomes the exact
+  // symmetric edges to enumerate in-edges): wv.node[v].g becomes the exact
   // vertex-graph cost-to-go d(v) for every closed v.  Returns whether the
   // start was reached.
   auto backward_vertex_astar = [&]() {
@@ -466,18 +498,19 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
     const Eigen::Vector3d ps = G.positions.row(q.s).transpose();
     auto h_start = [&](int v) { return w_dist * q.dist_to(v, ps); };
     auto relax = [&](std::uint32_t v, double gnew, std::uint32_t par, double f) {
-      if (gnew < wv.g[v]) {
-        if (wv.g[v] == kInf) wv.touched.push_back(v);
-        wv.g[v] = gnew;
-        wv.parent[v] = par;
+      VNode& nd = wv.node[v];
+      if (gnew < nd.g) {
+        if (nd.g == kInf) wv.touched.push_back(v);
+        nd.g = gnew;
+        nd.parent = par;
         heap_push(wv.heap, {f, static_cast<float>(gnew), v});
       }
     };
     relax(static_cast<std::uint32_t>(q.t), 0.0, kNone, h_start(q.t));
     while (!wv.heap.empty()) {
       const std::uint32_t cur = heap_pop(wv.heap).s;
-      if (wv.closed[cur]) continue;
-      wv.closed[cur] = 1;
+      if (wv.node[cur].closed) continue;
+      wv.node[cur].closed = 1;
       if (static_cast<int>(cur) == q.s) return true;
       if (over_limit()) {
         limit_hit = true;
@@ -485,19 +518,19 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
       }
       ++expansions;
       const int v = static_cast<int>(cur);
-      const double gc = wv.g[cur];
+      const double gc = wv.node[cur].g;
       const double* pv = hot + static_cast<std::size_t>(v) * 8;
       const double cv = pv[3];
       const std::int32_t* nb = &G.neighbors[static_cast<std::size_t>(v) * D];
       for (int e = 0; e < D; ++e) {
         const int u = nb[e];  // edge u -> v runs in direction d = opp[e]
-        if (u < 0 || wv.closed[u]) continue;
+        if (u < 0 || wv.node[u].closed) continue;
         const int d = q.opp[e];
         const double* pu = hot + static_cast<std::size_t>(u) * 8;
         const double dx = pv[0] - pu[0], dy = pv[1] - pu[1], dz = pv[2] - pu[2];
         const double gnew = gc + cv + w_dist * std::sqrt(dx * dx + dy * dy + dz * dz) +
                             w_t * (pu[4] + beta * (q.ux[d] * pu[5] + q.uy[d] * pu[6]));
-        if (!(gnew < wv.g[u])) continue;
+        if (!(gnew < wv.node[u].g)) continue;
         relax(static_cast<std::uint32_t>(u), gnew, cur, gnew + h_start(u));
       }
     }
@@ -524,10 +557,10 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
     const bool backward = two_phase && G.symmetric_edges;
     if (backward) {
       vertex_path = backward_vertex_astar();
-      if (vertex_path) C0 = wv.g[q.s];
+      if (vertex_path) C0 = wv.node[q.s].g;
     } else if (two_phase) {
       vertex_path = vertex_astar(1.0);
-      if (vertex_path) C0 = wv.g[q.t];
+      if (vertex_path) C0 = wv.node[q.t].g;
     }
     const Eigen::Vector3d p_start = G.positions.row(q.s).transpose();
     const std::size_t S = static_cast<std::size_t>(V) * kSlots;
@@ -547,13 +580,13 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
       auto h = [&](int v, int k) {
         double hd = w_dist * q.dist_h(v);
         if (backward) {
-          if (wv.closed[v]) {
-            hd = std::max(hd, wv.g[v]);
+          if (wv.node[v].closed) {
+            hd = std::max(hd, wv.node[v].g);
           } else {
             hd = std::max(hd, C0 - w_dist * q.dist_to(v, p_start));
           }
-        } else if (two_phase && wv.closed[v]) {
-          hd = std::max(hd, C0 - wv.g[v]);
+        } else if (two_phase && wv.node[v].closed) {
+          hd = std::max(hd, C0 - wv.node[v].g);
         }
         return eps * (hd + q.w_h * q.h_head[k]);
       };
@@ -624,7 +657,7 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
     res.scratch_bytes = wv.bytes();
     if (done) {
       std::vector<int> vs;
-      for (std::uint32_t st = static_cast<std::uint32_t>(q.t); st != kNone; st = wv.parent[st])
+      for (std::uint32_t st = static_cast<std::uint32_t>(q.t); st != kNone; st = wv.node[st].parent)
         vs.push_back(static_cast<int>(st));
       std::reverse(vs.begin(), vs.end());
       // Heading slots along the path: the slot of each incoming edge.
