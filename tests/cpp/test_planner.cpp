@@ -508,3 +508,63 @@ TEST(Planner, AerialPathClimbsThroughTheWindow) {
   const auto d = plan(g, {0.6, 1.0, 0.8}, {3.4, 1.0, 0.8}, std::nullopt, std::nullopt, "dijkstra", {});
   EXPECT_NEAR(a.cost, d.cost, 1e-9 * (1 + d.cost));
 }
+
+TEST(HeadingAstar, ForwardPhaseOnAsymmetricMultiLevelGraphsIsStillOptimal) {
+  // Cells with a second level a few cm above the first make the "closest
+  // level" neighbour choice asymmetric, so heading_astar must use its forward
+  // phase 1; it must still match Dijkstra and the brute force.
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> u01(0.0, 1.0), uh(-M_PI, M_PI);
+  int asymmetric = 0, found = 0;
+  for (int trial = 0; trial < 120; ++trial) {
+    const int nx = 6 + trial % 4, ny = 5 + trial % 3;
+    TraversabilityMap m;
+    auto& gr = m.grid;
+    gr.resolution = 0.1;
+    gr.nx = nx;
+    gr.ny = ny;
+    gr.cell_start = Eigen::VectorXi::Zero(nx * ny + 1);
+    std::vector<int> cell;
+    std::vector<double> elev;
+    for (int c = 0; c < nx * ny; ++c) {
+      const double z = 0.04 * u01(rng);
+      cell.push_back(c);
+      elev.push_back(z);
+      if (u01(rng) < 0.3) {
+        cell.push_back(c);
+        elev.push_back(z + 0.05 + 0.05 * u01(rng));
+      }
+      gr.cell_start[c + 1] = static_cast<int>(cell.size());
+    }
+    const int L = static_cast<int>(cell.size());
+    gr.cell = Eigen::Map<Eigen::VectorXi>(cell.data(), L);
+    gr.elevation = Eigen::Map<Eigen::VectorXd>(elev.data(), L);
+    gr.slope = Eigen::VectorXd::Zero(L);
+    gr.normal = Points3::Zero(L, 3);
+    gr.normal.col(2).setOnes();
+    gr.label = LabelVector::Zero(L);
+    RobotProfile r = small_robot();
+    r.max_step = 0.07;
+    const auto g = build_graph(m, r);
+    asymmetric += !g.symmetric_edges;
+    std::uniform_int_distribution<int> uv(0, g.num_vertices() - 1);
+    const int s = uv(rng), t = uv(rng);
+    PlannerConfig c;
+    c.heading_weight = u01(rng);
+    c.goal_heading_mode = trial % 2 ? "soft" : "hard";
+    c.snap_tolerance = 1e-6;
+    const std::optional<double> hs = uh(rng), hg = uh(rng);
+    const Eigen::Vector3d ps = g.positions.row(s).transpose(), pt = g.positions.row(t).transpose();
+    const auto a = plan(g, ps, pt, hs, hg, "heading_astar", c);
+    const auto d = plan(g, ps, pt, hs, hg, "dijkstra", c);
+    const auto ref = brute_force(g, s, t, hs, hg, c);
+    ASSERT_EQ(a.found(), ref.found) << trial;
+    ASSERT_EQ(d.found(), ref.found) << trial;
+    if (!ref.found) continue;
+    ++found;
+    EXPECT_NEAR(a.cost, ref.cost, 1e-9 * (1 + ref.cost)) << trial;
+    EXPECT_NEAR(d.cost, ref.cost, 1e-9 * (1 + ref.cost)) << trial;
+  }
+  EXPECT_GT(asymmetric, 60);
+  EXPECT_GT(found, 60);
+}
