@@ -287,3 +287,40 @@ def test_non_finite_queries_are_value_errors(bad: float) -> None:
             planning.plan(graph, start, goal)
     with pytest.raises(ValueError, match=r"start_heading must be finite"):
         planning.plan(graph, ok, ok, start_heading=bad)
+
+
+@pytest.fixture(scope="module")
+def graph_file_bytes(tmp_path_factory: pytest.TempPathFactory) -> bytes:
+    xs = np.arange(0, 1.5, 0.05)
+    gx, gy = np.meshgrid(xs, xs)
+    cloud = np.column_stack([gx.ravel(), gy.ravel(), 0.2 * gx.ravel()])
+    graph = planning.build_graph(mmnav.build_map(cloud, ARTABAN), ARTABAN)
+    path = tmp_path_factory.mktemp("graph") / "g.graph"
+    graph.save(path)
+    return path.read_bytes()
+
+
+@SETTINGS
+@given(data=st.data())
+def test_corrupt_graph_files_give_value_errors_or_valid_graphs(
+        data: st.DataObject, graph_file_bytes: bytes, tmp_path_factory: pytest.TempPathFactory) -> None:
+    raw = bytearray(graph_file_bytes)
+    mode = data.draw(st.sampled_from(["flip", "truncate", "extend", "splice"]))
+    if mode == "flip":
+        for _ in range(data.draw(st.integers(1, 8))):
+            raw[data.draw(st.integers(0, len(raw) - 1))] = data.draw(st.integers(0, 255))
+    elif mode == "truncate":
+        raw = raw[: data.draw(st.integers(0, len(raw) - 1))]
+    elif mode == "extend":
+        raw += data.draw(st.binary(min_size=1, max_size=64))
+    else:
+        i = data.draw(st.integers(0, len(raw)))
+        raw[i:i] = data.draw(st.binary(min_size=1, max_size=64))
+    path = tmp_path_factory.mktemp("bad") / "bad.graph"
+    path.write_bytes(bytes(raw))
+    try:
+        g = planning.TraversabilityGraph.load(path)
+    except ValueError as exc:
+        assert "bad.graph" in str(exc)
+        return
+    check_graph(g)  # only an unchanged payload may load (the checksum guards the rest)
