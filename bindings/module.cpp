@@ -10,6 +10,8 @@ void bind_cloud_io(py::module_& m);
 void bind_traversability_map(py::module_& m);
 void bind_graph(py::module_& m);
 void bind_planner(py::module_& m);
+void bind_path_cost(py::module_& m);
+void bind_ompl_planner(py::module_& m);
 
 PYBIND11_MODULE(_core, m) {
   m.doc() = "mmnav C++ core: traversability map, graph, heading-aware A*.";
@@ -19,4 +21,6 @@ PYBIND11_MODULE(_core, m) {
   bind_traversability_map(m);
   bind_graph(m);
   bind_planner(m);
+  bind_path_cost(m);
+  bind_ompl_planner(m);  // after bind_planner: extends PlanResult
 }

@@ -3,6 +3,7 @@
 #include "mmnav/heading_astar.hpp"
 
 #include "graph_detail.hpp"
+#include "mmnav/ompl_planner.hpp"
 #include "mmnav/validation.hpp"
 
 #include <algorithm>
@@ -36,7 +37,11 @@ const char* to_string(PlanStatus s) {
   return "unknown";
 }
 
-std::vector<std::string> planner_algorithms() { return {"heading_astar", "astar", "dijkstra"}; }
+std::vector<std::string> planner_algorithms() {
+  std::vector<std::string> names = {"heading_astar", "astar", "dijkstra"};
+  for (const auto& n : ompl_algorithms()) names.push_back(n);  // ompl_planner.hpp
+  return names;
+}
 
 void PlannerConfig::validate() const {
   using namespace validation;
@@ -285,6 +290,12 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
   const auto t0 = std::chrono::steady_clock::now();
   auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
   cfg.validate();
+  // OMPL comparison planners (ompl_planner.hpp): budget = cfg.time_limit.
+  if (is_ompl_algorithm(algorithm)) {
+    OmplConfig ompl;
+    ompl.budget = cfg.time_limit;
+    return plan_ompl(G, start, goal, start_heading, goal_heading, algorithm, ompl, cfg);
+  }
   const bool heading_search = algorithm == "heading_astar" || algorithm == "dijkstra";
   if (!heading_search && algorithm != "astar")
     validation::fail("algorithm must be one of 'heading_astar', 'astar', 'dijkstra', got '" + algorithm + "'");

@@ -63,6 +63,7 @@
 
 #include <Eigen/Core>
 
+#include <limits>
 #include <optional>
 #include <string>
 #include <vector>
@@ -113,6 +114,10 @@ struct PlanResult {
   double goal_turn = 0.0;       ///< [rad] signed in-place turn at the goal ("hard" mode), 0 otherwise
   long long expansions = 0;     ///< states popped and expanded
   double time_s = 0.0;          ///< [s] wall time of the query (snapping included)
+  /// [s] time from the query's start to the first solution (OMPL planners,
+  /// see ompl_planner.hpp); NaN for the graph searches, whose first solution is
+  /// their answer (time_s).
+  double time_to_first_solution = std::numeric_limits<double>::quiet_NaN();
   int start_vertex = -1, goal_vertex = -1;
   double start_distance = 0.0;  ///< [m] start point to its snapped vertex (or to the nearest vertex when invalid)
   double goal_distance = 0.0;   ///< [m] same for the goal
