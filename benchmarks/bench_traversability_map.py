@@ -36,7 +36,8 @@ def run(exe: str, repeats: int) -> tuple[dict[str, dict[str, list[float]]], dict
     """Both benchmarks in one process, repetitions interleaved at random so
     that background load hits ours and the peer alike.  Returns per benchmark
     the per-stage seconds and the total real time [s] of each repetition, the
-    counters of one run, and the peak RSS [MiB] of the process."""
+    counters of one run (plus "cpu": process CPU seconds of all threads per
+    call, for each benchmark), and the peak RSS [MiB] of the process."""
     out = subprocess.run(
         [exe, "--benchmark_filter=^BM_BuildMap", f"--benchmark_repetitions={repeats}",
          "--benchmark_enable_random_interleaving=true", "--benchmark_format=json"],
@@ -47,6 +48,7 @@ def run(exe: str, repeats: int) -> tuple[dict[str, dict[str, list[float]]], dict
     stages: dict[str, dict[str, list[float]]] = {}
     totals: dict[str, list[float]] = {}
     counters: dict = {}
+    cpu: dict[str, list[float]] = {}
     for b in data["benchmarks"]:
         if b.get("run_type") != "iteration":
             continue
@@ -56,8 +58,14 @@ def run(exe: str, repeats: int) -> tuple[dict[str, dict[str, list[float]]], dict
         for s in STAGES:
             stages[name][s].append(float(b[s]))
         totals.setdefault(name, []).append(float(b["real_time"]) * unit)
+        cpu.setdefault(name, []).append(float(b["cpu_time"]) * unit)
         counters = b
+    counters["cpu"] = cpu
     return stages, totals, counters, peak_mib
+
+
+def peak_mib_value(mib: float) -> str:
+    return f"{mib:.0f}"
 
 
 def main() -> int:
@@ -84,6 +92,11 @@ def main() -> int:
                         f"{med_peer[s] / med[s]:.2f}" if med[s] > 0 else ""])
         w.writerow(["total (wall, build_map call)", f"{total:.6f}", f"{min(our_totals):.6f}", f"{max(our_totals):.6f}",
                     f"{total_peer:.6f}", f"{total_peer / total:.2f}"])
+        c_ours, c_peer = counters["cpu"]["BM_BuildMap"], counters["cpu"]["BM_BuildMap_PclKdTree"]
+        w.writerow(["cpu (process, all threads)", f"{statistics.median(c_ours):.6f}", f"{min(c_ours):.6f}",
+                    f"{max(c_ours):.6f}", f"{statistics.median(c_peer):.6f}",
+                    f"{statistics.median(c_peer) / statistics.median(c_ours):.2f}"])
+        w.writerow(["peak_rss_mib", f"{peak_mib_value(peak_all)}", "", "", "", ""])
     when = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     lines = [
         "# Traversability map speed (build_map, 1,000,000 points)",
@@ -108,12 +121,16 @@ def main() -> int:
         lines.append(f"| {s} | {med[s] * 1e3:.1f} | {min(ours[s]) * 1e3:.1f} | {max(ours[s]) * 1e3:.1f} | "
                      f"{med_peer[s] * 1e3:.1f} | {ratio} |")
     status = "meets" if total <= TARGET_S else "MISSES"
+    cpu_ours = statistics.median(counters["cpu"]["BM_BuildMap"])
+    cpu_peer = statistics.median(counters["cpu"]["BM_BuildMap_PclKdTree"])
     lines += [
         f"| **total** (build_map call) | **{total * 1e3:.1f}** | {min(our_totals) * 1e3:.1f} | "
         f"{max(our_totals) * 1e3:.1f} | {total_peer * 1e3:.1f} | {total_peer / total:.1f} |",
         "",
-        f"Target <= {TARGET_S:.1f} s: {status} it. Peak resident memory of the benchmark process "
-        f"(input cloud and both pipelines): {peak_all:.0f} MiB.",
+        f"Target <= {TARGET_S:.1f} s: {status} it in this run. Process CPU time per call, all threads "
+        f"(independent of other load; on an idle 2-core machine the wall time lies between CPU/2 and CPU): "
+        f"ours {cpu_ours * 1e3:.0f} ms, peer {cpu_peer * 1e3:.0f} ms, ratio {cpu_peer / cpu_ours:.2f}. "
+        f"Peak resident memory of the benchmark process (input cloud and both pipelines): {peak_all:.0f} MiB.",
         "",
     ]
     with open(os.path.join(RESULTS, "traversability_map.md"), "w") as fh:

@@ -86,8 +86,8 @@ void run(benchmark::State& state, bool kdtree) {
 }
 void BM_BuildMap(benchmark::State& state) { run(state, false); }
 void BM_BuildMap_PclKdTree(benchmark::State& state) { run(state, true); }
-BENCHMARK(BM_BuildMap)->Arg(1000000)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(2);
-BENCHMARK(BM_BuildMap_PclKdTree)->Arg(1000000)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(2);
+BENCHMARK(BM_BuildMap)->Arg(1000000)->Unit(benchmark::kMillisecond)->UseRealTime()->MeasureProcessCPUTime()->Iterations(2);
+BENCHMARK(BM_BuildMap_PclKdTree)->Arg(1000000)->Unit(benchmark::kMillisecond)->UseRealTime()->MeasureProcessCPUTime()->Iterations(2);
 
 }  // namespace
 
