@@ -133,7 +133,8 @@ int ColumnSearch::nearestKSearch(const pcl::PointXYZ& point, int k, pcl::Indices
                                  std::vector<float>& k_sqr_distances) const {
   k_indices.clear();
   k_sqr_distances.clear();
-  if (k <= 0 || sorted_.empty()) return 0;
+  if (k <= 0 || sorted_.empty() || !std::isfinite(point.x) || !std::isfinite(point.y) || !std::isfinite(point.z))
+    return 0;
   const std::size_t want = std::min<std::size_t>(static_cast<std::size_t>(k), sorted_.size());
   // Grow the radius until it holds k points; the k nearest then lie inside it.
   double radius = cell_;
