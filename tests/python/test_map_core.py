@@ -135,6 +135,14 @@ def test_config_contradicting_the_robot_is_refused(scene: np.ndarray) -> None:
         build_map(scene, "artaban", cfg)
 
 
+def test_kdtree_search_gives_the_same_map(scene: np.ndarray, result: mmnav.TraversabilityMap) -> None:
+    m = build_map(scene, "artaban", TraversabilityConfig(kdtree_search=True))
+    np.testing.assert_array_equal(m.points, result.points)
+    assert (m.labels == result.labels).mean() >= 0.999
+    with pytest.raises(ValueError, match=r"config\.kdtree_search must be true or false, got 1"):
+        TraversabilityConfig(kdtree_search=1)  # type: ignore[arg-type]
+
+
 def test_config_field_types_are_checked() -> None:
     with pytest.raises(ValueError, match=r"config\.voxel_size must be a number, got 'big'"):
         TraversabilityConfig(voxel_size="big")  # type: ignore[arg-type]
