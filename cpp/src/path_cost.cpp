@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <cmath>
 #include <sstream>
+#include <vector>
 
 namespace mmnav {
 
@@ -138,8 +139,13 @@ PathCost evaluate_path(const TraversabilityGraph& G, const Points3& path, const 
   pc.base_cost = pc.node_cost + pc.distance_cost;
   pc.total = pc.base_cost + pc.heading_cost + pc.slope_cost;
 
-  // Dense surface + footprint check.
-  auto check_sample = [&](int seg, double x, double y, double z, double h) {
+  // Dense surface + footprint check.  A segment p_{i-1} -> p_i is feasible
+  // when the robot can execute it by one of two motions: (A) rotate
+  // uniformly from psi_{i-1} to psi_i while translating (how OMPL's SE2 /
+  // Dubins paths are interpolated), or (B) rotate in place at p_{i-1}
+  // (checked at the 45 deg slots strictly inside the shorter arc, as the
+  // lattice search does) and then translate at psi_i (the lattice model).
+  auto on_surface = [&](int seg, double x, double y, double z) {
     ++pc.samples;
     const int v = surface_vertex(G, x, y, z, ztol, band);
     if (v < 0) {
@@ -147,26 +153,71 @@ PathCost evaluate_path(const TraversabilityGraph& G, const Points3& path, const 
       pc.collision_free = false;
       fail_at(seg, "sample " + fmt(x, y, z) + (aerial ? " is not in a free voxel" : " is not on the graph's surface") +
                        (seg > 0 ? " (segment " + std::to_string(seg) + ")" : " (waypoint 0)"));
-      return;
+      return -1;
     }
     pc.min_clearance = std::min(pc.min_clearance, G.clearance[v]);
-    if (!aerial && !footprint_free_at(G, v, x, y, h)) {
-      pc.collision_free = false;
-      std::ostringstream o;
-      o << "footprint at " << fmt(x, y, z) << ", heading " << h << " rad collides (segment " << seg << ")";
-      fail_at(seg, o.str());
-    }
+    return v;
   };
-  check_sample(0, path(0, 0), path(0, 1), path(0, 2), headings[0]);
+  auto collide_msg = [&](int seg, double x, double y, double z, double h) {
+    std::ostringstream o;
+    o << "footprint at " << fmt(x, y, z) << ", heading " << h << " rad collides (segment " << seg << ")";
+    return o.str();
+  };
+  {
+    const int v0 = on_surface(0, path(0, 0), path(0, 1), path(0, 2));
+    if (v0 >= 0 && !aerial && !footprint_free_at(G, v0, path(0, 0), path(0, 1), headings[0])) {
+      pc.collision_free = false;
+      fail_at(0, collide_msg(0, path(0, 0), path(0, 1), path(0, 2), headings[0]));
+    }
+  }
   const double step = 0.5 * G.resolution;
-  for (Eigen::Index i = 1; i < K && pc.first_invalid_segment < 0; ++i) {
+  struct Sample {
+    double x, y, z, t;
+    int v;
+  };
+  std::vector<Sample> samples;
+  for (Eigen::Index i = 1; i < K; ++i) {
+    const int seg = static_cast<int>(i);
     const Eigen::Vector3d a = path.row(i - 1).transpose(), b = path.row(i).transpose();
     const double dpsi = wrap_angle(headings[i] - headings[i - 1]);
     const int n = std::max(1, static_cast<int>(std::ceil((b - a).norm() / step - 1e-9)));
+    samples.clear();
+    bool surface_ok = true;
     for (int j = 1; j <= n; ++j) {
       const double t = static_cast<double>(j) / n;
       const Eigen::Vector3d p = a + t * (b - a);
-      check_sample(static_cast<int>(i), p.x(), p.y(), p.z(), wrap_angle(headings[i - 1] + t * dpsi));
+      const int v = on_surface(seg, p.x(), p.y(), p.z());
+      surface_ok &= v >= 0;
+      samples.push_back({p.x(), p.y(), p.z(), t, v});
+    }
+    if (aerial || !surface_ok) continue;
+    // (A) rotate while translating.
+    std::string fail_a;
+    for (const auto& q : samples) {
+      const double h = wrap_angle(headings[i - 1] + q.t * dpsi);
+      if (!footprint_free_at(G, q.v, q.x, q.y, h)) {
+        fail_a = collide_msg(seg, q.x, q.y, q.z, h);
+        break;
+      }
+    }
+    if (fail_a.empty()) continue;
+    // (B) rotate in place at p_{i-1}, then translate at psi_i.
+    bool ok_b = true;
+    const int va = pc.vertices[i - 1];
+    if (va < 0) ok_b = false;
+    if (ok_b && dpsi != 0.0) {
+      for (int k = 0; k < 8 && ok_b; ++k) {
+        const double tk = wrap_angle(detail::slot_heading(k) - headings[i - 1]);
+        const bool inside = dpsi > 0 ? (tk > 1e-9 && tk < dpsi - 1e-9) : (tk < -1e-9 && tk > dpsi + 1e-9);
+        if (inside) ok_b = footprint_free_at(G, va, a.x(), a.y(), detail::slot_heading(k));
+      }
+      if (ok_b) ok_b = footprint_free_at(G, va, a.x(), a.y(), headings[i]);
+    }
+    for (std::size_t j = 0; ok_b && j < samples.size(); ++j)
+      ok_b = footprint_free_at(G, samples[j].v, samples[j].x, samples[j].y, headings[i]);
+    if (!ok_b) {
+      pc.collision_free = false;
+      fail_at(seg, fail_a);
     }
   }
   return pc;

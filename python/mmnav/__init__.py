@@ -15,6 +15,8 @@ from .robot import OMNI, UNICYCLE, RobotProfile
 from .controller import Command, ControllerConfig, MultiModelPurePursuit, ReferencePath, RobotState
 from .trajectory import TerrainSurface, Trajectory, rollout
 from .planning import GraphConfig, PlannerConfig, PlanResult, TraversabilityGraph, build_graph, heightmap_to_map, plan
+from .evaluation import PathCost, evaluate_path
+from .ompl import OmplConfig, plan_ompl
 
 __version__ = "0.1.0"
 
@@ -23,4 +25,4 @@ __all__ = ["OMNI", "UNICYCLE", "RobotProfile", "_core", "__version__", "load_clo
            "Command", "ControllerConfig", "MultiModelPurePursuit", "ReferencePath", "RobotState", "TerrainSurface",
            "Trajectory", "rollout",
            "GraphConfig", "PlannerConfig", "PlanResult", "TraversabilityGraph", "build_graph", "heightmap_to_map",
-           "plan"]
+           "plan", "PathCost", "evaluate_path", "OmplConfig", "plan_ompl"]

@@ -432,6 +432,12 @@ def plan(
         ValueError: non-finite or mis-shaped coordinates/headings, an unknown
             algorithm, or a bad config value.
     """
+    if isinstance(algorithm, str) and algorithm.startswith("ompl:"):
+        # OMPL comparison planners (mmnav/ompl.py, docs/ompl.md); config may be an OmplConfig.
+        from .ompl import plan_ompl
+
+        return plan_ompl(graph, start, goal, start_heading=start_heading, goal_heading=goal_heading,
+                         algorithm=algorithm, config=config)
     core_graph = getattr(graph, "_core", graph)
     if not isinstance(core_graph, _core.TraversabilityGraph):
         raise ValueError(f"graph must be a TraversabilityGraph, got {type(graph).__name__}")

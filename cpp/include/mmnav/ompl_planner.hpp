@@ -8,17 +8,18 @@
 // State space (OmplConfig::state_space = "auto"):
 //   aerial graph                      -> "xyz": RealVectorStateSpace(3) over the voxel lattice box
 //   omnidirectional ground robot      -> "se2": SE2StateSpace (x, y, yaw) over the lattice xy box
-//   unicycle-only ground robot        -> "dubins": DubinsStateSpace(r, symmetric distance), forward only
+//   unicycle-only ground robot        -> "dubins": DubinsStateSpace(r), forward only
 // "reeds_shepp" (forward and reverse arcs) may be chosen explicitly.  The
 // turning radius r [m] is OmplConfig::turning_radius if > 0, else
 // robot.min_turning_radius if > 0, else robot.max_speed / robot.max_yaw_rate
 // (the radius of the tightest arc at full speed and full yaw rate).
 //
-// Validity of a ground state (x, y, yaw): some graph vertex lies under (x, y)
-// (surface_vertex(), any level) and the oriented footprint box at (x, y,
-// yaw) on that vertex's surface is clear (footprint_free_at(), FCL via the
-// graph's FootprintChecker).  Aerial (x, y, z): a free voxel vertex within
-// sqrt(3)/2 resolution.  Motions are checked at states resolution/2 apart.
+// Validity of a ground state (x, y, yaw): the lattice cell under (x, y) has
+// a vertex (any level) on whose surface the oriented footprint box at (x, y,
+// yaw) is clear (footprint_free_at(), FCL via the graph's FootprintChecker).
+// Aerial (x, y, z): the voxel containing it is a free voxel vertex.  Motions
+// are checked at states resolution/4 apart.  Dubins is OMPL's asymmetric
+// DubinsStateSpace: the symmetric variant drives some curves in reverse.
 // The returned path is resampled to waypoints about one resolution apart,
 // its z taken from the surface (level continuity from the start vertex), and
 // re-checked with evaluate_path(); a path that fails that dense check is

@@ -20,13 +20,20 @@
 // OMPL planners return paths resampled to about one graph resolution per
 // waypoint, the density of a straight lattice path (docs/ompl.md).
 //
-// Collision check: every segment is sampled at spacing <= resolution / 2;
-// at fraction t the heading is psi_{i-1} + t * wrap(psi_i - psi_{i-1}).  Each
-// sample (and each waypoint) must lie on the graph's surface (a vertex in the
-// cell under it, or in a cell within surface_band(), within
-// surface_z_tolerance() in z; aerial: a free voxel, same band) and, for a
-// ground graph, the oriented footprint box there must be clear of obstacles
-// (FootprintChecker, FCL), in the same height band as graph.footprint_free().
+// Collision check: every segment is sampled at spacing <= resolution / 2.
+// Each sample (and each waypoint) must lie on the graph's surface (a vertex in
+// the cell under it, or in a cell within surface_band(), within
+// surface_z_tolerance() in z; aerial: a free voxel, same band).  On a ground
+// graph a segment is collision-free when the robot can execute it by one of
+// two motions with its oriented footprint box clear of obstacles everywhere
+// (FootprintChecker, FCL, in the height band of graph.footprint_free()):
+//   (A) rotating uniformly from psi_{i-1} to psi_i while translating (how
+//       OMPL's SE2 / Dubins motions interpolate), or
+//   (B) rotating in place at p_{i-1} (checked at the 45 deg slots strictly
+//       inside the shorter arc, and at psi_i) and then translating at psi_i
+//       (the lattice search's model).
+// The check covers every segment (min_clearance too); first_invalid_segment
+// and message name the first failure.
 //
 // Thread safety: evaluate_path() only reads the graph.
 #pragma once

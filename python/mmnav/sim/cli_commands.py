@@ -167,6 +167,12 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
+    if getattr(args, "planners", False):  # the OMPL planner benchmark (mmnav/planner_bench.py)
+        from .. import planner_bench
+
+        return planner_bench.run_from_args(argparse.Namespace(
+            quick=args.quick, seeds=None, budgets=None, out=args.out,
+            scenes=list(planner_bench.SIM_SCENES + planner_bench.ISPRS_SAMPLES)))
     from . import bench
     from .progress import ProgressBar
 
@@ -248,6 +254,9 @@ def add_bench_arguments(p: argparse.ArgumentParser) -> None:
                         "default, 0.6 m)")
     p.add_argument("--stem", default="sim_experiments", help="output file stem (default sim_experiments)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--planners", action="store_true",
+                   help="instead: the planner benchmark (heading_astar/astar vs OMPL under evaluate_path; "
+                        "mmnav.planner_bench, docs/ompl.md) with --out and --quick; writes planners.csv/.md/.png")
 
 
 #: (name, one-line help, description, add_arguments, run) of each subcommand.

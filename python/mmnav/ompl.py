@@ -1,0 +1,167 @@
+"""OMPL comparison planners (issue 6): RRT*, BIT*, PRM* and RRT-Connect on
+the traversability graph's map, with the graph's footprint check and scored
+by :func:`~mmnav.evaluation.evaluate_path`.
+
+``mmnav.plan(graph, start, goal, algorithm="ompl:rrtstar", config=OmplConfig(...))``
+reaches them; so does :func:`plan_ompl`.  State spaces (SE2 for
+omnidirectional robots, Dubins for unicycle-only ones, xyz for the aerial
+graph), validity, the turning-radius derivation, what is timed for PRM* and
+the limits of determinism: ``docs/ompl.md``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from . import _core
+from ._config import core_default
+from .planning import PlannerConfig, PlanResult, _as_heading, _as_point
+
+_O = _core.OmplConfig
+
+#: Algorithm names of the OMPL planners.
+OMPL_ALGORITHMS = tuple(_core.ompl_algorithms())
+
+
+@dataclass
+class OmplConfig:
+    """Parameters of the OMPL planners (mirrors C++ ``mmnav::OmplConfig``).
+
+    * ``budget`` [s]: wall time of the whole query (> 0).
+    * ``seed``: seeds the query's samplers, goal sampling and planner
+      generators (see ``docs/ompl.md`` for what stays nondeterministic).
+    * ``state_space``: ``"auto"`` (aerial -> ``"xyz"``, omnidirectional ->
+      ``"se2"``, unicycle-only -> ``"dubins"``), or one of ``"se2"``,
+      ``"dubins"``, ``"reeds_shepp"``, ``"xyz"``.
+    * ``turning_radius`` [m]: 0 derives it (robot.min_turning_radius, else
+      robot.max_speed / robot.max_yaw_rate).
+    * ``objective``: ``"mmnav"`` (the Eq. 6 cost as a density) or ``"length"``.
+    * ``planner``: the :class:`PlannerConfig` whose weights, snap tolerance
+      and goal-heading mode the query and its scoring use.
+    """
+
+    budget: float = core_default(_O, "budget")  # [s]
+    seed: int = core_default(_O, "seed")
+    state_space: str = core_default(_O, "state_space")
+    turning_radius: float = core_default(_O, "turning_radius")  # [m]
+    objective: str = core_default(_O, "objective")
+    range: float = core_default(_O, "range")  # [m] 0 = OMPL default
+    goal_bias: float = core_default(_O, "goal_bias")  # [-]
+    goal_tolerance: float = core_default(_O, "goal_tolerance")  # [m] < 0: resolution / 2
+    stop_at_first_solution: bool = core_default(_O, "stop_at_first_solution")
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.planner, PlannerConfig):
+            raise ValueError(f"ompl.planner must be a PlannerConfig, got {type(self.planner).__name__}")
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if f.name == "planner":
+                continue
+            if f.type == "str":
+                if not isinstance(v, str):
+                    raise ValueError(f"ompl.{f.name} must be a string, got {v!r}")
+            elif f.type == "bool":
+                if not isinstance(v, (bool, np.bool_)):
+                    raise ValueError(f"ompl.{f.name} must be true or false, got {v!r}")
+                setattr(self, f.name, bool(v))
+            elif f.type == "int":
+                if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) or not 0 <= int(v) < 2**32:
+                    raise ValueError(f"ompl.{f.name} must be an integer in [0, 2**32), got {v!r}")
+                setattr(self, f.name, int(v))
+            else:
+                if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
+                    raise ValueError(f"ompl.{f.name} must be a number, got {v!r}")
+                setattr(self, f.name, float(v))
+
+    def to_core(self) -> Any:
+        core = _O()
+        for f in dataclasses.fields(self):
+            if f.name != "planner":
+                setattr(core, f.name, getattr(self, f.name))
+        return core
+
+    def validate(self) -> None:
+        self.to_core().validate()
+        self.planner.validate()
+
+
+@dataclass(frozen=True)
+class OmplPlanResult(PlanResult):
+    """:class:`~mmnav.planning.PlanResult` plus ``time_to_first_solution``.
+
+    ``time_to_first_solution`` [s] from the query's start (NaN without a
+    solution); ``expansions`` counts state validity checks; the cost fields
+    are :func:`~mmnav.evaluate_path`'s.
+    """
+
+    time_to_first_solution: float = math.nan
+
+
+def state_space(graph: Any, config: OmplConfig | None = None) -> str:
+    """The state space ``config.state_space`` resolves to on ``graph``."""
+    cfg = config if config is not None else OmplConfig()
+    return str(_core.ompl_state_space(getattr(graph, "_core", graph), cfg.to_core()))
+
+
+def turning_radius(robot: Any, config: OmplConfig | None = None) -> float:
+    """[m] Dubins / Reeds-Shepp turning radius derived for ``robot`` (see ``docs/ompl.md``)."""
+    cfg = config if config is not None else OmplConfig()
+    core = robot.to_core() if hasattr(robot, "to_core") else robot
+    return float(_core.ompl_turning_radius(core, cfg.to_core()))
+
+
+def plan_ompl(
+    graph: Any,
+    start: npt.ArrayLike,
+    goal: npt.ArrayLike,
+    *,
+    start_heading: float | None = None,
+    goal_heading: float | None = None,
+    algorithm: str = "ompl:rrtstar",
+    config: OmplConfig | PlannerConfig | None = None,
+) -> OmplPlanResult:
+    """Plan with an OMPL planner on ``graph``'s map.
+
+    ``config`` may be an :class:`OmplConfig`, or a :class:`PlannerConfig`
+    (then its ``time_limit`` is the budget and the rest are OMPL defaults).
+    Expected outcomes (no solution in the budget -> ``"limit"``, an endpoint
+    off the graph) are statuses.  Runs without the GIL.
+
+    Raises:
+        ValueError: an unknown algorithm (the message lists the choices), a
+            budget <= 0, a turning radius that cannot be derived, bad
+            coordinates or config values.
+    """
+    core_graph = getattr(graph, "_core", graph)
+    if not isinstance(core_graph, _core.TraversabilityGraph):
+        raise ValueError(f"graph must be a TraversabilityGraph, got {type(graph).__name__}")
+    if config is None:
+        cfg = OmplConfig()
+    elif isinstance(config, OmplConfig):
+        cfg = config
+    elif isinstance(config, PlannerConfig):
+        cfg = OmplConfig(budget=config.time_limit, planner=config)
+    else:
+        raise ValueError(f"config must be an OmplConfig or a PlannerConfig, got {type(config).__name__}")
+    if algorithm not in OMPL_ALGORITHMS:
+        raise ValueError(f"algorithm must be one of {list(_core.planner_algorithms())}, got {algorithm!r}")
+    s = _as_point(start, "start")
+    g = _as_point(goal, "goal")
+    r = _core.plan_ompl(core_graph, s, g, _as_heading(start_heading, "start_heading"),
+                        _as_heading(goal_heading, "goal_heading"), algorithm, cfg.to_core(), cfg.planner.to_core())
+    return OmplPlanResult(
+        status=r.status, message=r.message, algorithm=r.algorithm,
+        path=np.asarray(r.path).reshape(-1, 3), headings=np.asarray(r.headings).reshape(-1),
+        vertices=np.asarray(r.vertices).reshape(-1), cost=float(r.cost), cost_base=float(r.cost_base),
+        cost_heading=float(r.cost_heading), cost_slope=float(r.cost_slope), goal_turn=float(r.goal_turn),
+        expansions=int(r.expansions), time_s=float(r.time_s), start_vertex=int(r.start_vertex),
+        goal_vertex=int(r.goal_vertex), start_distance=float(r.start_distance),
+        goal_distance=float(r.goal_distance), time_to_first_solution=float(r.time_to_first_solution),
+    )
