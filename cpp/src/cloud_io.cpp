@@ -226,6 +226,10 @@ PcdHeader parse_pcd_header(const std::string& path, const std::string& head, std
   for_each_line(head, 0, [&](std::string_view line, std::size_t next, bool has_nl) {
     ++line_no;
     const auto tok = split_ws(line);
+    // PCL's header parser ends the header at a line of only spaces, tabs or
+    // '\r' (an empty line is fine), then reads the body with no POINTS and
+    // crashes (found by fuzz_pcd): refuse such a line here.
+    if (tok.empty() && !line.empty()) bad("holds only whitespace, which PCL's reader cannot parse; remove the line");
     if (tok.empty() || tok[0].front() == '#') {
       if (!has_nl) bad("header ends before the DATA line");
       return true;

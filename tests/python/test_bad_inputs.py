@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import math
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -38,6 +40,28 @@ def test_regression_npy_garbled_header_is_value_error(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match=r"garbled\.npy.*not a readable \.npy file"):
         mmnav.load_cloud(path)
 
+
+@pytest.mark.parametrize("blank", [b" ", b"\t", b"\r", b" \r"])
+@pytest.mark.parametrize("seed", ["binary_float64.pcd", "binary_compressed_float32.pcd", "ascii_float64.pcd"])
+def test_regression_whitespace_only_pcd_header_line_is_value_error_not_a_crash(
+        tmp_path: Path, seed: str, blank: bytes) -> None:
+    # Found by fuzz_pcd (libFuzzer): a header line of only whitespace (e.g. the
+    # "\r" of a CRLF blank line) ends PCL's header parser early; PCL then read
+    # the body with no POINTS and crashed the interpreter (SIGSEGV).  Run in a
+    # child process so that a regression fails this test instead of killing pytest.
+    good = (FUZZ_CORPUS / "pcd" / seed).read_bytes()
+    path = tmp_path / "blank.pcd"
+    path.write_bytes(good.replace(b"VERSION 0.7\n", b"VERSION 0.7\n" + blank + b"\n", 1))
+    code = ("import sys, mmnav\n"
+            "try:\n    mmnav.load_cloud(sys.argv[1])\n"
+            "except ValueError as e:\n    print(e)\n    sys.exit(0)\n"
+            "sys.exit(3)\n")
+    proc = subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, f"exit {proc.returncode}: {proc.stderr[-500:]}"
+    assert "blank.pcd': PCD header line 3: holds only whitespace" in proc.stdout
+    # An empty line (no whitespace) stays accepted, as PCL accepts it.
+    path.write_bytes(good.replace(b"VERSION 0.7\n", b"VERSION 0.7\n\n", 1))
+    assert mmnav.load_cloud(path).shape == (3, 3)
 
 # ---------------------------------------------------------------- probe regressions (found by hand-written probes)
 
@@ -270,13 +294,13 @@ def test_controller_catalogue() -> None:
 
 @pytest.fixture(scope="module")
 def walled_goal_graph():
-    """A 200 x 200 flat grid (0.1 m) whose goal cell sits in a walled-in pocket: no path exists,
-    so a search only ends at its limits or after exhausting the whole start component."""
+    """A 400 x 400 flat grid (0.1 m) with a walled-in pocket: no path between the pocket and the rest,
+    a search ends at its limits or after exhausting one side (forward: the start's, backward: the goal's)."""
     planning = pytest.importorskip("mmnav.planning")
-    z = np.zeros((200, 200))
+    z = np.zeros((400, 400))
     obstacle = np.zeros_like(z, dtype=bool)
-    obstacle[180:, 180:] = True
-    obstacle[185:195, 185:195] = False
+    obstacle[380:, 380:] = True
+    obstacle[385:395, 385:395] = False
     m = planning.heightmap_to_map(z, resolution=0.1, obstacle=obstacle)
     return planning.build_graph(m, ARTABAN, planning.GraphConfig(clearance_search_radius=0.3))
 
@@ -284,22 +308,27 @@ def walled_goal_graph():
 def test_every_search_honours_its_time_and_expansion_limits(walled_goal_graph) -> None:
     planning = pytest.importorskip("mmnav.planning")
     g = walled_goal_graph
-    start, goal = [0.55, 0.55, 0.0], [19.0, 19.0, 0.0]
+    big, pocket = [0.55, 0.55, 0.0], [39.0, 39.0, 0.0]
     algorithms = list(mmnav._core.planner_algorithms())
     assert {"heading_astar", "astar", "dijkstra"} <= set(algorithms)
-    budget = 0.02
+    budget = 0.005  # [s]
     for algorithm in algorithms:
+        queries = [(big, pocket), (pocket, big)]  # forward searches exhaust the start side, backward ones the goal side
         if algorithm in ("heading_astar", "astar", "dijkstra"):
-            full = planning.plan(g, start, goal, algorithm=algorithm)
-            assert full.status == "no_path" and full.expansions > 1000, (algorithm, full.status)
-            if full.time_s < 4 * budget:
-                continue  # this machine searches the whole grid within the budget: nothing to limit
+            full = [planning.plan(g, s, t, algorithm=algorithm) for s, t in queries]
+            assert all(r.status == "no_path" for r in full), (algorithm, [r.status for r in full])
+            longest = max(range(2), key=lambda i: full[i].time_s)
+            s, t = queries[longest]
+            assert full[longest].expansions > 1000, (algorithm, full[longest].expansions)
+            r = planning.plan(g, s, t, algorithm=algorithm, config=planning.PlannerConfig(max_expansions=500))
+            assert r.status == "limit" and r.expansions == 500, (algorithm, r.status, r.expansions)
+            if full[longest].time_s < 4 * budget:
+                continue  # this machine searches the whole grid within the budget: no time limit to test
+        else:
+            s, t = queries[0]
         # A time limit far below what the exhaustive search needs: status "limit", on time
         # (a generous 0.5 s slack for a loaded machine; the searches check the clock every
         # 4096 expansions, the OMPL planners take it as their budget).
-        r = planning.plan(g, start, goal, algorithm=algorithm, config=planning.PlannerConfig(time_limit=budget))
+        r = planning.plan(g, s, t, algorithm=algorithm, config=planning.PlannerConfig(time_limit=budget))
         assert r.status == "limit", (algorithm, r.status, r.message)
         assert r.time_s < budget + 0.5, (algorithm, r.time_s)
-    for algorithm in ("heading_astar", "astar", "dijkstra"):
-        r = planning.plan(g, start, goal, algorithm=algorithm, config=planning.PlannerConfig(max_expansions=500))
-        assert r.status == "limit" and r.expansions == 500, (algorithm, r.status, r.expansions)
