@@ -165,6 +165,15 @@ def _demo_map(ctx: DemoContext) -> None:
                                         title=f"demo scene '{ctx.scene.name}' (seed {ctx.seed}): {ctx.robot.name}")
     n_free = int(np.count_nonzero(m.labels == 0))
     sc = ctx.scene
+    # Agreement with the scene's truth: scene points take the label of the nearest map point.
+    from ._spatial import nearest_neighbor
+
+    _, nearest = nearest_neighbor(sc.points, m.points, 0.1)
+    labels = np.where(nearest >= 0, m.labels[np.maximum(nearest, 0)], -1)
+    r = ctx.robot.circumscribed_radius
+    floor = sc.part == scenes.Part.FLOOR
+    far = floor & (sc.distance_to_obstacles_xy(sc.points, max_distance=r + 0.1) > r + 0.015)
+    truth_obstacle = sc.truth_obstacle & (sc.part != scenes.Part.OUTLIER)
     ctx.report += [
         "## Traversability map",
         "",
@@ -176,6 +185,9 @@ def _demo_map(ctx: DemoContext) -> None:
         f"{m.num_outliers_dropped} isolated points dropped",
         f"- grid: {m.grid.nx} x {m.grid.ny} cells of {m.grid.resolution} m, {m.grid.num_levels} levels",
         f"- build_map total: {m.total_time * 1e3:.1f} ms",
+        f"- against the scene's truth: {np.mean(labels[far] == 0):.2%} of floor points farther than r_robot = "
+        f"{r:.3f} m from obstacles are free; {np.mean(labels[truth_obstacle] == 1):.2%} of obstacle points "
+        f"(walls, boxes) are obstacles",
         "",
         "| stage | time [ms] |",
         "|---|---:|",
