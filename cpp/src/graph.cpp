@@ -395,11 +395,25 @@ TraversabilityMap heightmap_to_map(const Eigen::MatrixXd& elevation,
       g.label[l] = static_cast<std::uint8_t>(obs ? Label::Obstacle : Label::Free);
       ++l;
     }
-  m.points = obstacle_points;
-  m.labels = LabelVector::Constant(obstacle_points.rows(), static_cast<std::uint8_t>(Label::Obstacle));
-  m.normals = Points3::Zero(obstacle_points.rows(), 3);
-  m.slope = Eigen::VectorXd::Zero(obstacle_points.rows());
-  m.point_level = Eigen::VectorXi::Constant(obstacle_points.rows(), -1);
+  // Obstacle cells also become 2 m pillars of points at their centre (one
+  // every 0.1 m), so they block the robot's body, not only its feet.
+  std::vector<Eigen::Vector3d> pillars;
+  for (int l2 = 0; l2 < L; ++l2) {
+    if (g.label[l2] != static_cast<std::uint8_t>(Label::Obstacle)) continue;
+    const int c = g.cell[l2];
+    for (int k = 0; k <= 20; ++k)
+      pillars.emplace_back(x0 + (c % nx + 0.5) * resolution, y0 + (c / nx + 0.5) * resolution,
+                           g.elevation[l2] + 0.1 * k);
+  }
+  m.points.resize(obstacle_points.rows() + static_cast<Eigen::Index>(pillars.size()), 3);
+  m.points.topRows(obstacle_points.rows()) = obstacle_points;
+  for (std::size_t i = 0; i < pillars.size(); ++i)
+    m.points.row(obstacle_points.rows() + static_cast<Eigen::Index>(i)) = pillars[i].transpose();
+  const Eigen::Index M = m.points.rows();
+  m.labels = LabelVector::Constant(M, static_cast<std::uint8_t>(Label::Obstacle));
+  m.normals = Points3::Zero(M, 3);
+  m.slope = Eigen::VectorXd::Zero(M);
+  m.point_level = Eigen::VectorXi::Constant(M, -1);
   return m;
 }
 

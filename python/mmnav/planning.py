@@ -305,7 +305,9 @@ def heightmap_to_map(
     Args:
         elevation: (ny, nx) [m]; row ``iy``, column ``ix`` is the cell
             ``[x0 + ix*res, x0 + (ix+1)*res) x [y0 + iy*res, ...)``; NaN = no surface.
-        obstacle: (ny, nx) bool/int, nonzero = the cell is an obstacle.
+        obstacle: (ny, nx) bool/int, nonzero = the cell is an obstacle (it also
+            gets a 2 m pillar of obstacle points at its centre, so it blocks
+            the robot's body, not only its feet).
         obstacle_points: (M, 3) [m] obstacle points (walls, clutter).
 
     Slope (Eq. 3) and normals come from central differences of the elevation.

@@ -568,3 +568,25 @@ TEST(HeadingAstar, ForwardPhaseOnAsymmetricMultiLevelGraphsIsStillOptimal) {
   EXPECT_GT(asymmetric, 60);
   EXPECT_GT(found, 60);
 }
+
+TEST(HeightmapMap, ObstacleCellsBlockTheBodyNotOnlyTheFeet) {
+  // A wall of obstacle cells at x in [1.5, 1.6) with a 0.3 m gap: the 0.45 m
+  // wide quadruped cannot pass; a 0.6 m gap lets it through, aligned.
+  for (int gap : {3, 6}) {
+    Eigen::MatrixXd z = Eigen::MatrixXd::Zero(40, 30);
+    Mask obs = Mask::Zero(40, 30);
+    for (int iy = 0; iy < 40; ++iy)
+      if (iy < 20 || iy >= 20 + gap) obs(iy, 15) = 1;
+    const auto g = build_graph(heightmap_to_map(z, obs, 0.1, 0.0, 0.0, Points3(0, 3)), RobotProfile::builtin("artaban"));
+    const auto r = plan(g, {0.55, 2.05, 0.0}, {2.55, 2.05, 0.0});
+    if (gap == 3) {
+      EXPECT_EQ(r.status, PlanStatus::NoPath) << r.message;
+    } else {
+      ASSERT_TRUE(r.found()) << r.message;
+      for (Eigen::Index i = 0; i < r.path.rows(); ++i)
+        if (std::abs(r.path(i, 0) - 1.55) < 0.06) {
+          EXPECT_NEAR(std::abs(wrap(r.headings[i])), 0.0, 1e-9);
+        }
+    }
+  }
+}

@@ -174,7 +174,9 @@ TraversabilityGraph load_graph(const std::string& path);
 /// A single-level TraversabilityMap from a height grid, for callers that
 /// already have a 2.5D grid (and for tests and benchmarks).
 ///   elevation: (ny, nx) [m], row iy, column ix; NaN = no surface in the cell
-///   obstacle:  (ny, nx) nonzero = the cell is an obstacle level
+///   obstacle:  (ny, nx) nonzero = the cell is an obstacle level; it also
+///              gets a 2 m pillar of obstacle points at its centre, so it
+///              blocks the robot's body, not only its feet
 ///   obstacle_points: (M,3) [m] obstacle points (e.g. walls), may be empty
 /// Slope and normal come from central differences of the elevation (the
 /// exact Eq. 3 plane for planar terrain).  Throws std::invalid_argument for
