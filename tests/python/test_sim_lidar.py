@@ -114,3 +114,29 @@ def test_doorway_width_is_between_robot_width_and_diameter() -> None:
     d = s.obstacle_distance(np.array([[wx, dy, 0.5], [wx, dy + 0.45, 0.5], [wx, dy - 0.45, 0.5]]))
     assert d[0] == pytest.approx(scenes.DOOR_WIDTH / 2, abs=1e-9)
     assert d[1] < 0 and d[2] < 0
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=15, deadline=None)
+@given(cx=st.floats(1.5, 4.0), cy=st.floats(-2.0, 2.0), hx=st.floats(0.05, 0.8), hy=st.floats(0.05, 0.8),
+       hz=st.floats(0.05, 1.0), yaw=st.floats(-math.pi, math.pi), pitch=st.floats(-0.6, 0.6),
+       sensor_z=st.floats(0.3, 2.5), sigma=st.sampled_from([0.0, 0.005, 0.02]), seed=st.integers(0, 1000))
+def test_any_box_returns_lie_on_its_faces(cx: float, cy: float, hx: float, hy: float, hz: float, yaw: float,
+                                         pitch: float, sensor_z: float, sigma: float, seed: int) -> None:
+    """For random box poses and sizes, every return off the box is within the noise of its surface and
+    every other return is on the floor; MuJoCo's geometry and the scene's truth agree."""
+    box = scenes.Box("box", (cx, cy, hz + 0.3), (hx, hy, hz), scenes.OBSTACLE, yaw=yaw, pitch=pitch)
+    scene = scenes.Scene(name="b", seed=0, boxes=[box], start=np.zeros(3), goal=np.ones(3), start_heading=0.0,
+                         goal_heading=None, sensor_poses=np.array([[0.0, 0.0, sensor_z]]), floor_half_extent=(8, 8))
+    model = scene.compile()
+    cfg = lidar.LidarConfig(num_azimuth=180, num_ground_beams=32, num_upper_beams=16, range_noise_std=sigma)
+    sc = lidar.scan(model, scene.sensor_poses, cfg, seed=seed)
+    box_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "box")
+    bound = 6.0 * sigma + 1e-6
+    on_box = sc.points[sc.geom == box_id]
+    if len(on_box):
+        assert np.abs(box.signed_distance(on_box)).max() <= bound
+    assert np.abs(sc.points[sc.geom != box_id][:, 2]).max() <= bound
