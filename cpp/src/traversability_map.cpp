@@ -93,6 +93,18 @@ struct Moments {
     syz += y * z;
     szz += z * z;
   }
+  void operator+=(const Moments& o) {
+    n += o.n;
+    sx += o.sx;
+    sy += o.sy;
+    sz += o.sz;
+    sxx += o.sxx;
+    sxy += o.sxy;
+    sxz += o.sxz;
+    syy += o.syy;
+    syz += o.syz;
+    szz += o.szz;
+  }
   /// Adds `o`'s points translated by (ox, oy, oz).
   void add_shifted(const Moments& o, double ox, double oy, double oz) {
     n += o.n;
@@ -505,10 +517,9 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
   std::vector<Eigen::Vector3f> mean_normal(static_cast<std::size_t>(L));
   // Lowest point of the level with a near-horizontal normal (+inf if none).
   std::vector<float> lowest_face(static_cast<std::size_t>(L), std::numeric_limits<float>::infinity());
-  // Moments of the level's top-surface points, relative to (cell centre x,
-  // cell centre y, level elevation).
+  // Moments of the level's top-surface points, in the recentred frame (so
+  // neighbourhoods add up without shifts; |coordinates| stay ~extent/2).
   std::vector<Moments> moments(static_cast<std::size_t>(L));
-  std::vector<double> moments_z(static_cast<std::size_t>(L));  // the z the moments are relative to
 #pragma omp parallel for num_threads(nthreads) schedule(dynamic, 1024)
   for (int cc = 0; cc < ncell; ++cc) {
     const int b = cstart[static_cast<std::size_t>(cc)], e = cstart[static_cast<std::size_t>(cc) + 1];
@@ -532,9 +543,8 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
       g.bottom[lv] = pts[static_cast<std::size_t>(order[static_cast<std::size_t>(first)])].z();
       g.elevation[lv] = pts[static_cast<std::size_t>(order[static_cast<std::size_t>(s)])].z();
       {
-        const double cx = xmin + (cc % nx + 0.5) * res, cy = ymin + (cc / nx + 0.5) * res, top = g.elevation[lv];
+        const double top = g.elevation[lv];
         Moments& mo = moments[static_cast<std::size_t>(lv)];
-        moments_z[static_cast<std::size_t>(lv)] = top;
         // z-sorted: walk down from the top through the top surface, i.e.
         // while within max_step of the top and no vertical gap exceeds
         // max_step / 2 (a deck's underside is another sheet, a riser's
@@ -543,7 +553,7 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
         for (int t = s; t >= first; --t) {
           const auto& q = pts[static_cast<std::size_t>(order[static_cast<std::size_t>(t)])];
           if (q.z() < top - robot.max_step || prev - q.z() > 0.5 * robot.max_step) break;
-          mo.add(q.x() - cx, q.y() - cy, q.z() - top);
+          mo.add(q.x(), q.y(), q.z());
           prev = q.z();
         }
       }
@@ -631,8 +641,12 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
         if (jx < 0 || jy < 0 || jx >= nx || jy >= ny) continue;
         const int ml = nearest_level(jy * nx + jx, z0);
         if (ml < 0 || std::fabs(g.elevation[ml] - z0) > fit_dz_max) continue;
-        sum.add_shifted(moments[static_cast<std::size_t>(ml)], o.x() * res, o.y() * res,
-                        moments_z[static_cast<std::size_t>(ml)] - z0);
+        sum += moments[static_cast<std::size_t>(ml)];
+      }
+      {  // origin at this level's cell centre and elevation (Eq. 3's translation)
+        Moments local;
+        local.add_shifted(sum, -(xmin + (ix + 0.5) * res), -(ymin + (iy + 0.5) * res), -z0);
+        sum = local;
       }
       bool fitted = false;
       if (sum.n >= 3) {
