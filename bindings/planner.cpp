@@ -2,6 +2,8 @@
 // GIL; concurrent plans on one graph from several Python threads are safe.
 #include "mmnav/heading_astar.hpp"
 
+#include "interrupt.hpp"
+
 #include <pybind11/eigen.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
@@ -56,15 +58,16 @@ void bind_planner(py::module_& m) {
       [](const mmnav::TraversabilityGraph& g, const Eigen::Vector3d& start, const Eigen::Vector3d& goal,
          std::optional<double> start_heading, std::optional<double> goal_heading, const std::string& algorithm,
          const PlannerConfig& config) {
-        py::gil_scoped_release release;
-        return mmnav::plan(g, start, goal, start_heading, goal_heading, algorithm, config);
+        return mmnav_bindings::call_interruptible([&](const mmnav::CancelCheck& cancel) {
+          return mmnav::plan(g, start, goal, start_heading, goal_heading, algorithm, config, cancel);
+        });
       },
       py::arg("graph"), py::arg("start"), py::arg("goal"), py::arg("start_heading") = py::none(),
       py::arg("goal_heading") = py::none(), py::arg("algorithm") = "heading_astar",
       py::arg("config") = PlannerConfig(),
       "Heading-aware A* (paper Algorithm 1; step cost Eq. 6 = Eq. 1 + Eq. 4 + non-negative Eq. 5; heuristic Eq. 7) "
       "or a baseline ('astar', 'dijkstra'). start, goal: float64 (3,) [m]; headings [rad] or None. "
-      "Releases the GIL.");
+      "Releases the GIL; Ctrl-C raises KeyboardInterrupt within milliseconds.");
   m.def("planner_algorithms", &mmnav::planner_algorithms);
   m.def("wrap_angle", &mmnav::wrap_angle, py::arg("angle"), "angle [rad] normalised to (-pi, pi]");
 }

@@ -286,8 +286,9 @@ struct Query {
 
 PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, const Eigen::Vector3d& goal,
                 std::optional<double> start_heading, std::optional<double> goal_heading,
-                const std::string& algorithm, const PlannerConfig& cfg) {
+                const std::string& algorithm, const PlannerConfig& cfg, const CancelCheck& cancel) {
   const auto t0 = std::chrono::steady_clock::now();
+  CancelToken cancel_token(cancel);  // polled in over_limit(); throws Cancelled
   auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
   cfg.validate();
   // OMPL comparison planners (ompl_planner.hpp): budget = cfg.time_limit.
@@ -436,6 +437,7 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
   bool limit_hit = false;
   std::string limit_msg;
   auto over_limit = [&]() {
+    if ((expansions & 1023) == 0) cancel_token.throw_if_cancelled();  // no OpenMP here; the guards reset ws/wv
     if (expansions >= cfg.max_expansions) {
       limit_msg = "stopped after max_expansions = " + std::to_string(cfg.max_expansions) + " expansions";
       return true;

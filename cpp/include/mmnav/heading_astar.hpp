@@ -59,6 +59,7 @@
 // (thread_local), allocated on its first query and reused afterwards.
 #pragma once
 
+#include "mmnav/cancel.hpp"
 #include "mmnav/graph.hpp"
 
 #include <Eigen/Core>
@@ -132,10 +133,15 @@ struct PlanResult {
 /// "astar" or "dijkstra".  Expected outcomes (no path, an endpoint off the
 /// graph, limits) are statuses; misuse (NaN/Inf coordinates or headings, an
 /// unknown algorithm, an invalid config) throws std::invalid_argument.
+/// `cancel` (optional, cancel.hpp) is polled every ~1000 expansions (at most
+/// every 2 ms) on the calling thread; when it says stop, plan() throws
+/// mmnav::Cancelled.  The OMPL planners do not poll it (their time_limit
+/// bounds them).
 PlanResult plan(const TraversabilityGraph& graph, const Eigen::Vector3d& start, const Eigen::Vector3d& goal,
                 std::optional<double> start_heading = std::nullopt,
                 std::optional<double> goal_heading = std::nullopt,
-                const std::string& algorithm = "heading_astar", const PlannerConfig& config = {});
+                const std::string& algorithm = "heading_astar", const PlannerConfig& config = {},
+                const CancelCheck& cancel = {});
 
 /// Algorithm names plan() accepts.
 std::vector<std::string> planner_algorithms();
