@@ -49,16 +49,20 @@ enum NormalClass : std::uint8_t { kCandidate = 0, kUndecided = 1, kObstacleNorma
 
 class StageTimer {
  public:
-  explicit StageTimer(std::vector<std::pair<std::string, double>>& out) : out_(out), t0_(Clock::now()) {}
+  StageTimer(std::vector<std::pair<std::string, double>>& out, CancelToken& cancel)
+      : out_(out), cancel_(cancel), t0_(Clock::now()) {}
+  /// Records the stage's time, then throws Cancelled if the call was cancelled.
   void lap(const char* name) {
     const auto t = Clock::now();
     out_.emplace_back(name, std::chrono::duration<double>(t - t0_).count());
     t0_ = t;
+    cancel_.throw_if_cancelled();
   }
 
  private:
   using Clock = std::chrono::steady_clock;
   std::vector<std::pair<std::string, double>>& out_;
+  CancelToken& cancel_;
   Clock::time_point t0_;
 };
 
@@ -250,14 +254,15 @@ Eigen::Vector2d TraversabilityGrid::cell_center(int c) const {
 // ------------------------------------------------------------------ pipeline
 
 TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const RobotProfile& robot,
-                            const TraversabilityConfig& config) {
+                            const TraversabilityConfig& config, const CancelCheck& cancel) {
   using validation::fail;
   config.validate(robot);
   const TraversabilityConfig& cfg = config;
   const int nthreads = cfg.num_threads > 0 ? cfg.num_threads : omp_get_max_threads();
 
   TraversabilityMap out;
-  StageTimer timer(out.timings);
+  CancelToken cancel_token(cancel);  // polled at every stage lap and in the long loops below
+  StageTimer timer(out.timings, cancel_token);
   const Eigen::Index n_in = points.rows();
   out.num_input = static_cast<std::size_t>(n_in);
   if (n_in == 0) fail("points is empty: build_map needs at least 3 points, got 0");
@@ -378,6 +383,7 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
     std::vector<char> isolated(static_cast<std::size_t>(n), 0);
     const int need = cfg.outlier_min_neighbors;
     if (need > 0) {
+      cancel_token.throw_if_cancelled();
 #pragma omp parallel num_threads(nthreads)
       {
         pcl::Indices nn;
@@ -404,13 +410,23 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
            std::to_string(out.num_outliers_dropped) + " of " + std::to_string(n) + " points have fewer than " +
            std::to_string(need) + " neighbours (config.outlier_min_neighbors) within it; raise normal_radius "
            "(airborne LiDAR needs metres) or lower outlier_min_neighbors");
-    auto idx = std::make_shared<pcl::Indices>(kept.begin(), kept.end());
     pcl::NormalEstimationOMP<pcl::PointXYZ, pcl::Normal> ne(static_cast<unsigned>(nthreads));
     ne.setInputCloud(cloud);
-    ne.setIndices(idx);
     ne.setSearchMethod(search);
     ne.setRadiusSearch(cfg.normal_radius);
-    ne.compute(normals);
+    // In chunks, so that a cancellation is seen between them; each point's
+    // normal depends only on its neighbours, not on the chunking.
+    constexpr std::size_t kNormalChunk = std::size_t{1} << 16;
+    normals.reserve(kept.size());
+    for (std::size_t c0 = 0; c0 < kept.size(); c0 += kNormalChunk) {
+      cancel_token.throw_if_cancelled();
+      const std::size_t c1 = std::min(kept.size(), c0 + kNormalChunk);
+      ne.setIndices(std::make_shared<pcl::Indices>(kept.begin() + static_cast<std::ptrdiff_t>(c0),
+                                                   kept.begin() + static_cast<std::ptrdiff_t>(c1)));
+      pcl::PointCloud<pcl::Normal> part;
+      ne.compute(part);
+      normals.insert(normals.end(), part.begin(), part.end());
+    }
   }
   const int m = static_cast<int>(kept.size());
   timer.lap("normals");
@@ -484,6 +500,7 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
   // Levels: split each cell's sorted z wherever the gap exceeds robot.height.
   const float split_gap = static_cast<float>(robot.height);
   std::vector<int> nlev(static_cast<std::size_t>(ncell), 0);
+  cancel_token.throw_if_cancelled();
 #pragma omp parallel for num_threads(nthreads) schedule(dynamic, 1024)
   for (int cc = 0; cc < ncell; ++cc) {
     const int b = cstart[static_cast<std::size_t>(cc)], e = cstart[static_cast<std::size_t>(cc) + 1];
@@ -520,6 +537,7 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
   // Moments of the level's top-surface points, in the recentred frame (so
   // neighbourhoods add up without shifts; |coordinates| stay ~extent/2).
   std::vector<Moments> moments(static_cast<std::size_t>(L));
+  cancel_token.throw_if_cancelled();
 #pragma omp parallel for num_threads(nthreads) schedule(dynamic, 1024)
   for (int cc = 0; cc < ncell; ++cc) {
     const int b = cstart[static_cast<std::size_t>(cc)], e = cstart[static_cast<std::size_t>(cc) + 1];
@@ -595,6 +613,7 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
   // beside a wall (at most 5 wall neighbours) is not affected.
   {
     std::vector<double> filled(static_cast<std::size_t>(L), std::numeric_limits<double>::quiet_NaN());
+    cancel_token.throw_if_cancelled();
 #pragma omp parallel num_threads(nthreads)
     {
       std::vector<double> tops;
@@ -625,7 +644,24 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
         ++out.num_tops_filled;
       }
   }
+  // A cell with no level near height z whose 8 neighbours mostly (>= 6) have
+  // one is a hole in the sampling of that surface (a deck cell that got no
+  // return, only the floor below), not a drop: a drop into it is not a step.
+  // A real edge has at most 5 such neighbours, a pit two cells wide or more
+  // at most 5 for its rim cells.
+  auto surrounded_at = [&](int cx, int cy, double z) {
+    int around = 0;
+    for (int dy = -1; dy <= 1; ++dy)
+      for (int dx = -1; dx <= 1; ++dx) {
+        const int kx = cx + dx, ky = cy + dy;
+        if ((dx == 0 && dy == 0) || kx < 0 || ky < 0 || kx >= nx || ky >= ny) continue;
+        const int ml = nearest_level(ky * nx + kx, z);
+        around += ml >= 0 && std::fabs(g.elevation[ml] - z) <= robot.max_step;
+      }
+    return around >= 6;
+  };
   const double fit_dz_max = robot.height;
+  cancel_token.throw_if_cancelled();
 #pragma omp parallel num_threads(nthreads)
   {
 #pragma omp for schedule(dynamic, 1024)
@@ -685,12 +721,17 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
           const int jx = ix + dx, jy = iy + dy;
           if ((dx == 0 && dy == 0) || jx < 0 || jy < 0 || jx >= nx || jy >= ny) continue;
           const int nc = jy * nx + jx;
-          double best = kInf;
+          double best = kInf, best_z = 0.0;
           for (int ml = g.cell_start[nc]; ml < g.cell_start[nc + 1]; ++ml) {
             if (g.bottom[ml] > z0 + robot.height) break;  // levels are sorted upwards
-            best = std::min(best, std::fabs(g.elevation[ml] - z0));
+            if (std::fabs(g.elevation[ml] - z0) < best) {
+              best = std::fabs(g.elevation[ml] - z0);
+              best_z = g.elevation[ml];
+            }
           }
-          if (best < kInf) step = std::max(step, best);
+          if (best == kInf) continue;
+          if (best > robot.max_step && best_z < z0 && surrounded_at(jx, jy, z0)) continue;  // a sampling hole
+          step = std::max(step, best);
         }
       g.step[l] = step;
       g.clearance[l] = (l + 1 < g.cell_start[cc + 1]) ? g.bottom[l + 1] - z0 : kInf;

@@ -590,26 +590,42 @@ TEST(TraversabilityMap, ColumnIndexFindsTheSameNeighboursAsPclKdTree) {
 }
 
 TEST(TraversabilityMap, SparseSamplingUnderAndOnADeckDoesNotBlockIt) {
-  // Knock out the passage floor under the deck in some cells and the deck's
-  // top in others (what a sparse scan does): a cell holding only the deck
-  // overhead is not a step for the floor beside it, and a cell holding only
-  // the deck's underside is not a pit in the deck.
+  // Knock out the passage floor under the deck in some cells, the deck's top
+  // in others, the whole deck in others (what a sparse scan does): a cell
+  // holding only the deck overhead is not a step for the floor beside it, a
+  // cell holding only the deck's underside is not a pit in the deck, and a
+  // deck cell with no return is not a drop for its deck neighbours.
   const Scene full = bridge_scene();
   Scene s(99);
   std::mt19937 pick(5);
-  std::set<std::pair<int, int>> no_floor, no_top;
+  std::set<std::pair<int, int>> no_floor, no_top, no_deck;
   for (int k = 0; k < 60; ++k) {
     no_floor.emplace(std::uniform_int_distribution<int>(-40, 39)(pick), std::uniform_int_distribution<int>(-10, 9)(pick));
     no_top.emplace(std::uniform_int_distribution<int>(-40, 39)(pick), std::uniform_int_distribution<int>(-10, 9)(pick));
+    no_deck.emplace(std::uniform_int_distribution<int>(-40, 39)(pick), std::uniform_int_distribution<int>(-10, 9)(pick));
   }
   for (const auto& q : full.p) {
     const std::pair<int, int> cell(static_cast<int>(std::floor(q.x() / 0.1)), static_cast<int>(std::floor(q.y() / 0.1)));
     if (q.z() < 0.05 && no_floor.count(cell)) continue;
     if (std::fabs(q.z() - 2.0) < 0.05 && no_top.count(cell)) continue;
+    if (q.z() > 1.75 && no_deck.count(cell)) continue;  // no return from the deck at all, only the floor below
     s.p.push_back(q);
   }
   const TraversabilityMap m = mmnav::build_map(s.matrix(), artaban());
   EXPECT_GT(m.num_tops_filled, 20u);
+  // The deck's real side edges are still drops: every cross-section of the
+  // deck meets a blocked level up at the deck at its rim (|y| in 1.3 .. 1.7).
+  const auto& g = m.grid;
+  for (double x = -4.0; x < 4.0; x += 0.1)
+    for (int side : {-1, 1}) {
+      bool rim = false;
+      for (double y = 1.35; y < 1.7; y += 0.1) {
+        const int cc = g.cell_index(x, side * y);
+        for (int l = g.cell_start[cc]; l < g.cell_start[cc + 1]; ++l)
+          rim |= g.elevation[l] > 1.7 && g.label[l] == kObs;  // the deck's edge or its side face
+      }
+      EXPECT_TRUE(rim) << "x = " << x << " side " << side;
+    }
   auto deck_top = [](const auto& q) { return std::fabs(q(0)) < 4.0 && std::fabs(q(1)) < 1.0 && q(2) > 1.95; };
   auto passage = [](const auto& q) { return std::fabs(q(0)) < 4.0 && std::fabs(q(1)) < 1.0 && q(2) < 0.05; };
   EXPECT_GE(fraction(m, deck_top, kFree), 0.99);
