@@ -1,7 +1,7 @@
 """Planner benchmark (issue 6): heading_astar / astar vs OMPL RRT*, BIT*, PRM*,
 RRT-Connect on the simulation scenes and the ISPRS samples, under one cost.
 
-    python benchmarks/planners.py            # full: 20 seeds, budgets 0.1 0.3 1 5 s
+    python benchmarks/planners.py            # full: 20 seeds, budgets 0.1 1 5 s
     python benchmarks/planners.py --quick    # 3 seeds, budgets 0.1 1 s
     mmnav bench --planners [--quick]         # the same
 

@@ -346,8 +346,11 @@ class SeededRRTConnect : public og::RRTConnect {
 class PolledPRMstar : public og::PRMstar {
  public:
   PolledPRMstar(const ob::SpaceInformationPtr& si, std::uint32_t seed) : og::PRMstar(si) { rng_.setLocalSeed(seed); }
+  /// Never blocks: when PRM's threads hold the graph lock this poll is
+  /// skipped (answers false), so the termination condition stays responsive.
   bool roadmap_connects() {
-    std::lock_guard<std::mutex> lock(graphMutex_);
+    std::unique_lock<std::mutex> lock(graphMutex_, std::try_to_lock);
+    if (!lock.owns_lock()) return false;
     for (auto s : startM_)
       for (auto g : goalM_)
         if (sameComponent(s, g)) return true;
@@ -634,8 +637,9 @@ PlanResult plan_ompl(const TraversabilityGraph& G, const Eigen::Vector3d& start,
     // with a period): records when the roadmap first connects start and goal.
     ob::PlannerTerminationCondition ptc(
         [&] {
+          if (clock::now() >= deadline) return true;
           if (!have_first.load() && prm->roadmap_connects()) note_first();
-          return clock::now() >= deadline || (stop_first && have_first.load());
+          return stop_first && have_first.load();
         },
         0.001);
     st = planner->solve(ptc);
@@ -712,6 +716,14 @@ PlanResult plan_ompl(const TraversabilityGraph& G, const Eigen::Vector3d& start,
       H[i] = h;
     }
     if (!have) H.setConstant(goal_yaw.value_or(0.0));
+  }
+  if (!aerial && std::abs(P(P.rows() - 1, 2) - pg.z()) > ctx.ztol) {
+    // A 2D (x, y, yaw) state space cannot tell levels apart: the path reached
+    // the goal's xy on another level (e.g. under a bridge deck).
+    std::ostringstream o;
+    o << algorithm << " reached the goal's xy on another level (z " << P(P.rows() - 1, 2) << " m, goal vertex z "
+      << pg.z() << " m): the 2D state space does not represent levels; not reported as found";
+    return finish(PlanStatus::NoPath, o.str());
   }
   const PathCost pc = evaluate_path(G, P, H, pcfg, goal_heading);
   if (!pc.collision_free) {

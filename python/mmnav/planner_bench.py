@@ -39,7 +39,7 @@ from .planning import PlannerConfig, build_graph, plan
 
 SIM_SCENES = ("doorway", "terrain", "multilevel", "drone")
 ISPRS_SAMPLES = ("samp11", "samp12")
-FULL_BUDGETS = (0.1, 0.3, 1.0, 5.0)
+FULL_BUDGETS = (0.1, 1.0, 5.0)
 QUICK_BUDGETS = (0.1, 1.0)
 GRAPH_PLANNERS = ("heading_astar", "astar")
 WITHIN = 0.05  # headline: cost within 5 % of heading_astar's
@@ -98,19 +98,23 @@ def isprs_case(sample: str) -> Case:
     p = graph.positions
     if len(p) < 2:
         raise RuntimeError(f"{sample}: the graph has {len(p)} vertices")
-    # Deterministic far-apart pair: from the vertex nearest the min corner of
-    # the xy box, the reachable vertex (heading_astar) nearest the max corner;
-    # fall back to other corners.
-    lo, hi = p[:, :2].min(axis=0), p[:, :2].max(axis=0)
-    corners = [(lo, hi), (np.array([lo[0], hi[1]]), np.array([hi[0], lo[1]]))]
-    for a, b in corners:
-        for shrink in (0.1, 0.2, 0.3):
-            ca = a + shrink * (hi - lo) * np.sign(b - a)
-            cb = b - shrink * (hi - lo) * np.sign(b - a)
-            s = p[np.argmin(np.linalg.norm(p[:, :2] - ca, axis=1))]
-            g = p[np.argmin(np.linalg.norm(p[:, :2] - cb, axis=1))]
-            if plan(graph, s, g).found:
-                return Case(sample, graph, s.copy(), g.copy(), None, None, time.perf_counter() - t0)
+    # Deterministic far-apart pair in the largest connected component (label
+    # propagation over the edges): its extreme vertices along x + y, then x - y.
+    e = graph.edges
+    labels = np.arange(len(p))
+    while True:
+        new_labels = labels.copy()
+        np.minimum.at(new_labels, e[:, 0], labels[e[:, 1]])
+        np.minimum.at(new_labels, e[:, 1], labels[e[:, 0]])
+        new_labels = new_labels[new_labels]
+        if np.array_equal(new_labels, labels):
+            break
+        labels = new_labels
+    big = np.flatnonzero(labels == np.bincount(labels).argmax())
+    for key in (p[big, 0] + p[big, 1], p[big, 0] - p[big, 1]):
+        s, g = p[big[np.argmin(key)]], p[big[np.argmax(key)]]
+        if plan(graph, s, g).found:
+            return Case(sample, graph, s.copy(), g.copy(), None, None, time.perf_counter() - t0)
     raise RuntimeError(f"{sample}: no connected far-apart start/goal pair found")
 
 
@@ -320,7 +324,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def add_arguments(ap: Any) -> None:
     ap.add_argument("--quick", action="store_true", help="3 seeds, budgets 0.1 and 1 s (default: 20 seeds, "
-                    "budgets 0.1, 0.3, 1, 5 s)")
+                    "budgets 0.1, 1, 5 s)")
     ap.add_argument("--seeds", type=int, default=None, help="number of OMPL seeds (default 20, quick 3)")
     ap.add_argument("--budgets", type=float, nargs="+", default=None, help="OMPL budgets [s]")
     ap.add_argument("--scenes", nargs="+", default=list(SIM_SCENES + ISPRS_SAMPLES),

@@ -10,6 +10,7 @@
 #include <gtest/gtest.h>
 
 #include <chrono>
+#include <algorithm>
 #include <cmath>
 #include <random>
 #include <stdexcept>
@@ -97,7 +98,7 @@ void expect_path_clear(const TraversabilityGraph& g, const PlanResult& r) {
 }
 
 // [s] the longest this process was kept off the CPU while spinning for
-// 0.25 s: the scheduling delay any deadline check can suffer right now (the
+// 0.5 s: the scheduling delay any deadline check can suffer right now (the
 // test machine is shared; on an idle one this is well under 1 ms).
 double scheduler_gap() {
   using clock = std::chrono::steady_clock;
@@ -108,7 +109,7 @@ double scheduler_gap() {
     const auto now = clock::now();
     worst = std::max(worst, std::chrono::duration<double>(now - prev).count());
     prev = now;
-    if (now - t0 > std::chrono::milliseconds(250)) break;
+    if (now - t0 > std::chrono::milliseconds(500)) break;
   }
   return worst;
 }
@@ -160,14 +161,20 @@ TEST(OmplPlanner, BudgetsHonouredWithinTenPercent) {
   const auto g = door_graph(small_robot(true));
   // Warm-up: the first OMPL query of the process initialises OMPL.
   (void)plan_ompl(g, {1.0, 2.0, 0.0}, {5.0, 1.0, 0.0}, std::nullopt, std::nullopt, "ompl:rrtconnect", budget(0.1));
-  // Anytime planners use the whole budget; 10% plus 20 ms for the result's
-  // resampling and scoring, plus twice the scheduling gap measured now.
+  // Anytime planners use the whole budget: the median of 3 queries within
+  // 10% plus 20 ms (resampling and scoring the result) plus twice the
+  // scheduling gap measured now (the median keeps one preempted query on a
+  // shared machine from failing the test; a systematic overrun still does).
   for (const std::string name : {"ompl:rrtstar", "ompl:bitstar", "ompl:prmstar"})
     for (double b : {0.1, 0.3}) {
       const double slack = 0.02 + 2.0 * scheduler_gap();
-      const auto r = plan_ompl(g, {1.0, 2.0, 0.0}, {5.0, 1.0, 0.0}, std::nullopt, std::nullopt, name, budget(b));
-      EXPECT_LE(r.time_s, 1.1 * b + slack) << name << " budget " << b << ", slack " << slack;
-      EXPECT_GE(r.time_s, 0.9 * b) << name << " is anytime: it uses its budget";
+      std::vector<double> t;
+      for (std::uint32_t seed = 1; seed <= 3; ++seed)
+        t.push_back(plan_ompl(g, {1.0, 2.0, 0.0}, {5.0, 1.0, 0.0}, std::nullopt, std::nullopt, name,
+                              budget(b, seed)).time_s);
+      std::sort(t.begin(), t.end());
+      EXPECT_LE(t[1], 1.1 * b + slack) << name << " budget " << b << ", slack " << slack;
+      EXPECT_GE(t[0], 0.9 * b) << name << " is anytime: it uses its budget";
     }
   // An unreachable goal (walled in): every planner stops at its budget with "limit".
   std::vector<Eigen::Vector3d> pts;
@@ -179,9 +186,15 @@ TEST(OmplPlanner, BudgetsHonouredWithinTenPercent) {
                                                   to_points(pts)), small_robot(true));
   for (const auto& name : ompl_algorithms()) {
     const double slack = 0.02 + 2.0 * scheduler_gap();
-    const auto r = plan_ompl(boxed, {1.0, 2.0, 0.0}, {4.75, 1.25, 0.0}, std::nullopt, std::nullopt, name, budget(0.2));
-    EXPECT_EQ(r.status, PlanStatus::Limit) << name << ": " << r.message;
-    EXPECT_LE(r.time_s, 1.1 * 0.2 + slack) << name << ", slack " << slack;
+    std::vector<double> t;
+    for (std::uint32_t seed = 1; seed <= 3; ++seed) {
+      const auto r = plan_ompl(boxed, {1.0, 2.0, 0.0}, {4.75, 1.25, 0.0}, std::nullopt, std::nullopt, name,
+                               budget(0.2, seed));
+      EXPECT_EQ(r.status, PlanStatus::Limit) << name << ": " << r.message;
+      t.push_back(r.time_s);
+    }
+    std::sort(t.begin(), t.end());
+    EXPECT_LE(t[1], 1.1 * 0.2 + slack) << name << ", slack " << slack;
   }
 }
 

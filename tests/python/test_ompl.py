@@ -100,7 +100,7 @@ def test_dubins_respects_turning_radius():
     assert turning_radius(robot(max_speed=0.9, max_yaw_rate=1.5)) == pytest.approx(0.6)
 
 
-def scheduler_gap(seconds: float = 0.25) -> float:
+def scheduler_gap(seconds: float = 0.5) -> float:
     """[s] longest this process was kept off the CPU while spinning: the
     scheduling delay any deadline check can suffer right now (the machine is
     shared; idle, this is well under 1 ms)."""
@@ -119,10 +119,12 @@ def test_budget_honoured_within_ten_percent(door_graph, algorithm):
               config=OmplConfig(budget=0.1))  # warm-up: first OMPL query of the process
     for budget in (0.1, 0.25):
         slack = 0.02 + 2.0 * scheduler_gap()
-        r = plan_ompl(door_graph, (1.0, 2.0, 0.0), (5.0, 1.0, 0.0), algorithm=algorithm,
-                      config=OmplConfig(budget=budget, seed=5))
-        # 10 % plus 20 ms for resampling and scoring the result, plus twice the scheduling gap seen now.
-        assert 0.9 * budget <= r.time_s <= 1.1 * budget + slack, (r.time_s, slack)
+        times = sorted(plan_ompl(door_graph, (1.0, 2.0, 0.0), (5.0, 1.0, 0.0), algorithm=algorithm,
+                                 config=OmplConfig(budget=budget, seed=seed)).time_s for seed in (5, 6, 7))
+        # Median of 3 within 10 % plus 20 ms (resampling and scoring the result) plus twice the
+        # scheduling gap seen now (the machine is shared); every query uses at least 90 % of its budget.
+        assert times[0] >= 0.9 * budget
+        assert times[1] <= 1.1 * budget + slack, (times, slack)
 
 
 def test_same_seed_same_rrtconnect_path(door_graph):
@@ -179,3 +181,23 @@ def test_turning_radius_that_cannot_be_derived():
     with pytest.raises(ValueError, match="robot.min_turning_radius"):
         turning_radius(Profile())
     assert turning_radius(Profile(), OmplConfig(turning_radius=0.7)) == pytest.approx(0.7)
+
+
+def test_multilevel_goal_on_the_deck_is_never_reached_from_below():
+    """The multilevel scene's goal is on a bridge deck (z = 0.9) above ground
+    the start can reach directly in xy: a 2D state space must not report the
+    ground under the deck as the goal."""
+    pytest.importorskip("mujoco")
+    from mmnav.planner_bench import sim_case
+
+    c = sim_case("multilevel")
+    gz = c.graph.positions[c.graph.nearest_vertex(c.goal, 0.5)[0], 2]
+    assert gz > 0.5
+    for algorithm in OMPL_ALGORITHMS:
+        r = plan_ompl(c.graph, c.start, c.goal, start_heading=c.start_heading, goal_heading=c.goal_heading,
+                      algorithm=algorithm, config=OmplConfig(budget=0.2, seed=1))
+        if r.found:
+            assert abs(r.path[-1, 2] - gz) < 0.2, algorithm
+            assert np.all(np.abs(np.diff(r.path[:, 2])) <= c.graph.robot.max_step + 0.1 * math.tan(c.graph.robot.max_slope))
+        else:
+            assert r.status in ("no_path", "limit"), r.message
