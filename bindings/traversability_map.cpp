@@ -3,6 +3,8 @@
 // they keep the result alive); copy them with numpy.array(x) to modify.
 #include "mmnav/traversability_map.hpp"
 
+#include "interrupt.hpp"
+
 #include <pybind11/eigen.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
@@ -105,8 +107,9 @@ void bind_traversability_map(py::module_& m) {
       "build_map",
       [](const Eigen::Ref<const mmnav::Points3>& points, const mmnav::RobotProfile& robot,
          const TraversabilityConfig& config) {
-        py::gil_scoped_release release;
-        return mmnav::build_map(points, robot, config);
+        return mmnav_bindings::call_interruptible([&](const mmnav::CancelCheck& cancel) {
+          return mmnav::build_map(points, robot, config, cancel);
+        });
       },
       py::arg("points"), py::arg("robot"), py::arg("config") = TraversabilityConfig(),
       "Traversability map of a point cloud (paper Sec. 2.1).\n\n"
@@ -114,5 +117,5 @@ void bind_traversability_map(py::module_& m) {
       "Stages: sanitise, recentre, height filter, voxel grid, RANSAC ground plane, normals, "
       "normal classes, multi-level grid checks (slope by Eq. 3), obstacle clustering. "
       "Raises ValueError for an empty, all-NaN, too small or too sparse cloud and for bad config values. "
-      "Releases the GIL.");
+      "Releases the GIL; Ctrl-C raises KeyboardInterrupt within milliseconds.");
 }

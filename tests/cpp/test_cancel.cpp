@@ -1,10 +1,12 @@
 // CancelToken (cpp/include/mmnav/cancel.hpp): rate limit, owner-thread-only
-// checks, latching, and exception safety.
+// checks, latching, and exception safety; plan() and build_map() honour it.
 #include "mmnav/cancel.hpp"
+#include "mmnav/heading_astar.hpp"
 
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <cstdint>
 #include <chrono>
 #include <stdexcept>
 #include <thread>
@@ -73,4 +75,70 @@ TEST(CancelToken, ACheckThatThrowsCancelsInsteadOfEscaping) {
   EXPECT_NO_THROW(result = token.cancelled());
   EXPECT_TRUE(result);
   EXPECT_THROW(token.throw_if_cancelled(), Cancelled);
+}
+
+// ---------------------------------------------------------------- plan() honours it
+
+namespace {
+
+mmnav::TraversabilityGraph flat_graph(int n) {
+  const Eigen::MatrixXd z = Eigen::MatrixXd::Zero(n, n);
+  const Eigen::Matrix<std::uint8_t, Eigen::Dynamic, Eigen::Dynamic> mask;
+  mmnav::RobotProfile r;
+  r.length = 0.3;
+  r.width = 0.15;
+  return mmnav::build_graph(mmnav::heightmap_to_map(z, mask, 0.1, 0.0, 0.0, mmnav::Points3(0, 3)), r);
+}
+
+}  // namespace
+
+TEST(CancelPlan, ACancellingCheckStopsEverySearchAndTheNextQueryIsUnaffected) {
+  const auto g = flat_graph(120);
+  const Eigen::Vector3d s(0.05, 0.05, 0.0), t(11.85, 11.75, 0.0);
+  for (const char* algorithm : {"heading_astar", "astar", "dijkstra"}) {
+    const auto reference = mmnav::plan(g, s, t, std::nullopt, 1.0, algorithm);
+    ASSERT_TRUE(reference.found()) << algorithm;
+    int calls = 0;
+    EXPECT_THROW(mmnav::plan(g, s, t, std::nullopt, 1.0, algorithm, {}, [&] { return ++calls >= 1; }),
+                 mmnav::Cancelled)
+        << algorithm;
+    EXPECT_EQ(calls, 1);
+    // The thread's search buffers were reset while unwinding: same answer as before.
+    const auto again = mmnav::plan(g, s, t, std::nullopt, 1.0, algorithm);
+    EXPECT_EQ(again.cost, reference.cost) << algorithm;
+    EXPECT_EQ(again.vertices, reference.vertices) << algorithm;
+    // A check that never cancels changes nothing.
+    const auto polled = mmnav::plan(g, s, t, std::nullopt, 1.0, algorithm, {}, [] { return false; });
+    EXPECT_EQ(polled.cost, reference.cost) << algorithm;
+    EXPECT_EQ(polled.vertices, reference.vertices) << algorithm;
+  }
+}
+
+// ---------------------------------------------------------------- build_map() honours it
+
+TEST(CancelBuildMap, ACancellingCheckStopsTheBuildAndAPassiveOneChangesNothing) {
+  // 90,000 points (two chunks of normals) on a 10-degree ramp.
+  const int side = 300;
+  mmnav::Points3 pts(side * side, 3);
+  for (int i = 0; i < side; ++i)
+    for (int j = 0; j < side; ++j) pts.row(i * side + j) << 0.05 * i, 0.05 * j, 0.176 * 0.05 * i;
+  const auto robot = mmnav::RobotProfile::builtin("artaban");
+  mmnav::TraversabilityConfig cfg;
+  cfg.voxel_size = 0.0;
+  const auto reference = mmnav::build_map(pts, robot, cfg);
+  // The check runs at the first poll and then at most every 2 ms: at least
+  // twice in a build that takes well over 2 ms.
+  for (int stop_after : {1, 2}) {
+    int calls = 0;
+    const mmnav::CancelCheck check = [&] { return ++calls >= stop_after; };
+    EXPECT_THROW(mmnav::build_map(pts, robot, cfg, check), mmnav::Cancelled) << stop_after;
+    EXPECT_EQ(calls, stop_after);
+  }
+  int calls = 0;
+  const auto polled = mmnav::build_map(pts, robot, cfg, [&] { return ++calls, false; });
+  EXPECT_GE(calls, 2);
+  EXPECT_EQ(polled.points, reference.points);
+  EXPECT_EQ(polled.labels, reference.labels);
+  EXPECT_EQ(polled.normals, reference.normals);
+  EXPECT_EQ(polled.grid.label, reference.grid.label);
 }

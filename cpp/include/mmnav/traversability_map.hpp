@@ -13,6 +13,7 @@
 // (TraversabilityConfig::num_threads).
 #pragma once
 
+#include "mmnav/cancel.hpp"
 #include "mmnav/robot_profile.hpp"
 #include "mmnav/types.hpp"
 
@@ -171,7 +172,10 @@ struct TraversabilityMap {
 /// config.normal_radius (over half the points isolated), a grid too large
 /// (max_grid_cells), or an invalid config/profile.  Deterministic: the same
 /// input and config give the same output for any num_threads.
+/// `cancel` (optional, cancel.hpp) is polled between the stages and within
+/// the long ones (normals in chunks of 65536 points, the grid's loops) on the
+/// calling thread; when it says stop, build_map() throws mmnav::Cancelled.
 TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const RobotProfile& robot,
-                            const TraversabilityConfig& config = {});
+                            const TraversabilityConfig& config = {}, const CancelCheck& cancel = {});
 
 }  // namespace mmnav
