@@ -301,6 +301,7 @@ def _plot(summary: list[dict[str, Any]], scenes: Sequence[str], path: str) -> No
                 ax.plot([max(s["time_s"], 1e-4)], [s["cost_ratio"]], mk, ms=10, label=pl)
         ax.axhline(1.0 + WITHIN, color="grey", ls=":", lw=1)
         ax.set_xscale("log")
+        ax.set_xlim(1e-4, 10.0)
         ax.set_title(sc)
         ax.set_xlabel("time / budget [s]")
         ax.set_ylabel("median cost / heading_astar cost")
