@@ -128,7 +128,8 @@ def _metrics(graph: Any, r: Any, cfg: PlannerConfig, goal_heading: float | None)
 
 
 def run_case(case: Case, seeds: Sequence[int], budgets: Sequence[float], planners: Sequence[str],
-             repeats: int = 5, progress: Callable[[str], None] | None = None) -> list[dict[str, Any]]:
+             repeats: int = 5, progress: Callable[[str], None] | None = None,
+             ompl_range: float = 0.0) -> list[dict[str, Any]]:
     """Every planner on one case; one row per (planner, seed, budget)."""
     cfg = PlannerConfig()
     rows: list[dict[str, Any]] = []
@@ -149,7 +150,7 @@ def run_case(case: Case, seeds: Sequence[int], budgets: Sequence[float], planner
             for seed in seeds:
                 r = plan_ompl(case.graph, case.start, case.goal, start_heading=case.start_heading,
                               goal_heading=case.goal_heading, algorithm=name,
-                              config=OmplConfig(budget=b, seed=seed, planner=cfg))
+                              config=OmplConfig(budget=b, seed=seed, planner=cfg, range=ompl_range))
                 rows.append({"scene": case.name, "planner": name, "seed": seed, "budget_s": b, "status": r.status,
                              "time_s": r.time_s, "time_to_first_s": r.time_to_first_solution,
                              **_metrics(case.graph, r, cfg, case.goal_heading)})
@@ -331,6 +332,8 @@ def add_arguments(ap: Any) -> None:
     ap.add_argument("--scenes", nargs="+", default=list(SIM_SCENES + ISPRS_SAMPLES),
                     choices=list(SIM_SCENES + ISPRS_SAMPLES), help="scenes (default all)")
     ap.add_argument("--out", default=os.path.join("benchmarks", "results"), help="output directory")
+    ap.add_argument("--range", type=float, default=0.0,
+                    help="[m] RRT*/RRT-Connect extension length (default 0: OMPL's, 20%% of the space extent)")
 
 
 def run_from_args(args: Any) -> int:
@@ -348,7 +351,8 @@ def run_from_args(args: Any) -> int:
         print(f"[planners] {name}: {case.graph.num_vertices} vertices, built in {case.build_s:.1f} s", flush=True)
         cases.append(case)
         rows += run_case(case, seeds, budgets, GRAPH_PLANNERS + OMPL_ALGORITHMS,
-                         progress=lambda m: print(f"[planners]   {m}", flush=True))
+                         progress=lambda m: print(f"[planners]   {m}", flush=True),
+                         ompl_range=float(getattr(args, "range", 0.0) or 0.0))
     csv_path, md_path, png_path = write_results(rows, args.out, cases, seeds=seeds, budgets=budgets, quick=quick,
                                                 wall_s=time.perf_counter() - t0)
     with open(md_path, encoding="utf-8") as fh:

@@ -171,7 +171,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         from .. import planner_bench
 
         return planner_bench.run_from_args(argparse.Namespace(
-            quick=args.quick, seeds=None, budgets=None, out=args.out,
+            quick=args.quick, seeds=None, budgets=None, out=args.out, range=0.0,
             scenes=list(planner_bench.SIM_SCENES + planner_bench.ISPRS_SAMPLES)))
     from . import bench
     from .progress import ProgressBar
