@@ -41,8 +41,15 @@ cmake --build "$BUILD"
 built=$(date +%s)
 log "build took $((built - start)) s"
 
+# Wall-clock bound tests are left out here (they still run unsanitized in
+# ./dev.sh test): ASan and UBSan slow every call 2-3x, so a "within 10% of
+# the time budget" assertion would measure the sanitizer, not the code.
+# Nothing else is excluded.
+EXCLUDE=${MMNAV_SANITIZE_EXCLUDE:-OmplPlanner.BudgetsHonouredWithinTenPercent}
+
 status=0
-ctest --test-dir "$BUILD" --output-on-failure --no-tests=error --timeout 900 -j "$CMAKE_BUILD_PARALLEL_LEVEL" "${CTEST_ARGS[@]}" || status=$?
+ctest --test-dir "$BUILD" --output-on-failure --no-tests=error --timeout 900 -j "$CMAKE_BUILD_PARALLEL_LEVEL" \
+  -E "$EXCLUDE" "${CTEST_ARGS[@]}" || status=$?
 log "ctest took $(( $(date +%s) - built )) s (exit $status)"
 
 # Reports that did not end up in a log file (UBSan prints to stderr when it
