@@ -331,38 +331,79 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
   timer.lap("downsample");
 
   // ---- 5. RANSAC ground plane (height reference only; labels nothing).
+  // The dominant horizontal plane is not always the ground: indoors (or under
+  // a canopy) the ceiling can hold more points than the floor.  A plane with
+  // a substantial share of the cloud well *below* it is not the ground, so
+  // its inliers are removed and RANSAC runs again on the rest, a few times at
+  // most.  The plane kept is the first one with at most
+  // kMaxBelowFraction of the points more than kBelowMargin under it; if none
+  // qualifies, the lowest candidate found.
   {
+    constexpr int kMaxPlaneTries = 4;
+    constexpr double kMaxBelowFraction = 0.05;
+    const double below_margin = std::max(0.5, 10.0 * cfg.ransac_distance_threshold);  // [m]
     auto sub = std::make_shared<Cloud>();
     const int stride = std::max(1, (n + cfg.ransac_max_points - 1) / cfg.ransac_max_points);
     sub->reserve(static_cast<std::size_t>(n / stride + 1));
     for (int i = 0; i < n; i += stride) sub->push_back((*cloud)[static_cast<std::size_t>(i)]);
-    pcl::SACSegmentation<pcl::PointXYZ> seg;  // deterministic: PCL seeds its sampler with a constant
-    seg.setOptimizeCoefficients(true);
-    seg.setModelType(pcl::SACMODEL_PERPENDICULAR_PLANE);
-    seg.setMethodType(pcl::SAC_RANSAC);
-    seg.setAxis(Eigen::Vector3f::UnitZ());
-    seg.setEpsAngle(cfg.ransac_max_plane_tilt);
-    seg.setDistanceThreshold(cfg.ransac_distance_threshold);
-    seg.setMaxIterations(cfg.ransac_max_iterations);
-    seg.setInputCloud(sub);
-    pcl::PointIndices inliers;
-    pcl::ModelCoefficients coeff;
-    seg.segment(inliers, coeff);
-    if (!inliers.indices.empty() && coeff.values.size() == 4) {
+    const std::size_t sub_total = sub->size();
+    bool have_lowest = false;
+    Eigen::Vector3d lowest_n = Eigen::Vector3d::UnitZ();
+    double lowest_d = 0.0, lowest_height = std::numeric_limits<double>::infinity();
+    for (int attempt = 0; attempt < kMaxPlaneTries && sub->size() >= 3; ++attempt) {
+      pcl::SACSegmentation<pcl::PointXYZ> seg;  // deterministic: PCL seeds its sampler with a constant
+      seg.setOptimizeCoefficients(true);
+      seg.setModelType(pcl::SACMODEL_PERPENDICULAR_PLANE);
+      seg.setMethodType(pcl::SAC_RANSAC);
+      seg.setAxis(Eigen::Vector3f::UnitZ());
+      seg.setEpsAngle(cfg.ransac_max_plane_tilt);
+      seg.setDistanceThreshold(cfg.ransac_distance_threshold);
+      seg.setMaxIterations(cfg.ransac_max_iterations);
+      seg.setInputCloud(sub);
+      pcl::PointIndices inliers;
+      pcl::ModelCoefficients coeff;
+      seg.segment(inliers, coeff);
+      if (inliers.indices.empty() || coeff.values.size() != 4) break;
       Eigen::Vector3d nrm(coeff.values[0], coeff.values[1], coeff.values[2]);
       double d = coeff.values[3];
       const double len = nrm.norm();
-      if (len > 0.0 && std::isfinite(len)) {
-        nrm /= len;
-        d /= len;
-        if (nrm.z() < 0.0) {
-          nrm = -nrm;
-          d = -d;
-        }
-        // n.(p - c) + d = 0  <=>  n.p + (d - n.c) = 0
-        out.ground_plane << nrm, d - nrm.dot(c);
-        out.ground_plane_found = true;
+      if (!(len > 0.0) || !std::isfinite(len) || !std::isfinite(d)) break;
+      nrm /= len;
+      d /= len;
+      if (nrm.z() < 0.0) {
+        nrm = -nrm;
+        d = -d;
       }
+      // Signed height above the plane (recentred frame) of every remaining
+      // point and of the cloud's centre, for comparing candidates.
+      std::size_t below = 0;
+      for (const auto& q : sub->points)
+        if (nrm.x() * q.x + nrm.y() * q.y + nrm.z() * q.z + d < -below_margin) ++below;
+      const double height_at_centre = -d / nrm.z();  // plane z at the recentred origin
+      if (height_at_centre < lowest_height) {
+        have_lowest = true;
+        lowest_height = height_at_centre;
+        lowest_n = nrm;
+        lowest_d = d;
+      }
+      if (static_cast<double>(below) <= kMaxBelowFraction * static_cast<double>(sub_total)) {
+        lowest_n = nrm;
+        lowest_d = d;
+        break;
+      }
+      // Drop this plane's inliers and look for the next one.
+      std::vector<char> is_inlier(sub->size(), 0);
+      for (int k : inliers.indices) is_inlier[static_cast<std::size_t>(k)] = 1;
+      auto rest = std::make_shared<Cloud>();
+      rest->reserve(sub->size() - inliers.indices.size());
+      for (std::size_t k = 0; k < sub->size(); ++k)
+        if (!is_inlier[k]) rest->push_back((*sub)[k]);
+      sub = rest;
+    }
+    if (have_lowest) {
+      // n.(p - c) + d = 0  <=>  n.p + (d - n.c) = 0
+      out.ground_plane << lowest_n, lowest_d - lowest_n.dot(c);
+      out.ground_plane_found = true;
     }
   }
   timer.lap("ground_plane");

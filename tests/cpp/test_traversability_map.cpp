@@ -718,3 +718,30 @@ TEST(TraversabilityMap, ANarrowWallTopIsNotFree) {
   EXPECT_GE(fraction(mw, [](const auto& q) { return q(2) > 0.95 && std::fabs(q(0)) < 2.7 && std::fabs(q(1)) < 0.25; }, kFree),
             0.99);
 }
+
+// Indoors the ceiling can hold more points than the floor (a LiDAR on a
+// drone sees more of it); the ground reference must still be the floor,
+// because the aerial graph's altitude band hangs from it.
+TEST(TraversabilityMap, GroundPlaneIsTheFloorEvenWhenTheCeilingHasMorePoints) {
+  Scene s(41);
+  s.flat(0.0, 8.0, 0.0, 8.0, 0.0, 250.0);    // floor, sparse
+  s.flat(0.0, 8.0, 0.0, 8.0, 3.0, 1500.0);   // ceiling, dense
+  s.wall_x(0.0, 0.0, 8.0, 0.0, 3.0, 200.0);
+  s.wall_x(8.0, 0.0, 8.0, 0.0, 3.0, 200.0);
+  const TraversabilityMap m = mmnav::build_map(s.matrix(), artaban());
+  ASSERT_TRUE(m.ground_plane_found);
+  const Eigen::Vector4d& g = m.ground_plane;
+  EXPECT_GT(g[2], 0.99);                      // upward, near-horizontal
+  EXPECT_NEAR(-g[3] / g[2], 0.0, 0.05);      // plane z at the origin: the floor
+}
+
+// Outdoors on open ground nothing changes: the dominant plane is the ground.
+TEST(TraversabilityMap, GroundPlaneOfOpenFloorWithBoxesIsTheFloor) {
+  Scene s(42);
+  s.flat(0.0, 10.0, 0.0, 10.0, 0.2, 600.0);
+  s.box(2.0, 4.0, 2.0, 4.0, 1.0);
+  s.box(6.0, 8.0, 5.0, 7.0, 1.5);
+  const TraversabilityMap m = mmnav::build_map(s.matrix(), artaban());
+  ASSERT_TRUE(m.ground_plane_found);
+  EXPECT_NEAR(-m.ground_plane[3] / m.ground_plane[2], 0.2, 0.03);
+}
