@@ -17,8 +17,15 @@ Measured in one run, with ``time.perf_counter`` (medians over repeats):
   cell, inf for a cell without one.  Its step cost is the target cell's
   weight for straight and diagonal moves alike (ours: c(v) + w_dist * l), so
   the problems match on straight moves and differ by the sqrt(2) on
-  diagonals; it has no step/footprint edge rules.  Targets: our ``astar`` not
-  slower than pyastar2d; ``heading_astar`` within 3x our ``astar``.
+  diagonals; it has no step/footprint edge rules.  pyastar2d 1.1.4 (its
+  src/cpp/astar.cpp) keeps float32 g values and priorities (12 bytes per
+  cell: weight, cost, parent), uses the Chebyshev distance in cells as its
+  heuristic (exact on an empty grid, since a diagonal costs the same as a
+  straight move there), a std::priority_queue binary heap and no closed set.
+  Ours keeps g and f in float64 (the optimality tests compare costs to
+  1e-9 relative) and evaluates the slope term per move.  Targets: our
+  ``astar`` not slower than pyastar2d; ``heading_astar`` within 3x our
+  ``astar``.
 * memory: graph bytes per vertex; search scratch bytes per state (V x 9 states).
 
 Writes ``benchmarks/results/planner.csv`` and ``planner.md``.
@@ -203,6 +210,10 @@ def main() -> None:
         f"{cmed['heading_astar'] / cmed['astar']:.2f} | <= 3 |",
         f"| graph bytes per vertex | {bytes_vertex:.0f} B | | |",
         f"| search scratch bytes per state (V x 9 states, dijkstra peak) | {bytes_state:.1f} B | | |",
+        "",
+        "pyastar2d solves an easier problem: float32 costs, a diagonal move costs the same as a straight one "
+        "(so its Chebyshev heuristic is exact in open space), no slope term and no step/footprint rules; "
+        "ours: float64 g and f, sqrt(2) diagonals, the octile heuristic.",
         "",
         "Per query:",
         "",

@@ -278,6 +278,7 @@ void TraversabilityGraph::check() const {
 std::size_t TraversabilityGraph::memory_bytes() const {
   const std::size_t V = static_cast<std::size_t>(num_vertices());
   return V * (3 * 8 + 8 + 8 + 3 * 8 + 8 + 1 + 4) + neighbors.size() * 4 + search_data.size() * 8 +
+         search_records.size() * sizeof(SearchRecord) +
          static_cast<std::size_t>(cell_start.size()) * 4 + static_cast<std::size_t>(obstacles.rows()) * 24;
 }
 
@@ -325,6 +326,45 @@ void TraversabilityGraph::finalize(bool rebuild_footprint) {
       h[5] = -s * nx / nxy;
       h[6] = -s * ny / nxy;
     }
+  }
+  // The planner's ground fast path: one record per vertex (see graph.hpp).
+  // Only for lattice positions: the planner derives the heuristic from the
+  // cell indices, so every vertex must sit at its cell centre.
+  search_records.clear();
+  bool lattice = kind == GraphKind::Ground && num_dirs == 8 && resolution > 0 && nx > 0 && ny > 0 &&
+                 vertex_cell.size() == V && neighbors.size() == static_cast<std::size_t>(V) * 8;
+  for (int v = 0; v < V && lattice; ++v) {
+    const int c = vertex_cell[v];
+    if (c < 0 || c >= nx * ny) {
+      lattice = false;
+      break;
+    }
+    const double cx = x0 + (c % nx + 0.5) * resolution, cy = y0 + (c / nx + 0.5) * resolution;
+    if (!(std::abs(positions(v, 0) - cx) <= 1e-9 * resolution && std::abs(positions(v, 1) - cy) <= 1e-9 * resolution))
+      lattice = false;
+  }
+  if (lattice) {
+    search_records.resize(static_cast<std::size_t>(V));
+    for (int v = 0; v < V; ++v) {
+      SearchRecord& r = search_records[static_cast<std::size_t>(v)];
+      const double* h = &search_data[static_cast<std::size_t>(v) * 8];
+      r.sin_slope = h[4];
+      r.uphill_x = h[5];
+      r.uphill_y = h[6];
+      r.ix = vertex_cell[v] % nx;
+      r.iy = vertex_cell[v] / nx;
+      for (int d = 0; d < 8; ++d) {
+        const int n = neighbors[static_cast<std::size_t>(v) * 8 + d];
+        r.neighbors[d] = n;
+        r.step[d] = std::numeric_limits<double>::infinity();
+        if (n < 0 || n >= V) continue;
+        if (vertex_cell[n] != vertex_cell[v] + detail::kDx8[d] + detail::kDy8[d] * nx) lattice = false;
+        const double dx = positions(n, 0) - positions(v, 0), dy = positions(n, 1) - positions(v, 1),
+                     dz = positions(n, 2) - positions(v, 2);
+        r.step[d] = cost[n] + config.distance_weight * std::sqrt(dx * dx + dy * dy + dz * dz);
+      }
+    }
+    if (!lattice) search_records.clear();  // an edge leaves the 8-neighbourhood: no fast path
   }
 }
 

@@ -12,6 +12,7 @@
 #include <cmath>
 #include <cstdint>
 #include <sstream>
+#include <type_traits>
 
 namespace mmnav {
 
@@ -230,7 +231,18 @@ struct Query {
   std::array<double, kSlots> terminal{};  // goal terminal cost per arrival slot (inf = not a goal)
   std::array<double, kSlots> final_turn{};  // [rad] signed in-place goal turn per arrival slot
   Eigen::Vector3d pg;
-  const double* hot = nullptr;  // graph.search_data: 8 doubles per vertex
+  const double* hot = nullptr;   // graph.search_data: 8 doubles per vertex
+  /// graph.search_records (ground lattice fast path) or nullptr.
+  const TraversabilityGraph::SearchRecord* rec = nullptr;
+  int gx = 0, gy = 0;  // goal cell (fast path)
+  double res = 0.0;    // [m] lattice spacing (fast path)
+
+  /// Octile lattice distance [m] between cells (ix, iy) and (jx, jy): the
+  /// "grid" D of a ground vertex, computed from the cell indices.
+  double octile_cells(int ix, int iy, int jx, int jy) const {
+    const double dx = std::abs(ix - jx), dy = std::abs(iy - jy);
+    return res * (std::max(dx, dy) + (std::sqrt(2.0) - 1.0) * std::min(dx, dy));
+  }
   std::array<int, 26> opp{};  // lattice direction opposite to d
 
   Query(const TraversabilityGraph& g, const PlannerConfig& c) : G(g), cfg(c), D(g.num_dirs) {}
@@ -373,6 +385,15 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
     local_hot = std::move(copy.search_data);
     q.hot = local_hot.data();
   }
+  // Ground lattice fast path (graph.hpp SearchRecord): the "grid" heuristic
+  // from cell indices, the step's c(n) + w_dist * l from the expanded
+  // vertex's own record.
+  if (q.grid_h && G.search_records.size() == static_cast<std::size_t>(V) && V > 0) {
+    q.rec = G.search_records.data();
+    q.res = G.resolution;
+    q.gx = q.rec[q.t].ix;
+    q.gy = q.rec[q.t].iy;
+  }
   for (int d = 0; d < q.D; ++d)
     for (int e = 0; e < q.D; ++e)
       if (G.direction(e) == -G.direction(d)) q.opp[d] = e;
@@ -456,7 +477,8 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
   // A* over vertices only, step cost C_base + C_slope, distance heuristic
   // times eps.  Returns whether the goal vertex was reached; wv holds g,
   // parents and the closed set.
-  auto vertex_astar = [&](double eps) {
+  auto vertex_astar = [&](double eps, auto fast_tag) {
+    constexpr bool fast = decltype(fast_tag)::value;
     wv.ensure(static_cast<std::size_t>(V));
     auto relax = [&](std::uint32_t v, double gnew, std::uint32_t par, double f) {
       VNode& nd = wv.node[v];
@@ -468,6 +490,7 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
       }
     };
     relax(static_cast<std::uint32_t>(q.s), 0.0, kNone, eps * w_dist * q.dist_h(q.s));
+    const double ew = eps * w_dist;
     while (!wv.heap.empty()) {
       const std::uint32_t cur = heap_pop(wv.heap).s;
       if (wv.node[cur].closed) continue;
@@ -480,26 +503,53 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
       ++expansions;
       const int v = static_cast<int>(cur);
       const double gc = wv.node[cur].g;
-      const double* pv = hot + static_cast<std::size_t>(v) * 8;
-      const double tv = pv[4], wx = pv[5], wy = pv[6];
-      const std::int32_t* nb = &G.neighbors[static_cast<std::size_t>(v) * D];
-      for (int d = 0; d < D; ++d) {
-        const int n = nb[d];
-        if (n < 0) continue;
-        VNode& nn = wv.node[n];
-        if (nn.closed) continue;
-        const double* pn = hot + static_cast<std::size_t>(n) * 8;
-        const double dx = pn[0] - pv[0], dy = pn[1] - pv[1], dz = pn[2] - pv[2];
-        const double gnew = gc + pn[3] + w_dist * std::sqrt(dx * dx + dy * dy + dz * dz) +
-                            w_t * (tv + beta * (q.ux[d] * wx + q.uy[d] * wy));
-        if (!(gnew < nn.g)) continue;
-        if (nn.g == kInf) wv.touched.push_back(static_cast<std::uint32_t>(n));
-        nn.g = gnew;
-        nn.parent = cur;
-        heap_push(wv.heap, {gnew + eps * w_dist * q.dist_h(n), static_cast<float>(gnew), static_cast<std::uint32_t>(n)});
+      if constexpr (fast) {
+        // Everything comes from v's own 128-byte record; a neighbour costs
+        // only its 16-byte search node (and nothing when it is closed).
+        const TraversabilityGraph::SearchRecord& r = q.rec[v];
+        const double base = gc + w_t * r.sin_slope;
+        const double bx = w_t * beta * r.uphill_x, by = w_t * beta * r.uphill_y;
+        for (int d = 0; d < 8; ++d) {
+          const int n = r.neighbors[d];
+          if (n < 0) continue;
+          VNode& nn = wv.node[n];
+          if (nn.closed) continue;
+          const double gnew = base + r.step[d] + (q.ux[d] * bx + q.uy[d] * by);
+          if (!(gnew < nn.g)) continue;
+          if (nn.g == kInf) wv.touched.push_back(static_cast<std::uint32_t>(n));
+          nn.g = gnew;
+          nn.parent = cur;
+          const double hn = ew * q.octile_cells(r.ix + detail::kDx8[d], r.iy + detail::kDy8[d], q.gx, q.gy);
+          heap_push(wv.heap, {gnew + hn, static_cast<float>(gnew), static_cast<std::uint32_t>(n)});
+          // A pushed vertex is often expanded soon: start loading its record.
+          __builtin_prefetch(&q.rec[n]);
+          __builtin_prefetch(reinterpret_cast<const char*>(&q.rec[n]) + 64);
+        }
+      } else {
+        const double* pv = hot + static_cast<std::size_t>(v) * 8;
+        const double tv = pv[4], wx = pv[5], wy = pv[6];
+        const std::int32_t* nb = &G.neighbors[static_cast<std::size_t>(v) * D];
+        for (int d = 0; d < D; ++d) {
+          const int n = nb[d];
+          if (n < 0) continue;
+          VNode& nn = wv.node[n];
+          if (nn.closed) continue;
+          const double* pn = hot + static_cast<std::size_t>(n) * 8;
+          const double dx = pn[0] - pv[0], dy = pn[1] - pv[1], dz = pn[2] - pv[2];
+          const double gnew = gc + pn[3] + w_dist * std::sqrt(dx * dx + dy * dy + dz * dz) +
+                              w_t * (tv + beta * (q.ux[d] * wx + q.uy[d] * wy));
+          if (!(gnew < nn.g)) continue;
+          if (nn.g == kInf) wv.touched.push_back(static_cast<std::uint32_t>(n));
+          nn.g = gnew;
+          nn.parent = cur;
+          heap_push(wv.heap, {gnew + ew * q.dist_h(n), static_cast<float>(gnew), static_cast<std::uint32_t>(n)});
+        }
       }
     }
     return false;
+  };
+  auto run_vertex_astar = [&](double eps) {
+    return q.rec ? vertex_astar(eps, std::true_type{}) : vertex_astar(eps, std::false_type{});
   };
 
   // Backward A* over vertices from the goal towards the start (needs
@@ -539,12 +589,16 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
         const int u = nb[e];  // edge u -> v runs in direction d = opp[e]
         if (u < 0 || wv.node[u].closed) continue;
         const int d = q.opp[e];
+        // C_slope is evaluated at the edge's source u, so u's record is read
+        // anyway; it also gives the edge length (one cache line per u).
         const double* pu = hot + static_cast<std::size_t>(u) * 8;
         const double dx = pv[0] - pu[0], dy = pv[1] - pu[1], dz = pv[2] - pu[2];
         const double gnew = gc + cv + w_dist * std::sqrt(dx * dx + dy * dy + dz * dz) +
                             w_t * (pu[4] + beta * (q.ux[d] * pu[5] + q.uy[d] * pu[6]));
         if (!(gnew < wv.node[u].g)) continue;
         relax(static_cast<std::uint32_t>(u), gnew, cur, gnew + h_start(u));
+        // A pushed vertex is often expanded soon: start loading its adjacency.
+        __builtin_prefetch(&G.neighbors[static_cast<std::size_t>(u) * D]);
       }
     }
     return false;
@@ -572,7 +626,7 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
       vertex_path = backward_vertex_astar();
       if (vertex_path) C0 = wv.node[q.s].g;
     } else if (two_phase) {
-      vertex_path = vertex_astar(1.0);
+      vertex_path = run_vertex_astar(1.0);
       if (vertex_path) C0 = wv.node[q.t].g;
     }
     const Eigen::Vector3d p_start = G.positions.row(q.s).transpose();
@@ -590,13 +644,15 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
       // Admissible either way; mixing closed and open vertices can make the
       // backward bound inconsistent, so this loop re-expands a state whose g
       // improves (no closed set).
-      auto h = [&](int v, int k) {
-        double hd = w_dist * q.dist_h(v);
+      // dg, ds: lower bounds D of the path length [m] from v to the goal and
+      // to the start.
+      auto h = [&](int v, int k, double dg, double ds) {
+        double hd = w_dist * dg;
         if (backward) {
           if (wv.node[v].closed) {
             hd = std::max(hd, wv.node[v].g);
           } else {
-            hd = std::max(hd, C0 - w_dist * q.dist_to(v, p_start));
+            hd = std::max(hd, C0 - w_dist * ds);
           }
         } else if (two_phase && wv.node[v].closed) {
           hd = std::max(hd, C0 - wv.node[v].g);
@@ -612,46 +668,77 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
         }
       };
       const std::uint32_t s0 = static_cast<std::uint32_t>(q.s) * kSlots + 8;
-      relax(s0, 0.0, kNone, q.eps > 0 ? h(q.s, 8) : 0.0);
+      relax(s0, 0.0, kNone, q.eps > 0 ? h(q.s, 8, q.dist_h(q.s), 0.0) : 0.0);
       if (q.s == q.t && q.terminal[8] < kInf) relax(GOAL, q.terminal[8], s0, q.terminal[8]);
       const std::uint8_t* masks = G.heading_mask.data();
-      while (!ws.heap.empty()) {
-        const HeapEntry top = heap_pop(ws.heap);
-        const std::uint32_t cur = top.s;
-        if (static_cast<float>(ws.g[cur]) != top.g) continue;  // stale: g improved since the push
-        if (cur == GOAL) {
-          done = true;
-          break;
+      auto search = [&](auto fast_tag) {
+        constexpr bool fast = decltype(fast_tag)::value;
+        const int sx = fast ? q.rec[q.s].ix : 0, sy = fast ? q.rec[q.s].iy : 0;
+        while (!ws.heap.empty()) {
+          const HeapEntry top = heap_pop(ws.heap);
+          const std::uint32_t cur = top.s;
+          if (static_cast<float>(ws.g[cur]) != top.g) continue;  // stale: g improved since the push
+          if (cur == GOAL) {
+            done = true;
+            break;
+          }
+          if (over_limit()) {
+            limit_hit = true;
+            break;
+          }
+          ++expansions;
+          const double gc = ws.g[cur];
+          const int v = static_cast<int>(cur / kSlots), k = static_cast<int>(cur % kSlots);
+          const std::uint8_t mv = masks[v];
+          const double* turn_k = q.turn[k].data();
+          if constexpr (fast) {
+            // v's own record only (graph.hpp SearchRecord); h from cells.
+            const TraversabilityGraph::SearchRecord& r = q.rec[v];
+            const double base = gc + w_t * r.sin_slope;
+            const double bx = w_t * beta * r.uphill_x, by = w_t * beta * r.uphill_y;
+            for (int d = 0; d < 8; ++d) {
+              const int n = r.neighbors[d];
+              if (n < 0) continue;
+              const int kn = q.slot[d];
+              if (mv != 0xFF && !q.turn_allowed(v, k, kn)) continue;
+              const std::uint32_t sn = static_cast<std::uint32_t>(n) * kSlots + kn;
+              const double gnew = base + r.step[d] + w_psi * turn_k[kn] + (q.ux[d] * bx + q.uy[d] * by);
+              if (!(gnew < ws.g[sn])) continue;
+              double f = gnew;
+              if (eps > 0) {
+                const int cx = r.ix + detail::kDx8[d], cy = r.iy + detail::kDy8[d];
+                f += h(n, kn, q.octile_cells(cx, cy, q.gx, q.gy), q.octile_cells(cx, cy, sx, sy));
+              }
+              relax(sn, gnew, cur, f);
+              __builtin_prefetch(&q.rec[n]);
+              __builtin_prefetch(reinterpret_cast<const char*>(&q.rec[n]) + 64);
+              if (n == q.t && q.terminal[kn] < kInf) relax(GOAL, gnew + q.terminal[kn], sn, gnew + q.terminal[kn]);
+            }
+          } else {
+            const double* pv = hot + static_cast<std::size_t>(v) * 8;
+            const double tv = pv[4], wx = pv[5], wy = pv[6];
+            const std::int32_t* nb = &G.neighbors[static_cast<std::size_t>(v) * D];
+            for (int d = 0; d < D; ++d) {
+              const int n = nb[d];
+              if (n < 0) continue;
+              const int kn = q.slot[d] >= 0 ? q.slot[d] : k;
+              if (mv != 0xFF && !q.turn_allowed(v, k, kn)) continue;
+              const std::uint32_t sn = static_cast<std::uint32_t>(n) * kSlots + kn;
+              const double* pn = hot + static_cast<std::size_t>(n) * 8;
+              const double dx = pn[0] - pv[0], dy = pn[1] - pv[1], dz = pn[2] - pv[2];
+              const double len = std::sqrt(dx * dx + dy * dy + dz * dz);
+              const double step =
+                  pn[3] + w_dist * len + w_psi * turn_k[kn] + w_t * (tv + beta * (q.ux[d] * wx + q.uy[d] * wy));
+              const double gnew = gc + step;
+              if (!(gnew < ws.g[sn])) continue;
+              relax(sn, gnew, cur, eps > 0 ? gnew + h(n, kn, q.dist_h(n), q.dist_to(n, p_start)) : gnew);
+              if (n == q.t && q.terminal[kn] < kInf) relax(GOAL, gnew + q.terminal[kn], sn, gnew + q.terminal[kn]);
+            }
+          }
         }
-        if (over_limit()) {
-          limit_hit = true;
-          break;
-        }
-        ++expansions;
-        const double gc = ws.g[cur];
-        const int v = static_cast<int>(cur / kSlots), k = static_cast<int>(cur % kSlots);
-        const double* pv = hot + static_cast<std::size_t>(v) * 8;
-        const double tv = pv[4], wx = pv[5], wy = pv[6];
-        const std::uint8_t mv = masks[v];
-        const std::int32_t* nb = &G.neighbors[static_cast<std::size_t>(v) * D];
-        const double* turn_k = q.turn[k].data();
-        for (int d = 0; d < D; ++d) {
-          const int n = nb[d];
-          if (n < 0) continue;
-          const int kn = q.slot[d] >= 0 ? q.slot[d] : k;
-          if (mv != 0xFF && !q.turn_allowed(v, k, kn)) continue;
-          const std::uint32_t sn = static_cast<std::uint32_t>(n) * kSlots + kn;
-          const double* pn = hot + static_cast<std::size_t>(n) * 8;
-          const double dx = pn[0] - pv[0], dy = pn[1] - pv[1], dz = pn[2] - pv[2];
-          const double len = std::sqrt(dx * dx + dy * dy + dz * dz);
-          const double step =
-              pn[3] + w_dist * len + w_psi * turn_k[kn] + w_t * (tv + beta * (q.ux[d] * wx + q.uy[d] * wy));
-          const double gnew = gc + step;
-          if (!(gnew < ws.g[sn])) continue;
-          relax(sn, gnew, cur, eps > 0 ? gnew + h(n, kn) : gnew);
-          if (n == q.t && q.terminal[kn] < kInf) relax(GOAL, gnew + q.terminal[kn], sn, gnew + q.terminal[kn]);
-        }
-      }
+      };
+      if (q.rec) search(std::true_type{});
+      else search(std::false_type{});
     }
     res.expansions = expansions;
     res.scratch_bytes = ws.bytes() + wv.bytes();
@@ -665,7 +752,7 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
       std::reverse(states.begin(), states.end());
     }
   } else {  // vertex-only A*
-    const bool done = vertex_astar(cfg.heuristic_inflation);
+    const bool done = run_vertex_astar(cfg.heuristic_inflation);
     res.expansions = expansions;
     res.scratch_bytes = wv.bytes();
     if (done) {

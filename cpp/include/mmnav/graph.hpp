@@ -117,11 +117,27 @@ struct TraversabilityGraph {
   /// x, y, z, cost, sin(theta), w_x, w_y, 0 with w = sin(theta) times the
   /// unit uphill direction.  Built by finalize().
   std::vector<double> search_data;
+  /// Derived, ground graphs on the 0.1 m-style lattice only (empty otherwise):
+  /// everything the searches read to expand vertex v, in one 128-byte,
+  /// cache-line-aligned record, so an expansion loads two adjacent lines of
+  /// its own and no graph data of its neighbours.  Built by finalize() when
+  /// kind is Ground, num_dirs is 8 and every vertex sits at its cell centre
+  /// (then the heuristic is computed from the cell indices).
+  struct SearchRecord {
+    double sin_slope = 0.0;          ///< sin(theta) of Eq. 3
+    double uphill_x = 0.0, uphill_y = 0.0;  ///< sin(theta) times the unit uphill xy direction
+    std::int32_t ix = 0, iy = 0;     ///< lattice cell column and row
+    std::int32_t neighbors[8];       ///< = neighbors[v*8 + d]
+    /// cost[n] + config.distance_weight * |p_n - p_v| per direction d: the
+    /// query-independent part of C_base (Eqs. 1-2); +inf where there is no edge.
+    double step[8];
+  };
+  std::vector<SearchRecord> search_records;
   /// Derived: every edge u -> v (direction d) has its reverse v -> u
   /// (direction opposite to d).  Enables the backward phase of heading_astar.
   bool symmetric_edges = false;
 
-  /// Recomputes the derived data (footprint, search_data) from the arrays;
+  /// Recomputes the derived data (footprint, search_data, search_records) from the arrays;
   /// build_graph() and load_graph() call it.  Call it after editing a graph.
   void finalize(bool rebuild_footprint = true);
 
