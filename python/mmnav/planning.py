@@ -141,6 +141,14 @@ def _robot_core(robot: RobotProfile | str) -> Any:
     return robot.to_core()
 
 
+def _graph_path(path: str | os.PathLike[str]) -> str:
+    """``os.fspath(path)``, refusing an embedded NUL (C++ would silently cut the name there)."""
+    p = os.fsdecode(os.fspath(path))
+    if "\0" in p:
+        raise ValueError(f"graph file path must not contain a NUL byte, got {p!r}")
+    return p
+
+
 class TraversabilityGraph:
     """The traversability graph T_G = (V, E) (paper Sec. 2.1).
 
@@ -249,7 +257,7 @@ class TraversabilityGraph:
     # ------------------------------------------------------------------ files
     def save(self, path: str | os.PathLike[str]) -> None:
         """Write the graph to a binary file (format in ``docs/planner.md``)."""
-        _core.save_graph(self._core, os.fspath(path))
+        _core.save_graph(self._core, _graph_path(path))
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> TraversabilityGraph:
@@ -259,7 +267,9 @@ class TraversabilityGraph:
             FileNotFoundError: no such file.
             ValueError: not a graph file, truncated, corrupt (checksum) or inconsistent.
         """
-        p = os.fspath(path)
+        p = _graph_path(path)
+        if os.path.isdir(p):
+            raise ValueError(f"graph file '{p}' is a directory, not a file")
         if not os.path.isfile(p):
             raise FileNotFoundError(f"graph file not found: {p}")
         return cls(_core.load_graph(p))

@@ -107,6 +107,21 @@ def test_regression_controller_config_of_the_wrong_type_is_value_error() -> None
         mmnav.MultiModelPurePursuit(mmnav.RobotProfile.builtin("artaban"), {"lookahead_distance": 0.5})
 
 
+def test_regression_graph_file_nul_path_and_directory(tmp_path: Path) -> None:
+    # save("g\0.graph") silently wrote a file named "g"; load(<a directory>)
+    # said "graph file not found" for a path that exists.
+    planning = pytest.importorskip("mmnav.planning")
+    m = mmnav.build_map(np.column_stack([np.tile(np.arange(0, 1, 0.05), 20), np.repeat(np.arange(0, 1, 0.05), 20),
+                                         np.zeros(400)]), mmnav.RobotProfile.builtin("artaban"))
+    g = planning.build_graph(m, mmnav.RobotProfile.builtin("artaban"))
+    with pytest.raises(ValueError, match="NUL byte"):
+        g.save(str(tmp_path / "g\0.graph"))
+    assert list(tmp_path.iterdir()) == []
+    with pytest.raises(ValueError, match="NUL byte"):
+        planning.TraversabilityGraph.load(str(tmp_path / "g\0.graph"))
+    with pytest.raises(ValueError, match=r"is a directory, not a file"):
+        planning.TraversabilityGraph.load(tmp_path)
+
 # ---------------------------------------------------------------- the catalogue's own cases
 # Each row: an id (named in docs/errors.md), a call, and what it must give:
 # an exception type with a message pattern, or a plan status.
