@@ -67,6 +67,9 @@ void PlannerConfig::validate() const {
 namespace {
 
 constexpr std::uint32_t kNone = 0xFFFFFFFFu;
+// Two cache lines' worth; not forced onto line boundaries (alignas(64) measured
+// ~3 % slower for astar in bench_planner, within run-to-run noise).
+static_assert(sizeof(TraversabilityGraph::SearchRecord) == 128, "a search record is 128 bytes");
 constexpr int kSlots = 9;  // 8 edge headings + "start heading"
 
 /// Is the in-place rotation from heading `from` to `to` [rad] free, judged at

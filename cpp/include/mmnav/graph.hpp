@@ -118,9 +118,9 @@ struct TraversabilityGraph {
   /// unit uphill direction.  Built by finalize().
   std::vector<double> search_data;
   /// Derived, ground graphs on the 0.1 m-style lattice only (empty otherwise):
-  /// everything the searches read to expand vertex v, in one 128-byte,
-  /// cache-line-aligned record, so an expansion loads two adjacent lines of
-  /// its own and no graph data of its neighbours.  Built by finalize() when
+  /// everything the searches read to expand vertex v, in one 128-byte
+  /// record, so an expansion loads its own two to three cache lines and no
+  /// graph data of its neighbours.  Built by finalize() when
   /// kind is Ground, num_dirs is 8 and every vertex sits at its cell centre
   /// (then the heuristic is computed from the cell indices).
   struct SearchRecord {
