@@ -20,7 +20,10 @@ LeakSanitizer as well (tests/sanitize.sh).
 from __future__ import annotations
 
 import gc
+import json
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -79,32 +82,63 @@ def _round(clouds: list[np.ndarray], tmp: Path, counts: dict[str, int]) -> None:
     assert planning.TraversabilityGraph.load(tmp / "g.bin").num_vertices == g.num_vertices
 
 
-def test_rss_growth_over_1000_calls_is_bounded(tmp_path: Path) -> None:
+def _measure_workload(tmp: Path) -> tuple[int, dict[str, int]]:
+    """RSS growth [bytes] over the 1,000-call workload, after the warm-up."""
     clouds = [_terrain(s) for s in range(4)]
     counts = {"build_map": 0, "build_graph": 0, "plan": 0}
     for _ in range(10):  # warm-up
-        _round(clouds, tmp_path, counts)
+        _round(clouds, tmp, counts)
     gc.collect()
     before = rss_bytes()
     counts = {k: 0 for k in counts}
-    samples = []
-    for i in range(ROUNDS):
-        _round(clouds, tmp_path, counts)
-        if i % 10 == 9:
-            gc.collect()
-            samples.append(rss_bytes() - before)
-    growth = rss_bytes() - before
+    for _ in range(ROUNDS):
+        _round(clouds, tmp, counts)
+    gc.collect()
+    return rss_bytes() - before, counts
+
+
+def _measure_kept_maps() -> int:
+    """RSS growth [bytes] while keeping 400 maps alive (a leak by hand)."""
+    cloud = _terrain(0)
+    mmnav.build_map(cloud, ARTABAN, MAP_CONFIG)  # warm-up
+    kept = []
+    before = rss_bytes()
+    for _ in range(400):
+        kept.append(mmnav.build_map(cloud, ARTABAN, MAP_CONFIG))
+    return rss_bytes() - before
+
+
+def _in_fresh_interpreter(what: str, tmp: Path) -> dict:
+    """Runs one measurement in a new Python process.
+
+    RSS is only meaningful in a clean process: inside the full pytest run the
+    allocator already holds hundreds of MiB freed by earlier tests, and new
+    allocations reuse them without growing RSS, which would hide a leak.
+    """
+    out = subprocess.run([sys.executable, __file__, what, str(tmp)], capture_output=True, text=True,
+                         timeout=600, check=False)
+    assert out.returncode == 0, out.stderr
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def test_rss_growth_over_1000_calls_is_bounded(tmp_path: Path) -> None:
+    r = _in_fresh_interpreter("workload", tmp_path)
+    growth, counts = r["growth"], r["counts"]
     assert sum(counts.values()) == 1000
-    print(f"RSS growth over {sum(counts.values())} calls {counts}: {growth / 2**20:.2f} MiB "
-          f"(per 100 calls: {[round(s / 2**20, 2) for s in samples]} MiB)")
+    print(f"RSS growth over {sum(counts.values())} calls {counts}: {growth / 2**20:.2f} MiB")
     assert growth < GROWTH_BOUND, f"RSS grew {growth / 2**20:.1f} MiB over 1,000 calls (bound 16 MiB)"
 
 
 def test_the_leak_check_detects_a_leak(tmp_path: Path) -> None:
     """The measurement can fail: keeping every map alive (a leak by hand) exceeds the bound."""
-    cloud = _terrain(0)
-    kept = []
-    before = rss_bytes()
-    for _ in range(400):
-        kept.append(mmnav.build_map(cloud, ARTABAN, MAP_CONFIG))
-    assert rss_bytes() - before > GROWTH_BOUND
+    growth = _in_fresh_interpreter("kept", tmp_path)["growth"]
+    assert growth > GROWTH_BOUND, f"keeping 400 maps alive grew RSS by only {growth / 2**20:.1f} MiB"
+
+
+if __name__ == "__main__":
+    _what, _tmp = sys.argv[1], Path(sys.argv[2])
+    if _what == "workload":
+        _growth, _counts = _measure_workload(_tmp)
+        print(json.dumps({"growth": _growth, "counts": _counts}))
+    else:
+        print(json.dumps({"growth": _measure_kept_maps()}))

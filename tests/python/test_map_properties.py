@@ -263,16 +263,13 @@ def test_bridge_passage_under_the_deck_is_free(seed: int, noise: float) -> None:
 @pytest.mark.parametrize(("seed", "noise"), BRIDGE_CASES)
 def test_bridge_deck_top_is_mostly_free(seed: int, noise: float) -> None:
     """The upper level exists and is free in bulk (>= 85 % of inner deck points):
-    a guard on the multi-level mechanism; the 95 % target is the xfail below."""
+    a guard on the multi-level mechanism; the 95 % target is the test below."""
     scene, inner, labels = _bridge_inner_labels(seed, noise)
     deck = scene.mask(Part.DECK) & inner
     assert deck.sum() > 300
     assert np.mean(labels[deck] == mmnav.FREE) >= 0.85
 
 
-@pytest.mark.xfail(strict=False, reason="known gap: a deck cell left without a sample makes its deck neighbours see "
-                                        "the floor 1.2 m below as a drop (step); 5-11 % of inner deck points block "
-                                        "on some seeds / with 1 cm noise")
 @pytest.mark.parametrize(("seed", "noise"), BRIDGE_CASES)
 def test_bridge_deck_top_is_free(seed: int, noise: float) -> None:
     """The upper level: the deck top, 0.3 m in from the edges, >= 95 % free."""
@@ -347,7 +344,7 @@ def test_isprs_ground_segmentation_error_rates(sample: str, record_property) -> 
     assert rates["type_I"] + rates["type_II"] < 0.9, rates
 
 
-@pytest.mark.xfail(strict=False, reason="known gap: at 1 pt/m^2 the step check compares ground cells with neighbour "
+@pytest.mark.xfail(strict=True, reason="known gap: at 1 pt/m^2 the step check compares ground cells with neighbour "
                                         "cells holding only vegetation/roof returns, rejecting much of the ground")
 @pytest.mark.parametrize("sample", ["samp11", "samp12"])
 def test_isprs_usable_ground_filter(sample: str) -> None:

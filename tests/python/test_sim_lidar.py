@@ -135,7 +135,9 @@ def test_any_box_returns_lie_on_its_faces(cx: float, cy: float, hx: float, hy: f
     cfg = lidar.LidarConfig(num_azimuth=180, num_ground_beams=32, num_upper_beams=16, range_noise_std=sigma)
     sc = lidar.scan(model, scene.sensor_poses, cfg, seed=seed)
     box_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "box")
-    bound = 6.0 * sigma + 1e-6
+    # 6 sigma of range noise, plus 10 um for the ray arithmetic at ~10 m range
+    # (seen: 5e-6 m on a noise-free floor return).
+    bound = 6.0 * sigma + 1e-5
     on_box = sc.points[sc.geom == box_id]
     if len(on_box):
         assert np.abs(box.signed_distance(on_box)).max() <= bound
