@@ -40,22 +40,23 @@ kind = sys.argv[1]
 robot = mmnav.RobotProfile.builtin("artaban")
 if kind == "build_map":
     rng = np.random.default_rng(0)
-    n = 600_000
-    xy = rng.uniform(0.0, 75.0, (n, 2))
+    n = 1_200_000  # ~1.7 s single-threaded on an idle machine (600k took 0.86 s)
+    xy = rng.uniform(0.0, 106.0, (n, 2))
     pts = np.column_stack([xy, 0.05 * np.sin(xy[:, 0]) + rng.normal(0.0, 0.005, n)])
     cfg = mmnav.TraversabilityConfig(voxel_size=0.0, num_threads=1)
     call = lambda: mmnav.build_map(pts, robot, cfg)
 else:
-    # A 500 x 500 flat grid with the goal walled in: Dijkstra must exhaust
-    # every (vertex, heading) state before it can say "no_path".
-    z = np.zeros((500, 500))
+    # An 800 x 800 flat grid with the goal walled in: Dijkstra must exhaust
+    # every (vertex, heading) state (~5.8 M) before it can say "no_path"
+    # (500 x 500 took only 0.7 s on an idle machine).
+    z = np.zeros((800, 800))
     obstacle = np.zeros_like(z, dtype=bool)
-    obstacle[480:, 480:] = True
-    obstacle[485:495, 485:495] = False
+    obstacle[780:, 780:] = True
+    obstacle[785:795, 785:795] = False
     m = planning.heightmap_to_map(z, resolution=0.1, obstacle=obstacle)
     g = planning.build_graph(m, robot, planning.GraphConfig(num_threads=1, clearance_search_radius=0.3))
     cfg = planning.PlannerConfig(time_limit=120.0)
-    call = lambda: planning.plan(g, [0.55, 0.55, 0.0], [49.0, 49.0, 0.0], algorithm="dijkstra", config=cfg)
+    call = lambda: planning.plan(g, [0.55, 0.55, 0.0], [79.0, 79.0, 0.0], algorithm="dijkstra", config=cfg)
 
 t0 = time.monotonic()
 r = call()
