@@ -8,6 +8,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <sstream>
 #include <string>
 
 namespace mmnav {
@@ -150,6 +151,35 @@ void check_map(const TraversabilityMap& map) {
   if (map.labels.size() != map.points.rows())
     fail("tmap.labels has " + std::to_string(map.labels.size()) + " entries, expected one per point (" +
          std::to_string(map.points.rows()) + ")");
+}
+
+std::string format_point(const Eigen::Vector3d& p) {
+  std::ostringstream o;
+  o.precision(6);
+  o << "(" << p.x() << ", " << p.y() << ", " << p.z() << ")";
+  return o.str();
+}
+
+void validate_query(const Eigen::Vector3d& start, const Eigen::Vector3d& goal,
+                    std::optional<double> start_heading, std::optional<double> goal_heading) {
+  if (!start.allFinite()) validation::fail("start must be finite [m], got " + format_point(start));
+  if (!goal.allFinite()) validation::fail("goal must be finite [m], got " + format_point(goal));
+  if (start_heading && !std::isfinite(*start_heading))
+    validation::fail("start_heading must be finite [rad], got " + std::to_string(*start_heading));
+  if (goal_heading && !std::isfinite(*goal_heading))
+    validation::fail("goal_heading must be finite [rad], got " + std::to_string(*goal_heading));
+}
+
+std::string snap_failure_message(const char* which, const Eigen::Vector3d& p, double d, int num_vertices,
+                                 double snap_tolerance) {
+  std::ostringstream o;
+  o.precision(4);
+  o << which << " " << format_point(p) << " is ";
+  if (num_vertices == 0)
+    o << "not on valid terrain: the graph is empty";
+  else
+    o << d << " m from the nearest valid vertex (snap_tolerance " << snap_tolerance << " m)";
+  return o.str();
 }
 
 }  // namespace detail

@@ -10,6 +10,8 @@
 #include <cmath>
 #include <cstdint>
 #include <limits>
+#include <optional>
+#include <string>
 #include <vector>
 
 namespace mmnav::detail {
@@ -80,5 +82,18 @@ TraversabilityGraph build_aerial_graph(const TraversabilityMap& map, const Robot
 
 /// Builds the cell -> vertex CSR from vertex_cell (sorted by cell).
 void build_cell_index(TraversabilityGraph& g);
+
+/// "(x, y, z)" with 6 significant digits, for messages.
+std::string format_point(const Eigen::Vector3d& p);
+
+/// The misuse checks every planner shares: throws std::invalid_argument when
+/// start/goal [m] or a given heading [rad] is not finite.
+void validate_query(const Eigen::Vector3d& start, const Eigen::Vector3d& goal,
+                    std::optional<double> start_heading, std::optional<double> goal_heading);
+
+/// Status message for an endpoint ("start"/"goal") that snapped to no vertex:
+/// names the point and its distance `d` [m] to the nearest valid vertex.
+std::string snap_failure_message(const char* which, const Eigen::Vector3d& p, double d, int num_vertices,
+                                 double snap_tolerance);
 
 }  // namespace mmnav::detail

@@ -433,18 +433,7 @@ PlanResult plan_ompl(const TraversabilityGraph& G, const Eigen::Vector3d& start,
   const std::string space_name = ompl_state_space(G, cfg);
   const double radius = (space_name == "dubins" || space_name == "reeds_shepp") ? ompl_turning_radius(G.robot, cfg)
                                                                                  : 0.0;
-  auto fmt_point = [](const Eigen::Vector3d& p) {
-    std::ostringstream o;
-    o.precision(6);
-    o << "(" << p.x() << ", " << p.y() << ", " << p.z() << ")";
-    return o.str();
-  };
-  if (!start.allFinite()) validation::fail("start must be finite [m], got " + fmt_point(start));
-  if (!goal.allFinite()) validation::fail("goal must be finite [m], got " + fmt_point(goal));
-  if (start_heading && !std::isfinite(*start_heading))
-    validation::fail("start_heading must be finite [rad], got " + std::to_string(*start_heading));
-  if (goal_heading && !std::isfinite(*goal_heading))
-    validation::fail("goal_heading must be finite [rad], got " + std::to_string(*goal_heading));
+  detail::validate_query(start, goal, start_heading, goal_heading);
   init_ompl_once(cfg.seed);
 
   PlanResult res;
@@ -457,14 +446,7 @@ PlanResult plan_ompl(const TraversabilityGraph& G, const Eigen::Vector3d& start,
     return res;
   };
   auto snap_message = [&](const char* which, const Eigen::Vector3d& p, double d) {
-    std::ostringstream o;
-    o.precision(4);
-    o << which << " " << fmt_point(p) << " is ";
-    if (V == 0)
-      o << "not on valid terrain: the graph is empty";
-    else
-      o << d << " m from the nearest valid vertex (snap_tolerance " << pcfg.snap_tolerance << " m)";
-    return o.str();
+    return detail::snap_failure_message(which, p, d, V, pcfg.snap_tolerance);
   };
   double ds = kInf, dg = kInf;
   res.start_vertex = G.nearest_vertex(start, pcfg.snap_tolerance, &ds);

@@ -315,18 +315,7 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
   const bool heading_search = algorithm == "heading_astar" || algorithm == "dijkstra";
   if (!heading_search && algorithm != "astar")
     validation::fail("algorithm must be one of 'heading_astar', 'astar', 'dijkstra', got '" + algorithm + "'");
-  auto fmt_point = [](const Eigen::Vector3d& p) {
-    std::ostringstream o;
-    o.precision(6);
-    o << "(" << p.x() << ", " << p.y() << ", " << p.z() << ")";
-    return o.str();
-  };
-  if (!start.allFinite()) validation::fail("start must be finite [m], got " + fmt_point(start));
-  if (!goal.allFinite()) validation::fail("goal must be finite [m], got " + fmt_point(goal));
-  if (start_heading && !std::isfinite(*start_heading))
-    validation::fail("start_heading must be finite [rad], got " + std::to_string(*start_heading));
-  if (goal_heading && !std::isfinite(*goal_heading))
-    validation::fail("goal_heading must be finite [rad], got " + std::to_string(*goal_heading));
+  detail::validate_query(start, goal, start_heading, goal_heading);
 
   PlanResult res;
   res.algorithm = algorithm;
@@ -335,14 +324,7 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
 
   // Snap the endpoints.
   auto snap_message = [&](const char* which, const Eigen::Vector3d& p, double d) {
-    std::ostringstream o;
-    o.precision(4);
-    o << which << " " << fmt_point(p) << " is ";
-    if (V == 0)
-      o << "not on valid terrain: the graph is empty";
-    else
-      o << d << " m from the nearest valid vertex (snap_tolerance " << cfg.snap_tolerance << " m)";
-    return o.str();
+    return detail::snap_failure_message(which, p, d, V, cfg.snap_tolerance);
   };
   double ds = kInf, dg = kInf;
   res.start_vertex = G.nearest_vertex(start, cfg.snap_tolerance, &ds);
