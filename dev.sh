@@ -1,7 +1,10 @@
 #!/usr/bin/env bash
 # mmnav developer entry point.  On a fresh Debian 12 machine:
 #   ./dev.sh demo    install what is missing, build, run the demo (writes out/demo/)
-#   ./dev.sh test    install what is missing, build, run every test (ctest + pytest)
+#   ./dev.sh test    install what is missing, build, run every test: ctest, pytest,
+#                    the C++ suite under ASan/LSan/UBSan (tests/sanitize.sh) and
+#                    reproducible fuzzing of the cloud loaders (tests/fuzz.sh)
+#   ./dev.sh test --quick   ctest and pytest only (the inner development loop)
 #   ./dev.sh build   install what is missing and build only
 # Debian packages are installed with apt (--no-install-recommends, via sudo
 # when not root); Python packages go into the virtual environment .venv/.
@@ -87,6 +90,12 @@ case "$cmd" in
     ctest --test-dir "$BUILD_DIR" --output-on-failure --no-tests=error -j "$CMAKE_BUILD_PARALLEL_LEVEL"
     log "running the Python tests (pytest)"
     MUJOCO_GL=${MUJOCO_GL:-egl} "$VENV/bin/python" -m pytest -q tests/python
+    if [ "${2:-}" != "--quick" ]; then
+      log "running the C++ tests under sanitizers (tests/sanitize.sh)"
+      tests/sanitize.sh
+      log "fuzzing the cloud loaders (tests/fuzz.sh)"
+      MMNAV_VENV="$VENV" tests/fuzz.sh
+    fi
     ;;
   demo)
     install_apt; setup_venv; build
@@ -94,5 +103,5 @@ case "$cmd" in
     MUJOCO_GL=${MUJOCO_GL:-egl} "$VENV/bin/python" -m mmnav demo "$@"
     ;;
   *)
-    echo "usage: ./dev.sh {demo|test|build}" >&2; exit 2 ;;
+    echo "usage: ./dev.sh {demo|test [--quick]|build}" >&2; exit 2 ;;
 esac

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Bounded coverage-guided fuzzing of the cloud loaders (CI runs it after the
-# tests).  Three targets, each for MMNAV_FUZZ_SECONDS (default 60) seconds:
+# Bounded coverage-guided fuzzing of the cloud loaders (part of ./dev.sh test).
+# Three targets:
 #   fuzz_pcd, fuzz_ply  libFuzzer + ASan/UBSan on the C++ readers
 #                       (fuzz/fuzz_cloud_io.cpp, built by fuzz/build.sh)
 #   load_cloud          atheris on mmnav.load_cloud (npy, xyz/txt/csv and,
@@ -10,12 +10,23 @@
 # undocumented exception, timeout (> 10 s per input) or out-of-memory
 # (> 2 GiB) fails this script; the input that caused it is kept under
 # $OUT/artifacts/ and printed (base64) so it can become a regression test.
-# Usage: tests/fuzz.sh            (env: MMNAV_VENV, MMNAV_FUZZ_SECONDS, MMNAV_FUZZ_DIR)
+# Two modes:
+#   default       reproducible: a fixed seed (MMNAV_FUZZ_SEED, 1) and a fixed
+#                 number of executions per target (MMNAV_FUZZ_RUNS: 300000 for
+#                 the C++ targets, a tenth of it for the slower Python one), so
+#                 a run that passes here passes in CI, and a finding reproduces.
+#                 About 20 s per C++ target, 40 s for the Python one.
+#   exploration   MMNAV_FUZZ_SECONDS=N: N seconds per target from a random
+#                 seed, to look for new findings; keep what it finds as a
+#                 regression test and as a seed in fuzz/corpus/.
+# Usage: tests/fuzz.sh   (env: MMNAV_VENV, MMNAV_FUZZ_SEED, MMNAV_FUZZ_RUNS, MMNAV_FUZZ_SECONDS, MMNAV_FUZZ_DIR)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ROOT=$(pwd)
 VENV=${MMNAV_VENV:-$ROOT/.venv}
-SECONDS_PER_TARGET=${MMNAV_FUZZ_SECONDS:-60}
+SECONDS_PER_TARGET=${MMNAV_FUZZ_SECONDS:-}
+RUNS=${MMNAV_FUZZ_RUNS:-300000}
+SEED=${MMNAV_FUZZ_SEED:-1}
 OUT=${MMNAV_FUZZ_DIR:-$ROOT/build/fuzz}
 log() { printf '\033[1m[fuzz]\033[0m %s\n' "$*" >&2; }
 
@@ -27,18 +38,25 @@ fi
 
 rm -rf "$OUT/work" "$OUT/artifacts"
 mkdir -p "$OUT/artifacts"
-COMMON=(-max_total_time="$SECONDS_PER_TARGET" -timeout=10 -rss_limit_mb=2048 -max_len=65536
-        -print_final_stats=1 -artifact_prefix="$OUT/artifacts/")
+COMMON=(-timeout=10 -rss_limit_mb=2048 -max_len=65536 -print_final_stats=1 -artifact_prefix="$OUT/artifacts/")
+budget() {  # the per-target limits: runs -> the libFuzzer flags of this mode
+  if [ -n "$SECONDS_PER_TARGET" ]; then
+    echo "-max_total_time=$SECONDS_PER_TARGET"
+  else  # fixed work; the time cap only guards against a machine far slower than ours
+    echo "-seed=$SEED -runs=$1 -max_total_time=600"
+  fi
+}
 total=0
 failed=0
 
 run_target() {  # label corpus-dir command...
-  local label=$1 corpus=$2; shift 2
+  local label=$1 corpus=$2 runs=$3; shift 3
   local logf="$OUT/$label.log"
-  log "fuzzing $label for ${SECONDS_PER_TARGET} s"
+  local limits
+  read -r -a limits <<<"$(budget "$runs")"
+  log "fuzzing $label: ${limits[*]}"
   local rc=0
-  "$@" "$corpus" "${COMMON[@]}" >"$logf" 2>&1 || rc=$?
-  local runs
+  "$@" "$corpus" "${COMMON[@]}" "${limits[@]}" >"$logf" 2>&1 || rc=$?
   runs=$(grep -Eo 'stat::number_of_executed_units: *[0-9]+' "$logf" | grep -Eo '[0-9]+$' | tail -1 || true)
   runs=${runs:-0}
   total=$((total + runs))
@@ -55,7 +73,7 @@ run_target() {  # label corpus-dir command...
 for fmt in pcd ply; do
   mkdir -p "$OUT/work/$fmt"
   cp "$ROOT/fuzz/corpus/$fmt/"* "$OUT/work/$fmt/"
-  run_target "fuzz_$fmt" "$OUT/work/$fmt" "$OUT/fuzz_$fmt"
+  run_target "fuzz_$fmt" "$OUT/work/$fmt" "$RUNS" "$OUT/fuzz_$fmt"
 done
 
 # atheris target: the first byte of an input picks the extension (the order
@@ -68,7 +86,7 @@ src, dst = pathlib.Path(sys.argv[1]), pathlib.Path(sys.argv[2])
 for f in sorted(src.glob("*/*")):
     (dst / (f.parent.name + "_" + f.name)).write_bytes(bytes([order.index(f.suffix.lower())]) + f.read_bytes())
 PY
-run_target load_cloud "$OUT/work/py" "$VENV/bin/python" "$ROOT/fuzz/fuzz_load_cloud.py"
+run_target load_cloud "$OUT/work/py" $((RUNS / 10)) "$VENV/bin/python" "$ROOT/fuzz/fuzz_load_cloud.py"
 
 log "total: $total executions over 3 targets"
 if [ "$failed" -ne 0 ]; then

@@ -340,6 +340,47 @@ PcdHeader parse_pcd_header(const std::string& path, const std::string& head, std
   return h;
 }
 
+/// PCL's header parser does not stop at the DATA line: it goes on reading
+/// lines, skipping empty ones and '#' comments, and takes every line whose
+/// first word begins with a header keyword (FIELDS, SIZE, COUNT, POINTS, DATA,
+/// ...) as more header, until the first line that is none of these.  Data
+/// bytes that happen to read "COUNT /4 ..." or "SIZE 4 4 4 4" right after the
+/// DATA line therefore re-declare the fields: PCL then reads garbage or
+/// crashes (found by fuzz_pcd).  This walks the lines after the DATA line the
+/// same way and refuses the file if PCL would read any of them as header.
+/// Costs one line for a real file; only empty and comment lines make it read on.
+void check_no_header_after_data(const std::string& path, const PcdHeader& h) {
+  static constexpr std::string_view kKeywords[] = {"VERSION", "FIELDS", "COLUMNS", "SIZE",   "TYPE", "COUNT",
+                                                   "WIDTH",   "HEIGHT", "VIEWPOINT", "POINTS", "DATA"};
+  std::ifstream in(path, std::ios::binary);
+  if (!in) fail(path, "cannot be opened for reading");
+  in.seekg(static_cast<std::streamoff>(h.data_offset));
+  const auto is_blank = [](int c) { return c == ' ' || c == '\t' || c == '\r' || c == '\v' || c == '\f'; };
+  int line_no = 0;
+  for (;;) {
+    int c = in.get();
+    if (c == EOF) return;
+    ++line_no;
+    if (c == '\n') continue;  // an empty line: PCL skips it
+    while (is_blank(c)) c = in.get();
+    if (c == EOF || c == '\n') return;  // a line of only whitespace ends PCL's header
+    std::string word;  // the first word, up to the longest keyword's length
+    while (c != EOF && c != '\n' && !is_blank(c) && word.size() < 9) {
+      word.push_back(static_cast<char>(c));
+      c = in.get();
+    }
+    if (word.front() == '#') {  // a comment: PCL skips the line and reads on
+      if (c != '\n') in.ignore(std::numeric_limits<std::streamsize>::max(), '\n');
+      continue;
+    }
+    for (const std::string_view k : kKeywords)
+      if (std::string_view(word).substr(0, k.size()) == k)
+        fail(path, "PCD data line " + std::to_string(line_no) + " after the DATA line begins with the header keyword " +
+                       std::string(k) + ", which PCL's reader would take as more header and so misread the file (corrupt data?)");
+    return;  // the first line PCL does not take as header: the data begins here
+  }
+}
+
 void check_pcd_ascii_body(const std::string& path, const PcdHeader& h, std::uint64_t file_size) {
   const std::string body = read_bytes(path, h.data_offset, file_size - h.data_offset);
   std::uint64_t tokens_per_line = 0;
@@ -627,6 +668,7 @@ Points3 read_pcd(const std::string& path) {
   if (h.points == 0) return Points3(0, 3);
   if (h.points > kMaxPoints / std::max<std::uint64_t>(h.point_size, 1))
     fail(path, "PCD declares an impossible size: POINTS " + std::to_string(h.points));
+  check_no_header_after_data(path, h);
   if (h.encoding == PcdEncoding::Ascii)
     check_pcd_ascii_body(path, h, file_size);
   else

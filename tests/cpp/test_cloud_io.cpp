@@ -122,3 +122,46 @@ TEST(CloudIo, WriterRefusesMissingDirectory) {
   const std::string path = (scratch("x").parent_path() / "no_dir" / "c.pcd").string();
   EXPECT_NE(message_of([&] { mmnav::write_pcd(path, pts); }).find("does not exist"), std::string::npos);
 }
+
+// Regression, found by fuzz_pcd (libFuzzer, CI run of 2026-12-12): PCL's
+// header parser reads on past the DATA line and takes any line beginning
+// with a header keyword as more header.  Data bytes reading "COUNT /4 4 4 4"
+// made PCL crash (out-of-bounds read); "SIZE 4 4 4 4" made it silently
+// re-declare the fields and return garbage coordinates.  Both are refused
+// now, naming the line; real data after empty or '#' lines still reads.
+TEST(CloudIo, HeaderKeywordsAfterTheDataLineAreRefusedNotMisread) {
+  const std::string header =
+      "# .PCD v0.7\nFIELDS x y z _\nSIZE 4 4 4 1\nTYPE F F F U\nCOUNT 1 1 1 4\n"
+      "WIDTH 2\nHEIGHT 2\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 4\nDATA binary\n";
+  std::string records;  // 4 points (i, i+1, i+2) [m] as float32 + 4 padding bytes
+  for (int i = 0; i < 4; ++i) {
+    for (int k = 0; k < 3; ++k) {
+      const float v = static_cast<float>(3 * i + k);
+      records.append(reinterpret_cast<const char*>(&v), 4);
+    }
+    records.append(4, '\0');
+  }
+  const std::string path = scratch("after_data.pcd").string();
+  const auto write = [&](const std::string& body) {
+    std::ofstream(path, std::ios::binary | std::ios::trunc) << header << body;
+  };
+  // The fuzzer's input, trimmed: PCL crashed on it.
+  write("\nSIZE 4 4 4 4\nTYPE F F F U\nCOUNT /4 4 4 4\n\n1" + std::string(6, '\0'));
+  std::string msg = message_of([&] { mmnav::read_pcd(path); });
+  EXPECT_NE(msg.find("after_data.pcd': PCD data line 2 after the DATA line begins with the header keyword SIZE"),
+            std::string::npos) << msg;
+  // A re-declared SIZE that PCL would silently honour.
+  write("SIZE 4 4 4 4\n" + records);
+  msg = message_of([&] { mmnav::read_pcd(path); });
+  EXPECT_NE(msg.find("line 1 after the DATA line begins with the header keyword SIZE"), std::string::npos) << msg;
+  // Keywords match as prefixes, after comments and blank lines, as in PCL.
+  write("\n# note\n\n  POINTSX 1\n" + records);
+  msg = message_of([&] { mmnav::read_pcd(path); });
+  EXPECT_NE(msg.find("line 4 after the DATA line begins with the header keyword POINTS"), std::string::npos) << msg;
+  // The data itself starts with bytes that are neither: it reads exactly.
+  write(records);
+  const Points3 pts = mmnav::read_pcd(path);
+  ASSERT_EQ(pts.rows(), 4);
+  for (int i = 0; i < 4; ++i)
+    for (int k = 0; k < 3; ++k) EXPECT_EQ(pts(i, k), 3 * i + k);
+}
