@@ -308,7 +308,7 @@ void TraversabilityGraph::check() const {
 std::size_t TraversabilityGraph::memory_bytes() const {
   const std::size_t V = static_cast<std::size_t>(num_vertices());
   return V * (3 * 8 + 8 + 8 + 3 * 8 + 8 + 1 + 4) + neighbors.size() * 4 + search_data.size() * 8 +
-         search_records.size() * sizeof(SearchRecord) +
+         search_records.size() * sizeof(SearchRecord) + search_in.size() * 8 +
          static_cast<std::size_t>(cell_start.size()) * 4 + static_cast<std::size_t>(obstacles.rows()) * 24;
 }
 
@@ -361,6 +361,7 @@ void TraversabilityGraph::finalize(bool rebuild_footprint) {
   // Only for lattice positions: the planner derives the heuristic from the
   // cell indices, so every vertex must sit at its cell centre.
   search_records.clear();
+  search_in.clear();
   bool lattice = kind == GraphKind::Ground && num_dirs == 8 && resolution > 0 && nx > 0 && ny > 0 &&
                  vertex_cell.size() == V && neighbors.size() == static_cast<std::size_t>(V) * 8;
   for (int v = 0; v < V && lattice; ++v) {
@@ -395,6 +396,11 @@ void TraversabilityGraph::finalize(bool rebuild_footprint) {
       }
     }
     if (!lattice) search_records.clear();  // an edge leaves the 8-neighbourhood: no fast path
+  }
+  if (lattice) {
+    search_in.resize(static_cast<std::size_t>(V) * 4);
+    for (std::size_t v = 0; v < static_cast<std::size_t>(V); ++v)
+      for (int k = 0; k < 4; ++k) search_in[v * 4 + k] = search_data[v * 8 + 3 + k];
   }
 }
 

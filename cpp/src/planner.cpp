@@ -11,6 +11,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <sstream>
 #include <type_traits>
 
@@ -105,91 +106,139 @@ const TurnTable& turn_table() {
 }
 
 struct HeapEntry {
-  double f;       // g + h
-  float g;        // for tie-breaking only
+  double f;       // priority: g + h
+  float g;        // g when pushed, to recognise a stale entry (the state's g has improved since)
   std::uint32_t s;
 };
-static_assert(sizeof(HeapEntry) == 16, "compact heap entries");
 
-/// 4-ary min-heap of HeapEntry on a vector (shallower than a binary heap:
-/// fewer cache misses per pop).  Lazy deletion: no decrease-key.
-inline bool before(const HeapEntry& a, const HeapEntry& b) {  // a has priority over b
-  if (a.f != b.f) return a.f < b.f;
-  if (a.g != b.g) return a.g > b.g;  // ties: deeper first
-  return a.s < b.s;
-}
-inline void heap_push(std::vector<HeapEntry>& h, const HeapEntry& e) {
-  std::size_t i = h.size();
-  h.push_back(e);
-  while (i > 0) {
-    const std::size_t p = (i - 1) >> 2;
-    if (!before(e, h[p])) break;
-    h[i] = h[p];
-    i = p;
+/// The searches' priority queue: a radix heap (Ahuja, Mehlhorn, Orlin and
+/// Tarjan 1990) over coarse keys, last-in first-out within a coarse key.
+///
+/// A key f >= 0 orders like its IEEE-754 bit pattern; the pattern's top
+/// 64 - kFineBits bits are its coarse key, which groups keys that agree to
+/// about 2^-(52 - kFineBits) relative (2.4e-4 with kFineBits = 40: 0.03 on a
+/// cost of 130).  Entries of the current (smallest) coarse key sit on a
+/// stack, `now_`; an entry of a larger coarse key c sits in radix bucket
+/// b = index of the highest bit in which c differs from the current one.  A
+/// pop takes the top of the stack; when the stack is empty, the smallest
+/// non-empty bucket is scanned once and redistributed, the entries of its
+/// smallest coarse key becoming the new stack.  Each entry moves a few times
+/// at most, every operation is a vector push or pop, and there is no
+/// sifting.  kFineBits trades moves against out-of-order expansions: on the
+/// issue-3 benchmark 40 re-expands 0.7 % (astar) to 4 % (heading_astar) of
+/// the states and was the fastest of 30 to 42.
+///
+/// Pops come in the order of the coarse keys, not of the keys themselves:
+/// within one coarse key the order is arbitrary.  The searches below are
+/// therefore label-correcting (a state whose g improves after its expansion
+/// is expanded again) and stop only when no entry left can lead to a better
+/// solution, `all_above(best)`; so the result is exactly optimal, whatever
+/// the order inside a coarse key.  A key pushed below the current coarse key
+/// (heading_astar's bound may be inconsistent) joins the stack and is popped
+/// before any larger coarse key: nothing is ever lost.
+class BucketQueue {
+ public:
+  void push(const HeapEntry& e) {
+    const std::uint64_t k = key_bits(e.f);
+    const std::uint64_t c = k >> kFineBits;
+    if (c <= cur_) now_.push_back({k, e.g, e.s});
+    else bucket_[bucket_of(c)].push_back({k, e.g, e.s});
+    ++size_;
   }
-  h[i] = e;
-}
-inline HeapEntry heap_pop(std::vector<HeapEntry>& h) {
-  const HeapEntry top = h[0];
-  const HeapEntry last = h.back();
-  h.pop_back();
-  const std::size_t n = h.size();
-  if (n == 0) return top;
-  std::size_t i = 0;
-  while (true) {
-    const std::size_t c = 4 * i + 1;
-    if (c >= n) break;
-    std::size_t best = c;
-    const std::size_t end = std::min(c + 4, n);
-    for (std::size_t j = c + 1; j < end; ++j)
-      if (before(h[j], h[best])) best = j;
-    if (!before(h[best], last)) break;
-    h[i] = h[best];
-    i = best;
+  HeapEntry pop() {  // requires !empty()
+    if (now_.empty()) refill();
+    const Item it = now_.back();
+    now_.pop_back();
+    --size_;
+    double f;
+    std::memcpy(&f, &it.key, sizeof f);
+    return {f, it.g, it.s};
   }
-  h[i] = last;
-  return top;
-}
+  bool empty() const { return size_ == 0; }
+  /// Every entry left has a key > f: none can reach a goal at a cost below f
+  /// (with an admissible heuristic).
+  bool all_above(double f) const { return now_.empty() && cur_ >= (key_bits(f) >> kFineBits); }
+  void clear() {
+    for (auto& b : bucket_) b.clear();
+    now_.clear();
+    size_ = 0;
+    cur_ = 0;
+  }
+  std::size_t bytes() const {
+    std::size_t n = now_.capacity() * sizeof(Item);
+    for (const auto& b : bucket_) n += b.capacity() * sizeof(Item);
+    return n;
+  }
+
+ private:
+  static constexpr int kFineBits = 40;
+  struct Item {
+    std::uint64_t key;  // bit pattern of f
+    float g;
+    std::uint32_t s;
+  };
+  static std::uint64_t key_bits(double f) {
+    f += 0.0;  // -0.0 -> +0.0
+    std::uint64_t k;
+    std::memcpy(&k, &f, sizeof k);
+    return k;
+  }
+  int bucket_of(std::uint64_t c) const { return 64 - __builtin_clzll(c ^ cur_); }  // c > cur_
+  void refill() {
+    int i = 1;
+    while (bucket_[i].empty()) ++i;
+    std::vector<Item>& src = bucket_[i];
+    std::uint64_t m = src[0].key >> kFineBits;
+    for (const Item& it : src) m = std::min(m, it.key >> kFineBits);
+    cur_ = m;
+    for (const Item& it : src) {
+      const std::uint64_t c = it.key >> kFineBits;
+      if (c == m) now_.push_back(it);
+      else bucket_[bucket_of(c)].push_back(it);
+    }
+    src.clear();
+  }
+  std::array<std::vector<Item>, 64 - kFineBits + 1> bucket_;
+  std::vector<Item> now_;  // entries of coarse key <= cur_ (a stack)
+  std::uint64_t cur_ = 0;  // the current coarse key: every bucketed entry's is larger
+  std::size_t size_ = 0;
+};
+static_assert(sizeof(HeapEntry) == 16, "compact queue entries");
 
 /// Per-thread search buffers, reused across queries.  Invariant between
 /// queries: every g entry is +inf (reset via the touched list).
+#pragma pack(push, 4)
+struct SNode {  // one (vertex, heading) state: g and parent in 12 bytes, one cache line per relaxation
+  double g = kInf;               // best cost so far (+inf = unseen)
+  std::uint32_t parent = kNone;  // predecessor state
+};
+#pragma pack(pop)
+static_assert(sizeof(SNode) == 12, "12-byte state nodes");
 struct Workspace {
-  std::vector<double> g;               // best cost so far per state (+inf = unseen)
-  std::vector<std::uint32_t> parent;   // predecessor state
-  std::vector<std::uint8_t> closed;    // expanded (A* with a consistent h never reopens)
+  std::vector<SNode> node;
   std::vector<std::uint32_t> touched;  // states whose g was set, to reset them
-  std::vector<HeapEntry> heap;         // binary heap with lazy deletion
+  BucketQueue heap;                    // queue with lazy deletion
   void ensure(std::size_t n) {
-    if (g.size() < n) {
-      g.resize(n, kInf);
-      parent.resize(n, kNone);
-      closed.resize(n, 0);
-    }
+    if (node.size() < n) node.resize(n);
   }
   void reset() {
-    for (auto s : touched) {
-      g[s] = kInf;
-      closed[s] = 0;
-    }
+    for (auto s : touched) node[s].g = kInf;
     touched.clear();
     heap.clear();
   }
-  std::size_t bytes() const {
-    return g.capacity() * sizeof(double) + parent.capacity() * 4 + closed.capacity() + touched.capacity() * 4 +
-           heap.capacity() * sizeof(HeapEntry);
-  }
+  std::size_t bytes() const { return node.capacity() * sizeof(SNode) + touched.capacity() * 4 + heap.bytes(); }
 };
 /// Vertex-search buffers: one 16-byte node per vertex, so a relaxation
-/// touches one cache line for g, parent and the closed flag.
+/// touches one cache line for g and parent.
 struct VNode {
   double g = kInf;
   std::uint32_t parent = kNone;
-  std::uint32_t closed = 0;
+  std::uint32_t unused = 0;
 };
 struct VertexWorkspace {
   std::vector<VNode> node;
   std::vector<std::uint32_t> touched;
-  std::vector<HeapEntry> heap;
+  BucketQueue heap;
   void ensure(std::size_t n) {
     if (node.size() < n) node.resize(n);
   }
@@ -199,7 +248,7 @@ struct VertexWorkspace {
     heap.clear();
   }
   std::size_t bytes() const {
-    return node.capacity() * sizeof(VNode) + touched.capacity() * 4 + heap.capacity() * sizeof(HeapEntry);
+    return node.capacity() * sizeof(VNode) + touched.capacity() * 4 + heap.bytes();
   }
 };
 
@@ -373,7 +422,8 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
   // Ground lattice fast path (graph.hpp SearchRecord): the "grid" heuristic
   // from cell indices, the step's c(n) + w_dist * l from the expanded
   // vertex's own record.
-  if (q.grid_h && G.search_records.size() == static_cast<std::size_t>(V) && V > 0) {
+  if (q.grid_h && G.search_records.size() == static_cast<std::size_t>(V) &&
+      G.search_in.size() == static_cast<std::size_t>(V) * 4 && V > 0) {
     q.rec = G.search_records.data();
     q.res = G.resolution;
     q.gx = q.rec[q.t].ix;
@@ -457,55 +507,62 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
     return false;
   };
   const double* hot = q.hot;
+  const double* in = q.rec ? G.search_in.data() : nullptr;
   const double w_dist = q.w_dist, w_psi = q.w_psi, w_t = q.w_terrain, beta = q.beta;
 
+  // All three searches are label-correcting A* over the BucketQueue: a state
+  // is expanded whenever it is popped with its current g (so again if its g
+  // improved after an expansion), an entry whose f cannot beat the best
+  // solution so far, `best`, is dropped, and the search stops once every
+  // entry left has f > best (BucketQueue::all_above).  With an admissible
+  // heuristic `best` is then the optimal cost whatever the order inside a
+  // coarse key (with eps > 1: at most eps times it, as weighted A*).  And
+  // every state s with g*(s) + h(s) < best ends with g(s) = g*(s): its
+  // optimal predecessor had an entry below best, which was expanded.
+
   // A* over vertices only, step cost C_base + C_slope, distance heuristic
-  // times eps.  Returns whether the goal vertex was reached; wv holds g,
-  // parents and the closed set.
+  // times eps.  Returns whether the goal vertex was reached; wv holds g and
+  // parents.
   auto vertex_astar = [&](double eps, auto fast_tag) {
     constexpr bool fast = decltype(fast_tag)::value;
     wv.ensure(static_cast<std::size_t>(V));
+    const double ew = eps * w_dist;
+    double best = kInf;  // g of the goal vertex
     auto relax = [&](std::uint32_t v, double gnew, std::uint32_t par, double f) {
       VNode& nd = wv.node[v];
-      if (gnew < nd.g) {
-        if (nd.g == kInf) wv.touched.push_back(v);
-        nd.g = gnew;
-        nd.parent = par;
-        heap_push(wv.heap, {f, static_cast<float>(gnew), v});
-      }
+      if (nd.g == kInf) wv.touched.push_back(v);
+      nd.g = gnew;
+      nd.parent = par;
+      if (static_cast<int>(v) == q.t) best = gnew;
+      wv.heap.push({f, static_cast<float>(gnew), v});
     };
-    relax(static_cast<std::uint32_t>(q.s), 0.0, kNone, eps * w_dist * q.dist_h(q.s));
-    const double ew = eps * w_dist;
+    relax(static_cast<std::uint32_t>(q.s), 0.0, kNone, ew * q.dist_h(q.s));
     while (!wv.heap.empty()) {
-      const std::uint32_t cur = heap_pop(wv.heap).s;
-      if (wv.node[cur].closed) continue;
-      wv.node[cur].closed = 1;
-      if (static_cast<int>(cur) == q.t) return true;
+      if (best < kInf && wv.heap.all_above(best)) break;
+      const HeapEntry top = wv.heap.pop();
+      if (!(top.f < best)) continue;  // cannot lead to a better goal
+      const std::uint32_t cur = top.s;
+      const double gc = wv.node[cur].g;
+      if (static_cast<float>(gc) != top.g) continue;  // stale: g improved since the push
       if (over_limit()) {
         limit_hit = true;
         return false;
       }
       ++expansions;
       const int v = static_cast<int>(cur);
-      const double gc = wv.node[cur].g;
       if constexpr (fast) {
         // Everything comes from v's own 128-byte record; a neighbour costs
-        // only its 16-byte search node (and nothing when it is closed).
+        // only its 16-byte search node.
         const TraversabilityGraph::SearchRecord& r = q.rec[v];
         const double base = gc + w_t * r.sin_slope;
         const double bx = w_t * beta * r.uphill_x, by = w_t * beta * r.uphill_y;
         for (int d = 0; d < 8; ++d) {
           const int n = r.neighbors[d];
           if (n < 0) continue;
-          VNode& nn = wv.node[n];
-          if (nn.closed) continue;
           const double gnew = base + r.step[d] + (q.ux[d] * bx + q.uy[d] * by);
-          if (!(gnew < nn.g)) continue;
-          if (nn.g == kInf) wv.touched.push_back(static_cast<std::uint32_t>(n));
-          nn.g = gnew;
-          nn.parent = cur;
+          if (!(gnew < wv.node[n].g)) continue;
           const double hn = ew * q.octile_cells(r.ix + detail::kDx8[d], r.iy + detail::kDy8[d], q.gx, q.gy);
-          heap_push(wv.heap, {gnew + hn, static_cast<float>(gnew), static_cast<std::uint32_t>(n)});
+          relax(static_cast<std::uint32_t>(n), gnew, cur, gnew + hn);
           // A pushed vertex is often expanded soon: start loading its record.
           __builtin_prefetch(&q.rec[n]);
           __builtin_prefetch(reinterpret_cast<const char*>(&q.rec[n]) + 64);
@@ -517,62 +574,82 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
         for (int d = 0; d < D; ++d) {
           const int n = nb[d];
           if (n < 0) continue;
-          VNode& nn = wv.node[n];
-          if (nn.closed) continue;
           const double* pn = hot + static_cast<std::size_t>(n) * 8;
           const double dx = pn[0] - pv[0], dy = pn[1] - pv[1], dz = pn[2] - pv[2];
           const double gnew = gc + pn[3] + w_dist * std::sqrt(dx * dx + dy * dy + dz * dz) +
                               w_t * (tv + beta * (q.ux[d] * wx + q.uy[d] * wy));
-          if (!(gnew < nn.g)) continue;
-          if (nn.g == kInf) wv.touched.push_back(static_cast<std::uint32_t>(n));
-          nn.g = gnew;
-          nn.parent = cur;
-          heap_push(wv.heap, {gnew + ew * q.dist_h(n), static_cast<float>(gnew), static_cast<std::uint32_t>(n)});
+          if (!(gnew < wv.node[n].g)) continue;
+          relax(static_cast<std::uint32_t>(n), gnew, cur, gnew + ew * q.dist_h(n));
         }
       }
     }
-    return false;
+    return best < kInf;
   };
   auto run_vertex_astar = [&](double eps) {
     return q.rec ? vertex_astar(eps, std::true_type{}) : vertex_astar(eps, std::false_type{});
   };
 
   // Backward A* over vertices from the goal towards the start (needs
-  // symmetric edges to enumerate in-edges): wv.node[v].g becomes the exact
-  // vertex-graph cost-to-go d(v) for every closed v.  Returns whether the
+  // symmetric edges to enumerate in-edges), heuristic h_b(v) = w_dist *
+  // D(v, start).  At the end wv.node[v].g = d(v), the exact vertex-graph
+  // cost-to-go, for every v with d(v) + h_b(v) < C0 = wv.node[start].g (see
+  // above), and every other v has d(v) + h_b(v) >= C0.  Returns whether the
   // start was reached.
+  const Eigen::Vector3d p_start = G.positions.row(q.s).transpose();
+  const int sx = q.rec ? q.rec[q.s].ix : 0, sy = q.rec ? q.rec[q.s].iy : 0;
+  auto h_start = [&](int v) { return w_dist * q.dist_to(v, p_start); };
   auto backward_vertex_astar = [&]() {
     wv.ensure(static_cast<std::size_t>(V));
-    const Eigen::Vector3d ps = G.positions.row(q.s).transpose();
-    auto h_start = [&](int v) { return w_dist * q.dist_to(v, ps); };
+    double best = kInf;  // g of the start vertex
     auto relax = [&](std::uint32_t v, double gnew, std::uint32_t par, double f) {
       VNode& nd = wv.node[v];
-      if (gnew < nd.g) {
-        if (nd.g == kInf) wv.touched.push_back(v);
-        nd.g = gnew;
-        nd.parent = par;
-        heap_push(wv.heap, {f, static_cast<float>(gnew), v});
-      }
+      if (nd.g == kInf) wv.touched.push_back(v);
+      nd.g = gnew;
+      nd.parent = par;
+      if (static_cast<int>(v) == q.s) best = gnew;
+      wv.heap.push({f, static_cast<float>(gnew), v});
     };
     relax(static_cast<std::uint32_t>(q.t), 0.0, kNone, h_start(q.t));
     while (!wv.heap.empty()) {
-      const std::uint32_t cur = heap_pop(wv.heap).s;
-      if (wv.node[cur].closed) continue;
-      wv.node[cur].closed = 1;
-      if (static_cast<int>(cur) == q.s) return true;
+      if (best < kInf && wv.heap.all_above(best)) break;
+      const HeapEntry top = wv.heap.pop();
+      if (!(top.f < best)) continue;
+      const std::uint32_t cur = top.s;
+      const double gc = wv.node[cur].g;
+      if (static_cast<float>(gc) != top.g) continue;
       if (over_limit()) {
         limit_hit = true;
         return false;
       }
       ++expansions;
       const int v = static_cast<int>(cur);
-      const double gc = wv.node[cur].g;
+      if (q.rec) {
+        const double cv = in[static_cast<std::size_t>(v) * 4];
+        // Ground lattice: the edge u -> v is as long as v -> u, whose
+        // c(u) + w_dist * l is v's own record's step[e]; u's 32 bytes of
+        // search_in give c(u) and the slope at u.  h from the cell indices.
+        const TraversabilityGraph::SearchRecord& r = q.rec[v];
+        for (int e = 0; e < 8; ++e) {
+          const int u = r.neighbors[e];
+          if (u < 0) continue;
+          const int d = q.opp[e];
+          const double* pu = in + static_cast<std::size_t>(u) * 4;  // c, sin, w_x, w_y
+          const double gnew =
+              gc + (r.step[e] - pu[0] + cv) + w_t * (pu[1] + beta * (q.ux[d] * pu[2] + q.uy[d] * pu[3]));
+          if (!(gnew < wv.node[u].g)) continue;
+          const double hu = w_dist * q.octile_cells(r.ix + detail::kDx8[e], r.iy + detail::kDy8[e], sx, sy);
+          relax(static_cast<std::uint32_t>(u), gnew, cur, gnew + hu);
+          __builtin_prefetch(&q.rec[u]);
+          __builtin_prefetch(reinterpret_cast<const char*>(&q.rec[u]) + 64);
+        }
+        continue;
+      }
       const double* pv = hot + static_cast<std::size_t>(v) * 8;
       const double cv = pv[3];
       const std::int32_t* nb = &G.neighbors[static_cast<std::size_t>(v) * D];
       for (int e = 0; e < D; ++e) {
         const int u = nb[e];  // edge u -> v runs in direction d = opp[e]
-        if (u < 0 || wv.node[u].closed) continue;
+        if (u < 0) continue;
         const int d = q.opp[e];
         // C_slope is evaluated at the edge's source u, so u's record is read
         // anyway; it also gives the edge length (one cache line per u).
@@ -586,7 +663,7 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
         __builtin_prefetch(&G.neighbors[static_cast<std::size_t>(u) * D]);
       }
     }
-    return false;
+    return best < kInf;
   };
 
   // Reconstructed path as (vertex, slot) pairs, start first.
@@ -594,15 +671,14 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
   int goal_slot = -1;
 
   if (heading_search) {
-    // heading_astar, phase 1: the vertex-only A* gives C0, the optimal cost
-    // without heading terms, and g0(v) for the vertices it closed.  Every
-    // heading-state path costs at least its vertex path (turn costs are >= 0
-    // and blocked turns only remove moves), so
-    //   h0(v) = C0 - g0(v) if v was closed, else w_dist * D(v)
-    // is an admissible and consistent cost-to-go bound for the heading
-    // search (the bound used by real-time adaptive A*), much tighter than the
-    // distance alone where obstacle penalties make the path cost exceed it.
-    // If the vertex graph has no path, neither has the heading graph.
+    // heading_astar, phase 1: a vertex-only search gives C0, the optimal
+    // cost without heading terms.  Every heading-state path costs at least
+    // its vertex path (turn costs are >= 0 and blocked turns only remove
+    // moves), so vertex-graph costs bound the heading search's cost-to-go
+    // from below, much more tightly than the distance alone where obstacle
+    // penalties make the path cost exceed it (the bound used by real-time
+    // adaptive A*).  If the vertex graph has no path, neither has the
+    // heading graph.
     bool vertex_path = true;
     double C0 = 0.0;
     const bool two_phase = algorithm == "heading_astar";
@@ -614,42 +690,39 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
       vertex_path = run_vertex_astar(1.0);
       if (vertex_path) C0 = wv.node[q.t].g;
     }
-    const Eigen::Vector3d p_start = G.positions.row(q.s).transpose();
     const std::size_t S = static_cast<std::size_t>(V) * kSlots;
     const std::uint32_t GOAL = static_cast<std::uint32_t>(S);
-    bool done = false;
+    double best = kInf;  // cost of the best goal arrival (GOAL's g)
     if (vertex_path && !limit_hit) {
       ws.ensure(S + 1);
       const double eps = q.eps;
-      // Distance part of h:
-      //  backward phase: closed v -> the exact vertex cost-to-go d(v); any
-      //    other v had d(v) + w_dist*D(v, start) >= C0 when the backward
-      //    search stopped, so max(w_dist*D(v, goal), C0 - w_dist*D(v, start));
-      //  forward phase: closed v -> max(w_dist*D(v, goal), C0 - g0(v)).
-      // Admissible either way; mixing closed and open vertices can make the
-      // backward bound inconsistent, so this loop re-expands a state whose g
-      // improves (no closed set).
-      // dg, ds: lower bounds D of the path length [m] from v to the goal and
-      // to the start.
+      // Distance part of h, from the vertex phase (dg, ds: lower bounds D
+      // of the path length [m] from v to the goal and to the start):
+      //  backward: d(v) where d(v) + w_dist*ds < C0 (exact there), else
+      //    C0 - w_dist*ds (then d(v) + w_dist*ds >= C0);
+      //  forward: C0 - g0(v) for a reached v (g0(v) >= its true cost from
+      //    the start, and C0 <= that + d(v));
+      // each at least w_dist*dg.  Admissible, not always consistent: the
+      // search is label-correcting anyway.
       auto h = [&](int v, int k, double dg, double ds) {
         double hd = w_dist * dg;
+        const double gv = wv.node[v].g;
         if (backward) {
-          if (wv.node[v].closed) {
-            hd = std::max(hd, wv.node[v].g);
-          } else {
-            hd = std::max(hd, C0 - w_dist * ds);
-          }
-        } else if (two_phase && wv.node[v].closed) {
-          hd = std::max(hd, C0 - wv.node[v].g);
+          const double hb = w_dist * ds;
+          hd = std::max(hd, gv + hb < C0 ? gv : C0 - hb);
+        } else if (two_phase && gv < kInf) {
+          hd = std::max(hd, C0 - gv);
         }
         return eps * (hd + q.w_h * q.h_head[k]);
       };
       auto relax = [&](std::uint32_t st, double gnew, std::uint32_t par, double f) {
-        if (gnew < ws.g[st]) {
-          if (ws.g[st] == kInf) ws.touched.push_back(st);
-          ws.g[st] = gnew;
-          ws.parent[st] = par;
-          heap_push(ws.heap, {f, static_cast<float>(gnew), st});
+        SNode& nd = ws.node[st];
+        if (gnew < nd.g) {
+          if (nd.g == kInf) ws.touched.push_back(st);
+          nd.g = gnew;
+          nd.parent = par;
+          if (st == GOAL) best = gnew;
+          ws.heap.push({f, static_cast<float>(gnew), st});
         }
       };
       const std::uint32_t s0 = static_cast<std::uint32_t>(q.s) * kSlots + 8;
@@ -658,21 +731,18 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
       const std::uint8_t* masks = G.heading_mask.data();
       auto search = [&](auto fast_tag) {
         constexpr bool fast = decltype(fast_tag)::value;
-        const int sx = fast ? q.rec[q.s].ix : 0, sy = fast ? q.rec[q.s].iy : 0;
         while (!ws.heap.empty()) {
-          const HeapEntry top = heap_pop(ws.heap);
+          if (best < kInf && ws.heap.all_above(best)) break;
+          const HeapEntry top = ws.heap.pop();
+          if (!(top.f < best)) continue;  // also GOAL itself
           const std::uint32_t cur = top.s;
-          if (static_cast<float>(ws.g[cur]) != top.g) continue;  // stale: g improved since the push
-          if (cur == GOAL) {
-            done = true;
-            break;
-          }
+          const double gc = ws.node[cur].g;
+          if (static_cast<float>(gc) != top.g) continue;  // stale: g improved since the push
           if (over_limit()) {
             limit_hit = true;
             break;
           }
           ++expansions;
-          const double gc = ws.g[cur];
           const int v = static_cast<int>(cur / kSlots), k = static_cast<int>(cur % kSlots);
           const std::uint8_t mv = masks[v];
           const double* turn_k = q.turn[k].data();
@@ -688,7 +758,7 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
               if (mv != 0xFF && !q.turn_allowed(v, k, kn)) continue;
               const std::uint32_t sn = static_cast<std::uint32_t>(n) * kSlots + kn;
               const double gnew = base + r.step[d] + w_psi * turn_k[kn] + (q.ux[d] * bx + q.uy[d] * by);
-              if (!(gnew < ws.g[sn])) continue;
+              if (!(gnew < ws.node[sn].g)) continue;
               double f = gnew;
               if (eps > 0) {
                 const int cx = r.ix + detail::kDx8[d], cy = r.iy + detail::kDy8[d];
@@ -715,7 +785,7 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
               const double step =
                   pn[3] + w_dist * len + w_psi * turn_k[kn] + w_t * (tv + beta * (q.ux[d] * wx + q.uy[d] * wy));
               const double gnew = gc + step;
-              if (!(gnew < ws.g[sn])) continue;
+              if (!(gnew < ws.node[sn].g)) continue;
               relax(sn, gnew, cur, eps > 0 ? gnew + h(n, kn, q.dist_h(n), q.dist_to(n, p_start)) : gnew);
               if (n == q.t && q.terminal[kn] < kInf) relax(GOAL, gnew + q.terminal[kn], sn, gnew + q.terminal[kn]);
             }
@@ -725,14 +795,15 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
       if (q.rec) search(std::true_type{});
       else search(std::false_type{});
     }
+    const bool done = best < kInf && !limit_hit;
     res.expansions = expansions;
     res.scratch_bytes = ws.bytes() + wv.bytes();
     if (done) {
-      std::uint32_t st = ws.parent[GOAL];
+      std::uint32_t st = ws.node[GOAL].parent;
       goal_slot = static_cast<int>(st % kSlots);
       while (st != kNone) {
         states.emplace_back(static_cast<int>(st / kSlots), static_cast<int>(st % kSlots));
-        st = ws.parent[st];
+        st = ws.node[st].parent;
       }
       std::reverse(states.begin(), states.end());
     }

@@ -46,17 +46,18 @@ if kind == "build_map":
     cfg = mmnav.TraversabilityConfig(voxel_size=0.0, num_threads=1)
     call = lambda: mmnav.build_map(pts, robot, cfg)
 else:
-    # An 800 x 800 flat grid with the goal walled in: Dijkstra must exhaust
-    # every (vertex, heading) state (~5.8 M) before it can say "no_path"
-    # (500 x 500 took only 0.7 s on an idle machine).
-    z = np.zeros((800, 800))
+    # A 1400 x 1400 flat grid with the goal walled in: Dijkstra must exhaust
+    # every (vertex, heading) state (~17 M) before it can say "no_path"
+    # (800 x 800 took only 0.5 s on an idle machine once the search queue
+    # became a bucket queue).
+    z = np.zeros((1400, 1400))
     obstacle = np.zeros_like(z, dtype=bool)
-    obstacle[780:, 780:] = True
-    obstacle[785:795, 785:795] = False
+    obstacle[1380:, 1380:] = True
+    obstacle[1385:1395, 1385:1395] = False
     m = planning.heightmap_to_map(z, resolution=0.1, obstacle=obstacle)
     g = planning.build_graph(m, robot, planning.GraphConfig(num_threads=1, clearance_search_radius=0.3))
     cfg = planning.PlannerConfig(time_limit=120.0)
-    call = lambda: planning.plan(g, [0.55, 0.55, 0.0], [79.0, 79.0, 0.0], algorithm="dijkstra", config=cfg)
+    call = lambda: planning.plan(g, [0.55, 0.55, 0.0], [139.0, 139.0, 0.0], algorithm="dijkstra", config=cfg)
 
 t0 = time.monotonic()
 r = call()

@@ -200,6 +200,38 @@ def test_heading_astar_equals_dijkstra_and_explicit_state_brute_force(data) -> N
         assert a.status == "no_path"
 
 
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.data())
+def test_near_ties_finer_than_the_queue_resolution_are_still_exactly_optimal(data) -> None:
+    # Flat ground with sub-millimetre height noise: thousands of paths whose
+    # costs agree to ~1e-6 relative, finer than the search queue's coarse key
+    # (2.4e-4 relative, planner.cpp BucketQueue), so the queue pops them in
+    # no particular order.  The label-correcting searches must still return
+    # the exact optimum of the brute force (a search that stopped at the
+    # first goal it reached fails this).
+    n = data.draw(st.integers(8, 16), label="n")
+    rng = np.random.default_rng(data.draw(st.integers(0, 2**31 - 1), label="seed"))
+    z = rng.uniform(0.0, 3e-4, (n, n))  # [m]: edge lengths differ by ~1e-7 m
+    cfg = GraphConfig(collision_penalty=0.0, slope_weight=data.draw(st.sampled_from([0.0, 1e-4]), label="w_slope"))
+    g = build_graph(heightmap_to_map(z), small_robot(), cfg)
+    # From a corner to the middle of the far side: many lattice-shortest
+    # paths (the corner-to-corner diagonal would be unique), told apart only
+    # by the height noise.
+    s = 0
+    t = int(np.argmin(np.linalg.norm(g.positions[:, :2] - [(n - 0.5) * 0.1, (n // 2 + 0.5) * 0.1], axis=1)))
+    c = PlannerConfig(heading_weight=data.draw(st.sampled_from([0.0, 1e-5]), label="w_psi"),
+                      terrain_weight=data.draw(st.sampled_from([0.0, 1e-3]), label="w_terrain"),
+                      snap_tolerance=1e-6)
+    P = g.positions
+    ref = brute_force(g, s, t, None, None, c)
+    for alg in ("heading_astar", "dijkstra"):
+        r = plan(g, P[s], P[t], algorithm=alg, config=c)
+        assert r.cost == pytest.approx(ref, rel=1e-12), alg
+    if c.heading_weight == 0.0 and c.terrain_weight == 0.0:
+        r = plan(g, P[s], P[t], algorithm="astar", config=c)
+        assert r.cost == pytest.approx(vertex_dijkstra(g, s, t), rel=1e-12)
+
+
 def vertex_dijkstra(g: TraversabilityGraph, s: int, t: int) -> float:
     P, cost = g.positions, g.cost
     w = g._core.config.distance_weight

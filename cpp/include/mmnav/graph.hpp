@@ -133,6 +133,11 @@ struct TraversabilityGraph {
     double step[8];
   };
   std::vector<SearchRecord> search_records;
+  /// Derived, with search_records: (V*4,) c(v), sin(theta), w_x, w_y per
+  /// vertex (as in search_data), 32 bytes a vertex, so the backward phase of
+  /// heading_astar, which reads them for all eight neighbours of each vertex
+  /// it expands, loads two vertices per cache line instead of one.
+  std::vector<double> search_in;
   /// Derived: every edge u -> v (direction d) has its reverse v -> u
   /// (direction opposite to d).  Enables the backward phase of heading_astar.
   bool symmetric_edges = false;
