@@ -229,27 +229,37 @@ struct Workspace {
   std::size_t bytes() const { return node.capacity() * sizeof(SNode) + touched.capacity() * 4 + heap.bytes(); }
 };
 /// Vertex-search buffers: one 16-byte node per vertex, so a relaxation
-/// touches one cache line for g and parent.
+/// touches one cache line for g and parent.  A node belongs to the current
+/// query only if its stamp is the query's epoch (else its g is +inf), so
+/// nothing is reset between queries and no touched list is kept.
 struct VNode {
   double g = kInf;
   std::uint32_t parent = kNone;
-  std::uint32_t unused = 0;
+  std::uint32_t stamp = 0;
 };
 struct VertexWorkspace {
   std::vector<VNode> node;
-  std::vector<std::uint32_t> touched;
+  std::uint32_t epoch = 1;
   BucketQueue heap;
   void ensure(std::size_t n) {
     if (node.size() < n) node.resize(n);
   }
+  double g(std::size_t v) const { return node[v].stamp == epoch ? node[v].g : kInf; }
+  /// Sets v's g and parent; returns whether v was new to this query.
+  bool set(std::size_t v, double gv, std::uint32_t parent) {
+    VNode& nd = node[v];
+    const bool fresh = nd.stamp != epoch;
+    nd = {gv, parent, epoch};
+    return fresh;
+  }
   void reset() {
-    for (auto v : touched) node[v] = VNode{};
-    touched.clear();
+    if (++epoch == 0) {  // wrapped after 2^32 queries: clear every stamp once
+      for (auto& nd : node) nd.stamp = 0;
+      epoch = 1;
+    }
     heap.clear();
   }
-  std::size_t bytes() const {
-    return node.capacity() * sizeof(VNode) + touched.capacity() * 4 + heap.bytes();
-  }
+  std::size_t bytes() const { return node.capacity() * sizeof(VNode) + heap.bytes(); }
 };
 
 // Two buffer sets per thread: (vertex, heading) states and plain vertices.
@@ -529,10 +539,7 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
     const double ew = eps * w_dist;
     double best = kInf;  // g of the goal vertex
     auto relax = [&](std::uint32_t v, double gnew, std::uint32_t par, double f) {
-      VNode& nd = wv.node[v];
-      if (nd.g == kInf) wv.touched.push_back(v);
-      nd.g = gnew;
-      nd.parent = par;
+      wv.set(v, gnew, par);
       if (static_cast<int>(v) == q.t) best = gnew;
       wv.heap.push({f, static_cast<float>(gnew), v});
     };
@@ -542,7 +549,7 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
       const HeapEntry top = wv.heap.pop();
       if (!(top.f < best)) continue;  // cannot lead to a better goal
       const std::uint32_t cur = top.s;
-      const double gc = wv.node[cur].g;
+      const double gc = wv.g(cur);
       if (static_cast<float>(gc) != top.g) continue;  // stale: g improved since the push
       if (over_limit()) {
         limit_hit = true;
@@ -560,7 +567,7 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
           const int n = r.neighbors[d];
           if (n < 0) continue;
           const double gnew = base + r.step[d] + (q.ux[d] * bx + q.uy[d] * by);
-          if (!(gnew < wv.node[n].g)) continue;
+          if (!(gnew < wv.g(n))) continue;
           const double hn = ew * q.octile_cells(r.ix + detail::kDx8[d], r.iy + detail::kDy8[d], q.gx, q.gy);
           relax(static_cast<std::uint32_t>(n), gnew, cur, gnew + hn);
           // A pushed vertex is often expanded soon: start loading its record.
@@ -578,7 +585,7 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
           const double dx = pn[0] - pv[0], dy = pn[1] - pv[1], dz = pn[2] - pv[2];
           const double gnew = gc + pn[3] + w_dist * std::sqrt(dx * dx + dy * dy + dz * dz) +
                               w_t * (tv + beta * (q.ux[d] * wx + q.uy[d] * wy));
-          if (!(gnew < wv.node[n].g)) continue;
+          if (!(gnew < wv.g(n))) continue;
           relax(static_cast<std::uint32_t>(n), gnew, cur, gnew + ew * q.dist_h(n));
         }
       }
@@ -591,8 +598,8 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
 
   // Backward A* over vertices from the goal towards the start (needs
   // symmetric edges to enumerate in-edges), heuristic h_b(v) = w_dist *
-  // D(v, start).  At the end wv.node[v].g = d(v), the exact vertex-graph
-  // cost-to-go, for every v with d(v) + h_b(v) < C0 = wv.node[start].g (see
+  // D(v, start).  At the end wv.g(v) = d(v), the exact vertex-graph
+  // cost-to-go, for every v with d(v) + h_b(v) < C0 = wv.g(start) (see
   // above), and every other v has d(v) + h_b(v) >= C0.  Returns whether the
   // start was reached.
   const Eigen::Vector3d p_start = G.positions.row(q.s).transpose();
@@ -602,10 +609,7 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
     wv.ensure(static_cast<std::size_t>(V));
     double best = kInf;  // g of the start vertex
     auto relax = [&](std::uint32_t v, double gnew, std::uint32_t par, double f) {
-      VNode& nd = wv.node[v];
-      if (nd.g == kInf) wv.touched.push_back(v);
-      nd.g = gnew;
-      nd.parent = par;
+      wv.set(v, gnew, par);
       if (static_cast<int>(v) == q.s) best = gnew;
       wv.heap.push({f, static_cast<float>(gnew), v});
     };
@@ -615,7 +619,7 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
       const HeapEntry top = wv.heap.pop();
       if (!(top.f < best)) continue;
       const std::uint32_t cur = top.s;
-      const double gc = wv.node[cur].g;
+      const double gc = wv.g(cur);
       if (static_cast<float>(gc) != top.g) continue;
       if (over_limit()) {
         limit_hit = true;
@@ -636,7 +640,7 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
           const double* pu = in + static_cast<std::size_t>(u) * 4;  // c, sin, w_x, w_y
           const double gnew =
               gc + (r.step[e] - pu[0] + cv) + w_t * (pu[1] + beta * (q.ux[d] * pu[2] + q.uy[d] * pu[3]));
-          if (!(gnew < wv.node[u].g)) continue;
+          if (!(gnew < wv.g(u))) continue;
           const double hu = w_dist * q.octile_cells(r.ix + detail::kDx8[e], r.iy + detail::kDy8[e], sx, sy);
           relax(static_cast<std::uint32_t>(u), gnew, cur, gnew + hu);
           __builtin_prefetch(&q.rec[u]);
@@ -657,7 +661,7 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
         const double dx = pv[0] - pu[0], dy = pv[1] - pu[1], dz = pv[2] - pu[2];
         const double gnew = gc + cv + w_dist * std::sqrt(dx * dx + dy * dy + dz * dz) +
                             w_t * (pu[4] + beta * (q.ux[d] * pu[5] + q.uy[d] * pu[6]));
-        if (!(gnew < wv.node[u].g)) continue;
+        if (!(gnew < wv.g(u))) continue;
         relax(static_cast<std::uint32_t>(u), gnew, cur, gnew + h_start(u));
         // A pushed vertex is often expanded soon: start loading its adjacency.
         __builtin_prefetch(&G.neighbors[static_cast<std::size_t>(u) * D]);
@@ -685,10 +689,10 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
     const bool backward = two_phase && G.symmetric_edges;
     if (backward) {
       vertex_path = backward_vertex_astar();
-      if (vertex_path) C0 = wv.node[q.s].g;
+      if (vertex_path) C0 = wv.g(q.s);
     } else if (two_phase) {
       vertex_path = run_vertex_astar(1.0);
-      if (vertex_path) C0 = wv.node[q.t].g;
+      if (vertex_path) C0 = wv.g(q.t);
     }
     const std::size_t S = static_cast<std::size_t>(V) * kSlots;
     const std::uint32_t GOAL = static_cast<std::uint32_t>(S);
@@ -706,7 +710,7 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
       // search is label-correcting anyway.
       auto h = [&](int v, int k, double dg, double ds) {
         double hd = w_dist * dg;
-        const double gv = wv.node[v].g;
+        const double gv = wv.g(v);
         if (backward) {
           const double hb = w_dist * ds;
           hd = std::max(hd, gv + hb < C0 ? gv : C0 - hb);
