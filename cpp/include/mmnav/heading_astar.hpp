@@ -48,7 +48,10 @@
 // Algorithms:
 //   "heading_astar": A* over (vertex, heading slot) states.
 //   "dijkstra":      the same state space and costs with h = 0; the
-//                    optimality reference (stops once the goal is settled).
+//                    optimality reference.
+// All three run the same label-correcting loop over a bucketed queue
+// (planner.cpp BucketQueue; docs/planner.md "The search loop"): exactly
+// optimal at eps = 1.
 //   "astar":         A* over vertices only (no heading state, so it cannot
 //                    weigh turns); C_base + C_slope per step.  Its result's
 //                    cost is still the full Eq. 6 cost of the path it found,
