@@ -8,6 +8,17 @@
 //   otherwise               -> oriented box checked at the 8 edge headings
 // A coarse Euclidean distance transform of all obstacle points (any z) skips
 // the exact search for vertices that are certainly far from every obstacle.
+//
+// Support (drop-offs): the oriented box at a slot heading must also not
+// overhang a drop, a cell under the box whose ground falls away from the
+// vertex's surface z by more than the robot can step or climb over that
+// distance: the cell has a level below z - a(d) and none in
+// [z - a(d), z + a(d)], with a(d) = max_step + tan(max_slope) * d and d the
+// cell centre's xy distance [m] from the vertex.  So the body stays on a
+// deck, a platform or a ramp instead of hanging over its edge, while stairs
+// and inclines within the limits still carry it.  Cells without any level
+// (no data) count as unknown, not as drops.  A window minimum of every
+// cell's lowest level skips the test where no drop is possible.
 #include "graph_detail.hpp"
 #include "mmnav/footprint.hpp"
 #include "mmnav/validation.hpp"
@@ -91,6 +102,60 @@ TraversabilityGraph build_ground_graph(const TraversabilityMap& map, const Robot
     squared_edt(raster, {static_cast<int>(ry), static_cast<int>(rx)});
   }
 
+  // 3b. Support: per cell its lowest level (+inf without data), and the
+  //     minimum of that over the square window the footprint can reach.
+  const int Wc = static_cast<int>(std::ceil(r_out / std::max(res, 1e-9)));
+  const double tan_slope = std::tan(robot.max_slope);
+  std::vector<double> low(static_cast<std::size_t>(nx) * ny, kInf), low_win;
+  for (int l = 0; l < L; ++l)
+    if (std::isfinite(gr.elevation[l]))
+      low[static_cast<std::size_t>(gr.cell[l])] = std::min(low[static_cast<std::size_t>(gr.cell[l])], gr.elevation[l]);
+  {
+    std::vector<double> rows(low.size(), kInf);  // separable min filter, half-width Wc
+    for (int iy = 0; iy < ny; ++iy)
+      for (int ix = 0; ix < nx; ++ix) {
+        double m = kInf;
+        for (int jx = std::max(0, ix - Wc); jx <= std::min(nx - 1, ix + Wc); ++jx)
+          m = std::min(m, low[static_cast<std::size_t>(iy) * nx + jx]);
+        rows[static_cast<std::size_t>(iy) * nx + ix] = m;
+      }
+    low_win.assign(low.size(), kInf);
+    for (int iy = 0; iy < ny; ++iy)
+      for (int ix = 0; ix < nx; ++ix) {
+        double m = kInf;
+        for (int jy = std::max(0, iy - Wc); jy <= std::min(ny - 1, iy + Wc); ++jy)
+          m = std::min(m, rows[static_cast<std::size_t>(jy) * nx + ix]);
+        low_win[static_cast<std::size_t>(iy) * nx + ix] = m;
+      }
+  }
+  const double half_l = 0.5 * robot.length, half_w = 0.5 * robot.width;
+  // Heading bits (k and k + 4: the box is symmetric) whose box at (x, y)
+  // overhangs no drop for a surface at z [m].
+  auto support_mask = [&](int ix, int iy, double x, double y, double z) {
+    std::uint8_t m = 0xFF;
+    for (int jy = std::max(0, iy - Wc); jy <= std::min(ny - 1, iy + Wc) && m; ++jy)
+      for (int jx = std::max(0, ix - Wc); jx <= std::min(nx - 1, ix + Wc) && m; ++jx) {
+        const int c = jy * nx + jx;
+        if (!(low[static_cast<std::size_t>(c)] < z - robot.max_step)) continue;  // nothing below: no drop
+        double cx, cy;
+        cell_centre(c, cx, cy);
+        const double dx = cx - x, dy = cy - y, d = std::hypot(dx, dy);
+        if (d > r_out) continue;
+        const double a = robot.max_step + tan_slope * d;
+        if (!(low[static_cast<std::size_t>(c)] < z - a)) continue;
+        bool supported = false;
+        for (int u = gr.cell_start[c]; u < gr.cell_start[c + 1] && !supported; ++u)
+          supported = std::abs(gr.elevation[u] - z) <= a;
+        if (supported) continue;
+        for (int k = 0; k < 4; ++k) {
+          const double h = slot_heading(k), ch = std::cos(h), sh = std::sin(h);
+          if (std::abs(dx * ch + dy * sh) <= half_l && std::abs(-dx * sh + dy * ch) <= half_w)
+            m = static_cast<std::uint8_t>(m & ~((1u << k) | (1u << (k + 4))));
+        }
+      }
+    return m;
+  };
+
   // 4. Clearance and heading masks per candidate level.
   auto checker_ptr = std::make_shared<const FootprintChecker>(g.obstacles, robot.length, robot.width, margin,
                                                               res > 0 ? res : 0.1);
@@ -126,6 +191,7 @@ TraversabilityGraph build_ground_graph(const TraversabilityMap& map, const Robot
         if (!checker.collides_fast(x, y, z + lo, z + hi, slot_heading(k)))
           m = static_cast<std::uint8_t>(m | (1u << k) | (1u << (k + 4)));
     }
+    if (m != 0 && z - low_win[static_cast<std::size_t>(c)] > robot.max_step) m &= support_mask(ix, iy, x, y, z);
     mask[l] = m;
   }
 

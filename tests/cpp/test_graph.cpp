@@ -304,7 +304,14 @@ TEST(GroundGraph, BridgeDeckAndPassageAreSeparateLevelsJoinedByTheRamp) {
   RobotProfile r = small_robot();
   r.max_step = 0.1;
   const auto g = build_graph(m, r);
-  EXPECT_EQ(g.num_vertices(), L);
+  // Every level is a vertex, except deck-top cells where the 0.3 m body
+  // overhangs the deck's free end (x = 3 m, a 0.8 m drop) at every heading.
+  EXPECT_LE(g.num_vertices(), L);
+  EXPECT_GE(g.num_vertices(), L - 5);
+  for (int v = 0; v < g.num_vertices(); ++v)
+    if (g.positions(v, 2) > 0.7 && g.positions(v, 0) > 2.0 && g.positions(v, 0) < 2.8) {
+      EXPECT_EQ(g.heading_mask[v] & 0x11, 0x11) << "deck vertex " << v << " lost the headings along the deck";
+    }
   // Two vertices in a deck cell, not joined (0.8 m apart).
   double d;
   const int low = g.nearest_vertex({2.55, 0.75, 0.0}, 0.05, &d), high = g.nearest_vertex({2.55, 0.75, 0.8}, 0.05, &d);
@@ -320,6 +327,65 @@ TEST(GroundGraph, BridgeDeckAndPassageAreSeparateLevelsJoinedByTheRamp) {
     if (n_high >= 0) {
       EXPECT_GT(g.positions(n_high, 2), 0.7);
     }
+  }
+}
+
+TEST(GroundGraph, FootprintNeverOverhangsADropButStairsWithinTheLimitsCarryIt) {
+  // A 0.6 x 0.3 m robot; a 1 m high platform x in [1, 3), y in [1, 2) on a
+  // 4 m x 3 m floor, and a
+  // flight of 0.1 m steps (0.2 m treads) in the same map, x in [1, 2.2),
+  // y in [2.2, 3): within max_step 0.15 m and max_slope 0.5 rad.
+  const double res = 0.1;
+  const int nx = 40, ny = 30;
+  Eigen::MatrixXd z = Eigen::MatrixXd::Zero(ny, nx);
+  auto on_platform = [](double x, double y) { return x >= 1.0 && x < 3.0 && y >= 1.0 && y < 2.0; };
+  for (int iy = 0; iy < ny; ++iy)
+    for (int ix = 0; ix < nx; ++ix) {
+      const double x = (ix + 0.5) * res, y = (iy + 0.5) * res;
+      if (on_platform(x, y)) z(iy, ix) = 1.0;
+      if (y >= 2.2 && x >= 1.0) z(iy, ix) = 0.1 * std::min(6.0, std::floor((x - 1.0) / 0.2) + 1.0);
+    }
+  RobotProfile r = small_robot();
+  r.length = 0.6;  // [m] twice small_robot's, so the rim vertices' bodies reach past the edge
+  r.width = 0.3;
+  r.max_slope = 0.5;
+  const auto g = build_graph(heightmap_to_map(z, Mask(), res, 0.0, 0.0, Points3(0, 3)), r);
+  const double hl = 0.5 * r.length, hw = 0.5 * r.width;
+  int checked = 0, partial = 0;
+  for (int v = 0; v < g.num_vertices(); ++v) {
+    const double vx = g.positions(v, 0), vy = g.positions(v, 1);
+    if (!(g.positions(v, 2) > 0.9 && on_platform(vx, vy))) continue;
+    // Reference: slot k is free iff the box at heading k covers no cell
+    // centre off the platform (all of them 1 m lower: a drop).
+    for (int k = 0; k < 8; ++k) {
+      const double h = k * M_PI / 4, c = std::cos(h), s = std::sin(h);
+      bool overhang = false;
+      for (int iy = 0; iy < ny; ++iy)
+        for (int ix = 0; ix < nx; ++ix) {
+          const double x = (ix + 0.5) * res, y = (iy + 0.5) * res, dx = x - vx, dy = y - vy;
+          if (!on_platform(x, y) && std::abs(dx * c + dy * s) <= hl && std::abs(-dx * s + dy * c) <= hw)
+            overhang = true;
+        }
+      EXPECT_EQ(((g.heading_mask[v] >> k) & 1) != 0, !overhang) << "vertex (" << vx << ", " << vy << ") slot " << k;
+    }
+    ++checked;
+    if (g.heading_mask[v] != 0xFF) ++partial;
+  }
+  EXPECT_GT(checked, 100);
+  EXPECT_GT(partial, 20);  // the rim: free along the edge, blocked across it
+  double d;
+  const int centre = g.nearest_vertex({2.05, 1.55, 1.0}, 0.05, &d);
+  ASSERT_GE(centre, 0);
+  EXPECT_EQ(g.heading_mask[centre], 0xFF);
+  const int rim = g.nearest_vertex({2.05, 1.85, 1.0}, 0.05, &d);  // 0.15 m from the y = 2 edge
+  ASSERT_GE(rim, 0);
+  EXPECT_EQ(g.heading_mask[rim] & 0x11, 0x11);  // along x: the body stays on top
+  EXPECT_EQ(g.heading_mask[rim] & 0x44, 0);     // along y: it would hang over the edge
+  // Mid-flight treads keep every heading: each step is within max_step.
+  for (const double x : {1.35, 1.55, 1.75}) {
+    const int t = g.nearest_vertex({x, 2.65, 0.1 * (std::floor((x - 1.0) / 0.2) + 1.0)}, 0.05, &d);
+    ASSERT_GE(t, 0) << x;
+    EXPECT_EQ(g.heading_mask[t], 0xFF) << x;
   }
 }
 
