@@ -27,6 +27,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 namespace mmnav::detail {
 
@@ -103,32 +104,47 @@ TraversabilityGraph build_ground_graph(const TraversabilityMap& map, const Robot
   }
 
   // 3b. Support: per cell its lowest level (+inf without data), and the
-  //     minimum of that over the square window the footprint can reach.
+  //     minimum of that over the square window the footprint can reach,
+  //     as float rounded down (a lower bound, so the filter below never
+  //     skips a vertex that needs the test; 4 bytes a cell).
   const int Wc = static_cast<int>(std::ceil(r_out / std::max(res, 1e-9)));
   const double tan_slope = std::tan(robot.max_slope);
-  std::vector<double> low(static_cast<std::size_t>(nx) * ny, kInf), low_win;
-  for (int l = 0; l < L; ++l)
-    if (std::isfinite(gr.elevation[l]))
-      low[static_cast<std::size_t>(gr.cell[l])] = std::min(low[static_cast<std::size_t>(gr.cell[l])], gr.elevation[l]);
+  const std::size_t cells = static_cast<std::size_t>(nx) * static_cast<std::size_t>(ny);
+  constexpr float kInfF = std::numeric_limits<float>::infinity();
+  std::vector<float> low_win(cells, kInfF);
   {
-    std::vector<double> rows(low.size(), kInf);  // separable min filter, half-width Wc
+    std::vector<float> low(cells, kInfF);
+    for (int l = 0; l < L; ++l) {
+      const double e = gr.elevation[l];
+      if (!std::isfinite(e)) continue;
+      float f = static_cast<float>(e);
+      if (static_cast<double>(f) > e) f = std::nextafter(f, -kInfF);
+      float& lo_c = low[static_cast<std::size_t>(gr.cell[l])];
+      lo_c = std::min(lo_c, f);
+    }
+    std::vector<float>& rows = low_win;  // separable min filter, half-width Wc: rows first
     for (int iy = 0; iy < ny; ++iy)
       for (int ix = 0; ix < nx; ++ix) {
-        double m = kInf;
+        float m = kInfF;
         for (int jx = std::max(0, ix - Wc); jx <= std::min(nx - 1, ix + Wc); ++jx)
           m = std::min(m, low[static_cast<std::size_t>(iy) * nx + jx]);
         rows[static_cast<std::size_t>(iy) * nx + ix] = m;
       }
-    low_win.assign(low.size(), kInf);
+    low.swap(rows);  // low: the row minima; rows (= low_win) is overwritten next
     for (int iy = 0; iy < ny; ++iy)
       for (int ix = 0; ix < nx; ++ix) {
-        double m = kInf;
+        float m = kInfF;
         for (int jy = std::max(0, iy - Wc); jy <= std::min(ny - 1, iy + Wc); ++jy)
-          m = std::min(m, rows[static_cast<std::size_t>(jy) * nx + ix]);
+          m = std::min(m, low[static_cast<std::size_t>(jy) * nx + ix]);
         low_win[static_cast<std::size_t>(iy) * nx + ix] = m;
       }
   }
   const double half_l = 0.5 * robot.length, half_w = 0.5 * robot.width;
+  double axis_c[4], axis_s[4];
+  for (int k = 0; k < 4; ++k) {
+    axis_c[k] = std::cos(slot_heading(k));
+    axis_s[k] = std::sin(slot_heading(k));
+  }
   // Heading bits (k and k + 4: the box is symmetric) whose box at (x, y)
   // overhangs no drop for a surface at z [m].
   auto support_mask = [&](int ix, int iy, double x, double y, double z) {
@@ -136,22 +152,23 @@ TraversabilityGraph build_ground_graph(const TraversabilityMap& map, const Robot
     for (int jy = std::max(0, iy - Wc); jy <= std::min(ny - 1, iy + Wc) && m; ++jy)
       for (int jx = std::max(0, ix - Wc); jx <= std::min(nx - 1, ix + Wc) && m; ++jx) {
         const int c = jy * nx + jx;
-        if (!(low[static_cast<std::size_t>(c)] < z - robot.max_step)) continue;  // nothing below: no drop
+        double lowest = kInf;  // the cell's lowest level [m]
+        for (int u = gr.cell_start[c]; u < gr.cell_start[c + 1]; ++u)
+          if (std::isfinite(gr.elevation[u])) lowest = std::min(lowest, gr.elevation[u]);
+        if (!(lowest < z - robot.max_step)) continue;  // nothing below: no drop
         double cx, cy;
         cell_centre(c, cx, cy);
         const double dx = cx - x, dy = cy - y, d = std::hypot(dx, dy);
         if (d > r_out) continue;
         const double a = robot.max_step + tan_slope * d;
-        if (!(low[static_cast<std::size_t>(c)] < z - a)) continue;
+        if (!(lowest < z - a)) continue;
         bool supported = false;
         for (int u = gr.cell_start[c]; u < gr.cell_start[c + 1] && !supported; ++u)
           supported = std::abs(gr.elevation[u] - z) <= a;
         if (supported) continue;
-        for (int k = 0; k < 4; ++k) {
-          const double h = slot_heading(k), ch = std::cos(h), sh = std::sin(h);
-          if (std::abs(dx * ch + dy * sh) <= half_l && std::abs(-dx * sh + dy * ch) <= half_w)
+        for (int k = 0; k < 4; ++k)
+          if (std::abs(dx * axis_c[k] + dy * axis_s[k]) <= half_l && std::abs(-dx * axis_s[k] + dy * axis_c[k]) <= half_w)
             m = static_cast<std::uint8_t>(m & ~((1u << k) | (1u << (k + 4))));
-        }
       }
     return m;
   };
@@ -191,7 +208,8 @@ TraversabilityGraph build_ground_graph(const TraversabilityMap& map, const Robot
         if (!checker.collides_fast(x, y, z + lo, z + hi, slot_heading(k)))
           m = static_cast<std::uint8_t>(m | (1u << k) | (1u << (k + 4)));
     }
-    if (m != 0 && z - low_win[static_cast<std::size_t>(c)] > robot.max_step) m &= support_mask(ix, iy, x, y, z);
+    if (m != 0 && z - static_cast<double>(low_win[static_cast<std::size_t>(c)]) > robot.max_step)
+      m &= support_mask(ix, iy, x, y, z);
     mask[l] = m;
   }
 

@@ -178,7 +178,10 @@ class BucketQueue {
     std::uint32_t s;
   };
   static std::uint64_t key_bits(double f) {
-    f += 0.0;  // -0.0 -> +0.0
+    // Keys are >= 0 up to rounding: a step whose terms cancel (w_dist = 0,
+    // uphill_bias = 1, straight downhill) can leave -1e-17, whose sign bit
+    // would sort it after every positive key.  -0.0 also becomes +0.0.
+    if (!(f > 0.0)) f = 0.0;
     std::uint64_t k;
     std::memcpy(&k, &f, sizeof k);
     return k;
@@ -526,9 +529,12 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
   // solution so far, `best`, is dropped, and the search stops once every
   // entry left has f > best (BucketQueue::all_above).  With an admissible
   // heuristic `best` is then the optimal cost whatever the order inside a
-  // coarse key (with eps > 1: at most eps times it, as weighted A*).  And
-  // every state s with g*(s) + h(s) < best ends with g(s) = g*(s): its
-  // optimal predecessor had an entry below best, which was expanded.
+  // coarse key (with eps > 1: at most eps times it, as weighted A*).  With a
+  // consistent heuristic (the vertex searches' distance bounds), also every
+  // state s with g*(s) + h(s) < best ends with g(s) = g*(s): along its
+  // optimal path every state has g* + h below best, so each one's entry at
+  // its exact g was expanded.  A search that hits max_expansions or
+  // time_limit before that proof reports Limit, even with a path in hand.
 
   // A* over vertices only, step cost C_base + C_slope, distance heuristic
   // times eps.  Returns whether the goal vertex was reached; wv holds g and

@@ -232,6 +232,30 @@ def test_near_ties_finer_than_the_queue_resolution_are_still_exactly_optimal(dat
         assert r.cost == pytest.approx(vertex_dijkstra(g, s, t), rel=1e-12)
 
 
+@pytest.mark.parametrize("direction", [k * math.pi / 4 for k in range(8)])
+def test_steps_that_cancel_to_minus_zero_do_not_end_the_search_early(direction: float) -> None:
+    # Regression (found in review): with w_dist = 0 and uphill_bias = 1 a
+    # step straight downhill costs sin(theta)(1 - 1) = 0, which rounding can
+    # make -1e-17.  The queue orders keys by their bit pattern, where a
+    # negative key sorted after every positive one, so a search could stop
+    # with that entry still queued: dijkstra and astar returned 0.087 on a
+    # plane where going straight downhill costs 0.  Keys are now clamped at 0.
+    n = 20
+    xs = (np.arange(n) + 0.5) * 0.1
+    X, Y = np.meshgrid(xs, xs)
+    z = -0.15 * (X * math.cos(direction) + Y * math.sin(direction))  # downhill along `direction`
+    cfg = GraphConfig(collision_weight=0.0, slope_weight=0.0, distance_weight=0.0, collision_penalty=0.0)
+    g = build_graph(heightmap_to_map(z), small_robot(max_slope=1.0), cfg)
+    c = PlannerConfig(heading_weight=0.0, terrain_weight=1.0, uphill_bias=1.0, goal_heading_weight=0.0,
+                      snap_tolerance=1e-6)
+    P = g.positions
+    for s, t in [(0, g.num_vertices - 1), (g.num_vertices - 1, 0), (n - 1, g.num_vertices - n)]:
+        ref = brute_force(g, s, t, None, None, c)
+        for alg in ("heading_astar", "dijkstra", "astar"):
+            r = plan(g, P[s], P[t], algorithm=alg, config=c)
+            assert r.cost == pytest.approx(ref, rel=1e-9, abs=1e-12), (alg, s, t)
+
+
 def vertex_dijkstra(g: TraversabilityGraph, s: int, t: int) -> float:
     P, cost = g.positions, g.cost
     w = g._core.config.distance_weight
