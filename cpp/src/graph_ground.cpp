@@ -122,22 +122,21 @@ TraversabilityGraph build_ground_graph(const TraversabilityMap& map, const Robot
       float& lo_c = low[static_cast<std::size_t>(gr.cell[l])];
       lo_c = std::min(lo_c, f);
     }
-    std::vector<float>& rows = low_win;  // separable min filter, half-width Wc: rows first
-    for (int iy = 0; iy < ny; ++iy)
-      for (int ix = 0; ix < nx; ++ix) {
-        float m = kInfF;
-        for (int jx = std::max(0, ix - Wc); jx <= std::min(nx - 1, ix + Wc); ++jx)
-          m = std::min(m, low[static_cast<std::size_t>(iy) * nx + jx]);
-        rows[static_cast<std::size_t>(iy) * nx + ix] = m;
-      }
-    low.swap(rows);  // low: the row minima; rows (= low_win) is overwritten next
-    for (int iy = 0; iy < ny; ++iy)
-      for (int ix = 0; ix < nx; ++ix) {
-        float m = kInfF;
-        for (int jy = std::max(0, iy - Wc); jy <= std::min(ny - 1, iy + Wc); ++jy)
-          m = std::min(m, low[static_cast<std::size_t>(jy) * nx + ix]);
-        low_win[static_cast<std::size_t>(iy) * nx + ix] = m;
-      }
+    // Separable min filter of half-width Wc: along x, then along y.
+    auto min_pass = [&](const std::vector<float>& src, std::vector<float>& dst, bool along_x) {
+      const int n = along_x ? nx : ny;
+      for (int iy = 0; iy < ny; ++iy)
+        for (int ix = 0; ix < nx; ++ix) {
+          const int i = along_x ? ix : iy;
+          float m = kInfF;
+          for (int j = std::max(0, i - Wc); j <= std::min(n - 1, i + Wc); ++j)
+            m = std::min(m, src[along_x ? static_cast<std::size_t>(iy) * nx + j : static_cast<std::size_t>(j) * nx + ix]);
+          dst[static_cast<std::size_t>(iy) * nx + ix] = m;
+        }
+    };
+    std::vector<float> row_min(cells);
+    min_pass(low, row_min, true);
+    min_pass(row_min, low_win, false);
   }
   const double half_l = 0.5 * robot.length, half_w = 0.5 * robot.width;
   double axis_c[4], axis_s[4];
