@@ -48,7 +48,9 @@ struct GraphConfig {
   double distance_weight = 1.0;    ///< w_dist of Eq. 1 [cost/m]; also the heuristic's cost per metre
   double slope_weight = 0.2;       ///< w_slope of Eq. 1 [-]
   double collision_penalty = 1.0;  ///< A, the largest soft collision penalty [-]
-  double collision_decay = 0.3;    ///< sigma [m], decay length of the soft penalty
+  /// sigma [m], decay length of the soft penalty (0.3 until 2026-12-12; 0.5
+  /// keeps paths off door frames: docs/simulation.md, "Why sigma = 0.5 m")
+  double collision_decay = 0.5;
   /// [m] obstacles are searched up to this xy distance (at least r_robot);
   /// farther ones give no penalty and the clearance is reported as +inf.
   double clearance_search_radius = 1.0;
