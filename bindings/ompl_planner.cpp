@@ -1,5 +1,6 @@
 // Bindings of cpp/include/mmnav/ompl_planner.hpp.  plan_ompl releases the
 // GIL.  Must run after bind_planner (it adds PlanResult.time_to_first_solution).
+#include "interrupt.hpp"
 #include "mmnav/ompl_planner.hpp"
 
 #include <pybind11/eigen.h>
@@ -37,15 +38,16 @@ void bind_ompl_planner(py::module_& m) {
       [](const mmnav::TraversabilityGraph& g, const Eigen::Vector3d& start, const Eigen::Vector3d& goal,
          std::optional<double> start_heading, std::optional<double> goal_heading, const std::string& algorithm,
          const OmplConfig& config, const mmnav::PlannerConfig& planner) {
-        py::gil_scoped_release release;
-        return mmnav::plan_ompl(g, start, goal, start_heading, goal_heading, algorithm, config, planner);
+        return mmnav_bindings::call_interruptible([&](const mmnav::CancelCheck& cancel) {
+          return mmnav::plan_ompl(g, start, goal, start_heading, goal_heading, algorithm, config, planner, cancel);
+        });
       },
       py::arg("graph"), py::arg("start"), py::arg("goal"), py::arg("start_heading") = py::none(),
       py::arg("goal_heading") = py::none(), py::arg("algorithm") = "ompl:rrtstar", py::arg("config") = OmplConfig(),
       py::arg("planner") = mmnav::PlannerConfig(),
       "OMPL comparison planner ('ompl:rrtstar', 'ompl:bitstar', 'ompl:prmstar', 'ompl:rrtconnect') on the graph's "
       "map with its footprint check; the result's cost is evaluate_path's (Eq. 6). start, goal: float64 (3,) [m]; "
-      "headings [rad] or None. Releases the GIL.");
+      "headings [rad] or None. Releases the GIL; Ctrl-C raises KeyboardInterrupt within milliseconds.");
   m.def("ompl_algorithms", &mmnav::ompl_algorithms, "Names plan_ompl accepts.");
   m.def("ompl_state_space", &mmnav::ompl_state_space, py::arg("graph"), py::arg("config") = OmplConfig(),
         "State space 'auto' resolves to for this graph ('se2', 'dubins', 'reeds_shepp', 'xyz').");

@@ -421,7 +421,8 @@ double ompl_turning_radius(const RobotProfile& r, const OmplConfig& cfg) {
 
 PlanResult plan_ompl(const TraversabilityGraph& G, const Eigen::Vector3d& start, const Eigen::Vector3d& goal,
                      std::optional<double> start_heading, std::optional<double> goal_heading,
-                     const std::string& algorithm, const OmplConfig& cfg, const PlannerConfig& pcfg) {
+                     const std::string& algorithm, const OmplConfig& cfg, const PlannerConfig& pcfg,
+                     const CancelCheck& cancel) {
   using clock = std::chrono::steady_clock;
   const auto t0 = clock::now();
   auto elapsed = [&] { return std::chrono::duration<double>(clock::now() - t0).count(); };
@@ -613,6 +614,12 @@ PlanResult plan_ompl(const TraversabilityGraph& G, const Eigen::Vector3d& start,
 
   const auto deadline = t0 + std::chrono::duration_cast<clock::duration>(std::chrono::duration<double>(cfg.budget));
   const bool stop_first = cfg.stop_at_first_solution;
+  // Cancellation: OMPL evaluates the termination condition in the planner's
+  // loop, on the calling thread for every planner here (PRM*'s solve() polls
+  // it while its roadmap thread grows the graph; that thread sees the latched
+  // result), so the token runs the check on its owner, rate-limited.
+  CancelToken cancel_token(cancel);
+  const ob::PlannerTerminationCondition cancel_ptc([&] { return cancel_token.cancelled(); });
   ob::PlannerStatus st;
   if (prm) {
     // Polled every 1 ms in a thread of its own (PlannerTerminationCondition
@@ -624,12 +631,14 @@ PlanResult plan_ompl(const TraversabilityGraph& G, const Eigen::Vector3d& start,
           return stop_first && have_first.load();
         },
         0.001);
-    st = planner->solve(ptc);
+    st = planner->solve(cancel_token.active() ? ob::plannerOrTerminationCondition(ptc, cancel_ptc) : ptc);
   } else {
-    ob::PlannerTerminationCondition ptc(
-        [&] { return clock::now() >= deadline || (stop_first && have_first.load()); });
+    ob::PlannerTerminationCondition ptc([&] {
+      return clock::now() >= deadline || (stop_first && have_first.load()) || cancel_token.cancelled();
+    });
     st = planner->solve(ptc);
   }
+  if (cancel_token.cancelled()) throw Cancelled();
   const double solve_end = elapsed();
   res.expansions = ctx.checks.load();
 

@@ -372,7 +372,7 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
   if (is_ompl_algorithm(algorithm)) {
     OmplConfig ompl;
     ompl.budget = cfg.time_limit;
-    return plan_ompl(G, start, goal, start_heading, goal_heading, algorithm, ompl, cfg);
+    return plan_ompl(G, start, goal, start_heading, goal_heading, algorithm, ompl, cfg, cancel);
   }
   const bool heading_search = algorithm == "heading_astar" || algorithm == "dijkstra";
   if (!heading_search && algorithm != "astar")

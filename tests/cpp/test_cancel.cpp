@@ -2,6 +2,7 @@
 // checks, latching, and exception safety; plan() and build_map() honour it.
 #include "mmnav/cancel.hpp"
 #include "mmnav/heading_astar.hpp"
+#include "mmnav/ompl_planner.hpp"
 
 #include <gtest/gtest.h>
 
@@ -111,6 +112,33 @@ TEST(CancelPlan, ACancellingCheckStopsEverySearchAndTheNextQueryIsUnaffected) {
     const auto polled = mmnav::plan(g, s, t, std::nullopt, 1.0, algorithm, {}, [] { return false; });
     EXPECT_EQ(polled.cost, reference.cost) << algorithm;
     EXPECT_EQ(polled.vertices, reference.vertices) << algorithm;
+  }
+}
+
+TEST(CancelPlan, OmplPlannersStopWellWithinTheirBudgetWhenCancelled) {
+  // Each OMPL planner with a 5 s budget, asked to stop after 50 ms: it must
+  // throw Cancelled long before its budget (the check is polled through
+  // OMPL's termination condition on this thread).  The goal is walled in, so
+  // no planner can finish early by solving the query.
+  Eigen::MatrixXd z = Eigen::MatrixXd::Zero(120, 120);
+  Eigen::Matrix<std::uint8_t, Eigen::Dynamic, Eigen::Dynamic> wall =
+      Eigen::Matrix<std::uint8_t, Eigen::Dynamic, Eigen::Dynamic>::Zero(120, 120);
+  wall.block(100, 100, 20, 20).setOnes();
+  wall.block(105, 105, 10, 10).setZero();
+  mmnav::RobotProfile r;
+  r.length = 0.3;
+  r.width = 0.15;
+  const auto g = mmnav::build_graph(mmnav::heightmap_to_map(z, wall, 0.1, 0.0, 0.0, mmnav::Points3(0, 3)), r);
+  const Eigen::Vector3d s(0.05, 0.05, 0.0), t(11.0, 11.0, 0.0);
+  mmnav::PlannerConfig cfg;
+  cfg.time_limit = 5.0;  // plan() hands it to OMPL as the budget
+  for (const auto& algorithm : mmnav::ompl_algorithms()) {
+    const auto t0 = std::chrono::steady_clock::now();
+    auto after_50ms = [&] { return std::chrono::steady_clock::now() - t0 > std::chrono::milliseconds(50); };
+    EXPECT_THROW(mmnav::plan(g, s, t, std::nullopt, std::nullopt, algorithm, cfg, after_50ms), mmnav::Cancelled)
+        << algorithm;
+    const double took = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    EXPECT_LT(took, 2.0) << algorithm << " took " << took << " s";
   }
 }
 

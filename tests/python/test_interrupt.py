@@ -1,4 +1,4 @@
-"""Ctrl-C: a long build_map or plan answers SIGINT with KeyboardInterrupt within 0.5 s.
+"""Ctrl-C: a long build_map, plan or OMPL plan answers SIGINT with KeyboardInterrupt within 0.5 s.
 
 The C++ side polls a cancellation check every 2 ms (cpp/include/mmnav/cancel.hpp);
 the binding's check takes the GIL and runs PyErr_CheckSignals()
@@ -45,6 +45,18 @@ if kind == "build_map":
     pts = np.column_stack([xy, 0.05 * np.sin(xy[:, 0]) + rng.normal(0.0, 0.005, n)])
     cfg = mmnav.TraversabilityConfig(voxel_size=0.0, num_threads=1)
     call = lambda: mmnav.build_map(pts, robot, cfg)
+elif kind == "ompl":
+    # RRT* with a 2 s budget towards a walled-in goal: it can never connect,
+    # so it runs for its whole budget (OMPL's termination condition polls
+    # the check, cpp/src/ompl_planner.cpp).
+    z = np.zeros((200, 200))
+    obstacle = np.zeros_like(z, dtype=bool)
+    obstacle[180:, 180:] = True
+    obstacle[185:195, 185:195] = False
+    m = planning.heightmap_to_map(z, resolution=0.1, obstacle=obstacle)
+    g = planning.build_graph(m, robot, planning.GraphConfig(num_threads=1, clearance_search_radius=0.3))
+    cfg = mmnav.OmplConfig(budget=2.0, seed=1)
+    call = lambda: planning.plan(g, [0.55, 0.55, 0.0], [19.0, 19.0, 0.0], algorithm="ompl:rrtstar", config=cfg)
 else:
     # A 1400 x 1400 flat grid with the goal walled in: Dijkstra must exhaust
     # every (vertex, heading) state (~17 M) before it can say "no_path"
@@ -96,7 +108,7 @@ def _run(kind: str, tmp_path: Path) -> tuple[float, float, float, str]:
     return duration, float(t_end) - t_signal, float(t_end) - float(t_start), outcome
 
 
-@pytest.mark.parametrize("kind", ["build_map", "plan"])
+@pytest.mark.parametrize("kind", ["build_map", "plan", "ompl"])
 def test_long_call_answers_sigint_within_half_a_second(kind: str, tmp_path: Path) -> None:
     duration, latency, elapsed, outcome = _run(kind, tmp_path)
     print(f"{kind}: uninterrupted {duration:.2f} s; SIGINT answered after {latency * 1e3:.1f} ms")

@@ -138,8 +138,8 @@ struct PlanResult {
 /// unknown algorithm, an invalid config) throws std::invalid_argument.
 /// `cancel` (optional, cancel.hpp) is polled every ~1000 expansions (at most
 /// every 2 ms) on the calling thread; when it says stop, plan() throws
-/// mmnav::Cancelled.  The OMPL planners do not poll it (their time_limit
-/// bounds them).
+/// mmnav::Cancelled.  The OMPL planners poll it through OMPL's termination
+/// condition (ompl_planner.hpp).
 PlanResult plan(const TraversabilityGraph& graph, const Eigen::Vector3d& start, const Eigen::Vector3d& goal,
                 std::optional<double> start_heading = std::nullopt,
                 std::optional<double> goal_heading = std::nullopt,

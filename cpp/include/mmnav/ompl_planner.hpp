@@ -45,6 +45,7 @@
 #pragma once
 
 #include "mmnav/graph.hpp"
+#include "mmnav/cancel.hpp"
 #include "mmnav/heading_astar.hpp"
 
 #include <cstdint>
@@ -94,10 +95,13 @@ double ompl_turning_radius(const RobotProfile& robot, const OmplConfig& config);
 /// the budget); misuse (unknown algorithm, bad budget, non-finite input, a
 /// radius that cannot be derived) throws std::invalid_argument.  `planner`
 /// supplies the cost weights, the snap tolerance and the goal-heading mode;
-/// the result's cost fields are evaluate_path()'s.
+/// the result's cost fields are evaluate_path()'s.  `cancel` (cancel.hpp) is
+/// polled on the calling thread through OMPL's termination condition, every
+/// few milliseconds while the planner runs; when it says stop, the planner
+/// is ended and plan_ompl() throws mmnav::Cancelled.
 PlanResult plan_ompl(const TraversabilityGraph& graph, const Eigen::Vector3d& start, const Eigen::Vector3d& goal,
                      std::optional<double> start_heading, std::optional<double> goal_heading,
                      const std::string& algorithm, const OmplConfig& config = {},
-                     const PlannerConfig& planner = {});
+                     const PlannerConfig& planner = {}, const CancelCheck& cancel = {});
 
 }  // namespace mmnav
