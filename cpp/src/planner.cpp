@@ -536,6 +536,16 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
   // its exact g was expanded.  A search that hits max_expansions or
   // time_limit before that proof reports Limit, even with a path in hand.
 
+  // The vertex searches' relaxation (g and parent set, entry pushed); `best`
+  // tracks the g of `target`.
+  const auto vertex_relax = [&](int target, double& best) {
+    return [&wv, target, &best](std::uint32_t v, double gnew, std::uint32_t par, double f) {
+      wv.set(v, gnew, par);
+      if (static_cast<int>(v) == target) best = gnew;
+      wv.heap.push({f, static_cast<float>(gnew), v});
+    };
+  };
+
   // A* over vertices only, step cost C_base + C_slope, distance heuristic
   // times eps.  Returns whether the goal vertex was reached; wv holds g and
   // parents.
@@ -544,11 +554,7 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
     wv.ensure(static_cast<std::size_t>(V));
     const double ew = eps * w_dist;
     double best = kInf;  // g of the goal vertex
-    auto relax = [&](std::uint32_t v, double gnew, std::uint32_t par, double f) {
-      wv.set(v, gnew, par);
-      if (static_cast<int>(v) == q.t) best = gnew;
-      wv.heap.push({f, static_cast<float>(gnew), v});
-    };
+    const auto relax = vertex_relax(q.t, best);
     relax(static_cast<std::uint32_t>(q.s), 0.0, kNone, ew * q.dist_h(q.s));
     while (!wv.heap.empty()) {
       if (best < kInf && wv.heap.all_above(best)) break;
@@ -614,11 +620,7 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
   auto backward_vertex_astar = [&]() {
     wv.ensure(static_cast<std::size_t>(V));
     double best = kInf;  // g of the start vertex
-    auto relax = [&](std::uint32_t v, double gnew, std::uint32_t par, double f) {
-      wv.set(v, gnew, par);
-      if (static_cast<int>(v) == q.s) best = gnew;
-      wv.heap.push({f, static_cast<float>(gnew), v});
-    };
+    const auto relax = vertex_relax(q.s, best);
     relax(static_cast<std::uint32_t>(q.t), 0.0, kNone, h_start(q.t));
     while (!wv.heap.empty()) {
       if (best < kInf && wv.heap.all_above(best)) break;

@@ -38,6 +38,20 @@ from mmnav import planning
 
 kind = sys.argv[1]
 robot = mmnav.RobotProfile.builtin("artaban")
+
+
+def walled_goal_graph(n):
+    # An n x n flat grid at 0.1 m whose far corner is walled in, so no search
+    # can reach its centre, the goal (returned as (x, y, 0) [m]).
+    z = np.zeros((n, n))
+    obstacle = np.zeros_like(z, dtype=bool)
+    obstacle[n - 20:, n - 20:] = True
+    obstacle[n - 15:n - 5, n - 15:n - 5] = False
+    m = planning.heightmap_to_map(z, resolution=0.1, obstacle=obstacle)
+    g = planning.build_graph(m, robot, planning.GraphConfig(num_threads=1, clearance_search_radius=0.3))
+    return g, [0.1 * (n - 10), 0.1 * (n - 10), 0.0]
+
+
 if kind == "build_map":
     rng = np.random.default_rng(0)
     n = 1_200_000  # ~1.7 s single-threaded on an idle machine (600k took 0.86 s)
@@ -46,30 +60,19 @@ if kind == "build_map":
     cfg = mmnav.TraversabilityConfig(voxel_size=0.0, num_threads=1)
     call = lambda: mmnav.build_map(pts, robot, cfg)
 elif kind == "ompl":
-    # RRT* with a 2 s budget towards a walled-in goal: it can never connect,
-    # so it runs for its whole budget (OMPL's termination condition polls
-    # the check, cpp/src/ompl_planner.cpp).
-    z = np.zeros((200, 200))
-    obstacle = np.zeros_like(z, dtype=bool)
-    obstacle[180:, 180:] = True
-    obstacle[185:195, 185:195] = False
-    m = planning.heightmap_to_map(z, resolution=0.1, obstacle=obstacle)
-    g = planning.build_graph(m, robot, planning.GraphConfig(num_threads=1, clearance_search_radius=0.3))
+    # RRT* with a 2 s budget towards the walled-in goal: it can never
+    # connect, so it runs for its whole budget (OMPL's termination condition
+    # polls the check, cpp/src/ompl_planner.cpp).
+    g, goal = walled_goal_graph(200)
     cfg = mmnav.OmplConfig(budget=2.0, seed=1)
-    call = lambda: planning.plan(g, [0.55, 0.55, 0.0], [19.0, 19.0, 0.0], algorithm="ompl:rrtstar", config=cfg)
+    call = lambda: planning.plan(g, [0.55, 0.55, 0.0], goal, algorithm="ompl:rrtstar", config=cfg)
 else:
-    # A 1400 x 1400 flat grid with the goal walled in: Dijkstra must exhaust
-    # every (vertex, heading) state (~17 M) before it can say "no_path"
-    # (800 x 800 took only 0.5 s on an idle machine once the search queue
-    # became a bucket queue).
-    z = np.zeros((1400, 1400))
-    obstacle = np.zeros_like(z, dtype=bool)
-    obstacle[1380:, 1380:] = True
-    obstacle[1385:1395, 1385:1395] = False
-    m = planning.heightmap_to_map(z, resolution=0.1, obstacle=obstacle)
-    g = planning.build_graph(m, robot, planning.GraphConfig(num_threads=1, clearance_search_radius=0.3))
+    # 1400 x 1400 cells: Dijkstra must exhaust every (vertex, heading) state
+    # (~17 M) before it can say "no_path" (800 x 800 took only 0.5 s on an
+    # idle machine once the search queue became a bucket queue).
+    g, goal = walled_goal_graph(1400)
     cfg = planning.PlannerConfig(time_limit=120.0)
-    call = lambda: planning.plan(g, [0.55, 0.55, 0.0], [139.0, 139.0, 0.0], algorithm="dijkstra", config=cfg)
+    call = lambda: planning.plan(g, [0.55, 0.55, 0.0], goal, algorithm="dijkstra", config=cfg)
 
 t0 = time.monotonic()
 r = call()
