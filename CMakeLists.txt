@@ -88,6 +88,10 @@ if(MMNAV_BUILD_TESTS)
   enable_testing()
   find_package(GTest REQUIRED)
   include(GoogleTest)
+  # Tests that time planners against their budgets (or Ctrl-C against its
+  # 0.5 s bound) run alone: under `ctest -j` on a 2-core machine a compile in
+  # the package-consumer test beside them delayed a planner's threads by 90 ms.
+  set(MMNAV_TIMED_TESTS test_cancel test_ompl_planner)
   file(GLOB MMNAV_TEST_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/tests/cpp/test_*.cpp)
   foreach(src ${MMNAV_TEST_SOURCES})
     get_filename_component(name ${src} NAME_WE)
@@ -95,7 +99,11 @@ if(MMNAV_BUILD_TESTS)
     target_link_libraries(${name} PRIVATE mmnav_core GTest::gtest_main)
     target_compile_options(${name} PRIVATE ${MMNAV_WARNINGS} ${MMNAV_SAN_FLAGS})
     target_compile_definitions(${name} PRIVATE MMNAV_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")
-    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+    if(name IN_LIST MMNAV_TIMED_TESTS)
+      gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES RUN_SERIAL TRUE)
+    else()
+      gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+    endif()
   endforeach()
 
   # The installed CMake package really works: install the devel component into

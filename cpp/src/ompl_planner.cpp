@@ -94,6 +94,15 @@ struct Ctx {
   // corner by less than evaluate_path()'s surface_band().
   double check_step = 0.0;
   mutable std::atomic<long long> checks{0};
+  // End of the search: set just before solve().  Past it (or once the
+  // termination condition has fired, `stopped`) every state is answered
+  // invalid at once.  That is always safe (a refused state or motion never
+  // enters a path) and it bounds how far a planner runs over its budget: OMPL
+  // tests its termination condition only between iterations, and one PRM*
+  // milestone (k* neighbours, each a motion check) or RRT* rewiring step
+  // costs tens of ms on a loaded 2-core machine.
+  std::chrono::steady_clock::time_point deadline = std::chrono::steady_clock::time_point::max();
+  mutable std::atomic<bool> stopped{false};
 
   Ctx(const TraversabilityGraph& g, const PlannerConfig& p) : G(g), pcfg(p) {}
 
@@ -124,7 +133,12 @@ struct Ctx {
     return -1;
   }
 
+  bool expired() const {
+    return stopped.load(std::memory_order_relaxed) || std::chrono::steady_clock::now() >= deadline;
+  }
+
   bool valid(const ob::State* s) const {
+    if (expired()) return false;
     checks.fetch_add(1, std::memory_order_relaxed);
     double x, y, z, yaw;
     pose(s, x, y, z, yaw);
@@ -619,25 +633,34 @@ PlanResult plan_ompl(const TraversabilityGraph& G, const Eigen::Vector3d& start,
   // it while its roadmap thread grows the graph; that thread sees the latched
   // result), so the token runs the check on its owner, rate-limited.
   CancelToken cancel_token(cancel);
-  const ob::PlannerTerminationCondition cancel_ptc([&] { return cancel_token.cancelled(); });
+  // Every condition that ends the search also latches ctx.stopped, so the
+  // validity checker refuses the rest of the iteration in flight.
+  auto stop = [&](bool yes) {
+    if (yes) ctx.stopped.store(true, std::memory_order_relaxed);
+    return yes;
+  };
+  const ob::PlannerTerminationCondition cancel_ptc([&] { return stop(cancel_token.cancelled()); });
+  ctx.deadline = deadline;
   ob::PlannerStatus st;
   if (prm) {
     // Polled every 1 ms in a thread of its own (PlannerTerminationCondition
     // with a period): records when the roadmap first connects start and goal.
     ob::PlannerTerminationCondition ptc(
         [&] {
-          if (clock::now() >= deadline) return true;
+          if (clock::now() >= deadline) return stop(true);
           if (!have_first.load() && prm->roadmap_connects()) note_first();
-          return stop_first && have_first.load();
+          return stop(stop_first && have_first.load());
         },
         0.001);
     st = planner->solve(cancel_token.active() ? ob::plannerOrTerminationCondition(ptc, cancel_ptc) : ptc);
   } else {
     ob::PlannerTerminationCondition ptc([&] {
-      return clock::now() >= deadline || (stop_first && have_first.load()) || cancel_token.cancelled();
+      return stop(clock::now() >= deadline || (stop_first && have_first.load()) || cancel_token.cancelled());
     });
     st = planner->solve(ptc);
   }
+  ctx.deadline = clock::time_point::max();
+  ctx.stopped.store(false, std::memory_order_relaxed);
   if (cancel_token.cancelled()) throw Cancelled();
   const double solve_end = elapsed();
   res.expansions = ctx.checks.load();
