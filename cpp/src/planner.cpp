@@ -534,7 +534,9 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
   // state s with g*(s) + h(s) < best ends with g(s) = g*(s): along its
   // optimal path every state has g* + h below best, so each one's entry at
   // its exact g was expanded.  A search that hits max_expansions or
-  // time_limit before that proof reports Limit, even with a path in hand.
+  // time_limit before that proof reports Limit; when it has reached the goal
+  // by then, it also returns the best path found so far (its cost evaluated
+  // exactly, but not proven optimal).
 
   // The vertex searches' relaxation (g and parent set, entry pushed); `best`
   // tracks the g of `target`.
@@ -807,7 +809,7 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
       if (q.rec) search(std::true_type{});
       else search(std::false_type{});
     }
-    const bool done = best < kInf && !limit_hit;
+    const bool done = best < kInf;  // with limit_hit: the best goal arrival so far
     res.expansions = expansions;
     res.scratch_bytes = ws.bytes() + wv.bytes();
     if (done) {
@@ -820,7 +822,8 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
       std::reverse(states.begin(), states.end());
     }
   } else {  // vertex-only A*
-    const bool done = run_vertex_astar(cfg.heuristic_inflation);
+    // On a limit, wv still holds the best path to the goal found so far.
+    const bool done = run_vertex_astar(cfg.heuristic_inflation) || (limit_hit && wv.g(q.t) < kInf);
     res.expansions = expansions;
     res.scratch_bytes = wv.bytes();
     if (done) {
@@ -840,6 +843,12 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
         states.emplace_back(vs[i], kn);
       }
       goal_slot = states.back().second;
+      if (q.terminal[goal_slot] == kInf && limit_hit) {  // the incumbent is no answer
+        res.status = PlanStatus::Limit;
+        res.message = limit_msg;
+        res.time_s = elapsed();
+        return res;
+      }
       if (q.terminal[goal_slot] == kInf) {
         res.status = PlanStatus::NoPath;
         std::ostringstream o;
@@ -897,9 +906,15 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
   if (res.goal_turn != 0.0) res.headings[static_cast<Eigen::Index>(K - 1)] = q.goal_heading;
   else if (q.hard && goal_slot == 8 && !q.has_start_heading) res.headings[static_cast<Eigen::Index>(K - 1)] = q.goal_heading;
   res.cost = res.cost_base + res.cost_heading + res.cost_slope;
-  res.status = PlanStatus::Found;
   std::ostringstream o;
-  o << "found a path of " << K << " vertices, cost " << res.cost << ", after " << expansions << " expansions";
+  if (limit_hit) {
+    res.status = PlanStatus::Limit;
+    o << limit_msg << "; the path returned (" << K << " vertices, cost " << res.cost
+      << ") is the best found so far, not proven optimal";
+  } else {
+    res.status = PlanStatus::Found;
+    o << "found a path of " << K << " vertices, cost " << res.cost << ", after " << expansions << " expansions";
+  }
   res.message = o.str();
   res.time_s = elapsed();
   return res;

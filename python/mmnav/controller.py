@@ -305,7 +305,11 @@ class ReferencePath:
         if hasattr(path, "path"):
             found = getattr(path, "found", True)
             if not found:
-                raise ValueError(f"path: the plan has no path to follow (status {getattr(path, 'status', '?')!r})")
+                status = getattr(path, "status", "?")
+                if len(getattr(path, "path", ())) > 0:  # "limit" with the best path so far
+                    raise ValueError(f"path: the plan's status is {status!r}: its path is the best found so far, "
+                                     "not proven optimal; pass plan.path and plan.headings to follow it anyway")
+                raise ValueError(f"path: the plan has no path to follow (status {status!r})")
             if headings is None:
                 headings = getattr(path, "headings", None)
             if goal_heading is None:

@@ -105,7 +105,8 @@ class PlannerConfig:
       ``heuristic_inflation == 1``: its distance term weighs w_dist, the
       cheapest cost per metre, and its heading term min(w_goal, w_psi).
     * ``max_expansions`` and ``time_limit`` [s] end the search with status
-      ``"limit"``.
+      ``"limit"``; if it had reached the goal by then, the result also carries
+      the best path found so far (see :class:`PlanResult`).
     """
 
     heading_weight: float = core_default(_P, "heading_weight")  # w_psi [cost/rad]
@@ -344,6 +345,11 @@ class PlanResult:
     ``cost == cost_base + cost_heading + cost_slope`` (Eq. 6 summed over the
     path, plus the goal heading term in ``cost_heading``), evaluated the same
     way for every algorithm.
+
+    With ``"limit"`` the path is empty, unless the search had reached the
+    goal before the limit: then ``path`` and the costs are those of the best
+    path found so far, collision-free and exactly costed but not proven
+    optimal (``found`` stays False; :attr:`has_path` tells).
     """
 
     status: str
@@ -371,6 +377,11 @@ class PlanResult:
 
     def __bool__(self) -> bool:
         return self.found
+
+    @property
+    def has_path(self) -> bool:
+        """A path is present: ``"found"``, or ``"limit"`` with the best path so far."""
+        return len(self.path) > 0
 
     @property
     def breakdown(self) -> dict[str, float]:

@@ -3,9 +3,11 @@
 // properties, goal-heading modes, the doorway scenario, statuses and threads.
 #include "mmnav/graph.hpp"
 #include "mmnav/heading_astar.hpp"
+#include "mmnav/path_cost.hpp"
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <functional>
 #include <queue>
@@ -471,6 +473,71 @@ TEST(Planner, BadQueriesGetStatusesAndBadInputThrows) {
   ASSERT_TRUE(same.found());
   EXPECT_EQ(same.path.rows(), 1);
   EXPECT_EQ(same.cost, 0.0);
+}
+
+// A limit that stops the search after it reached the goal but before it
+// proved the path optimal returns that best-so-far path with status Limit:
+// a real path along graph edges, from the start vertex to the goal vertex,
+// collision-free, costed exactly (evaluate_path agrees), never cheaper than
+// the optimum, and improving as the limit grows.  The search is
+// deterministic, so a larger limit runs the same prefix of expansions: once
+// a limit yields a path, every larger one does.
+TEST(Planner, ALimitAfterTheGoalWasReachedReturnsTheBestPathSoFar) {
+  RobotProfile robot = small_robot();
+  robot.omnidirectional = false;
+  const auto g = doorway_graph(robot);
+  const Eigen::Vector3d s(1.0, 2.0, 0.0), t(9.0, 8.0, 0.0);
+  for (const std::string algo : {"heading_astar", "astar", "dijkstra"}) {
+    const auto full = plan(g, s, t, 0.0, std::nullopt, algo);
+    ASSERT_TRUE(full.found()) << algo << ": " << full.message;
+    const long long E = full.expansions;
+    ASSERT_GT(E, 100) << algo;
+    std::vector<long long> limits;
+    for (long long L = 1; L < E; L = L * 3 / 2 + 1) limits.push_back(L);
+    for (long long k = E / 2; k >= 1; k /= 2) limits.push_back(E - k);
+    std::sort(limits.begin(), limits.end());
+    bool had_path = false;
+    int with_path = 0;  // limits that returned a path
+    double prev_cost = std::numeric_limits<double>::infinity();
+    for (const long long L : limits) {
+      PlannerConfig cfg;
+      cfg.max_expansions = L;
+      const auto r = plan(g, s, t, 0.0, std::nullopt, algo, cfg);
+      ASSERT_EQ(r.status, PlanStatus::Limit) << algo << " limit " << L << ": " << r.message;
+      EXPECT_FALSE(r.found());
+      EXPECT_EQ(r.expansions, L) << algo;
+      if (r.path.rows() == 0) {
+        EXPECT_FALSE(had_path) << algo << " limit " << L << " lost the path a smaller limit had";
+        EXPECT_EQ(r.message.find("best found so far"), std::string::npos) << r.message;
+        continue;
+      }
+      had_path = true;
+      ++with_path;
+      EXPECT_NE(r.message.find("not proven optimal"), std::string::npos) << r.message;
+      ASSERT_EQ(r.vertices.size(), r.path.rows());
+      EXPECT_EQ(r.vertices[0], full.start_vertex);
+      EXPECT_EQ(r.vertices[r.vertices.size() - 1], full.goal_vertex);
+      for (Eigen::Index i = 1; i < r.vertices.size(); ++i) {
+        bool edge = false;
+        for (int d = 0; d < g.num_dirs; ++d)
+          edge = edge || g.neighbors[static_cast<std::size_t>(r.vertices[i - 1]) * g.num_dirs + d] == r.vertices[i];
+        ASSERT_TRUE(edge) << algo << " limit " << L << ": no edge into waypoint " << i;
+      }
+      const PathCost pc = evaluate_path(g, r.path, r.headings);
+      EXPECT_TRUE(pc.collision_free) << algo << " limit " << L << ": " << pc.message;
+      EXPECT_NEAR(pc.total, r.cost, 1e-9 * (1 + r.cost)) << algo << " limit " << L;
+      EXPECT_GE(r.cost, full.cost - 1e-9 * (1 + full.cost)) << algo << " limit " << L;
+      EXPECT_LE(r.cost, prev_cost + 1e-12) << algo << " limit " << L << ": a longer search found a worse path";
+      prev_cost = r.cost;
+    }
+    // heading_astar and dijkstra reach the goal before they have proven the
+    // path optimal (here 15 and 1100 expansions before, of 15.7k and 70.6k);
+    // vertex A* with its tight octile bound reaches the goal with its last
+    // expansion here, so no limit catches it in between.
+    if (algo != "astar") {
+      EXPECT_GE(with_path, 3) << algo;
+    }
+  }
 }
 
 TEST(Planner, ConcurrentQueriesOnOneGraphAgreeWithSerialOnes) {

@@ -154,11 +154,12 @@ def check_graph(graph: planning.TraversabilityGraph) -> None:
 def check_plan(graph: planning.TraversabilityGraph, r: planning.PlanResult, cfg: planning.PlannerConfig) -> None:
     assert r.status in STATUSES
     assert r.message if r.status != "found" else True
-    if not r.found:
+    if r.status == "limit":
+        assert r.expansions <= cfg.max_expansions
+    if not r.found and not (r.status == "limit" and r.has_path):
         assert r.path.shape == (0, 3) or len(r.path) == 0
-        if r.status == "limit":
-            assert r.expansions <= cfg.max_expansions
         return
+    # "found", or "limit" with the best path so far: the same path properties.
     k = len(r.vertices)
     assert k >= 1 and r.path.shape == (k, 3) and r.headings.shape == (k,)
     assert np.array_equal(r.path, graph.positions[r.vertices])

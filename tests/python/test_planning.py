@@ -383,6 +383,28 @@ def test_hard_goal_heading_is_honoured() -> None:
 
 
 # ---------------------------------------------------------------- statuses and errors
+def test_a_limit_after_the_goal_was_reached_returns_the_best_path_so_far(doorway_graphs) -> None:
+    """Dijkstra reaches the goal long before it has proven the path optimal:
+    a limit in between gives status "limit" with that path, valid and exactly
+    costed (evaluate_path agrees), never cheaper than the optimum."""
+    sc, g, _ = doorway_graphs
+    s, t = sc.start, sc.goal
+    full = plan(g, s, t, algorithm="dijkstra")
+    assert full.found
+    r = plan(g, s, t, algorithm="dijkstra", config=PlannerConfig(max_expansions=full.expansions - 1))
+    assert r.status == "limit" and not r.found and not r and r.has_path
+    assert "best found so far, not proven optimal" in r.message
+    assert r.vertices[0] == full.start_vertex and r.vertices[-1] == full.goal_vertex
+    for a, b in zip(r.vertices[:-1], r.vertices[1:]):
+        assert b in g.neighbors[a]
+    pc = mmnav.evaluate_path(g, r.path, r.headings)
+    assert pc.collision_free and pc.total == pytest.approx(r.cost, rel=1e-9)
+    assert r.cost >= full.cost * (1 - 1e-12)
+    # Following it takes an explicit choice.
+    with pytest.raises(ValueError, match="best found so far, not proven optimal"):
+        mmnav.rollout(r, mmnav.RobotProfile.builtin("artaban"))
+
+
 def test_bad_queries_get_statuses_and_bad_input_raises() -> None:
     g = build_graph(heightmap_to_map(np.zeros((20, 20))), small_robot())
     r = plan(g, [10.0, 1.0, 0.0], [1.0, 1.0, 0.0])
@@ -398,7 +420,7 @@ def test_bad_queries_get_statuses_and_bad_input_raises() -> None:
     with pytest.raises(ValueError, match="goal_heading must be finite"):
         plan(g, [1.0, 1.0, 0.0], [1.5, 1.0, 0.0], goal_heading=math.inf)
     r = plan(g, [0.05, 0.05, 0], [1.95, 1.95, 0], algorithm="dijkstra", config=PlannerConfig(max_expansions=7))
-    assert r.status == "limit" and r.expansions == 7
+    assert r.status == "limit" and r.expansions == 7 and not r.has_path
     empty = build_graph(heightmap_to_map(np.full((5, 5), np.nan)), small_robot())
     assert empty.num_vertices == 0
     r = plan(empty, [0, 0, 0], [1, 1, 0])

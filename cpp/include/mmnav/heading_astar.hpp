@@ -98,7 +98,11 @@ enum class PlanStatus {
   NoPath = 1,        ///< the search space was exhausted
   StartInvalid = 2,  ///< no valid vertex within snap_tolerance of the start (or start heading collides)
   GoalInvalid = 3,   ///< no valid vertex within snap_tolerance of the goal (or goal heading collides)
-  Limit = 4,         ///< max_expansions or time_limit reached
+  /// max_expansions or time_limit reached before the answer was proven.  If
+  /// the search had reached the goal by then, `path` (and the cost fields)
+  /// hold the best path found so far: collision-free and exactly costed, but
+  /// not proven optimal.  Otherwise `path` is empty.  found() is false either way.
+  Limit = 4,
 };
 
 /// "found", "no_path", "start_invalid", "goal_invalid", "limit".

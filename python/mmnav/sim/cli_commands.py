@@ -129,7 +129,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
                                 start_heading=start_h, goal_heading=goal_h, algorithm=args.planner)
     if not plan.found:
         bar(1.0, "no path")
-        print(f"no path: status {plan.status}", file=sys.stderr)
+        print(f"no path: status {plan.status}: {plan.message}", file=sys.stderr)
         return 2
     bar(0.9, "trajectory")
     ccfg = harness._api("ControllerConfig")(model=args.controller)
