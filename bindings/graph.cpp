@@ -2,6 +2,7 @@
 // the graph).  Array fields are read-only numpy views into the C++ graph
 // (they keep it alive); copy them with numpy.array(x) to modify.
 #include "mmnav/graph.hpp"
+#include "interrupt.hpp"
 
 #include <pybind11/eigen.h>
 #include <pybind11/numpy.h>
@@ -137,13 +138,15 @@ void bind_graph(py::module_& m) {
   m.def(
       "build_graph",
       [](const mmnav::TraversabilityMap& map, const mmnav::RobotProfile& robot, const GraphConfig& config) {
-        py::gil_scoped_release release;
-        return std::make_shared<TraversabilityGraph>(mmnav::build_graph(map, robot, config));
+        return mmnav_bindings::call_interruptible([&](const mmnav::CancelCheck& cancel) {
+          return std::make_shared<TraversabilityGraph>(mmnav::build_graph(map, robot, config, cancel));
+        });
       },
       py::arg("tmap"), py::arg("robot"), py::arg("config") = GraphConfig(),
       "Traversability graph of a TraversabilityMap (paper Sec. 2.1, Eqs. 1-3): ground graph on every free level "
       "(8-connected, step/slope limits, oriented footprint), or aerial voxel graph (26-connected) for an aerial "
-      "robot. Raises ValueError for a bad config/profile or inconsistent map. Releases the GIL.");
+      "robot. Raises ValueError for a bad config/profile or inconsistent map. Releases the GIL; Ctrl-C raises "
+      "KeyboardInterrupt within milliseconds.");
   m.def(
       "save_graph",
       [](const TraversabilityGraph& g, const std::string& path) {

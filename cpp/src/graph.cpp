@@ -85,7 +85,7 @@ void edt_1d(const double* f, int n, double* d, int* v, double* z) {
 }
 }  // namespace
 
-void squared_edt(std::vector<float>& grid, const std::vector<int>& dims) {
+void squared_edt(std::vector<float>& grid, const std::vector<int>& dims, CancelToken* cancel) {
   const int nd = static_cast<int>(dims.size());
   std::size_t total = 1;
   for (int n : dims) total *= static_cast<std::size_t>(n);
@@ -101,6 +101,7 @@ void squared_edt(std::vector<float>& grid, const std::vector<int>& dims) {
     const std::size_t outer = total / (stride * n);
     for (std::size_t o = 0; o < outer; ++o)
       for (std::size_t in = 0; in < stride; ++in) {
+        if (cancel) cancel->throw_if_cancelled();
         const std::size_t base = o * stride * n + in;
         for (int q = 0; q < n; ++q) f[q] = grid[base + q * stride];
         edt_1d(f.data(), n, d.data(), v.data(), z.data());
@@ -312,12 +313,15 @@ std::size_t TraversabilityGraph::memory_bytes() const {
          static_cast<std::size_t>(cell_start.size()) * 4 + static_cast<std::size_t>(obstacles.rows()) * 24;
 }
 
-TraversabilityGraph build_graph(const TraversabilityMap& map, const RobotProfile& robot, const GraphConfig& config) {
+TraversabilityGraph build_graph(const TraversabilityMap& map, const RobotProfile& robot, const GraphConfig& config,
+                                const CancelCheck& cancel) {
   config.validate();
   robot.validate();
   detail::check_map(map);
-  TraversabilityGraph g = robot.aerial ? detail::build_aerial_graph(map, robot, config)
-                                       : detail::build_ground_graph(map, robot, config);
+  CancelToken cancel_token(cancel);
+  TraversabilityGraph g = robot.aerial ? detail::build_aerial_graph(map, robot, config, cancel_token)
+                                       : detail::build_ground_graph(map, robot, config, cancel_token);
+  cancel_token.throw_if_cancelled();
   g.finalize(/*rebuild_footprint=*/false);  // the ground builder made it already
   return g;
 }

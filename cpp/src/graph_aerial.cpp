@@ -73,7 +73,7 @@ struct Buckets3 {
 }  // namespace
 
 TraversabilityGraph build_aerial_graph(const TraversabilityMap& map, const RobotProfile& robot,
-                                       const GraphConfig& config) {
+                                       const GraphConfig& config, CancelToken& cancel) {
   TraversabilityGraph g;
   g.kind = GraphKind::Aerial;
   g.robot = robot;
@@ -179,7 +179,7 @@ TraversabilityGraph build_aerial_graph(const TraversabilityMap& map, const Robot
       bk.z[s] = map.points(kept[j], 2);
     }
   }
-  squared_edt(occ, {static_cast<int>(bk.nz), static_cast<int>(bk.ny), static_cast<int>(bk.nx)});
+  squared_edt(occ, {static_cast<int>(bk.nz), static_cast<int>(bk.ny), static_cast<int>(bk.nx)}, &cancel);
 
   // Clearance of every voxel in the altitude band.
   const std::size_t nvox = static_cast<std::size_t>(NX * NY * NZ);
@@ -187,6 +187,7 @@ TraversabilityGraph build_aerial_graph(const TraversabilityMap& map, const Robot
   const double half_diag = res * std::sqrt(3.0) / 2.0;
 #pragma omp parallel for schedule(dynamic, 64) num_threads(nthreads)
   for (long c = 0; c < static_cast<long>(nvox); ++c) {
+    if (cancel.cancelled()) continue;
     const long ix = c % NX, iy = (c / NX) % NY, iz = c / (NX * NY);
     const double x = g.x0 + (ix + 0.5) * res, y = g.y0 + (iy + 0.5) * res, z = g.z0 + (iz + 0.5) * res;
     const double alt = z - z_ref(x, y);
@@ -200,6 +201,7 @@ TraversabilityGraph build_aerial_graph(const TraversabilityMap& map, const Robot
     }
     clear[static_cast<std::size_t>(c)] = cl;
   }
+  cancel.throw_if_cancelled();
 
   std::vector<int> vertex_of(nvox, -1);
   int V = 0;
@@ -229,6 +231,7 @@ TraversabilityGraph build_aerial_graph(const TraversabilityMap& map, const Robot
   g.neighbors.assign(static_cast<std::size_t>(V) * 26, -1);
 #pragma omp parallel for schedule(dynamic, 256) num_threads(nthreads)
   for (int v = 0; v < V; ++v) {
+    if (cancel.cancelled()) continue;
     const long c = g.vertex_cell[v];
     const long ix = c % NX, iy = (c / NX) % NY, iz = c / (NX * NY);
     for (int d = 0; d < 26; ++d) {
@@ -254,6 +257,7 @@ TraversabilityGraph build_aerial_graph(const TraversabilityMap& map, const Robot
       if (ok) g.neighbors[static_cast<std::size_t>(v) * 26 + d] = u;
     }
   }
+  cancel.throw_if_cancelled();
   return g;
 }
 

@@ -69,16 +69,19 @@ inline double soft_penalty(const GraphConfig& c, double clearance) {
 /// In-place exact squared Euclidean distance transform (Felzenszwalb and
 /// Huttenlocher) of an n-dimensional row-major grid of dims `dims` (fastest
 /// last); input cells are 0 (occupied) or +inf (empty); output squared
-/// distances in cell units.
-void squared_edt(std::vector<float>& grid, const std::vector<int>& dims);
+/// distances in cell units.  `cancel`, if given, is polled between lines.
+void squared_edt(std::vector<float>& grid, const std::vector<int>& dims, CancelToken* cancel = nullptr);
 
 /// Throws std::invalid_argument if the map's arrays are inconsistent.
 void check_map(const TraversabilityMap& map);
 
+/// The builders poll `cancel` between stages and inside their long loops
+/// (parallel loops skip their remaining iterations once it has fired, then
+/// throw Cancelled outside the parallel region).
 TraversabilityGraph build_ground_graph(const TraversabilityMap& map, const RobotProfile& robot,
-                                       const GraphConfig& config);
+                                       const GraphConfig& config, CancelToken& cancel);
 TraversabilityGraph build_aerial_graph(const TraversabilityMap& map, const RobotProfile& robot,
-                                       const GraphConfig& config);
+                                       const GraphConfig& config, CancelToken& cancel);
 
 /// Builds the cell -> vertex CSR from vertex_cell (sorted by cell).
 void build_cell_index(TraversabilityGraph& g);

@@ -32,7 +32,7 @@
 namespace mmnav::detail {
 
 TraversabilityGraph build_ground_graph(const TraversabilityMap& map, const RobotProfile& robot,
-                                       const GraphConfig& config) {
+                                       const GraphConfig& config, CancelToken& cancel) {
   const TraversabilityGrid& gr = map.grid;
   TraversabilityGraph g;
   g.kind = GraphKind::Ground;
@@ -77,6 +77,7 @@ TraversabilityGraph build_ground_graph(const TraversabilityMap& map, const Robot
   }
   g.obstacles.resize(static_cast<Eigen::Index>(obs.size()), 3);
   for (std::size_t i = 0; i < obs.size(); ++i) g.obstacles.row(static_cast<Eigen::Index>(i)) = obs[i].transpose();
+  cancel.throw_if_cancelled();
 
   // 2. Candidate levels.
   std::vector<std::uint8_t> cand(static_cast<std::size_t>(L), 0);
@@ -100,7 +101,7 @@ TraversabilityGraph build_ground_graph(const TraversabilityMap& map, const Robot
       if (fx < 0 || fy < 0 || fx >= rx || fy >= ry) continue;
       raster[static_cast<std::size_t>(static_cast<long long>(fy) * rx + static_cast<long long>(fx))] = 0.0f;
     }
-    squared_edt(raster, {static_cast<int>(ry), static_cast<int>(rx)});
+    squared_edt(raster, {static_cast<int>(ry), static_cast<int>(rx)}, &cancel);
   }
 
   // 3b. Support: per cell its lowest level (+inf without data), and the
@@ -125,7 +126,8 @@ TraversabilityGraph build_ground_graph(const TraversabilityMap& map, const Robot
     // Separable min filter of half-width Wc: along x, then along y.
     auto min_pass = [&](const std::vector<float>& src, std::vector<float>& dst, bool along_x) {
       const int n = along_x ? nx : ny;
-      for (int iy = 0; iy < ny; ++iy)
+      for (int iy = 0; iy < ny; ++iy) {
+        cancel.throw_if_cancelled();
         for (int ix = 0; ix < nx; ++ix) {
           const int i = along_x ? ix : iy;
           float m = kInfF;
@@ -133,6 +135,7 @@ TraversabilityGraph build_ground_graph(const TraversabilityMap& map, const Robot
             m = std::min(m, src[along_x ? static_cast<std::size_t>(iy) * nx + j : static_cast<std::size_t>(j) * nx + ix]);
           dst[static_cast<std::size_t>(iy) * nx + ix] = m;
         }
+      }
     };
     std::vector<float> row_min(cells);
     min_pass(low, row_min, true);
@@ -182,7 +185,7 @@ TraversabilityGraph build_ground_graph(const TraversabilityMap& map, const Robot
   const double half_diag = res * std::sqrt(0.5);
 #pragma omp parallel for schedule(dynamic, 256) num_threads(nthreads)
   for (int l = 0; l < L; ++l) {
-    if (!cand[l]) continue;
+    if (!cand[l] || cancel.cancelled()) continue;
     const int c = gr.cell[l];
     const int ix = c % nx, iy = c / nx;
     double x, y;
@@ -211,6 +214,7 @@ TraversabilityGraph build_ground_graph(const TraversabilityMap& map, const Robot
       m &= support_mask(ix, iy, x, y, z);
     mask[l] = m;
   }
+  cancel.throw_if_cancelled();
 
   // 5. Vertices, in level order (levels are grouped by cell, so vertex_cell
   //    is sorted).
@@ -251,6 +255,7 @@ TraversabilityGraph build_ground_graph(const TraversabilityMap& map, const Robot
   const double tan_max = std::tan(robot.max_slope);
 #pragma omp parallel for schedule(static) num_threads(nthreads)
   for (int v = 0; v < V; ++v) {
+    if (cancel.cancelled()) continue;
     const int c = g.vertex_cell[v];
     const int ix = c % nx, iy = c / nx;
     const double z = g.positions(v, 2);
@@ -276,6 +281,7 @@ TraversabilityGraph build_ground_graph(const TraversabilityMap& map, const Robot
         g.neighbors[static_cast<std::size_t>(v) * 8 + k] = best;
     }
   }
+  cancel.throw_if_cancelled();
   return g;
 }
 

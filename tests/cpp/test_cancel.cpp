@@ -1,5 +1,6 @@
 // CancelToken (cpp/include/mmnav/cancel.hpp): rate limit, owner-thread-only
-// checks, latching, and exception safety; plan() and build_map() honour it.
+// checks, latching, and exception safety; plan(), build_map() and
+// build_graph() honour it.
 #include "mmnav/cancel.hpp"
 #include "mmnav/heading_astar.hpp"
 #include "mmnav/ompl_planner.hpp"
@@ -169,4 +170,70 @@ TEST(CancelBuildMap, ACancellingCheckStopsTheBuildAndAPassiveOneChangesNothing) 
   EXPECT_EQ(polled.labels, reference.labels);
   EXPECT_EQ(polled.normals, reference.normals);
   EXPECT_EQ(polled.grid.label, reference.grid.label);
+}
+
+// ---------------------------------------------------------------- build_graph() honours it
+
+namespace {
+
+// An 800 x 800 cell map at 0.1 m with 3000 random posts: the footprint loop
+// (FCL boxes between the two radii) is most of the build, ~0.45 s here.
+// Without its poll, a cancel a third of the way in took 0.26-0.34 s to be
+// seen, against 0.15 s with it.
+mmnav::TraversabilityMap posts_map() {
+  const int n = 800;
+  const Eigen::MatrixXd z = Eigen::MatrixXd::Zero(n, n);
+  Eigen::Matrix<std::uint8_t, Eigen::Dynamic, Eigen::Dynamic> posts =
+      Eigen::Matrix<std::uint8_t, Eigen::Dynamic, Eigen::Dynamic>::Zero(n, n);
+  std::uint32_t s = 12345;
+  for (int i = 0; i < 3000; ++i) {
+    s = s * 1664525u + 1013904223u;
+    const int x = static_cast<int>(s % n);
+    s = s * 1664525u + 1013904223u;
+    posts(static_cast<int>(s % n), x) = 1;
+  }
+  return mmnav::heightmap_to_map(z, posts, 0.1, 0.0, 0.0, mmnav::Points3(0, 3));
+}
+
+}  // namespace
+
+TEST(CancelBuildGraph, ACancellingCheckStopsTheBuildAndAPassiveOneChangesNothing) {
+  const auto map = posts_map();
+  const auto robot = mmnav::RobotProfile::builtin("artaban");
+  for (int threads : {1, 2}) {
+    mmnav::GraphConfig cfg;
+    cfg.num_threads = threads;
+    const auto t0 = steady_clock::now();
+    const auto reference = mmnav::build_graph(map, robot, cfg);
+    const double full = std::chrono::duration<double>(steady_clock::now() - t0).count();
+    ASSERT_GT(reference.num_vertices(), 400000);
+    // Cancelled at the first poll: throws, having asked once.
+    int calls = 0;
+    EXPECT_THROW(mmnav::build_graph(map, robot, cfg, [&] { return ++calls >= 1; }), mmnav::Cancelled);
+    EXPECT_EQ(calls, 1);
+    // Cancelled a third of the way in, inside the parallel footprint loop:
+    // it stops within 60 ms of that.
+    const auto t1 = steady_clock::now();
+    const auto third = std::chrono::duration<double>(full / 3);
+    EXPECT_THROW(mmnav::build_graph(map, robot, cfg, [&] { return steady_clock::now() - t1 > third; }),
+                 mmnav::Cancelled)
+        << threads << " threads";
+    const double took = std::chrono::duration<double>(steady_clock::now() - t1).count();
+    EXPECT_LT(took, full / 3 + 0.06) << threads << " threads: full build " << full << " s";
+    // A check that never cancels: polled, and the graph is the same.
+    calls = 0;
+    const auto polled = mmnav::build_graph(map, robot, cfg, [&] { return ++calls, false; });
+    EXPECT_GE(calls, 2);
+    EXPECT_EQ(polled.positions, reference.positions);
+    EXPECT_EQ(polled.neighbors, reference.neighbors);
+    EXPECT_EQ(polled.heading_mask, reference.heading_mask);
+    EXPECT_EQ(polled.cost, reference.cost);
+  }
+  // The aerial builder too.
+  auto drone = mmnav::RobotProfile::builtin("x3");
+  mmnav::GraphConfig acfg;
+  acfg.aerial_resolution = 0.2;
+  int calls = 0;
+  EXPECT_THROW(mmnav::build_graph(map, drone, acfg, [&] { return ++calls >= 1; }), mmnav::Cancelled);
+  EXPECT_EQ(calls, 1);
 }

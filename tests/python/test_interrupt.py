@@ -1,4 +1,4 @@
-"""Ctrl-C: a long build_map, plan or OMPL plan answers SIGINT with KeyboardInterrupt within 0.5 s.
+"""Ctrl-C: a long build_map, build_graph, plan or OMPL plan answers SIGINT with KeyboardInterrupt within 0.5 s.
 
 The C++ side polls a cancellation check every 2 ms (cpp/include/mmnav/cancel.hpp);
 the binding's check takes the GIL and runs PyErr_CheckSignals()
@@ -59,6 +59,16 @@ if kind == "build_map":
     pts = np.column_stack([xy, 0.05 * np.sin(xy[:, 0]) + rng.normal(0.0, 0.005, n)])
     cfg = mmnav.TraversabilityConfig(voxel_size=0.0, num_threads=1)
     call = lambda: mmnav.build_map(pts, robot, cfg)
+elif kind == "build_graph":
+    # 1400 x 1400 cells with 8000 one-cell posts: most of the ~2 s build
+    # (single-threaded) is the oriented-footprint test of the cells near a
+    # post, a parallel loop that polls the check on this thread.
+    n = 1400
+    rng = np.random.default_rng(0)
+    obstacle = np.zeros((n, n), dtype=bool)
+    obstacle[rng.integers(0, n, 8000), rng.integers(0, n, 8000)] = True
+    m = planning.heightmap_to_map(np.zeros((n, n)), resolution=0.1, obstacle=obstacle)
+    call = lambda: planning.build_graph(m, robot, planning.GraphConfig(num_threads=1))
 elif kind == "ompl":
     # RRT* with a 2 s budget towards the walled-in goal: it can never
     # connect, so it runs for its whole budget (OMPL's termination condition
@@ -111,7 +121,7 @@ def _run(kind: str, tmp_path: Path) -> tuple[float, float, float, str]:
     return duration, float(t_end) - t_signal, float(t_end) - float(t_start), outcome
 
 
-@pytest.mark.parametrize("kind", ["build_map", "plan", "ompl"])
+@pytest.mark.parametrize("kind", ["build_map", "build_graph", "plan", "ompl"])
 def test_long_call_answers_sigint_within_half_a_second(kind: str, tmp_path: Path) -> None:
     duration, latency, elapsed, outcome = _run(kind, tmp_path)
     print(f"{kind}: uninterrupted {duration:.2f} s; SIGINT answered after {latency * 1e3:.1f} ms")

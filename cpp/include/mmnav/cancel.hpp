@@ -1,4 +1,4 @@
-// Cooperative cancellation of long calls (build_map, plan).
+// Cooperative cancellation of long calls (build_map, build_graph, plan).
 //
 // A caller that wants to be able to stop a long call passes a CancelCheck: a
 // function returning true once the call should be abandoned (a Ctrl-C seen by

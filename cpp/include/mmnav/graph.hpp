@@ -22,6 +22,7 @@
 // be called from any number of threads at once.
 #pragma once
 
+#include "mmnav/cancel.hpp"
 #include "mmnav/robot_profile.hpp"
 #include "mmnav/traversability_map.hpp"
 #include "mmnav/types.hpp"
@@ -182,9 +183,12 @@ struct TraversabilityGraph {
 /// Builds the graph of `map` for `robot` (Sec. 2.1).  Ground graph unless
 /// robot.aerial.  Throws std::invalid_argument for an invalid config or
 /// profile, or a map whose arrays are inconsistent.  An empty map (no free
-/// level) gives an empty graph, not an error.
+/// level) gives an empty graph, not an error.  `cancel` (optional,
+/// cancel.hpp) is polled every few milliseconds on the calling thread, also
+/// inside the parallel footprint and edge loops; when it says stop,
+/// build_graph() throws mmnav::Cancelled.
 TraversabilityGraph build_graph(const TraversabilityMap& map, const RobotProfile& robot,
-                                const GraphConfig& config = {});
+                                const GraphConfig& config = {}, const CancelCheck& cancel = {});
 
 /// Writes `graph` to a binary file (format in docs/planner.md).  Throws
 /// std::invalid_argument when the file cannot be written.
