@@ -187,7 +187,7 @@ TraversabilityGraph build_aerial_graph(const TraversabilityMap& map, const Robot
   const double half_diag = res * std::sqrt(3.0) / 2.0;
 #pragma omp parallel for schedule(dynamic, 64) num_threads(nthreads)
   for (long c = 0; c < static_cast<long>(nvox); ++c) {
-    if (cancel.cancelled()) continue;
+    if (cancel.cancelled_at(c)) continue;
     const long ix = c % NX, iy = (c / NX) % NY, iz = c / (NX * NY);
     const double x = g.x0 + (ix + 0.5) * res, y = g.y0 + (iy + 0.5) * res, z = g.z0 + (iz + 0.5) * res;
     const double alt = z - z_ref(x, y);
@@ -231,7 +231,7 @@ TraversabilityGraph build_aerial_graph(const TraversabilityMap& map, const Robot
   g.neighbors.assign(static_cast<std::size_t>(V) * 26, -1);
 #pragma omp parallel for schedule(dynamic, 256) num_threads(nthreads)
   for (int v = 0; v < V; ++v) {
-    if (cancel.cancelled()) continue;
+    if (cancel.cancelled_at(v)) continue;
     const long c = g.vertex_cell[v];
     const long ix = c % NX, iy = (c / NX) % NY, iz = c / (NX * NY);
     for (int d = 0; d < 26; ++d) {

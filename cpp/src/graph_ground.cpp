@@ -185,7 +185,7 @@ TraversabilityGraph build_ground_graph(const TraversabilityMap& map, const Robot
   const double half_diag = res * std::sqrt(0.5);
 #pragma omp parallel for schedule(dynamic, 256) num_threads(nthreads)
   for (int l = 0; l < L; ++l) {
-    if (!cand[l] || cancel.cancelled()) continue;
+    if (cancel.cancelled_at(l) || !cand[l]) continue;
     const int c = gr.cell[l];
     const int ix = c % nx, iy = c / nx;
     double x, y;
@@ -255,7 +255,7 @@ TraversabilityGraph build_ground_graph(const TraversabilityMap& map, const Robot
   const double tan_max = std::tan(robot.max_slope);
 #pragma omp parallel for schedule(static) num_threads(nthreads)
   for (int v = 0; v < V; ++v) {
-    if (cancel.cancelled()) continue;
+    if (cancel.cancelled_at(v)) continue;
     const int c = g.vertex_cell[v];
     const int ix = c % nx, iy = c / nx;
     const double z = g.positions(v, 2);

@@ -71,6 +71,21 @@ TEST(CancelToken, OnlyTheOwnerThreadRunsTheCheckOthersSeeTheLatch) {
   EXPECT_EQ(calls.load(), 1);
 }
 
+TEST(CancelToken, CancelledAtRunsTheCheckOnlyEvery256thIterationAndReadsTheLatchOtherwise) {
+  int calls = 0;
+  bool stop = false;
+  CancelToken token([&] { return ++calls, stop; }, std::chrono::microseconds(0));
+  for (long long i = 1; i < 256; ++i) EXPECT_FALSE(token.cancelled_at(i));
+  EXPECT_EQ(calls, 0);
+  EXPECT_FALSE(token.cancelled_at(256));
+  EXPECT_EQ(calls, 1);
+  stop = true;
+  EXPECT_FALSE(token.cancelled_at(257));  // not polled: the latch still says go on
+  EXPECT_TRUE(token.cancelled_at(512));
+  EXPECT_TRUE(token.cancelled_at(513));  // latched
+  EXPECT_EQ(calls, 2);
+}
+
 TEST(CancelToken, ACheckThatThrowsCancelsInsteadOfEscaping) {
   CancelToken token([]() -> bool { throw std::runtime_error("check failed"); });
   bool result = false;

@@ -81,6 +81,14 @@ class CancelToken {
     return stop;
   }
 
+  /// For a hot loop's iteration `i`: polls as cancelled() when i is a
+  /// multiple of 256, otherwise only reads the latched result (one relaxed
+  /// load, no clock read).  Any thread; never throws.
+  bool cancelled_at(long long i) noexcept {
+    if ((i & 255) == 0) return cancelled();
+    return cancelled_.load(std::memory_order_relaxed);
+  }
+
   /// Polls and throws Cancelled if the call must stop.  Outside OpenMP
   /// parallel regions only.
   void throw_if_cancelled() {
