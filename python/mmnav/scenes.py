@@ -184,6 +184,11 @@ class _Builder:
         st = self.rng.random((n, 2))
         return np.asarray(origin) + st[:, :1] * np.asarray(u) + st[:, 1:] * np.asarray(v)
 
+    def face(self, origin: Any, u: Any, v: Any, part: Part, truth: np.ndarray | bool) -> None:
+        """Samples the parallelogram origin + s u + t v (3-vectors [m]) as ``part``."""
+        self.add(self.rect(np.asarray(origin, dtype=np.float64), np.asarray(u, dtype=np.float64),
+                           np.asarray(v, dtype=np.float64)), part, truth)
+
     def triangle(self, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
         """Uniform points on triangle abc."""
         a, b, c = (np.asarray(p, dtype=np.float64) for p in (a, b, c))
@@ -209,6 +214,12 @@ class _Builder:
         for inside in holes:
             keep &= ~inside(pts)
         self.add(pts[keep], Part.FLOOR, False)
+
+    def boxes_on_floor(self, x: tuple[float, float], y: tuple[float, float], boxes: list[Box]) -> None:
+        """The floor rectangle x by y [m] with the boxes' footprints cut out, then the boxes."""
+        self.floor(x, y, [lambda p, bx=bx: bx.footprint_contains(p) for bx in boxes])
+        for bx in boxes:
+            self.box(bx)
 
     def vertical_face_truth(self, face_height: np.ndarray | float) -> np.ndarray:
         return np.asarray(face_height) > self.robot.max_step
@@ -284,9 +295,7 @@ def flat_boxes(
     b = _Builder(rng, density, _robot(robot))
     hx, hy = 0.5 * size[0], 0.5 * size[1]
     boxes = _place_boxes(rng, n_boxes, (-hx, hx), (-hy, hy), (0.4, 1.5), box_height, [])
-    b.floor((-hx, hx), (-hy, hy), [lambda p, bx=bx: bx.footprint_contains(p) for bx in boxes])
-    for bx in boxes:
-        b.box(bx)
+    b.boxes_on_floor((-hx, hx), (-hy, hy), boxes)
     return b.finish("flat_boxes", noise_std, outlier_fraction, boxes=tuple(boxes),
                     params={"size": size, "n_boxes": len(boxes)})
 
@@ -320,15 +329,13 @@ def ramp(
     footprint = Box((0.5 * x_end, 0.0, 0.5 * h), (x_end, width, h))
     b.floor((-4.0, x_end + 4.0), (-4.5, 4.5), [footprint.footprint_contains])
     steep = math.radians(slope_deg) > rob.max_slope
-    b.add(b.rect(np.array([0, -w2, 0]), np.array([run, 0, h]), np.array([0, width, 0])), Part.RAMP, steep)
-    b.add(b.rect(np.array([run, -w2, h]), np.array([platform, 0, 0]), np.array([0, width, 0])), Part.PLATFORM, False)
+    b.face([0, -w2, 0], [run, 0, h], [0, width, 0], Part.RAMP, steep)
+    b.face([run, -w2, h], [platform, 0, 0], [0, width, 0], Part.PLATFORM, False)
     for y in (-w2, w2):  # side faces: wedge triangles then platform rectangles
         tri = b.triangle([0, y, 0], [run, y, 0], [run, y, h])
         b.add(tri, Part.SIDE, b.vertical_face_truth(tri[:, 0] * t))
-        b.add(b.rect(np.array([run, y, 0]), np.array([platform, 0, 0]), np.array([0, 0, h])), Part.SIDE,
-              b.vertical_face_truth(h))
-    b.add(b.rect(np.array([x_end, -w2, 0]), np.array([0, width, 0]), np.array([0, 0, h])), Part.SIDE,
-          b.vertical_face_truth(h))
+        b.face([run, y, 0], [platform, 0, 0], [0, 0, h], Part.SIDE, b.vertical_face_truth(h))
+    b.face([x_end, -w2, 0], [0, width, 0], [0, 0, h], Part.SIDE, b.vertical_face_truth(h))
     return b.finish("ramp", noise_std, outlier_fraction,
                     params={"slope_deg": slope_deg, "run": run, "width": width, "platform": platform, "height": h},
                     start=np.array([-2.0, 0.0, 0.0]), goal=np.array([run + 0.5 * platform, 0.0, h]))
@@ -367,14 +374,11 @@ def stairs(
         length = tread if k < n_steps else platform
         z = k * rise
         part = Part.TREAD if k < n_steps else Part.PLATFORM
-        b.add(b.rect(np.array([x0, -w2, z]), np.array([length, 0, 0]), np.array([0, width, 0])), part, False)
-        b.add(b.rect(np.array([x0, -w2, z - rise]), np.array([0, width, 0]), np.array([0, 0, rise])), Part.RISER,
-              b.vertical_face_truth(rise))
+        b.face([x0, -w2, z], [length, 0, 0], [0, width, 0], part, False)
+        b.face([x0, -w2, z - rise], [0, width, 0], [0, 0, rise], Part.RISER, b.vertical_face_truth(rise))
         for y in (-w2, w2):
-            b.add(b.rect(np.array([x0, y, 0]), np.array([length, 0, 0]), np.array([0, 0, z])), Part.SIDE,
-                  b.vertical_face_truth(z))
-    b.add(b.rect(np.array([x_end, -w2, 0]), np.array([0, width, 0]), np.array([0, 0, top])), Part.SIDE,
-          b.vertical_face_truth(top))
+            b.face([x0, y, 0], [length, 0, 0], [0, 0, z], Part.SIDE, b.vertical_face_truth(z))
+    b.face([x_end, -w2, 0], [0, width, 0], [0, 0, top], Part.SIDE, b.vertical_face_truth(top))
     return b.finish("stairs", noise_std, outlier_fraction,
                     params={"rise": rise, "n_steps": n_steps, "tread": tread, "width": width, "platform": platform},
                     start=np.array([-2.0, 0.0, 0.0]), goal=np.array([x_end - 0.5 * platform, 0.0, top]))
@@ -422,9 +426,7 @@ def doorway(
     obstacles = _place_boxes(rng, n_obstacles, (t + 1.0, 9.8), (y0 + 0.2, y1 - 0.2), (0.4, 1.2), (0.5, 1.2),
                              [door_exit, goal_area])
     boxes = walls + obstacles
-    b.floor((-4.0, 10.0), (y0, y1), [lambda p, bx=bx: bx.footprint_contains(p) for bx in boxes])
-    for bx in boxes:
-        b.box(bx)
+    b.boxes_on_floor((-4.0, 10.0), (y0, y1), boxes)
     return b.finish("doorway", noise_std, outlier_fraction, boxes=tuple(boxes),
                     params={"door_width": door_width, "door_offset": door_offset, "wall_x": (0.0, t),
                             "wall_height": wall_height, "n_obstacles": len(obstacles)},
@@ -467,18 +469,15 @@ def bridge(
     b.floor((-x_out - 3.0, x_out + 3.0), (-4.0, 4.0), [s.footprint_contains for s in solids])
     steep = math.radians(ramp_slope_deg) > rob.max_slope
     for sgn in (-1.0, 1.0):
-        foot = np.array([sgn * x_out, -w2, 0.0])
-        b.add(b.rect(foot, np.array([-sgn * run, 0, deck_height]), np.array([0, deck_width, 0])), Part.RAMP, steep)
+        b.face([sgn * x_out, -w2, 0.0], [-sgn * run, 0, deck_height], [0, deck_width, 0], Part.RAMP, steep)
         for y in (-w2, w2):
             tri = b.triangle([sgn * x_out, y, 0], [sgn * p2, y, 0], [sgn * p2, y, deck_height])
             b.add(tri, Part.SIDE, b.vertical_face_truth((x_out - np.abs(tri[:, 0])) * t))
         # the abutment face towards the passage, below the deck
-        b.add(b.rect(np.array([sgn * p2, -w2, 0]), np.array([0, deck_width, 0]), np.array([0, 0, clearance])),
-              Part.SIDE, b.vertical_face_truth(clearance))
-    b.add(b.rect(np.array([-p2, -w2, deck_height]), np.array([passage_width, 0, 0]), np.array([0, deck_width, 0])),
-          Part.DECK, False)
-    b.add(b.rect(np.array([-p2, -w2, clearance]), np.array([passage_width, 0, 0]), np.array([0, deck_width, 0])),
-          Part.CEILING, True)
+        b.face([sgn * p2, -w2, 0], [0, deck_width, 0], [0, 0, clearance], Part.SIDE,
+               b.vertical_face_truth(clearance))
+    b.face([-p2, -w2, deck_height], [passage_width, 0, 0], [0, deck_width, 0], Part.DECK, False)
+    b.face([-p2, -w2, clearance], [passage_width, 0, 0], [0, deck_width, 0], Part.CEILING, True)
     return b.finish("bridge", noise_std, outlier_fraction,
                     params={"deck_height": deck_height, "deck_thickness": deck_thickness, "deck_width": deck_width,
                             "passage_width": passage_width, "ramp_slope_deg": ramp_slope_deg, "clearance": clearance},
@@ -546,10 +545,9 @@ def terrain(
     top = ramp_z0 + run * t
     ground_under = float(_terrain_height(np.linspace(rx0, rx0 + run + platform, 50), np.zeros(50), size)[0].min())
     ramp_base = min(ground_under, ramp_z0) - 0.05
-    b.add(b.rect(np.array([rx0, -0.5 * width, ramp_z0]), np.array([run, 0, run * t]), np.array([0, width, 0])),
-          Part.RAMP, math.radians(15.0) > rob.max_slope)
-    b.add(b.rect(np.array([rx0 + run, -0.5 * width, top]), np.array([platform, 0, 0]), np.array([0, width, 0])),
-          Part.PLATFORM, False)
+    b.face([rx0, -0.5 * width, ramp_z0], [run, 0, run * t], [0, width, 0], Part.RAMP,
+           math.radians(15.0) > rob.max_slope)
+    b.face([rx0 + run, -0.5 * width, top], [platform, 0, 0], [0, width, 0], Part.PLATFORM, False)
     for y in (-0.5 * width, 0.5 * width):
         side = b.rect(np.array([rx0, y, ramp_base]), np.array([run + platform, 0, 0]), np.array([0, 0, top - ramp_base]))
         z_top = np.where(side[:, 0] < rx0 + run, ramp_z0 + (side[:, 0] - rx0) * t, top)
