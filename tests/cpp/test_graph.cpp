@@ -3,6 +3,7 @@
 // obstacle, a written-out rotated-rectangle test, analytic slopes).
 #include "mmnav/footprint.hpp"
 #include "mmnav/graph.hpp"
+#include "support.hpp"
 
 #include <gtest/gtest.h>
 
@@ -15,26 +16,9 @@
 #include <vector>
 
 using namespace mmnav;
+using namespace mmnav_test;
 
 namespace {
-
-using Mask = Eigen::Matrix<std::uint8_t, Eigen::Dynamic, Eigen::Dynamic>;
-
-// Points of a vertical wall from (xa, ya) to (xb, yb), z in [z0, z1].
-void add_wall(std::vector<Eigen::Vector3d>& pts, double xa, double ya, double xb, double yb, double z0 = 0.0,
-              double z1 = 1.0, double step = 0.05) {
-  const double len = std::hypot(xb - xa, yb - ya);
-  const int n = std::max(1, static_cast<int>(std::ceil(len / step)));
-  for (int i = 0; i <= n; ++i)
-    for (double z = z0; z <= z1 + 1e-9; z += 0.1)
-      pts.emplace_back(xa + (xb - xa) * i / n, ya + (yb - ya) * i / n, z);
-}
-
-Points3 to_points(const std::vector<Eigen::Vector3d>& v) {
-  Points3 p(static_cast<Eigen::Index>(v.size()), 3);
-  for (std::size_t i = 0; i < v.size(); ++i) p.row(static_cast<Eigen::Index>(i)) = v[i].transpose();
-  return p;
-}
 
 RobotProfile small_robot() {
   RobotProfile r;

@@ -4,6 +4,7 @@
 #include "mmnav/graph.hpp"
 #include "mmnav/heading_astar.hpp"
 #include "mmnav/path_cost.hpp"
+#include "support.hpp"
 
 #include <gtest/gtest.h>
 
@@ -16,29 +17,9 @@
 #include <vector>
 
 using namespace mmnav;
+using namespace mmnav_test;
 
 namespace {
-
-using Mask = Eigen::Matrix<std::uint8_t, Eigen::Dynamic, Eigen::Dynamic>;
-
-double wrap(double a) {
-  while (a > M_PI) a -= 2 * M_PI;
-  while (a <= -M_PI) a += 2 * M_PI;
-  return a;
-}
-
-Points3 to_points(const std::vector<Eigen::Vector3d>& v) {
-  Points3 p(static_cast<Eigen::Index>(v.size()), 3);
-  for (std::size_t i = 0; i < v.size(); ++i) p.row(static_cast<Eigen::Index>(i)) = v[i].transpose();
-  return p;
-}
-
-void add_wall(std::vector<Eigen::Vector3d>& pts, double xa, double ya, double xb, double yb) {
-  const double len = std::hypot(xb - xa, yb - ya);
-  const int n = std::max(1, static_cast<int>(std::ceil(len / 0.05)));
-  for (int i = 0; i <= n; ++i)
-    for (double z = 0.0; z <= 1.0; z += 0.1) pts.emplace_back(xa + (xb - xa) * i / n, ya + (yb - ya) * i / n, z);
-}
 
 // ---------------------------------------------------------------- reference
 // Brute-force Dijkstra over the explicit state graph: one state per directed
