@@ -82,6 +82,16 @@ class ControllerConfig:
     4-corner test path vs 24 with h = 0.2, see ``docs/controller.md``).  With
     ``min_dwell_time = T`` (default 0, off: it needs ``RobotState.t``) a
     model, once chosen, is kept at least T seconds.
+
+    Lookahead near obstacles (default **on**): a path that carries clearance
+    (``PlanResult.clearance``, the graph's obstacle distance at each vertex)
+    lets the lookahead shrink where the smallest clearance over the next L_d
+    of path is small, from L_d down to ``lookahead_min`` at a clearance of
+    the robot's circumscribed radius or less.  Pure pursuit cuts corners and
+    turns early by about L_d; in a door only a little wider than the robot
+    that swings the body into the frame.  A shorter lookahead tracks tighter
+    and, since Eqs. 19-22 scale speed with the lookahead distance, also
+    slows the robot there.  ``lookahead_min = None`` keeps L_d everywhere.
     """
 
     lookahead_distance: float = 0.6  # [m] L_d, arc length from the projection to the lookahead point
@@ -100,6 +110,11 @@ class ControllerConfig:
     yaw_policy: str = "tangent"  # omni-mode yaw: "tangent" (turn to path direction at k_ω) or "hold"
     model: str = MULTI  # "multi" (Eq. 18 switching), or a forced baseline: "unicycle" or "omni"
     search_window: Optional[float] = None  # [m] forward arc-length window of the projection search; None -> L_d
+    # [m] L_d near obstacles: where the path's clearance ahead is at most the robot's circumscribed
+    # radius r, the lookahead shrinks to this, growing linearly back to L_d at r + lookahead_clearance.
+    # Needs a path that carries clearance (a PlanResult does); None = L_d everywhere.
+    lookahead_min: Optional[float] = 0.4
+    lookahead_clearance: float = 0.5  # [m] width of that ramp in clearance
 
     def __post_init__(self) -> None:
         self.validate()
@@ -120,9 +135,13 @@ class ControllerConfig:
         positive("k_v", "1/s")
         positive("k_omega", "1/s")
         for name, unit in (("u_max_uni", "m/s"), ("u_max_omni", "m/s"), ("omega_max", "rad/s"),
-                           ("search_window", "m")):
+                           ("search_window", "m"), ("lookahead_min", "m")):
             if getattr(self, name) is not None:
                 positive(name, unit)
+        if self.lookahead_min is not None and not self.lookahead_min <= self.lookahead_distance:
+            raise ValueError(f"controller.lookahead_min must be <= lookahead_distance = {self.lookahead_distance} "
+                             f"[m], got {self.lookahead_min}")
+        positive("lookahead_clearance", "m")
         positive("epsilon", "m")
         positive("goal_tolerance", "m")
         positive("goal_heading_tolerance", "rad")
@@ -236,9 +255,10 @@ class ReferencePath:
 
     __slots__ = ("points", "headings", "goal_heading", "arc_length", "length",
                  "_px", "_py", "_pz", "_s", "_len", "_ux", "_uy", "_uz", "_tan", "_nseg", "_flat_z",
-                 "_hlen")
+                 "_hlen", "clearance", "_clr")
 
-    def __init__(self, points: Any, headings: Any = None, goal_heading: Optional[float] = None) -> None:
+    def __init__(self, points: Any, headings: Any = None, goal_heading: Optional[float] = None,
+                 clearance: Any = None) -> None:
         p = np.array(points, dtype=np.float64, copy=True)
         if p.ndim != 2 or p.shape[1] != 3:
             raise ValueError(f"path must be a float64 array of shape (K, 3), got shape {p.shape}")
@@ -254,6 +274,13 @@ class ReferencePath:
                 raise ValueError(f"path headings must have shape ({p.shape[0]},), got {h.shape}")
             if not np.isfinite(h).all():
                 raise ValueError("path headings must be finite, got NaN or Inf")
+        c = None
+        if clearance is not None:
+            c = np.array(clearance, dtype=np.float64, copy=True).reshape(-1)
+            if c.shape[0] != p.shape[0]:
+                raise ValueError(f"path clearance must have shape ({p.shape[0]},), got {c.shape}")
+            if (c < 0).any():
+                raise ValueError(f"path clearance must be >= 0 [m] (NaN = unknown), got {float(c[c < 0][0])}")
         if goal_heading is None and h is not None:
             goal_heading = float(h[-1])
         if goal_heading is not None:
@@ -263,6 +290,7 @@ class ReferencePath:
         self.points = p
         self.headings = h
         self.goal_heading = goal_heading
+        self.clearance = c  # (K,) [m] obstacle clearance at each point, or None; NaN = unknown
 
         # geometry without zero-length segments
         step = np.linalg.norm(np.diff(p, axis=0), axis=1)
@@ -289,19 +317,23 @@ class ReferencePath:
         self._tan = [math.atan2(sy, sx) if hh > 1e-9 else None
                      for sx, sy, hh in zip(seg[:, 0].tolist(), seg[:, 1].tolist(), hl.tolist())]
         self._flat_z = bool(np.ptp(q[:, 2]) == 0.0)
+        # [m] clearance of each merged point (the smallest of the points merged into it; NaN -> inf)
+        self._clr = (np.minimum.reduceat(np.nan_to_num(c, nan=np.inf), np.flatnonzero(keep)).tolist()
+                     if c is not None else None)
 
     @classmethod
     def from_any(cls, path: PathLike, headings: Any = None, goal_heading: Optional[float] = None) -> ReferencePath:
         """Accept a ``ReferencePath``, an array (K, 3), or a plan-like object with ``.path``.
 
         A plan-like object (``mmnav.PlanResult``) must be ``found`` when it has
-        that attribute; its ``.headings`` and ``.goal_heading`` (if any) are used.
+        that attribute; its ``.headings``, ``.goal_heading`` and ``.clearance``
+        (if any) are used.
         """
         if isinstance(path, ReferencePath):
             if headings is None and goal_heading is None:
                 return path
             return cls(path.points, headings if headings is not None else path.headings,
-                       goal_heading if goal_heading is not None else path.goal_heading)
+                       goal_heading if goal_heading is not None else path.goal_heading, path.clearance)
         if hasattr(path, "path"):
             found = getattr(path, "found", True)
             if not found:
@@ -314,7 +346,10 @@ class ReferencePath:
                 headings = getattr(path, "headings", None)
             if goal_heading is None:
                 goal_heading = getattr(path, "goal_heading", None)
-            path = path.path
+            clearance = getattr(path, "clearance", None)
+            if clearance is not None and len(clearance) != len(path.path):
+                clearance = None
+            return cls(path.path, headings, goal_heading, clearance)
         return cls(path, headings, goal_heading)
 
     def point_at(self, s: float) -> tuple[float, float, float, int]:
@@ -403,7 +438,9 @@ class MultiModelPurePursuit:
         self._window = float(c.search_window if c.search_window is not None else c.lookahead_distance)
         self._rmin = float(robot.min_turning_radius) if robot.unicycle else 0.0
         self._aerial = bool(robot.aerial)
-        self._min_look2 = (0.5 * self._ld) ** 2  # [m^2] closest the lookahead point may be to the robot
+        self._lmin = float(c.lookahead_min) if c.lookahead_min is not None else None
+        self._lramp = float(c.lookahead_clearance)
+        self._r_out = float(robot.circumscribed_radius)
         if c.model == MULTI:
             models = robot.models
         else:
@@ -573,9 +610,9 @@ class MultiModelPurePursuit:
         if bs > s0:
             self._s = bs
 
-    def _walk_lookahead(self, j: int, tau: float, x: float, y: float,
-                        z: float) -> tuple[int, float, float, float, float, bool]:
-        """From (segment j, offset tau [m]) walk on to the first path point >= L_d / 2 from the robot.
+    def _walk_lookahead(self, j: int, tau: float, x: float, y: float, z: float,
+                        r2: float) -> tuple[int, float, float, float, float, bool]:
+        """From (segment j, offset tau [m]) walk on to the first path point >= sqrt(r2) = L / 2 from the robot.
 
         Returns (segment, offset, x, y, z, at_end); at_end when there is none (then the goal).
         Distances are horizontal for a ground robot, 3D for an aerial one.
@@ -585,7 +622,6 @@ class MultiModelPurePursuit:
         n = ref._nseg
         px, py, pz, L = ref._px, ref._py, ref._pz, ref._len
         ux, uy, uz = ref._ux, ref._uy, ref._uz
-        r2 = self._min_look2
         wz = 1.0 if self._aerial else 0.0
         while j < n:
             ax = px[j] - x
@@ -636,8 +672,25 @@ class MultiModelPurePursuit:
         n = ref._nseg
         total = ref.length
 
-        # 2. lookahead point at arc length L_d past the projection ------------------
-        s_l = s_p + self._ld
+        # 2. lookahead point at arc length L past the projection ------------------
+        ld = self._ld
+        if self._lmin is not None and ref._clr is not None and n:
+            # L shrinks towards lookahead_min where the path's clearance over [s_p, s_p + L_d] is small
+            clr = ref._clr
+            S = ref._s
+            c = clr[self._seg]
+            j = self._seg + 1
+            while j <= n:
+                if clr[j] < c:
+                    c = clr[j]
+                if S[j] > s_p + ld:
+                    break
+                j += 1
+            f = (c - self._r_out) / self._lramp
+            if f < 1.0:
+                ld = self._lmin + (ld - self._lmin) * (f if f > 0.0 else 0.0)
+        min_look2 = 0.25 * ld * ld  # [m^2] closest the lookahead point may be to the robot
+        s_l = s_p + ld
         if n == 0 or s_l >= total:
             at_end = True
             jl = n - 1 if n else 0
@@ -662,9 +715,9 @@ class MultiModelPurePursuit:
             ddx = lx - x
             ddy = ly - y
             ddz = lz - z if self._aerial else 0.0
-            if ddx * ddx + ddy * ddy + ddz * ddz < self._min_look2:
-                jl, tl, lx, ly, lz, at_end = self._walk_lookahead(jl, tau, x, y, z)
-                s_floor = (S[jl] + tl if not at_end else total) - self._ld
+            if ddx * ddx + ddy * ddy + ddz * ddz < min_look2:
+                jl, tl, lx, ly, lz, at_end = self._walk_lookahead(jl, tau, x, y, z, min_look2)
+                s_floor = (S[jl] + tl if not at_end else total) - ld
                 if s_floor > s_p:
                     j = self._seg
                     while j + 1 < n and S[j + 1] <= s_floor:

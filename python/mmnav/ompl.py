@@ -21,7 +21,7 @@ import numpy.typing as npt
 
 from . import _core
 from ._config import core_default
-from .planning import PlannerConfig, PlanResult, _as_heading, _as_point
+from .planning import PlannerConfig, PlanResult, _as_heading, _as_point, path_clearance
 
 _O = _core.OmplConfig
 
@@ -164,4 +164,5 @@ def plan_ompl(
         expansions=int(r.expansions), time_s=float(r.time_s), start_vertex=int(r.start_vertex),
         goal_vertex=int(r.goal_vertex), start_distance=float(r.start_distance),
         goal_distance=float(r.goal_distance), time_to_first_solution=float(r.time_to_first_solution),
+        clearance=path_clearance(graph, np.asarray(r.vertices).reshape(-1)),
     )

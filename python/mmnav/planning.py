@@ -18,7 +18,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
@@ -370,6 +370,9 @@ class PlanResult:
     start_distance: float  # [m] start point to its snapped (or nearest) vertex
     goal_distance: float  # [m] goal point to its snapped (or nearest) vertex
     scratch_bytes: int = 0  # bytes of the per-state search buffers of the thread that ran the query
+    # (K,) [m] the graph's obstacle clearance at each path vertex (NaN off the graph); the
+    # controller shortens its lookahead where it is small (ControllerConfig.lookahead_min)
+    clearance: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @property
     def found(self) -> bool:
@@ -400,6 +403,14 @@ class PlanResult:
             return 0.0
         d = np.diff(self.headings)
         return float(np.abs((d + np.pi) % (2 * np.pi) - np.pi).sum())
+
+
+def path_clearance(graph: TraversabilityGraph, vertices: np.ndarray) -> np.ndarray:
+    """(K,) [m] ``graph.clearance`` at each of ``vertices`` (NaN where a vertex is -1)."""
+    out = np.full(len(vertices), np.nan)
+    ok = vertices >= 0
+    out[ok] = np.asarray(graph.clearance)[vertices[ok]]
+    return out
 
 
 def _as_point(p: npt.ArrayLike, name: str) -> np.ndarray:
@@ -492,4 +503,5 @@ def plan(
         start_distance=float(r.start_distance),
         goal_distance=float(r.goal_distance),
         scratch_bytes=int(r.scratch_bytes),
+        clearance=path_clearance(graph, np.asarray(r.vertices).reshape(-1)),
     )

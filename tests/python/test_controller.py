@@ -295,6 +295,7 @@ def test_hysteresis_and_dwell_rules():
     ("u_max_uni", 0.0), ("u_max_omni", -2.0), ("omega_max", 0.0), ("epsilon", 0.0), ("goal_tolerance", 0.0),
     ("goal_heading_tolerance", -1.0), ("hysteresis", 1.0), ("hysteresis", -0.1), ("min_dwell_time", -1.0),
     ("search_window", 0.0), ("yaw_policy", "spin"), ("model", "bicycle"), ("k_v", "fast"), ("k_v", True),
+    ("lookahead_min", 0.0), ("lookahead_min", 0.7), ("lookahead_clearance", 0.0),
 ])
 def test_bad_config_names_the_field(field, value):
     with pytest.raises(ValueError, match=f"controller.{field}"):
@@ -318,6 +319,70 @@ def test_bad_config_after_mutation_is_caught_by_the_controller():
 def test_bad_path_raises(path, match):
     with pytest.raises(ValueError, match=f"path.*{match}"):
         step_once(ARTABAN, [0, 0, 0], path=path)
+
+
+def test_bad_clearance_raises():
+    with pytest.raises(ValueError, match=r"path clearance must have shape \(2,\)"):
+        ReferencePath(LINE, clearance=[1.0, 1.0, 1.0])
+    with pytest.raises(ValueError, match="path clearance must be >= 0"):
+        ReferencePath(LINE, clearance=[1.0, -0.5])
+
+
+# --------------------------------------------------------------------------- lookahead near obstacles
+#: An L-shaped path: 4 m along +x, then 4 m along +y, waypoints every 0.1 m.
+_L_PATH = np.vstack([np.column_stack([np.arange(0.0, 4.0, 0.1), np.zeros(40), np.zeros(40)]),
+                     np.column_stack([np.full(41, 4.0), np.arange(0.0, 4.05, 0.1), np.zeros(41)])])
+
+
+def _corner_cut(traj: mmnav.Trajectory) -> float:
+    """[m] how far the trajectory cuts inside the corner at (4, 0): the largest
+    distance from the L path of the points in the inner quadrant."""
+    p = traj.position[:, :2]
+    inner = (p[:, 0] < 4.0) & (p[:, 1] > 0.0)
+    return float(np.max(np.minimum(4.0 - p[inner, 0], p[inner, 1]))) if inner.any() else 0.0
+
+
+@pytest.mark.parametrize("model", ["unicycle", "omni"])
+def test_small_clearance_shortens_the_lookahead_so_the_corner_is_cut_less(model):
+    """Where the path's clearance is at most the circumscribed radius, the
+    lookahead shrinks to lookahead_min: pure pursuit cuts the corner less
+    (about in proportion to the lookahead) and slows there."""
+    tight = np.where(np.hypot(_L_PATH[:, 0] - 4.0, _L_PATH[:, 1]) < 1.5, 0.3, np.inf)
+    cfg = ControllerConfig(model=model)
+    free = mmnav.rollout(ReferencePath(_L_PATH, clearance=np.full(len(_L_PATH), np.inf)), ARTABAN, cfg)
+    near = mmnav.rollout(ReferencePath(_L_PATH, clearance=tight), ARTABAN, cfg)
+    fixed = mmnav.rollout(ReferencePath(_L_PATH, clearance=tight), ARTABAN,
+                          dataclasses.replace(cfg, lookahead_min=None))
+    assert free.reached and near.reached and fixed.reached
+    # Unbounded clearance, or the feature off: the same trajectory.
+    np.testing.assert_array_equal(free.position, fixed.position)
+    cut_free, cut_near = _corner_cut(free), _corner_cut(near)
+    assert cut_near < 0.8 * cut_free, (cut_near, cut_free)
+    # Slower through the tight stretch, so the run takes longer.
+    assert near.t[-1] > free.t[-1]
+
+
+def test_lookahead_follows_the_clearance_ramp():
+    """L = lookahead_min at clearance <= r, L_d at >= r + lookahead_clearance,
+    linear in between: the command's lookahead point lies that far along a
+    straight path from the robot standing on it."""
+    r = ARTABAN.circumscribed_radius
+    cfg = ControllerConfig(lookahead_distance=0.6, lookahead_min=0.3, lookahead_clearance=0.5)
+    for c, want in ((0.1, 0.3), (r, 0.3), (r + 0.25, 0.45), (r + 0.5, 0.6), (5.0, 0.6)):
+        ref = ReferencePath(LINE, clearance=[c, c])
+        cmd = MultiModelPurePursuit(ARTABAN, cfg).step(RobotState(position=np.array([1.0, 0.0, 0.0])), ref)
+        assert cmd.lookahead[0] - 1.0 == pytest.approx(want, abs=1e-9), c
+
+
+def test_plan_results_carry_the_graph_clearance_to_the_controller():
+    sc = mmnav.scenes.doorway(seed=0)
+    g = mmnav.build_graph(mmnav.build_map(sc.points, ARTABAN), ARTABAN)
+    r = mmnav.plan(g, sc.start, sc.goal)
+    assert r.found and r.clearance.shape == (len(r.path),)
+    np.testing.assert_array_equal(r.clearance, g.clearance[r.vertices])
+    assert np.nanmin(r.clearance) < ARTABAN.circumscribed_radius  # through the door
+    ref = ReferencePath.from_any(r)
+    np.testing.assert_array_equal(ref.clearance, r.clearance)
 
 
 def test_bad_headings_raise():
