@@ -114,7 +114,7 @@ class ControllerConfig:
     # radius r, the lookahead shrinks to this, growing linearly back to L_d at r + lookahead_clearance.
     # Needs a path that carries clearance (a PlanResult does); None = L_d everywhere.
     lookahead_min: Optional[float] = 0.4
-    lookahead_clearance: float = 0.5  # [m] width of that ramp in clearance
+    lookahead_clearance: float = 0.25  # [m] width of that ramp in clearance
 
     def __post_init__(self) -> None:
         self.validate()
