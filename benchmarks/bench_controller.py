@@ -32,7 +32,7 @@ from types import SimpleNamespace
 import numpy as np
 
 import mmnav
-from mmnav.controller import ControllerConfig, MultiModelPurePursuit, RobotState
+from mmnav.controller import ControllerConfig, MultiModelPurePursuit, ReferencePath, RobotState
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 RESULTS = os.path.join(HERE, "results")
@@ -133,6 +133,17 @@ def main() -> None:
         for p, y in raw:
             step(RobotState(position=p, yaw=y), path)
 
+    # The same path carrying clearance, as a PlanResult does: 0.3-1.3 m, so the lookahead
+    # near obstacles (ControllerConfig.lookahead_min) is active over part of it.
+    clearance = 0.8 + 0.5 * np.sin(np.arange(len(path)) * 0.05)
+    ref_clr = ReferencePath(path, clearance=clearance)
+
+    def bench_step_clearance() -> None:
+        c = MultiModelPurePursuit(robot, cfg)
+        step = c.step
+        for st in states:
+            step(st, ref_clr)
+
     peer = NumpyPurePursuit(path, cfg, robot)
 
     def bench_peer() -> None:
@@ -141,8 +152,10 @@ def main() -> None:
 
     t_step = median_time(bench_step, args.repeats) / n
     t_state = median_time(bench_step_with_state, args.repeats) / n
+    t_clr = median_time(bench_step_clearance, args.repeats) / n
     t_peer = median_time(bench_peer, args.repeats) / n
     for name, t, fn in (("step", t_step, bench_step), ("step incl. RobotState()", t_state, bench_step_with_state),
+                        ("step, path with clearance (adaptive lookahead)", t_clr, bench_step_clearance),
                         ("peer: numpy pure pursuit", t_peer, bench_peer)):
         rows.append({"case": f"controller {name}", "robot": robot.name, "path": "100 m S-curve, 1001 pts",
                      "median_s": t, "cpu_s": CPU_TIMES[id(fn)] / n, "rate_per_s": 1.0 / t, "steps": n,

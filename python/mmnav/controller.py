@@ -505,16 +505,20 @@ class MultiModelPurePursuit:
 
     # ------------------------------------------------------------------ internals
     def _same_path(self, path: PathLike) -> bool:
-        """True when ``path`` holds the same points, headings and goal heading as the current path."""
+        """True when ``path`` holds the same points, headings, goal heading and clearance as the current path."""
         ref = self._ref
         if ref is None:
             return False
+        cl = None
         if isinstance(path, ReferencePath):
-            pts, hd, gh = path.points, path.headings, path.goal_heading
+            pts, hd, gh, cl = path.points, path.headings, path.goal_heading, path.clearance
         elif hasattr(path, "path"):
             pts, hd, gh = path.path, getattr(path, "headings", None), getattr(path, "goal_heading", None)
             if gh is None and hd is not None:
                 gh = ref.goal_heading  # derived from the headings, compared with them below
+            cl = getattr(path, "clearance", None)
+            if cl is not None and len(cl) != len(pts):
+                cl = None
         else:
             pts, hd, gh = path, None, None
         try:
@@ -529,6 +533,11 @@ class MultiModelPurePursuit:
             h = np.asarray(hd, dtype=np.float64).reshape(-1)
             if h.shape != ref.headings.shape or not np.array_equal(h, ref.headings):  # type: ignore[union-attr]
                 return False
+        if (cl is None) != (ref.clearance is None):
+            return False
+        if cl is not None and not np.array_equal(np.asarray(cl, dtype=np.float64).reshape(-1), ref.clearance,
+                                                 equal_nan=True):
+            return False
         gh = None if gh is None else wrap_angle(float(gh))
         return gh == ref.goal_heading
 

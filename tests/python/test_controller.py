@@ -232,6 +232,13 @@ def test_equal_copies_of_the_path_keep_the_progress():
     moved = path + [0.0, 1.0, 0.0]  # a different path starts over on it
     cmd = c.step(RobotState(position=[1.0, 1.0, 0.0]), moved)
     assert cmd.progress == pytest.approx(1.0, abs=1e-9)
+    # The same points with clearance are a different path (the lookahead depends on it) ...
+    tight = ReferencePath(moved, clearance=np.full(len(moved), 0.1))
+    c.step(RobotState(position=[2.0, 1.0, 0.0]), tight)
+    assert c.path is not None and c.path.clearance is not None
+    # ... and an equal copy of that one keeps the progress.
+    cmd = c.step(RobotState(position=[2.05, 1.0, 0.0]), ReferencePath(moved, clearance=np.full(len(moved), 0.1)))
+    assert cmd.progress == pytest.approx(2.05, abs=1e-9)
 
 
 def test_plan_like_objects_are_accepted():
