@@ -659,13 +659,22 @@ PlanResult plan_ompl(const TraversabilityGraph& G, const Eigen::Vector3d& start,
     });
     st = planner->solve(ptc);
   }
+  // Past the deadline the validity checker refuses every state, so OMPL may
+  // report the start (checked valid above) or the goal samples as invalid:
+  // that is the budget running out, not a bad endpoint.
+  const bool out_of_time = ctx.expired();
   ctx.deadline = clock::time_point::max();
   ctx.stopped.store(false, std::memory_order_relaxed);
   if (cancel_token.cancelled()) throw Cancelled();
   const double solve_end = elapsed();
   res.expansions = ctx.checks.load();
 
-  const auto code = static_cast<ob::PlannerStatus::StatusType>(st);
+  auto code = static_cast<ob::PlannerStatus::StatusType>(st);
+  std::string ompl_said = st.asString();
+  if (out_of_time && (code == ob::PlannerStatus::INVALID_START || code == ob::PlannerStatus::INVALID_GOAL)) {
+    code = ob::PlannerStatus::TIMEOUT;
+    ompl_said += " after the deadline, when every state is refused";
+  }
   if (code != ob::PlannerStatus::EXACT_SOLUTION) {
     switch (code) {
       case ob::PlannerStatus::INVALID_START:
@@ -676,7 +685,7 @@ PlanResult plan_ompl(const TraversabilityGraph& G, const Eigen::Vector3d& start,
       case ob::PlannerStatus::TIMEOUT:
       case ob::PlannerStatus::APPROXIMATE_SOLUTION:
         return finish(PlanStatus::Limit, "no exact solution within the budget of " + num(cfg.budget) + " s (" +
-                                             algorithm + ": " + st.asString() + "; solve ended after " +
+                                             algorithm + ": " + ompl_said + "; solve ended after " +
                                              num(solve_end) + " s)");
       default:
         return finish(PlanStatus::NoPath, algorithm + ": " + st.asString());

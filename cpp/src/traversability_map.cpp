@@ -431,6 +431,7 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
         std::vector<float> d2;
 #pragma omp for schedule(dynamic, 4096)
         for (int i = 0; i < n; ++i) {
+          if (cancel_token.cancelled_at(i)) continue;
           int found;
           if (columns) {
             found = columns->countNeighbors(i, cfg.normal_radius, need);
@@ -441,6 +442,7 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
           isolated[static_cast<std::size_t>(i)] = found < need;
         }
       }
+      cancel_token.throw_if_cancelled();
     }
     kept.reserve(static_cast<std::size_t>(n));
     for (int i = 0; i < n; ++i)
@@ -544,6 +546,7 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
   cancel_token.throw_if_cancelled();
 #pragma omp parallel for num_threads(nthreads) schedule(dynamic, 1024)
   for (int cc = 0; cc < ncell; ++cc) {
+    if (cancel_token.cancelled_at(cc)) continue;
     const int b = cstart[static_cast<std::size_t>(cc)], e = cstart[static_cast<std::size_t>(cc) + 1];
     if (b == e) continue;
     std::sort(order.begin() + b, order.begin() + e, [&](int a1, int a2) {
@@ -557,6 +560,7 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
         ++levels;
     nlev[static_cast<std::size_t>(cc)] = levels;
   }
+  cancel_token.throw_if_cancelled();
   g.cell_start.resize(ncell + 1);
   g.cell_start[0] = 0;
   for (int cc = 0; cc < ncell; ++cc) g.cell_start[cc + 1] = g.cell_start[cc] + nlev[static_cast<std::size_t>(cc)];
@@ -581,6 +585,7 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
   cancel_token.throw_if_cancelled();
 #pragma omp parallel for num_threads(nthreads) schedule(dynamic, 1024)
   for (int cc = 0; cc < ncell; ++cc) {
+    if (cancel_token.cancelled_at(cc)) continue;
     const int b = cstart[static_cast<std::size_t>(cc)], e = cstart[static_cast<std::size_t>(cc) + 1];
     int lv = g.cell_start[cc];
     int first = b;
@@ -622,6 +627,7 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
       first = s + 1;
     }
   }
+  cancel_token.throw_if_cancelled();
   // Level of cell `cc` nearest in elevation to z, or -1 if the cell is empty.
   auto nearest_level = [&](int cc, double z) {
     int best = -1;
@@ -660,6 +666,7 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
       std::vector<double> tops;
 #pragma omp for schedule(dynamic, 1024)
       for (int l = 0; l < L; ++l) {
+        if (cancel_token.cancelled_at(l)) continue;
         const int cc = g.cell[l], ix = cc % nx, iy = cc / nx;
         const double z0 = g.elevation[l], b0 = g.bottom[l];
         tops.clear();
@@ -678,6 +685,7 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
         }
       }
     }
+    cancel_token.throw_if_cancelled();
     for (int l = 0; l < L; ++l)
       if (!std::isnan(filled[static_cast<std::size_t>(l)])) {
         g.elevation[l] = filled[static_cast<std::size_t>(l)];
@@ -707,6 +715,7 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
   {
 #pragma omp for schedule(dynamic, 1024)
     for (int l = 0; l < L; ++l) {
+      if (cancel_token.cancelled_at(l)) continue;
       const int cc = g.cell[l], ix = cc % nx, iy = cc / nx;
       const double z0 = g.elevation[l];
       // Eq. 3: least-squares plane z = a x + b y + c through the top-surface
@@ -781,6 +790,7 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
       g.label[l] = static_cast<std::uint8_t>(blocked ? Label::Obstacle : Label::Free);
     }
   }
+  cancel_token.throw_if_cancelled();
   // Point labels: an obstacle level blocks all its points; in a free level,
   // points more than max_step under the top surface (the inside/underside of
   // a structure, a floor under a low table) are not standable.  A point with

@@ -111,7 +111,8 @@ class ControllerConfig:
     model: str = MULTI  # "multi" (Eq. 18 switching), or a forced baseline: "unicycle" or "omni"
     search_window: Optional[float] = None  # [m] forward arc-length window of the projection search; None -> L_d
     # [m] L_d near obstacles: where the path's clearance ahead is at most the robot's circumscribed
-    # radius r, the lookahead shrinks to this, growing linearly back to L_d at r + lookahead_clearance.
+    # radius r, the lookahead shrinks to this (capped at L_d), growing linearly back to L_d at
+    # r + lookahead_clearance.
     # Needs a path that carries clearance (a PlanResult does); None = L_d everywhere.
     lookahead_min: Optional[float] = 0.4
     lookahead_clearance: float = 0.25  # [m] width of that ramp in clearance
@@ -138,9 +139,6 @@ class ControllerConfig:
                            ("search_window", "m"), ("lookahead_min", "m")):
             if getattr(self, name) is not None:
                 positive(name, unit)
-        if self.lookahead_min is not None and not self.lookahead_min <= self.lookahead_distance:
-            raise ValueError(f"controller.lookahead_min must be <= lookahead_distance = {self.lookahead_distance} "
-                             f"[m], got {self.lookahead_min}")
         positive("lookahead_clearance", "m")
         positive("epsilon", "m")
         positive("goal_tolerance", "m")
@@ -438,7 +436,8 @@ class MultiModelPurePursuit:
         self._window = float(c.search_window if c.search_window is not None else c.lookahead_distance)
         self._rmin = float(robot.min_turning_radius) if robot.unicycle else 0.0
         self._aerial = bool(robot.aerial)
-        self._lmin = float(c.lookahead_min) if c.lookahead_min is not None else None
+        # (capped at L_d: a short L_d is never lengthened)
+        self._lmin = min(float(c.lookahead_min), self._ld) if c.lookahead_min is not None else None
         self._lramp = float(c.lookahead_clearance)
         self._r_out = float(robot.circumscribed_radius)
         if c.model == MULTI:

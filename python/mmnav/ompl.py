@@ -164,5 +164,5 @@ def plan_ompl(
         expansions=int(r.expansions), time_s=float(r.time_s), start_vertex=int(r.start_vertex),
         goal_vertex=int(r.goal_vertex), start_distance=float(r.start_distance),
         goal_distance=float(r.goal_distance), time_to_first_solution=float(r.time_to_first_solution),
-        clearance=path_clearance(graph, np.asarray(r.vertices).reshape(-1)),
+        clearance=path_clearance(core_graph, np.asarray(r.vertices).reshape(-1)),
     )

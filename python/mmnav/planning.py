@@ -503,5 +503,5 @@ def plan(
         start_distance=float(r.start_distance),
         goal_distance=float(r.goal_distance),
         scratch_bytes=int(r.scratch_bytes),
-        clearance=path_clearance(graph, np.asarray(r.vertices).reshape(-1)),
+        clearance=path_clearance(core_graph, np.asarray(r.vertices).reshape(-1)),
     )

@@ -302,7 +302,7 @@ def test_hysteresis_and_dwell_rules():
     ("u_max_uni", 0.0), ("u_max_omni", -2.0), ("omega_max", 0.0), ("epsilon", 0.0), ("goal_tolerance", 0.0),
     ("goal_heading_tolerance", -1.0), ("hysteresis", 1.0), ("hysteresis", -0.1), ("min_dwell_time", -1.0),
     ("search_window", 0.0), ("yaw_policy", "spin"), ("model", "bicycle"), ("k_v", "fast"), ("k_v", True),
-    ("lookahead_min", 0.0), ("lookahead_min", 0.7), ("lookahead_clearance", 0.0),
+    ("lookahead_min", 0.0), ("lookahead_min", -0.4), ("lookahead_clearance", 0.0),
 ])
 def test_bad_config_names_the_field(field, value):
     with pytest.raises(ValueError, match=f"controller.{field}"):
@@ -379,6 +379,11 @@ def test_lookahead_follows_the_clearance_ramp():
         ref = ReferencePath(LINE, clearance=[c, c])
         cmd = MultiModelPurePursuit(ARTABAN, cfg).step(RobotState(position=np.array([1.0, 0.0, 0.0])), ref)
         assert cmd.lookahead[0] - 1.0 == pytest.approx(want, abs=1e-9), c
+    # A lookahead_distance below the default lookahead_min is valid, and never lengthened.
+    short = ControllerConfig(lookahead_distance=0.3)
+    cmd = MultiModelPurePursuit(ARTABAN, short).step(RobotState(position=np.array([1.0, 0.0, 0.0])),
+                                                     ReferencePath(LINE, clearance=[0.1, 0.1]))
+    assert cmd.lookahead[0] - 1.0 == pytest.approx(0.3, abs=1e-9)
 
 
 def test_plan_results_carry_the_graph_clearance_to_the_controller():

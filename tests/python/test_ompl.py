@@ -127,6 +127,16 @@ def test_budget_honoured_within_ten_percent(door_graph, algorithm):
         assert times[1] <= 1.1 * budget + slack, (times, slack)
 
 
+@pytest.mark.parametrize("algorithm", ["ompl:rrtstar", "ompl:bitstar", "ompl:prmstar", "ompl:rrtconnect"])
+def test_a_budget_spent_before_the_solve_starts_is_a_limit_not_a_bad_endpoint(door_graph, algorithm):
+    """A budget that setup alone uses up: past the deadline the validity
+    checker refuses every state, so OMPL reports the (valid) start or the goal
+    as invalid; mmnav reports that as the budget running out."""
+    r = plan_ompl(door_graph, (1.0, 2.0, 0.0), (5.0, 1.0, 0.0), algorithm=algorithm,
+                  config=OmplConfig(budget=1e-7))
+    assert r.status == "limit", (r.status, r.message)
+
+
 def test_same_seed_same_rrtconnect_path(door_graph):
     cfg = OmplConfig(budget=0.5, seed=11)
     a = plan_ompl(door_graph, (1.0, 2.0, 0.0), (5.0, 1.0, 0.0), algorithm="ompl:rrtconnect", config=cfg)
