@@ -248,13 +248,8 @@ struct VertexWorkspace {
     if (node.size() < n) node.resize(n);
   }
   double g(std::size_t v) const { return node[v].stamp == epoch ? node[v].g : kInf; }
-  /// Sets v's g and parent; returns whether v was new to this query.
-  bool set(std::size_t v, double gv, std::uint32_t parent) {
-    VNode& nd = node[v];
-    const bool fresh = nd.stamp != epoch;
-    nd = {gv, parent, epoch};
-    return fresh;
-  }
+  /// Sets v's g and parent (and makes v part of this query).
+  void set(std::size_t v, double gv, std::uint32_t parent) { node[v] = {gv, parent, epoch}; }
   void reset() {
     if (++epoch == 0) {  // wrapped after 2^32 queries: clear every stamp once
       for (auto& nd : node) nd.stamp = 0;

@@ -160,6 +160,12 @@ class ControllerConfig:
             )
 
 
+def _plan_clearance(plan: Any) -> Any:
+    """A plan-like object's per-point ``.clearance`` when it has one for every path point, else None."""
+    clearance = getattr(plan, "clearance", None)
+    return clearance if clearance is not None and len(clearance) == len(plan.path) else None
+
+
 # --------------------------------------------------------------------------- state / command
 @dataclass(**_SLOTS)
 class RobotState:
@@ -344,10 +350,7 @@ class ReferencePath:
                 headings = getattr(path, "headings", None)
             if goal_heading is None:
                 goal_heading = getattr(path, "goal_heading", None)
-            clearance = getattr(path, "clearance", None)
-            if clearance is not None and len(clearance) != len(path.path):
-                clearance = None
-            return cls(path.path, headings, goal_heading, clearance)
+            return cls(path.path, headings, goal_heading, _plan_clearance(path))
         return cls(path, headings, goal_heading)
 
     def point_at(self, s: float) -> tuple[float, float, float, int]:
@@ -515,9 +518,7 @@ class MultiModelPurePursuit:
             pts, hd, gh = path.path, getattr(path, "headings", None), getattr(path, "goal_heading", None)
             if gh is None and hd is not None:
                 gh = ref.goal_heading  # derived from the headings, compared with them below
-            cl = getattr(path, "clearance", None)
-            if cl is not None and len(cl) != len(pts):
-                cl = None
+            cl = _plan_clearance(path)
         else:
             pts, hd, gh = path, None, None
         try:
