@@ -1,4 +1,4 @@
-// cloud_io: PCD/PLY round trips through PCL, the shared real files, and the
+// cloud_io: PCD/PLY round trips through PCL, the real files in tests/data, and the
 // error contract (FileNotFound for a missing file, std::invalid_argument
 // naming the file otherwise).  The full bad-input catalogue lives in
 // tests/python/test_io.py.
@@ -84,10 +84,10 @@ TEST(CloudIo, PlyRoundTripAsciiAndBinary) {
   }
 }
 
-TEST(CloudIo, ReadsSharedIsprsSample) {
+TEST(CloudIo, ReadsIsprsSample) {
   // PointCloudLibrary/data terrain/samp11-utm.pcd (ISPRS filter test, BSD-3):
   // binary_compressed, float32 UTM coordinates.
-  const Points3 p = mmnav::read_pcd(std::string(MMNAV_SHARED_DATA_DIR) + "/isprs_terrain/samp11-utm.pcd");
+  const Points3 p = mmnav::read_pcd(std::string(MMNAV_TEST_DATA_DIR) + "/isprs_terrain/samp11-utm.pcd");
   ASSERT_EQ(p.rows(), 38010);
   EXPECT_TRUE(p.allFinite());
   EXPECT_GT(p.col(0).minCoeff(), 4e5);

@@ -17,7 +17,7 @@ import pytest
 import mmnav
 from mmnav import io as mio
 
-DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data"
+DATA = Path(__file__).resolve().parents[1] / "data"
 
 
 def _cloud(n: int = 257, seed: int = 0, offset: float = 0.0) -> np.ndarray:

@@ -26,7 +26,7 @@ from mmnav import scenes
 from mmnav._spatial import nearest_neighbor
 from mmnav.scenes import Part
 
-DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data"
+DATA = Path(__file__).resolve().parents[1] / "data"
 ARTABAN = mmnav.RobotProfile.builtin("artaban")
 MATCH_RADIUS = 0.1  # [m] > the voxel diagonal (0.087 m at the default 5 cm voxels)
 THINNING = 0.015  # [m] most by which Scene.distance_to_obstacles_xy overstates a distance

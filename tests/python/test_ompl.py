@@ -198,7 +198,7 @@ def test_multilevel_goal_on_the_deck_is_never_reached_from_below():
     the start can reach directly in xy: a 2D state space must not report the
     ground under the deck as the goal."""
     pytest.importorskip("mujoco")
-    from mmnav.planner_bench import sim_case
+    from mmnav.sim.planner_bench import sim_case
 
     c = sim_case("multilevel")
     gz = c.graph.positions[c.graph.nearest_vertex(c.goal, 0.5)[0], 2]

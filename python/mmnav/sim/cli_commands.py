@@ -167,11 +167,11 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    if getattr(args, "planners", False):  # the OMPL planner benchmark (mmnav/planner_bench.py)
-        from .. import planner_bench
+    if getattr(args, "planners", False):  # the OMPL planner benchmark (mmnav/sim/planner_bench.py)
+        from . import planner_bench
 
         return planner_bench.run_from_args(argparse.Namespace(
-            quick=args.quick, seeds=None, budgets=None, out=args.out, range=0.0,
+            quick=args.quick, seeds=None, budgets=None, out=args.out, range=0.0, data_dir=args.data_dir,
             scenes=list(planner_bench.SIM_SCENES + planner_bench.ISPRS_SAMPLES)))
     from . import bench
     from .progress import ProgressBar
@@ -256,7 +256,10 @@ def add_bench_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--planners", action="store_true",
                    help="instead: the planner benchmark (heading_astar/astar vs OMPL under evaluate_path; "
-                        "mmnav.planner_bench, docs/ompl.md) with --out and --quick; writes planners.csv/.md/.png")
+                        "mmnav.sim.planner_bench, docs/ompl.md) with --out and --quick; writes planners.csv/.md/.png")
+    p.add_argument("--data-dir", default=None, metavar="DIR",
+                   help="with --planners: folder holding isprs_terrain/samp1[12]-utm.pcd (the repository's "
+                        "tests/data); without it the ISPRS scenes are skipped")
 
 
 #: (name, one-line help, description, add_arguments, run) of each subcommand.

@@ -33,9 +33,9 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from .evaluation import evaluate_path
-from .ompl import OMPL_ALGORITHMS, OmplConfig, plan_ompl
-from .planning import PlannerConfig, build_graph, plan
+from ..evaluation import evaluate_path
+from ..ompl import OMPL_ALGORITHMS, OmplConfig, plan_ompl
+from ..planning import PlannerConfig, build_graph, plan
 
 SIM_SCENES = ("doorway", "terrain", "multilevel", "drone")
 ISPRS_SAMPLES = ("samp11", "samp12")
@@ -58,19 +58,10 @@ class Case:
     build_s: float  # [s] map + graph build time (not part of any query)
 
 
-def _data_dir() -> str:
-    here = os.path.dirname(os.path.abspath(__file__))
-    for cand in (os.environ.get("MMNAV_SHARED_DATA", ""), os.path.join(here, "..", "..", "..", "shared", "data"),
-                 "/work/shared/data"):
-        if cand and os.path.isdir(os.path.join(cand, "isprs_terrain")):
-            return cand
-    raise FileNotFoundError("ISPRS samples not found: set MMNAV_SHARED_DATA to the folder holding isprs_terrain/")
-
-
 def sim_case(name: str, seed: int = 0) -> Case:
     """A simulation scene surveyed by the reduced LiDAR, mapped and graphed."""
     import mmnav
-    from .sim import lidar, scenes
+    from . import lidar, scenes
 
     t0 = time.perf_counter()
     sc = scenes.make_scene(name, seed)
@@ -83,12 +74,13 @@ def sim_case(name: str, seed: int = 0) -> Case:
                 time.perf_counter() - t0)
 
 
-def isprs_case(sample: str) -> Case:
-    """ISPRS airborne sample, recentred, 1 m cells; start/goal far apart on the graph."""
+def isprs_case(sample: str, data_dir: str) -> Case:
+    """ISPRS airborne sample ``data_dir/isprs_terrain/<sample>-utm.pcd``, recentred,
+    1 m cells; start/goal far apart on the graph."""
     import mmnav
 
     t0 = time.perf_counter()
-    cloud = mmnav.load_cloud(os.path.join(_data_dir(), "isprs_terrain", f"{sample}-utm.pcd"))
+    cloud = mmnav.load_cloud(os.path.join(data_dir, "isprs_terrain", f"{sample}-utm.pcd"))
     cloud = cloud - np.array([np.median(cloud[:, 0]), np.median(cloud[:, 1]), 0.0])
     profile = mmnav.RobotProfile(name="coarse_terrain", length=0.9, width=0.45, height=2.0, max_step=1.0,
                                  max_slope=math.radians(40.0))
@@ -332,6 +324,9 @@ def add_arguments(ap: Any) -> None:
     ap.add_argument("--scenes", nargs="+", default=list(SIM_SCENES + ISPRS_SAMPLES),
                     choices=list(SIM_SCENES + ISPRS_SAMPLES), help="scenes (default all)")
     ap.add_argument("--out", default=os.path.join("benchmarks", "results"), help="output directory")
+    ap.add_argument("--data-dir", default=None, metavar="DIR",
+                    help="folder holding isprs_terrain/samp1[12]-utm.pcd (the repository's tests/data); "
+                         "without it the ISPRS scenes are skipped")
     ap.add_argument("--range", type=float, default=0.0,
                     help="[m] RRT*/RRT-Connect extension length (default 0: OMPL's, 20%% of the space extent)")
 
@@ -342,9 +337,13 @@ def run_from_args(args: Any) -> int:
     budgets = tuple(args.budgets) if args.budgets else (QUICK_BUDGETS if quick else FULL_BUDGETS)
     t0 = time.perf_counter()
     cases, rows = [], []
+    data_dir = getattr(args, "data_dir", None)
     for name in args.scenes:
+        if name not in SIM_SCENES and not data_dir:
+            print(f"[planners] {name}: skipped (no --data-dir given)", flush=True)
+            continue
         try:
-            case = sim_case(name) if name in SIM_SCENES else isprs_case(name)
+            case = sim_case(name) if name in SIM_SCENES else isprs_case(name, data_dir)
         except Exception as exc:  # report and go on: one scene failing must not hide the others
             print(f"[planners] {name}: skipped ({type(exc).__name__}: {exc})", flush=True)
             continue
