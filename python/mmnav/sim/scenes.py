@@ -22,6 +22,20 @@ Scenes (``make_scene(name, seed)``):
   on the ground and its goal is on the deck, right above the passage.
 - ``"drone"``: a closed room with columns, beams and a cross wall whose only
   opening is a window high up, so the goal is reached only by climbing.
+- ``"corridor"``: an L-shaped corridor of seeded clear width 0.85-1.2 m
+  (the low end is narrower than the artaban's circumscribed diameter,
+  1.006 m); the goal is at the end of the second leg, heading along it.
+- ``"slalom"``: a 2.0 m lane crossed by walls from alternating sides, each
+  leaving a seeded 0.8-1.0 m gap, spaced 1.8-2.2 m apart.
+- ``"bay"``: a 2.2 m lane with a parking bay of seeded width 0.75-0.9 m
+  (narrower than the artaban's circumscribed diameter) off one side; the
+  goal is inside the bay, its heading pointing into it.
+- ``"stairs"``: one flight of 4-6 risers of seeded rise 0.08-0.12 m (within
+  the 0.15 m step limit) up to a landing that holds the goal; the landing's
+  front face beside the flight is too high to step on, so the flight is the
+  only way up.  From the foot of a riser the 0.6 m pure pursuit lookahead
+  spans two risers on 0.28-0.34 m treads, at least 0.16 m, beyond Eq. 18's
+  δ_z = 0.1 m.
 
 The seed moves obstacles and the door/window within fixed ranges; the layout
 families stay the same.  Nothing here is tuned to favour one planner.
@@ -40,7 +54,7 @@ import numpy as np
 OBSTACLE = "obstacle"
 GROUND = "ground"
 
-SCENE_NAMES = ("doorway", "terrain", "multilevel", "drone")
+SCENE_NAMES = ("doorway", "terrain", "multilevel", "drone", "corridor", "slalom", "bay", "stairs")
 
 
 def _quat_yaw_pitch(yaw: float, pitch: float) -> np.ndarray:
@@ -449,7 +463,164 @@ def drone(seed: int = 0) -> Scene:
     )
 
 
-_FACTORIES = {"doorway": doorway, "terrain": terrain, "multilevel": multilevel, "drone": drone}
+# ------------------------------------------------------------- narrow passages
+#: [m] the slabs' thickness in the scenes below; the clear widths are between faces.
+WALL_T = 0.2
+#: Seeded ranges [m] of the scenes below (inclusive).
+CORRIDOR_WIDTH = (0.85, 1.2)
+SLALOM_GAP = (0.8, 1.0)
+SLALOM_SPACING = (1.8, 2.2)
+BAY_WIDTH = (0.75, 0.9)
+STAIR_RISE = (0.08, 0.12)
+STAIR_TREAD = (0.28, 0.34)
+
+
+def _enclosure(xmin: float, xmax: float, ymin: float, ymax: float, height: float = 1.0) -> list[Box]:
+    """Four walls whose inner faces bound the rectangle [xmin, xmax] x [ymin, ymax] [m]."""
+    h = 0.5 * WALL_T
+    return [
+        _wall("wall_south", xmin - WALL_T, ymin - h, xmax + WALL_T, ymin - h, height),
+        _wall("wall_north", xmin - WALL_T, ymax + h, xmax + WALL_T, ymax + h, height),
+        _wall("wall_west", xmin - h, ymin, xmin - h, ymax, height),
+        _wall("wall_east", xmax + h, ymin, xmax + h, ymax, height),
+    ]
+
+
+def _mirrored_wall(name: str, x0: float, y0: float, x1: float, y1: float, side: int, height: float) -> Box:
+    """:func:`_wall` with y multiplied by ``side`` (+1 or -1)."""
+    return _wall(name, x0, side * y0, x1, side * y1, height, thickness=WALL_T)
+
+
+def _floor_of(xmin: float, xmax: float, ymin: float, ymax: float) -> dict:
+    """Scene keyword arguments of a floor plane covering the rectangle with 0.5 m to spare [m]."""
+    return {"floor_half_extent": (0.5 * (xmax - xmin) + 0.5, 0.5 * (ymax - ymin) + 0.5),
+            "floor_center": (0.5 * (xmin + xmax), 0.5 * (ymin + ymax))}
+
+
+def _l_corridor_walls(width: float, leg1: float, leg2: float, side: int, height: float) -> list[Box]:
+    """Walls of an L-shaped corridor of clear ``width`` [m]: centre line from
+    (0, 0) along +x to the corner (leg1, 0), then along ``side`` * y to
+    (leg1, side * leg2); closed 1 m behind the start and 0.6 m past the end."""
+    h, t = 0.5 * width, WALL_T
+    back, end = -1.0, leg2 + 0.6
+    return [
+        _mirrored_wall("wall_outer_a", back - t, -h - 0.5 * t, leg1 + h + t, -h - 0.5 * t, side, height),
+        _mirrored_wall("wall_outer_b", leg1 + h + 0.5 * t, -h - t, leg1 + h + 0.5 * t, end + t, side, height),
+        _mirrored_wall("wall_inner_a", back - t, h + 0.5 * t, leg1 - h, h + 0.5 * t, side, height),
+        _mirrored_wall("wall_inner_b", leg1 - h - 0.5 * t, h, leg1 - h - 0.5 * t, end + t, side, height),
+        _mirrored_wall("wall_back", back - 0.5 * t, -h, back - 0.5 * t, h, side, height),
+        _mirrored_wall("wall_end", leg1 - h, end + 0.5 * t, leg1 + h, end + 0.5 * t, side, height),
+    ]
+
+
+def corridor(seed: int = 0) -> Scene:
+    rng = np.random.default_rng(seed)
+    width = float(rng.uniform(*CORRIDOR_WIDTH))
+    side = int(rng.choice([-1, 1]))  # +1: the corridor turns left, -1: right
+    leg1, leg2 = float(rng.uniform(4.0, 5.0)), float(rng.uniform(3.0, 4.0))
+    height = 1.2
+    boxes = _l_corridor_walls(width, leg1, leg2, side, height)
+    poses = [[x, 0.0, 1.5] for x in np.linspace(0.0, leg1, 4)]
+    poses += [[leg1, side * y, 1.5] for y in np.linspace(1.5, leg2, 3)]
+    return Scene(
+        name="corridor", seed=seed, boxes=boxes, start=np.zeros(3), goal=np.array([leg1, side * leg2, 0.0]),
+        start_heading=0.0, goal_heading=side * math.pi / 2, sensor_poses=np.array(poses),
+        **_floor_of(-1.5, leg1 + 1.0, min(-1.0, side * (leg2 + 1.0)), max(1.0, side * (leg2 + 1.0))),
+        robot="artaban", lidar_max_range=10.0,
+        description=(f"L-shaped corridor {width:.2f} m wide, {leg1:.1f} m then {leg2:.1f} m turning "
+                     f"{'left' if side > 0 else 'right'}"),
+        extra={"width": width, "side": side, "leg1": leg1, "leg2": leg2},
+    )
+
+
+def slalom(seed: int = 0) -> Scene:
+    rng = np.random.default_rng(seed)
+    lane, height, n = 2.0, 1.2, 4  # [m] clear lane width, wall height; gate count
+    side0 = int(rng.choice([-1, 1]))
+    gaps = rng.uniform(*SLALOM_GAP, size=n)
+    gate_x = 2.0 + np.concatenate([[0.0], np.cumsum(rng.uniform(*SLALOM_SPACING, size=n - 1))])
+    xmax = float(gate_x[-1]) + 2.5
+    boxes = _enclosure(-1.0, xmax, -0.5 * lane, 0.5 * lane, height)
+    sides = [side0 * (-1) ** k for k in range(n)]
+    for k, (x, g, s) in enumerate(zip(gate_x, gaps, sides)):
+        # a slab from the side wall at y = s*lane/2 to y = s*(g - lane/2): the gap g is on the -s side
+        boxes.append(_wall(f"gate{k}", float(x), s * 0.5 * lane, float(x), s * (float(g) - 0.5 * lane), height,
+                           thickness=WALL_T))
+    goal = np.array([xmax - 1.0, 0.0, 0.0])
+    return Scene(
+        name="slalom", seed=seed, boxes=boxes, start=np.zeros(3), goal=goal, start_heading=0.0, goal_heading=0.0,
+        sensor_poses=_grid_poses(np.linspace(0.0, xmax - 0.5, 6), [0.0], 1.7),
+        **_floor_of(-1.0, xmax, -0.5 * lane, 0.5 * lane), robot="artaban",
+        description=(f"{lane} m lane, {n} walls from alternating sides at x = "
+                     + ", ".join(f"{x:.2f}" for x in gate_x) + " m with gaps "
+                     + ", ".join(f"{g:.2f}" for g in gaps) + " m"),
+        extra={"lane_width": lane, "gate_x": [float(x) for x in gate_x], "gaps": [float(g) for g in gaps],
+               "gate_sides": sides},
+    )
+
+
+def _bay_walls(xb: float, width: float, depth: float, lane: float, side: int, height: float) -> list[Box]:
+    """The lane's ``side`` wall with an opening of ``width`` [m] at x = xb, and
+    the bay behind it: two side slabs and a back wall, ``depth`` [m] deep."""
+    h, t, y0 = 0.5 * width, WALL_T, 0.5 * lane
+    return [
+        _mirrored_wall("bay_side_a", xb - h - 0.5 * t, y0, xb - h - 0.5 * t, y0 + depth + t, side, height),
+        _mirrored_wall("bay_side_b", xb + h + 0.5 * t, y0, xb + h + 0.5 * t, y0 + depth + t, side, height),
+        _mirrored_wall("bay_back", xb - h, y0 + depth + 0.5 * t, xb + h, y0 + depth + 0.5 * t, side, height),
+    ]
+
+
+def bay(seed: int = 0) -> Scene:
+    rng = np.random.default_rng(seed)
+    lane, height, xmin, xmax = 2.2, 1.2, -1.0, 8.0  # [m]
+    side = int(rng.choice([-1, 1]))  # +1: the bay opens off the lane's +y side
+    xb, width, depth = float(rng.uniform(4.0, 5.5)), float(rng.uniform(*BAY_WIDTH)), float(rng.uniform(1.2, 1.5))
+    h, t, y0 = 0.5 * width, WALL_T, 0.5 * lane
+    near = _mirrored_wall("wall_bay_side", xmin - t, y0 + 0.5 * t, xb - h, y0 + 0.5 * t, side, height)
+    far = _mirrored_wall("wall_bay_side_far", xb + h, y0 + 0.5 * t, xmax + t, y0 + 0.5 * t, side, height)
+    other = _mirrored_wall("wall_other_side", xmin - t, -y0 - 0.5 * t, xmax + t, -y0 - 0.5 * t, side, height)
+    ends = [_wall("wall_west", xmin - 0.5 * t, -y0, xmin - 0.5 * t, y0, height, WALL_T),
+            _wall("wall_east", xmax + 0.5 * t, -y0, xmax + 0.5 * t, y0, height, WALL_T)]
+    boxes = [near, far, other, *ends, *_bay_walls(xb, width, depth, lane, side, height)]
+    goal = np.array([xb, side * (y0 + depth - 0.6), 0.0])  # body front 0.15 m from the back wall
+    # the lane from three poses; the bay, whose walls hide it from the lane, from two above it
+    poses = [[x, 0.0, 1.6] for x in (0.0, 3.0, 6.0)] + [[xb, side * (y0 + f * depth), 1.6] for f in (0.25, 0.75)]
+    return Scene(
+        name="bay", seed=seed, boxes=boxes, start=np.array([0.0, float(rng.uniform(-0.5, 0.5)), 0.0]), goal=goal,
+        start_heading=0.0, goal_heading=side * math.pi / 2, sensor_poses=np.array(poses),
+        **_floor_of(xmin, xmax, min(-y0, side * (y0 + depth)), max(y0, side * (y0 + depth))), robot="artaban",
+        description=(f"{lane} m lane with a {width:.2f} m x {depth:.2f} m bay at x={xb:.2f} m on the "
+                     f"{'left' if side > 0 else 'right'}; goal inside, heading into the bay"),
+        extra={"bay_width": width, "bay_depth": depth, "bay_x": xb, "side": side, "lane_width": lane},
+    )
+
+
+def stairs(seed: int = 0) -> Scene:
+    rng = np.random.default_rng(seed)
+    rise, tread = float(rng.uniform(*STAIR_RISE)), float(rng.uniform(*STAIR_TREAD))
+    n = int(rng.integers(4, 7))  # risers, the last onto the landing
+    x0, y_flight, width = float(rng.uniform(2.0, 3.0)), float(rng.uniform(-0.6, 0.6)), 1.6  # [m]
+    top = n * rise
+    xl = x0 + (n - 1) * tread  # [m] front edge of the landing
+    xmin, xmax, ymin, ymax = -1.0, xl + 2.5, -2.5, 2.5
+    landing = Box("landing", (0.5 * (xl + xmax), 0.0, 0.5 * top), (0.5 * (xmax - xl), 0.5 * (ymax - ymin), 0.5 * top),
+                  GROUND, rgba=(0.6, 0.62, 0.66, 1.0))
+    boxes = [*_stairs("step", x0, y_flight, width, rise, tread, n - 1), landing, *_enclosure(xmin, xmax, ymin, ymax)]
+    goal = np.array([xl + 1.2, float(rng.uniform(-0.5, 0.5)), top])
+    poses = np.vstack([_grid_poses([-0.5, x0 - 0.5], [-1.2, 1.2], 1.6), _grid_poses([xl + 1.2], [-1.2, 1.2], top + 1.6)])
+    return Scene(
+        name="stairs", seed=seed, boxes=boxes, start=np.array([0.0, float(rng.uniform(-0.8, 0.8)), 0.0]), goal=goal,
+        start_heading=0.0, goal_heading=0.0, sensor_poses=poses, **_floor_of(xmin, xmax, ymin, ymax),
+        robot="artaban",
+        description=(f"{n} risers of {rise:.3f} m on {tread:.2f} m treads (y={y_flight:.2f} m, {width} m wide) "
+                     f"up to a {top:.2f} m landing that holds the goal"),
+        extra={"rise": rise, "tread": tread, "risers": n, "flight_y": y_flight, "flight_x": x0,
+               "landing_x": xl, "landing_height": top},
+    )
+
+
+_FACTORIES = {"doorway": doorway, "terrain": terrain, "multilevel": multilevel, "drone": drone,
+              "corridor": corridor, "slalom": slalom, "bay": bay, "stairs": stairs}
 
 
 def make_scene(name: str, seed: int = 0) -> Scene:
