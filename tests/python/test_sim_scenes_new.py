@@ -136,7 +136,8 @@ def test_unknown_scene_and_bad_seed_raise_naming_the_input() -> None:
 
 
 needs_planner = pytest.mark.skipif(
-    importlib.util.find_spec("mujoco") is None or not all(hasattr(mmnav, n) for n in ("build_map", "build_graph", "plan")),
+    importlib.util.find_spec("mujoco") is None
+    or not all(hasattr(mmnav, n) for n in ("build_map", "build_graph", "plan")),
     reason="needs mujoco (the simulated LiDAR) and the map/graph/plan stages")
 
 

@@ -11,6 +11,11 @@ planner/controller pair on it.  The scenes are the fixed families of
 Output: a CSV of every run and a markdown table per configuration (success
 rate, median time to goal, energy proxy, tracking RMSE, mode switches), with
 the seeds and the software versions.
+
+Evaluation protocol: settings are chosen on *tuning seeds* and results are
+reported on disjoint *report seeds* (:func:`parse_seed_range`,
+:func:`check_disjoint`, :func:`run_protocol`).  A table from tuning seeds is
+labelled ``tuning seeds (not a result)``.
 """
 
 from __future__ import annotations
@@ -27,6 +32,53 @@ import numpy as np
 from . import harness
 
 GROUND_SCENES = ("doorway", "terrain")
+#: Every scene ``--scenes`` may name: the quadruped scenes of :mod:`mmnav.sim.scenes`
+#: (the drone scene runs with the quadrotor, see ``drone=``).
+BENCH_SCENES = ("doorway", "terrain", "multilevel", "corridor", "slalom", "bay", "stairs")
+
+#: Seed-set labels written into the tables and the CSV's ``seed_set`` column.
+TUNING = "tuning seeds (not a result)"
+REPORT = "report seeds"
+UNSPLIT = "seeds not split into tuning and report seeds"
+
+
+def parse_seed_range(text: str) -> range:
+    """The seeds of ``"A-B"`` (A to B inclusive, 0 <= A <= B) or of ``"A"``.
+
+    Raises ValueError naming ``text`` when it is malformed, negative, empty or
+    reversed (``"9-3"``)."""
+    parts = str(text).strip().split("-")
+    if len(parts) not in (1, 2) or not all(p.strip().isdigit() for p in parts):
+        raise ValueError(f"seed range must be 'A-B' or 'A' with integers 0 <= A <= B, got {text!r}")
+    lo, hi = int(parts[0]), int(parts[-1])
+    if hi < lo:
+        raise ValueError(f"seed range {text!r} is empty: its end {hi} is before its start {lo}")
+    return range(lo, hi + 1)
+
+
+def format_seeds(seeds: Sequence[int]) -> str:
+    """``"0-49"`` for consecutive seeds, else the seeds separated by spaces."""
+    seeds = list(seeds)
+    if len(seeds) > 1 and seeds == list(range(seeds[0], seeds[-1] + 1)):
+        return f"{seeds[0]}-{seeds[-1]}"
+    return " ".join(str(s) for s in seeds)
+
+
+def check_disjoint(tune: Sequence[int], report: Sequence[int]) -> None:
+    """Raise ValueError naming both sets when a seed is in ``tune`` and ``report``
+    (a result must come from seeds that were not used to choose the settings)."""
+    common = sorted(set(tune) & set(report))
+    if common:
+        raise ValueError(f"tuning seeds {format_seeds(tune)} and report seeds {format_seeds(report)} overlap "
+                         f"in {len(common)} seed(s) ({format_seeds(common)}); report seeds must be disjoint "
+                         "from tuning seeds")
+
+
+def check_scenes(scenes: Sequence[str]) -> None:
+    """Raise ValueError naming the first name not in :data:`BENCH_SCENES`."""
+    for name in scenes:
+        if name not in BENCH_SCENES:
+            raise ValueError(f"bench scene must be one of {list(BENCH_SCENES)}, got {name!r}")
 
 
 def versions() -> dict[str, str]:
@@ -58,6 +110,9 @@ def run_experiments(seeds: Iterable[int], scenes: Sequence[str] = GROUND_SCENES,
                     progress: Callable[[float, str], None] | None = None) -> list[dict[str, Any]]:
     """Every configuration on every seed; one metrics dict per run."""
     seeds = list(seeds)
+    if not seeds:
+        raise ValueError("seeds must not be empty")
+    check_scenes(scenes)
     confs = configurations(scenes, drone)
     total = len(confs) * len(seeds)
     rows: list[dict[str, Any]] = []
@@ -136,8 +191,11 @@ def _cell(v: Any) -> str:
 
 
 def write_results(rows: list[dict[str, Any]], outdir: str, stem: str = "sim_experiments",
-                  seeds: Sequence[int] = (), wall_s: float | None = None, note: str = "") -> tuple[str, str]:
-    """``<stem>.csv`` (every run) and ``<stem>.md`` (the summary table)."""
+                  seeds: Sequence[int] = (), wall_s: float | None = None, note: str = "",
+                  seed_set: str = UNSPLIT) -> tuple[str, str]:
+    """``<stem>.csv`` (every run) and ``<stem>.md`` (the summary table), both
+    labelled with ``seed_set`` (:data:`TUNING`, :data:`REPORT` or :data:`UNSPLIT`)."""
+    rows = [{**r, "seed_set": seed_set} for r in rows]
     os.makedirs(outdir, exist_ok=True)
     fields: list[str] = []
     for r in rows:
@@ -157,13 +215,16 @@ def write_results(rows: list[dict[str, Any]], outdir: str, stem: str = "sim_expe
     md_path = os.path.join(outdir, f"{stem}.md")
     ver = versions()
     with open(md_path, "w", encoding="utf-8") as fh:
-        fh.write("# Simulation experiments (MuJoCo closed loop)\n\n")
-        fh.write(f"Seeds: {' '.join(str(s) for s in seeds)}. Versions: "
+        fh.write(f"# Simulation experiments (MuJoCo closed loop): {seed_set}\n\n")
+        fh.write(f"Seeds: {format_seeds(seeds)} ({seed_set}). Versions: "
                  + ", ".join(f"{k} {v}" for k, v in ver.items()) + ".\n")
         if wall_s is not None:
             fh.write(f"Total wall time: {wall_s:.1f} s.\n")
         if note:
             fh.write(f"Pure pursuit: {note}.\n")
+        if seed_set == TUNING:
+            fh.write("\n**Tuning seeds (not a result).** These seeds were used to choose settings; a result "
+                     "comes from the disjoint report seeds (docs/simulation.md, evaluation protocol).\n")
         fh.write("\nSuccess = goal reached within the scene tolerance with no robot/obstacle contact. Times, "
                  "energy and RMSEs are medians over the successful runs; RMSEs are against the kinematic "
                  "reference rollout at equal time stamps.\n\n")
@@ -171,3 +232,28 @@ def write_results(rows: list[dict[str, Any]], outdir: str, stem: str = "sim_expe
         for r in summary:
             fh.write("| " + " | ".join(_cell(r[c]) for c in cols) + " |\n")
     return csv_path, md_path
+
+
+def run_protocol(tune_seeds: Sequence[int], report_seeds: Sequence[int], outdir: str,
+                 stem: str = "sim_experiments", **kwargs: Any) -> dict[str, tuple[str, str]]:
+    """Run the experiments on the tuning and on the report seeds (either may be
+    empty, not both; they must be disjoint) and write ``<stem>_tuning.{csv,md}``
+    (labelled :data:`TUNING`) and ``<stem>.{csv,md}`` (:data:`REPORT`).
+    ``kwargs``: ``scenes``, ``drone``, ``config``, ``progress`` of
+    :func:`run_experiments`, ``note`` of :func:`write_results`.
+    Returns {"tuning": (csv, md), "report": (csv, md)} for the sets run."""
+    check_disjoint(tune_seeds, report_seeds)
+    if not tune_seeds and not report_seeds:
+        raise ValueError("give tuning seeds, report seeds or both; both are empty")
+    check_scenes(kwargs.get("scenes", GROUND_SCENES))
+    note = kwargs.pop("note", "")
+    out: dict[str, tuple[str, str]] = {}
+    for key, seeds, label, name in (("tuning", tune_seeds, TUNING, f"{stem}_tuning"),
+                                    ("report", report_seeds, REPORT, stem)):
+        if not seeds:
+            continue
+        t0 = time.perf_counter()
+        rows = run_experiments(seeds, **kwargs)
+        out[key] = write_results(rows, outdir, stem=name, seeds=seeds, wall_s=time.perf_counter() - t0,
+                                 note=note, seed_set=label)
+    return out

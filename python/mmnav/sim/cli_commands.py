@@ -100,7 +100,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
 def cmd_sim(args: argparse.Namespace) -> int:
     from . import scenes
 
-    robot = args.robot if args.robot is not None else scenes.make_scene(args.scene, args.seed).robot
+    scene_robot = scenes.make_scene(args.scene, args.seed).robot  # ValueError naming a bad scene or seed
+    robot = args.robot if args.robot is not None else scene_robot
     out = args.out or os.path.join("out", "sim", f"{args.scene}_{args.planner}_{args.controller}_s{args.seed}")
     return _simulate(args.scene, _robot(robot) if isinstance(robot, str) else robot, args.planner, args.controller,
                      args.seed, out, args.quick, not args.no_progress, figures=not args.no_figures)
@@ -166,6 +167,34 @@ def cmd_plan(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bench_config(args: argparse.Namespace) -> Any:
+    config = _config(args.quick)
+    if args.lookahead is not None:
+        if args.lookahead < 0:
+            raise ValueError(f"--lookahead must be >= 0 [m], got {args.lookahead}")
+        config.lookahead_distance = args.lookahead if args.lookahead > 0 else None
+    return config
+
+
+def _bench_seed_sets(args: argparse.Namespace) -> tuple[list[int], list[int], list[int]]:
+    """(tuning, report, unsplit) seeds from the options; bad or overlapping ranges raise ValueError."""
+    from . import bench
+
+    split = args.tune_seeds is not None or args.report_seeds is not None
+    if split and (args.seeds is not None or args.first_seed is not None):
+        raise ValueError("--seeds/--first-seed cannot be combined with --tune-seeds/--report-seeds")
+    if split:
+        tune = list(bench.parse_seed_range(args.tune_seeds)) if args.tune_seeds is not None else []
+        report = list(bench.parse_seed_range(args.report_seeds)) if args.report_seeds is not None else []
+        bench.check_disjoint(tune, report)
+        return tune, report, []
+    n = 5 if args.seeds is None else args.seeds
+    first = 0 if args.first_seed is None else args.first_seed
+    if n < 1 or first < 0:
+        raise ValueError(f"--seeds must be >= 1 and --first-seed >= 0, got --seeds {n} --first-seed {first}")
+    return [], [], list(range(first, first + n))
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     if getattr(args, "planners", False):  # the OMPL planner benchmark (mmnav/sim/planner_bench.py)
         from . import planner_bench
@@ -176,22 +205,24 @@ def cmd_bench(args: argparse.Namespace) -> int:
     from . import bench
     from .progress import ProgressBar
 
+    bench.check_scenes(args.scenes)
+    tune, report, unsplit = _bench_seed_sets(args)
+    config = _bench_config(args)
     bar = ProgressBar(enabled=not args.no_progress)
-    seeds = list(range(args.first_seed, args.first_seed + args.seeds))
-    t0 = time.perf_counter()
-    config = _config(args.quick)
-    if args.lookahead is not None:
-        if args.lookahead < 0:
-            raise ValueError(f"--lookahead must be >= 0 [m], got {args.lookahead}")
-        config.lookahead_distance = args.lookahead if args.lookahead > 0 else None
-    rows = bench.run_experiments(seeds, scenes=args.scenes, drone=not args.no_drone, config=config, progress=bar)
     note = ("L_d = the controller's default" if config.lookahead_distance is None
             else f"L_d = {config.lookahead_distance} m")
-    csv_path, md_path = bench.write_results(rows, args.out, stem=args.stem, seeds=seeds,
-                                            wall_s=time.perf_counter() - t0, note=note)
-    with open(md_path, encoding="utf-8") as fh:
-        print(fh.read())
-    print(f"wrote {csv_path} and {md_path}")
+    kwargs = dict(scenes=args.scenes, drone=not args.no_drone, config=config, progress=bar)
+    if unsplit:
+        t0 = time.perf_counter()
+        rows = bench.run_experiments(unsplit, **kwargs)
+        written = [bench.write_results(rows, args.out, stem=args.stem, seeds=unsplit,
+                                       wall_s=time.perf_counter() - t0, note=note)]
+    else:
+        written = list(bench.run_protocol(tune, report, args.out, stem=args.stem, note=note, **kwargs).values())
+    for csv_path, md_path in written:
+        with open(md_path, encoding="utf-8") as fh:
+            print(fh.read())
+        print(f"wrote {csv_path} and {md_path}")
     return 0
 
 
@@ -214,7 +245,7 @@ def add_demo_arguments(p: argparse.ArgumentParser) -> None:
 def add_sim_arguments(p: argparse.ArgumentParser) -> None:
     from . import harness, scenes
 
-    p.add_argument("scene", choices=scenes.SCENE_NAMES, help="scene name")
+    p.add_argument("scene", metavar="SCENE", help=f"scene name: one of {', '.join(scenes.SCENE_NAMES)}")
     p.add_argument("--robot", default=None,
                    help="built-in profile name or a YAML profile path (default: the scene's robot)")
     p.add_argument("--planner", choices=harness.PLANNERS, default="heading_astar",
@@ -242,10 +273,19 @@ def add_plan_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def add_bench_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--seeds", type=int, default=5, help="number of seeds (default 5)")
-    p.add_argument("--first-seed", type=int, default=0, help="first seed (default 0)")
-    p.add_argument("--scenes", nargs="+", default=["doorway", "terrain"], choices=("doorway", "terrain", "multilevel"),
-                   help="ground scenes (default doorway terrain)")
+    from . import bench
+
+    p.add_argument("--tune-seeds", default=None, metavar="A-B",
+                   help="tuning seeds, e.g. 0-49: run and written to <stem>_tuning.{csv,md}, labelled "
+                        "'tuning seeds (not a result)'")
+    p.add_argument("--report-seeds", default=None, metavar="A-B",
+                   help="report seeds, e.g. 1000-1049, disjoint from --tune-seeds: the result table "
+                        "<stem>.{csv,md}")
+    p.add_argument("--seeds", type=int, default=None,
+                   help="without --tune-seeds/--report-seeds: number of seeds (default 5), an unsplit run")
+    p.add_argument("--first-seed", type=int, default=None, help="with --seeds: first seed (default 0)")
+    p.add_argument("--scenes", nargs="+", default=list(bench.GROUND_SCENES), metavar="SCENE",
+                   help=f"quadruped scenes, any of {', '.join(bench.BENCH_SCENES)} (default doorway terrain)")
     p.add_argument("--no-drone", action="store_true", help="skip the drone scene")
     p.add_argument("--out", default=os.path.join("benchmarks", "results"), help="output directory")
     p.add_argument("--quick", action="store_true", help="reduced LiDAR resolution (same full chain)")
@@ -277,8 +317,11 @@ COMMANDS = (
      "(x_m,y_m,z_m,heading_rad), the 50 Hz kinematic trajectory (<output stem>_trajectory.csv) and a top-down "
      "picture. Exit status 2 when no path exists. " + UNITS, add_plan_arguments, cmd_plan),
     ("bench", "the simulation experiments over seeds, planners and controllers",
-     "doorway and terrain (quadruped) over N seeds x {heading_astar, astar} x {multi, unicycle, omni}, plus the "
-     "drone scene; writes <out>/sim_experiments.csv and .md. " + UNITS, add_bench_arguments, cmd_bench),
+     "doorway and terrain (or --scenes) with the quadruped over seeds x {heading_astar, astar} x {multi, "
+     "unicycle, omni}, plus the drone scene. With --tune-seeds A-B --report-seeds C-D (disjoint) it runs both "
+     "sets and writes <out>/sim_experiments_tuning.{csv,md} (tuning seeds, not a result) and "
+     "<out>/sim_experiments.{csv,md} (report seeds). Exit status 2 for an unknown scene or an empty, malformed "
+     "or overlapping seed range. " + UNITS, add_bench_arguments, cmd_bench),
 )
 
 

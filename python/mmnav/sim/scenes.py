@@ -607,7 +607,8 @@ def stairs(seed: int = 0) -> Scene:
                   GROUND, rgba=(0.6, 0.62, 0.66, 1.0))
     boxes = [*_stairs("step", x0, y_flight, width, rise, tread, n - 1), landing, *_enclosure(xmin, xmax, ymin, ymax)]
     goal = np.array([xl + 1.2, float(rng.uniform(-0.5, 0.5)), top])
-    poses = np.vstack([_grid_poses([-0.5, x0 - 0.5], [-1.2, 1.2], 1.6), _grid_poses([xl + 1.2], [-1.2, 1.2], top + 1.6)])
+    poses = np.vstack([_grid_poses([-0.5, x0 - 0.5], [-1.2, 1.2], 1.6),
+                       _grid_poses([xl + 1.2], [-1.2, 1.2], top + 1.6)])
     return Scene(
         name="stairs", seed=seed, boxes=boxes, start=np.array([0.0, float(rng.uniform(-0.8, 0.8)), 0.0]), goal=goal,
         start_heading=0.0, goal_heading=0.0, sensor_poses=poses, **_floor_of(xmin, xmax, ymin, ymax),
