@@ -100,6 +100,7 @@ void bind_traversability_map(py::module_& m) {
       .def_readonly("num_tops_filled", &TraversabilityMap::num_tops_filled)
       .def_readonly("num_noise_reclassified", &TraversabilityMap::num_noise_reclassified)
       .def_readonly("num_small_regions_blocked", &TraversabilityMap::num_small_regions_blocked)
+      .def_readonly("num_wall_foot_freed", &TraversabilityMap::num_wall_foot_freed)
       .def_readonly("downsample_method", &TraversabilityMap::downsample_method, "'pcl', 'hashed' or 'none'")
       .def_readonly("timings", &TraversabilityMap::timings, "[(stage, seconds)] in pipeline order");
 

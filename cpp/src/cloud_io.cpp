@@ -13,6 +13,8 @@
 // before the x/y/z columns are converted to float64.
 #include "mmnav/cloud_io.hpp"
 
+#include "pcl_quiet.hpp"
+
 #include <pcl/PCLPointCloud2.h>
 #include <pcl/exceptions.h>
 #include <pcl/io/pcd_io.h>
@@ -676,6 +678,7 @@ Points3 read_pcd(const std::string& path) {
   pcl::PCLPointCloud2 blob;
   int rc = -1;
   try {
+    const detail::QuietPcl quiet_pcl;
     pcl::PCDReader reader;
     rc = reader.read(path, blob);
   } catch (const std::exception& e) {
@@ -693,6 +696,7 @@ Points3 read_ply(const std::string& path) {
   pcl::PCLPointCloud2 blob;
   int rc = -1;
   try {
+    const detail::QuietPcl quiet_pcl;
     pcl::PLYReader reader;
     rc = reader.read(path, blob);
   } catch (const std::exception& e) {
@@ -729,6 +733,7 @@ void write_pcd(const std::string& path, const Eigen::Ref<const Points3>& points,
   const pcl::PCLPointCloud2 blob = make_blob(points, precision);
   int rc = -1;
   try {
+    const detail::QuietPcl quiet_pcl;
     pcl::PCDWriter writer;
     const Eigen::Vector4f origin = Eigen::Vector4f::Zero();
     const Eigen::Quaternionf orient = Eigen::Quaternionf::Identity();

@@ -6,6 +6,7 @@
 #include "mmnav/traversability_map.hpp"
 
 #include "map_internal.hpp"
+#include "pcl_quiet.hpp"
 #include "mmnav/validation.hpp"
 
 #include <pcl/features/normal_3d_omp.h>
@@ -192,6 +193,191 @@ std::vector<int> height_filter(const Cloud& cloud, const TraversabilityConfig& c
   return keep;
 }
 
+
+/// True when RANSAC cannot fit a plane to `cloud`: fewer than 3 points, or
+/// points that are (nearly) collinear or coincident, i.e. the second-largest
+/// eigenvalue of their covariance is below 1e-9 of the largest (or all are
+/// below 1e-12 m^2).  PCL would draw degenerate samples until it gave up.
+bool plane_fit_degenerate(const Cloud& cloud) {
+  if (cloud.size() < 3) return true;
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  for (const auto& q : cloud.points) mean += Eigen::Vector3d(q.x, q.y, q.z);
+  mean /= static_cast<double>(cloud.size());
+  Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+  for (const auto& q : cloud.points) {
+    const Eigen::Vector3d d = Eigen::Vector3d(q.x, q.y, q.z) - mean;
+    cov += d * d.transpose();
+  }
+  cov /= static_cast<double>(cloud.size());
+  const Eigen::Vector3d ev = Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(cov, Eigen::EigenvaluesOnly).eigenvalues();
+  return ev(2) < 1e-12 || ev(1) < 1e-9 * ev(2);
+}
+
+/// One RANSAC fit of a near-horizontal plane to `sub` (recentred frame).
+/// Returns false when there is none; otherwise sets the unit upward normal,
+/// the offset d (n.p + d = 0) and the inlier indices.
+bool ransac_plane(const Cloud::Ptr& sub, const TraversabilityConfig& cfg, Eigen::Vector3d& nrm, double& d,
+                  std::vector<int>& inliers_out) {
+  if (plane_fit_degenerate(*sub)) return false;
+  pcl::SACSegmentation<pcl::PointXYZ> seg;  // deterministic: PCL seeds its sampler with a constant
+  seg.setOptimizeCoefficients(true);
+  seg.setModelType(pcl::SACMODEL_PERPENDICULAR_PLANE);
+  seg.setMethodType(pcl::SAC_RANSAC);
+  seg.setAxis(Eigen::Vector3f::UnitZ());
+  seg.setEpsAngle(cfg.ransac_max_plane_tilt);
+  seg.setDistanceThreshold(cfg.ransac_distance_threshold);
+  seg.setMaxIterations(cfg.ransac_max_iterations);
+  seg.setInputCloud(sub);
+  pcl::PointIndices inliers;
+  pcl::ModelCoefficients coeff;
+  seg.segment(inliers, coeff);
+  if (inliers.indices.empty() || coeff.values.size() != 4) return false;
+  nrm = Eigen::Vector3d(coeff.values[0], coeff.values[1], coeff.values[2]);
+  d = coeff.values[3];
+  const double len = nrm.norm();
+  if (!(len > 0.0) || !std::isfinite(len) || !std::isfinite(d)) return false;
+  nrm /= len;
+  d /= len;
+  if (nrm.z() < 0.0) {
+    nrm = -nrm;
+    d = -d;
+  }
+  inliers_out.assign(inliers.indices.begin(), inliers.indices.end());
+  return true;
+}
+
+/// `sub` without the points listed in `drop`.
+Cloud::Ptr without_points(const Cloud& sub, const std::vector<int>& drop) {
+  std::vector<char> dropped(sub.size(), 0);
+  for (int k : drop) dropped[static_cast<std::size_t>(k)] = 1;
+  auto rest = std::make_shared<Cloud>();
+  rest->reserve(sub.size() - drop.size());
+  for (std::size_t k = 0; k < sub.size(); ++k)
+    if (!dropped[k]) rest->push_back(sub[k]);
+  return rest;
+}
+
+/// Stage 5: the ground plane, the scene's height reference (labels nothing).
+/// RANSAC on an evenly strided subsample of at most ransac_max_points.  The
+/// dominant horizontal plane is not always the ground (indoors the ceiling can
+/// hold more points than the floor), so a candidate with more than 5% of the
+/// subsample well below it is set aside with its inliers and RANSAC runs
+/// again, at most 4 times; if none qualifies, the lowest candidate is kept.
+/// Sets out.ground_plane (input frame; `c` is the recentring offset) and
+/// out.ground_plane_found.
+void fit_ground_plane(const Cloud& cloud, const TraversabilityConfig& cfg, const Eigen::Vector3d& c,
+                      TraversabilityMap& out) {
+  constexpr int kMaxPlaneTries = 4;
+  constexpr double kMaxBelowFraction = 0.05;
+  const double below_margin = std::max(0.5, 10.0 * cfg.ransac_distance_threshold);  // [m]
+  const int n = static_cast<int>(cloud.size());
+  auto sub = std::make_shared<Cloud>();
+  const int stride = std::max(1, (n + cfg.ransac_max_points - 1) / cfg.ransac_max_points);
+  sub->reserve(static_cast<std::size_t>(n / stride + 1));
+  for (int i = 0; i < n; i += stride) sub->push_back(cloud[static_cast<std::size_t>(i)]);
+  const std::size_t sub_total = sub->size();
+  bool have_lowest = false;
+  Eigen::Vector3d lowest_n = Eigen::Vector3d::UnitZ(), nrm;
+  double lowest_d = 0.0, lowest_height = kInf, d = 0.0;
+  std::vector<int> inliers;
+  for (int attempt = 0; attempt < kMaxPlaneTries && ransac_plane(sub, cfg, nrm, d, inliers); ++attempt) {
+    std::size_t below = 0;
+    for (const auto& q : sub->points)
+      if (nrm.x() * q.x + nrm.y() * q.y + nrm.z() * q.z + d < -below_margin) ++below;
+    const double height_at_centre = -d / nrm.z();  // [m] plane z at the recentred origin
+    if (height_at_centre < lowest_height) {
+      have_lowest = true;
+      lowest_height = height_at_centre;
+      lowest_n = nrm;
+      lowest_d = d;
+    }
+    if (static_cast<double>(below) <= kMaxBelowFraction * static_cast<double>(sub_total)) {
+      lowest_n = nrm;
+      lowest_d = d;
+      break;
+    }
+    sub = without_points(*sub, inliers);
+  }
+  if (have_lowest) {
+    // n.(p - c) + d = 0  <=>  n.p + (d - n.c) = 0
+    out.ground_plane << lowest_n, lowest_d - lowest_n.dot(c);
+    out.ground_plane_found = true;
+  }
+}
+
+
+/// The kept points bucketed by grid cell (CSR), each cell's points sorted by
+/// z; recentred frame.
+struct CellBuckets {
+  int nx = 0, ny = 0;
+  const int* start = nullptr;               ///< (nx*ny + 1,) offsets into `order`
+  const int* order = nullptr;               ///< point indices, by cell, by z
+  const Eigen::Vector3f* points = nullptr;  ///< [m] recentred
+  double xmin = 0.0, ymin = 0.0, res = 0.0;  ///< [m] grid origin and cell edge
+};
+
+/// True when a point of the 3x3 cells around p's cell lies within `radius`
+/// [m] of p in xy and between `above` and `reach` [m] over it: p is under or
+/// at the foot of something, not on open floor.
+bool covered_from_above(const Eigen::Vector3f& p, const CellBuckets& b, double radius, double above, double reach) {
+  const int ix = std::min(b.nx - 1, static_cast<int>((p.x() - b.xmin) / b.res));
+  const int iy = std::min(b.ny - 1, static_cast<int>((p.y() - b.ymin) / b.res));
+  const float lo = static_cast<float>(p.z() + above), hi = static_cast<float>(p.z() + reach);
+  const float r2 = static_cast<float>(radius * radius);
+  auto z_below = [&](int k, float z) { return b.points[k].z() < z; };
+  for (int jy = std::max(0, iy - 1); jy <= std::min(b.ny - 1, iy + 1); ++jy)
+    for (int jx = std::max(0, ix - 1); jx <= std::min(b.nx - 1, ix + 1); ++jx) {
+      const int c = jy * b.nx + jx;
+      const int* first = std::lower_bound(b.order + b.start[c], b.order + b.start[c + 1], lo, z_below);
+      for (const int* t = first; t != b.order + b.start[c + 1] && b.points[*t].z() <= hi; ++t) {
+        const Eigen::Vector3f& q = b.points[*t];
+        if ((q.x() - p.x()) * (q.x() - p.x()) + (q.y() - p.y()) * (q.y() - p.y()) < r2) return true;
+      }
+    }
+  return false;
+}
+
+/// True when a free level of an 8-neighbour cell of p's cell has its
+/// elevation within `tol` [m] of p.z: p continues that floor.
+bool on_free_neighbour_surface(const Eigen::Vector3f& p, const TraversabilityGrid& g, const CellBuckets& b,
+                               double tol) {
+  const int ix = std::min(b.nx - 1, static_cast<int>((p.x() - b.xmin) / b.res));
+  const int iy = std::min(b.ny - 1, static_cast<int>((p.y() - b.ymin) / b.res));
+  for (int jy = std::max(0, iy - 1); jy <= std::min(b.ny - 1, iy + 1); ++jy)
+    for (int jx = std::max(0, ix - 1); jx <= std::min(b.nx - 1, ix + 1); ++jx) {
+      if (jx == ix && jy == iy) continue;
+      const int c = jy * b.nx + jx;
+      for (int l = g.cell_start[c]; l < g.cell_start[c + 1]; ++l)
+        if (g.label[l] == static_cast<std::uint8_t>(Label::Free) && std::fabs(g.elevation[l] - p.z()) <= tol)
+          return true;
+    }
+  return false;
+}
+
+/// Stage 10: a cell at the foot of a wall holds floor points and wall points
+/// in one level whose top is the wall's, so its floor points lie far under
+/// the top and came out obstacles.  Such a point is floor when it continues
+/// a free neighbouring floor (within max_step / 2 of its elevation) and
+/// nothing stands over it (no point within a quarter cell in xy between
+/// max_step / 2 and robot.height above it); it is then relabelled free.  A
+/// wall's own foot is covered by the wall above it, the floor under a table
+/// by the table.  Returns the number of points freed.
+std::size_t free_wall_foot_points(const TraversabilityGrid& g, const CellBuckets& b, const std::vector<int>& plevel,
+                                  const RobotProfile& robot, std::vector<std::uint8_t>& plabel) {
+  const double half_step = 0.5 * robot.max_step, radius = 0.25 * b.res;
+  std::size_t freed = 0;
+  for (std::size_t k = 0; k < plabel.size(); ++k) {
+    if (plabel[k] != static_cast<std::uint8_t>(Label::Obstacle)) continue;
+    const Eigen::Vector3f& p = b.points[k];
+    if (!(p.z() < g.elevation[plevel[k]] - robot.max_step)) continue;
+    if (!on_free_neighbour_surface(p, g, b, half_step)) continue;
+    if (covered_from_above(p, b, radius, half_step, robot.height)) continue;
+    plabel[k] = static_cast<std::uint8_t>(Label::Free);
+    ++freed;
+  }
+  return freed;
+}
+
 }  // namespace
 
 // ------------------------------------------------------------------ config
@@ -257,6 +443,7 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
                             const TraversabilityConfig& config, const CancelCheck& cancel) {
   using validation::fail;
   config.validate(robot);
+  const detail::QuietPcl quiet_pcl;
   const TraversabilityConfig& cfg = config;
   const int nthreads = cfg.num_threads > 0 ? cfg.num_threads : omp_get_max_threads();
 
@@ -331,81 +518,7 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
   timer.lap("downsample");
 
   // ---- 5. RANSAC ground plane (height reference only; labels nothing).
-  // The dominant horizontal plane is not always the ground: indoors (or under
-  // a canopy) the ceiling can hold more points than the floor.  A plane with
-  // a substantial share of the cloud well *below* it is not the ground, so
-  // its inliers are removed and RANSAC runs again on the rest, a few times at
-  // most.  The plane kept is the first one with at most
-  // kMaxBelowFraction of the points more than kBelowMargin under it; if none
-  // qualifies, the lowest candidate found.
-  {
-    constexpr int kMaxPlaneTries = 4;
-    constexpr double kMaxBelowFraction = 0.05;
-    const double below_margin = std::max(0.5, 10.0 * cfg.ransac_distance_threshold);  // [m]
-    auto sub = std::make_shared<Cloud>();
-    const int stride = std::max(1, (n + cfg.ransac_max_points - 1) / cfg.ransac_max_points);
-    sub->reserve(static_cast<std::size_t>(n / stride + 1));
-    for (int i = 0; i < n; i += stride) sub->push_back((*cloud)[static_cast<std::size_t>(i)]);
-    const std::size_t sub_total = sub->size();
-    bool have_lowest = false;
-    Eigen::Vector3d lowest_n = Eigen::Vector3d::UnitZ();
-    double lowest_d = 0.0, lowest_height = std::numeric_limits<double>::infinity();
-    for (int attempt = 0; attempt < kMaxPlaneTries && sub->size() >= 3; ++attempt) {
-      pcl::SACSegmentation<pcl::PointXYZ> seg;  // deterministic: PCL seeds its sampler with a constant
-      seg.setOptimizeCoefficients(true);
-      seg.setModelType(pcl::SACMODEL_PERPENDICULAR_PLANE);
-      seg.setMethodType(pcl::SAC_RANSAC);
-      seg.setAxis(Eigen::Vector3f::UnitZ());
-      seg.setEpsAngle(cfg.ransac_max_plane_tilt);
-      seg.setDistanceThreshold(cfg.ransac_distance_threshold);
-      seg.setMaxIterations(cfg.ransac_max_iterations);
-      seg.setInputCloud(sub);
-      pcl::PointIndices inliers;
-      pcl::ModelCoefficients coeff;
-      seg.segment(inliers, coeff);
-      if (inliers.indices.empty() || coeff.values.size() != 4) break;
-      Eigen::Vector3d nrm(coeff.values[0], coeff.values[1], coeff.values[2]);
-      double d = coeff.values[3];
-      const double len = nrm.norm();
-      if (!(len > 0.0) || !std::isfinite(len) || !std::isfinite(d)) break;
-      nrm /= len;
-      d /= len;
-      if (nrm.z() < 0.0) {
-        nrm = -nrm;
-        d = -d;
-      }
-      // Signed height above the plane (recentred frame) of every remaining
-      // point and of the cloud's centre, for comparing candidates.
-      std::size_t below = 0;
-      for (const auto& q : sub->points)
-        if (nrm.x() * q.x + nrm.y() * q.y + nrm.z() * q.z + d < -below_margin) ++below;
-      const double height_at_centre = -d / nrm.z();  // plane z at the recentred origin
-      if (height_at_centre < lowest_height) {
-        have_lowest = true;
-        lowest_height = height_at_centre;
-        lowest_n = nrm;
-        lowest_d = d;
-      }
-      if (static_cast<double>(below) <= kMaxBelowFraction * static_cast<double>(sub_total)) {
-        lowest_n = nrm;
-        lowest_d = d;
-        break;
-      }
-      // Drop this plane's inliers and look for the next one.
-      std::vector<char> is_inlier(sub->size(), 0);
-      for (int k : inliers.indices) is_inlier[static_cast<std::size_t>(k)] = 1;
-      auto rest = std::make_shared<Cloud>();
-      rest->reserve(sub->size() - inliers.indices.size());
-      for (std::size_t k = 0; k < sub->size(); ++k)
-        if (!is_inlier[k]) rest->push_back((*sub)[k]);
-      sub = rest;
-    }
-    if (have_lowest) {
-      // n.(p - c) + d = 0  <=>  n.p + (d - n.c) = 0
-      out.ground_plane << lowest_n, lowest_d - lowest_n.dot(c);
-      out.ground_plane_found = true;
-    }
-  }
+  fit_ground_plane(*cloud, cfg, c, out);
   timer.lap("ground_plane");
 
   // ---- 6. outliers and normals (NormalEstimationOMP over a column index).
@@ -510,6 +623,12 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
     ymin = std::min<double>(ymin, p.y());
     ymax = std::max<double>(ymax, p.y());
   }
+  // The grid starts half a cell before the lowest point, so that a cloud
+  // sampled on a lattice at the grid resolution puts its points at cell
+  // centres instead of on cell borders, where float rounding would send two
+  // rows into one cell and leave the next empty.
+  xmin -= 0.5 * res;
+  ymin -= 0.5 * res;
   {
     const double fx = std::floor((xmax - xmin) / res) + 1.0, fy = std::floor((ymax - ymin) / res) + 1.0;
     const double cells = fx * fy;
@@ -709,7 +828,10 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
       }
     return around >= 6;
   };
-  const double fit_dz_max = robot.height;
+  // Eq. 3 takes a neighbour level only when it could be the same walkable
+  // surface: within a climbable step, or within what the steepest walkable
+  // slope rises over the fit radius.  A box top next to the floor is not.
+  const double fit_dz_max = std::max(robot.max_step, cfg.slope_fit_radius * std::tan(robot.max_slope));
   cancel_token.throw_if_cancelled();
 #pragma omp parallel num_threads(nthreads)
   {
@@ -765,7 +887,7 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
       // whose bottom is higher is an overhang the robot passes under (a deck
       // over an unsampled patch of floor, a canopy): it says nothing about
       // the ground there.  Drops (cliffs) and walls always count.
-      double step = 0.0;
+      double step = 0.0, drop = 0.0;
       for (int dy = -1; dy <= 1; ++dy)
         for (int dx = -1; dx <= 1; ++dx) {
           const int jx = ix + dx, jy = iy + dy;
@@ -782,10 +904,11 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
           if (best == kInf) continue;
           if (best > robot.max_step && best_z < z0 && surrounded_at(jx, jy, z0)) continue;  // a sampling hole
           step = std::max(step, best);
+          if (best_z < z0) drop = std::max(drop, best);
         }
       g.step[l] = step;
       g.clearance[l] = (l + 1 < g.cell_start[cc + 1]) ? g.bottom[l + 1] - z0 : kInf;
-      const bool blocked = g.slope[l] > robot.max_slope || step > robot.max_step ||
+      const bool blocked = g.slope[l] > robot.max_slope || drop > robot.max_step ||
                            g.roughness[l] > cfg.max_roughness || g.clearance[l] < robot.height;
       g.label[l] = static_cast<std::uint8_t>(blocked ? Label::Obstacle : Label::Free);
     }
@@ -943,6 +1066,13 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
           plabel[static_cast<std::size_t>(k)] = static_cast<std::uint8_t>(kObs);
   }
   timer.lap("clustering");
+
+  // ---- 10. floor at the foot of a wall: labelled by its own surface.
+  {
+    const CellBuckets buckets{nx, ny, cstart.data(), order.data(), pts.data(), xmin, ymin, res};
+    out.num_wall_foot_freed = free_wall_foot_points(g, buckets, plevel, robot, plabel);
+  }
+  timer.lap("wall_foot");
 
   // ---- assemble, back in the input frame.
   out.points.resize(m, 3);

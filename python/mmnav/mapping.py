@@ -259,6 +259,9 @@ class TraversabilityMap:
     num_small_regions_blocked = property(
         lambda self: int(self._core.num_small_regions_blocked), doc="free levels made obstacles (small regions)"
     )
+    num_wall_foot_freed = property(
+        lambda self: int(self._core.num_wall_foot_freed), doc="floor points at the foot of a wall made free"
+    )
     downsample_method = property(lambda self: str(self._core.downsample_method), doc="'pcl', 'hashed' or 'none'")
 
     def layer(self, name: str, level: Literal["top", "bottom"] = "top") -> np.ndarray:

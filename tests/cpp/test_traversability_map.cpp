@@ -480,15 +480,16 @@ TEST(TraversabilityMap, ResultIsConsistent) {
     EXPECT_EQ(g.cell[l], g.cell_index(m.points(i, 0), m.points(i, 1)));
     EXPECT_LE(m.points(i, 2), g.elevation[l] + 1e-6);
     EXPECT_GE(m.points(i, 2), g.bottom[l] - 1e-6);
-    if (g.label[l] == kObs) {
-      EXPECT_EQ(m.labels[i], kObs);
+    if (g.label[l] == kObs && m.points(i, 2) >= g.elevation[l] - artaban().max_step) {
+      EXPECT_EQ(m.labels[i], kObs);  // only floor at the foot of a wall (stage 10) may differ
     }
     EXPECT_NEAR(m.normals.row(i).norm(), 1.0, 1e-6);
     EXPECT_GE(m.normals(i, 2), 0.0);
   }
-  ASSERT_EQ(m.timings.size(), 10u);
-  const std::vector<std::string> stages = {"sanitise", "recentre",         "height_filter", "downsample", "ground_plane",
-                                           "normals",  "classify_normals", "grid",          "clustering", "assemble"};
+  ASSERT_EQ(m.timings.size(), 11u);
+  const std::vector<std::string> stages = {"sanitise",         "recentre", "height_filter", "downsample",
+                                           "ground_plane",     "normals",  "classify_normals", "grid",
+                                           "clustering",       "wall_foot", "assemble"};
   for (std::size_t i = 0; i < stages.size(); ++i) {
     EXPECT_EQ(m.timings[i].first, stages[i]);
     EXPECT_GE(m.timings[i].second, 0.0);
@@ -595,17 +596,22 @@ TEST(TraversabilityMap, SparseSamplingUnderAndOnADeckDoesNotBlockIt) {
   // holding only the deck overhead is not a step for the floor beside it, a
   // cell holding only the deck's underside is not a pit in the deck, and a
   // deck cell with no return is not a drop for its deck neighbours.
+  // The knocked-out cells are cells of the map's own grid (that of the full
+  // scene: the far floor that fixes its origin is never knocked out).
   const Scene full = bridge_scene();
+  const TraversabilityMap full_map = mmnav::build_map(full.matrix(), artaban());
+  const auto& grid = full_map.grid;
   Scene s(99);
   std::mt19937 pick(5);
-  std::set<std::pair<int, int>> no_floor, no_top, no_deck;
+  std::uniform_real_distribution<double> px(-4.0, 4.0), py(-1.0, 1.0);
+  std::set<int> no_floor, no_top, no_deck;
   for (int k = 0; k < 60; ++k) {
-    no_floor.emplace(std::uniform_int_distribution<int>(-40, 39)(pick), std::uniform_int_distribution<int>(-10, 9)(pick));
-    no_top.emplace(std::uniform_int_distribution<int>(-40, 39)(pick), std::uniform_int_distribution<int>(-10, 9)(pick));
-    no_deck.emplace(std::uniform_int_distribution<int>(-40, 39)(pick), std::uniform_int_distribution<int>(-10, 9)(pick));
+    no_floor.insert(grid.cell_index(px(pick), py(pick)));
+    no_top.insert(grid.cell_index(px(pick), py(pick)));
+    no_deck.insert(grid.cell_index(px(pick), py(pick)));
   }
   for (const auto& q : full.p) {
-    const std::pair<int, int> cell(static_cast<int>(std::floor(q.x() / 0.1)), static_cast<int>(std::floor(q.y() / 0.1)));
+    const int cell = grid.cell_index(q.x(), q.y());
     if (q.z() < 0.05 && no_floor.count(cell)) continue;
     if (std::fabs(q.z() - 2.0) < 0.05 && no_top.count(cell)) continue;
     if (q.z() > 1.75 && no_deck.count(cell)) continue;  // no return from the deck at all, only the floor below

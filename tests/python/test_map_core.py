@@ -30,6 +30,7 @@ STAGES = [
     "classify_normals",
     "grid",
     "clustering",
+    "wall_foot",
     "assemble",
 ]
 
@@ -238,8 +239,12 @@ def test_grid_arrays_are_consistent(result: mmnav.TraversabilityMap) -> None:
     iy = np.floor((p[:, 1] - g.y0) / g.resolution).astype(int)
     np.testing.assert_array_equal(iy * g.nx + ix, g.cell[lev])
     assert (p[:, 2] <= g.elevation[lev] + 1e-6).all() and (p[:, 2] >= g.bottom[lev] - 1e-6).all()
-    # points of obstacle levels are obstacles
-    assert (result.labels[g.label[lev] == mmnav.OBSTACLE] == mmnav.OBSTACLE).all()
+    # points of obstacle levels are obstacles, except floor at the foot of a
+    # wall (stage 10: far under its level's top, and counted)
+    obstacle_level = g.label[lev] == mmnav.OBSTACLE
+    foot = p[:, 2] < g.elevation[lev] - mmnav.RobotProfile.builtin("artaban").max_step
+    assert (result.labels[obstacle_level & ~foot] == mmnav.OBSTACLE).all()
+    assert np.count_nonzero(result.labels[obstacle_level & foot] == mmnav.FREE) <= result.num_wall_foot_freed
 
 
 def test_layers_are_images_with_nan_for_empty_cells(result: mmnav.TraversabilityMap) -> None:

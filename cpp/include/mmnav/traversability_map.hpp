@@ -101,7 +101,7 @@ struct TraversabilityConfig {
 /// [cell_start[c], cell_start[c+1]), ordered by increasing elevation.
 struct TraversabilityGrid {
   double resolution = 0.0;  ///< [m]
-  double x0 = 0.0;          ///< [m] min-x corner, input frame
+  double x0 = 0.0;          ///< [m] min-x corner of cell (0, 0), half a cell below the lowest point x, input frame
   double y0 = 0.0;          ///< [m] min-y corner, input frame
   int nx = 0;
   int ny = 0;
@@ -157,12 +157,13 @@ struct TraversabilityMap {
   std::size_t num_tops_filled = 0;          ///< undersampled levels whose top was raised to their neighbours' (stage 8)
   std::size_t num_noise_reclassified = 0;   ///< obstacle points made free by stage 9 (tiny clusters)
   std::size_t num_small_regions_blocked = 0; ///< free levels made obstacles by stage 9 (small regions)
+  std::size_t num_wall_foot_freed = 0;      ///< floor points at the foot of a wall made free by stage 10
   /// "pcl" (pcl::VoxelGrid), "hashed" (64-bit fallback, PCL's index would
   /// overflow) or "none" (voxel_size 0).
   std::string downsample_method;
   /// Wall-clock seconds per stage, in pipeline order: sanitise, recentre,
   /// height_filter, downsample, ground_plane, normals, classify_normals,
-  /// grid, clustering, assemble.
+  /// grid, clustering, wall_foot, assemble.
   std::vector<std::pair<std::string, double>> timings;
 };
 
