@@ -165,6 +165,45 @@ bool FootprintChecker::collides_fast(double x, double y, double z_lo, double z_h
   });
 }
 
+namespace {
+
+constexpr double kPiF = 3.14159265358979323846;
+
+/// Does the closed interval [u, v] [rad] meet the set of relative angles at
+/// which a point lies in the box, {a : amin <= |a - k pi| <= amax for some k}?
+bool meets_inside_angles(double u, double v, double amin, double amax) {
+  const long k0 = static_cast<long>(std::floor(u / kPiF)) - 1, k1 = static_cast<long>(std::ceil(v / kPiF)) + 1;
+  for (long k = k0; k <= k1; ++k) {
+    const double c = static_cast<double>(k) * kPiF;
+    if (c + amin <= v && c + amax >= u) return true;
+    if (c - amax <= v && c - amin >= u) return true;
+  }
+  return false;
+}
+
+}  // namespace
+
+bool FootprintChecker::sweep_collides(double x, double y, double z_lo, double z_hi, double from, double delta) const {
+  const Impl& m = *impl_;
+  const double hl = 0.5 * m.length + m.margin, hw = 0.5 * m.width + m.margin;
+  const double reach = std::hypot(hl, hw);
+  const double lo = delta >= 0 ? from : from + delta, span = std::abs(delta);  // headings [lo, lo + span]
+  return m.any_in_square(x, y, reach, [&](int i) {
+    if (m.pz[i] < z_lo - m.margin || m.pz[i] > z_hi + m.margin) return false;
+    const double dx = m.px[i] - x, dy = m.py[i] - y, rho = std::hypot(dx, dy);
+    if (rho > reach) return false;
+    if (rho <= std::min(hl, hw)) return true;
+    // In the body frame the point lies at angle a = phi - heading; it is in
+    // the box iff |rho cos a| <= hl and |rho sin a| <= hw, i.e. when |a|
+    // reduced to [0, pi/2] lies in [acos(hl/rho), asin(hw/rho)].
+    const double amin = hl >= rho ? 0.0 : std::acos(hl / rho);
+    const double amax = hw >= rho ? 0.5 * kPiF : std::asin(hw / rho);
+    if (amin > amax) return false;
+    const double phi = std::atan2(dy, dx);
+    return meets_inside_angles(phi - lo - span, phi - lo, amin, amax);
+  });
+}
+
 double FootprintChecker::nearest_xy(double x, double y, double z_lo, double z_hi, double radius) const {
   const Impl& m = *impl_;
   if (m.nbx == 0 || !(radius > 0)) return kInf;

@@ -8,6 +8,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <numeric>
 #include <sstream>
 #include <string>
 
@@ -253,6 +254,31 @@ int TraversabilityGraph::nearest_vertex(const Eigen::Vector3d& p, double radius,
   return arg;
 }
 
+std::vector<int> TraversabilityGraph::vertices_within(const Eigen::Vector3d& p, double radius) const {
+  std::vector<std::pair<double, int>> found;
+  if (num_vertices() > 0 && p.allFinite() && radius >= 0 && resolution > 0) {
+    const long r = static_cast<long>(std::ceil(std::min(radius, 1e6) / resolution)) + 1;
+    const long cx = static_cast<long>(std::floor(std::clamp((p.x() - x0) / resolution, -1e9, 1e9)));
+    const long cy = static_cast<long>(std::floor(std::clamp((p.y() - y0) / resolution, -1e9, 1e9)));
+    const long cz = static_cast<long>(std::floor(std::clamp((p.z() - z0) / resolution, -1e9, 1e9)));
+    const long zlo = nz == 1 ? 0 : std::max(0L, cz - r), zhi = nz == 1 ? 0 : std::min<long>(nz - 1, cz + r);
+    for (long iz = zlo; iz <= zhi; ++iz)
+      for (long iy = std::max(0L, cy - r); iy <= std::min<long>(ny - 1, cy + r); ++iy)
+        for (long ix = std::max(0L, cx - r); ix <= std::min<long>(nx - 1, cx + r); ++ix) {
+          const long c = (iz * ny + iy) * nx + ix;
+          for (int v = cell_start[c]; v < cell_start[c + 1]; ++v) {
+            const double d = (positions.row(v).transpose() - p).norm();
+            if (d <= radius) found.emplace_back(d, v);
+          }
+        }
+  }
+  std::sort(found.begin(), found.end());
+  std::vector<int> out;
+  out.reserve(found.size());
+  for (const auto& f : found) out.push_back(f.second);
+  return out;
+}
+
 bool TraversabilityGraph::footprint_free(int v, double heading) const {
   if (v < 0 || v >= num_vertices())
     validation::fail("vertex index must be in [0, " + std::to_string(num_vertices()) + "), got " + std::to_string(v));
@@ -309,7 +335,7 @@ void TraversabilityGraph::check() const {
 std::size_t TraversabilityGraph::memory_bytes() const {
   const std::size_t V = static_cast<std::size_t>(num_vertices());
   return V * (3 * 8 + 8 + 8 + 3 * 8 + 8 + 1 + 4) + neighbors.size() * 4 + search_data.size() * 8 +
-         search_records.size() * sizeof(SearchRecord) + search_in.size() * 8 +
+         search_records.size() * sizeof(SearchRecord) + search_in.size() * 8 + component.size() * 4 + arc_mask.size() +
          static_cast<std::size_t>(cell_start.size()) * 4 + static_cast<std::size_t>(obstacles.rows()) * 24;
 }
 
@@ -326,6 +352,53 @@ TraversabilityGraph build_graph(const TraversabilityMap& map, const RobotProfile
   return g;
 }
 
+namespace {
+
+/// Connected components of the graph's edges taken as undirected: union-find,
+/// each vertex labelled with the smallest index in its component.
+std::vector<std::int32_t> connected_components(const TraversabilityGraph& g) {
+  const int V = g.num_vertices();
+  std::vector<std::int32_t> parent(static_cast<std::size_t>(V));
+  std::iota(parent.begin(), parent.end(), 0);
+  auto find = [&](std::int32_t a) {
+    while (parent[a] != a) a = parent[a] = parent[parent[a]];
+    return a;
+  };
+  for (int v = 0; v < V; ++v)
+    for (int d = 0; d < g.num_dirs; ++d) {
+      const std::int32_t n = g.neighbors[static_cast<std::size_t>(v) * g.num_dirs + d];
+      if (n < 0) continue;
+      const std::int32_t a = find(v), b = find(n);
+      if (a != b) parent[std::max(a, b)] = std::min(a, b);
+    }
+  for (int v = 0; v < V; ++v) parent[v] = find(v);
+  return parent;
+}
+
+/// arc_mask (graph.hpp) of every vertex.
+std::vector<std::uint8_t> rotation_arcs(const TraversabilityGraph& g) {
+  const int V = g.num_vertices();
+  std::vector<std::uint8_t> arcs(static_cast<std::size_t>(V), 0xFF);
+  if (g.kind != GraphKind::Ground || !g.footprint) return arcs;
+  const double lo = detail::band_lo(g), hi = detail::band_hi(g);
+#pragma omp parallel for schedule(dynamic, 256)
+  for (int v = 0; v < V; ++v) {
+    const std::uint8_t m = g.heading_mask[static_cast<std::size_t>(v)];
+    if (g.clearance[v] > g.robot.circumscribed_radius()) continue;  // nothing within reach at any heading
+    const double x = g.positions(v, 0), y = g.positions(v, 1), z = g.positions(v, 2);
+    std::uint8_t a = 0;
+    for (int k = 0; k < 4; ++k) {
+      const bool ends = ((m >> k) & 1u) && ((m >> (k + 1)) & 1u);
+      if (ends && !g.footprint->sweep_collides(x, y, z + lo, z + hi, detail::slot_heading(k), 0.25 * detail::kPi))
+        a = static_cast<std::uint8_t>(a | (1u << k) | (1u << (k + 4)));
+    }
+    arcs[static_cast<std::size_t>(v)] = a;
+  }
+  return arcs;
+}
+
+}  // namespace
+
 void TraversabilityGraph::finalize(bool rebuild_footprint) {
   if (rebuild_footprint || (kind == GraphKind::Ground && !footprint)) footprint.reset();
   if (kind == GraphKind::Ground && !footprint)
@@ -336,6 +409,8 @@ void TraversabilityGraph::finalize(bool rebuild_footprint) {
   for (int d = 0; d < num_dirs; ++d)
     for (int e = 0; e < num_dirs; ++e)
       if (direction(e) == -direction(d)) opp[d] = e;
+  component = connected_components(*this);
+  arc_mask = rotation_arcs(*this);
   symmetric_edges = true;
   for (int v = 0; v < V && symmetric_edges; ++v)
     for (int d = 0; d < num_dirs; ++d) {

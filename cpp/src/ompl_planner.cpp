@@ -174,10 +174,18 @@ class Validity : public ob::StateValidityChecker {
 ///   w_dist * l + (c(v_n) + C_slope(v_c, dir)) * l_xy / resolution + w_psi * |dpsi|.
 /// Every piece costs >= w_dist * l, so w_dist * (Euclidean distance) is an
 /// admissible heuristic (motionCostHeuristic, cost-to-go).
+///
+/// The cost-to-go is the motion heuristic to the goal point (where every goal
+/// sample lies), with no allowance for the goal tolerance: BIT* bounds the
+/// solution cost from below by the motion heuristic between its start and goal
+/// samples, and its informed sampler rejects every state whose heuristic
+/// solution cost (motion heuristic from the start + cost-to-go) is below that
+/// bound.  A cost-to-go smaller by the tolerance would put the ellipse
+/// |s x| + |x g| < |s g| + tolerance below it, and BIT* would never sample there.
 class EqSixObjective : public ob::OptimizationObjective {
  public:
-  EqSixObjective(const ob::SpaceInformationPtr& si, const Ctx& c, double gx, double gy, double gz, double tol)
-      : ob::OptimizationObjective(si), c_(c), gx_(gx), gy_(gy), gz_(gz), tol_(tol) {
+  EqSixObjective(const ob::SpaceInformationPtr& si, const Ctx& c, double gx, double gy, double gz)
+      : ob::OptimizationObjective(si), c_(c), gx_(gx), gy_(gy), gz_(gz) {
     description_ = "mmnav Eq. 6 cost density";
     setCostToGoHeuristic([this](const ob::State* s, const ob::Goal*) { return ob::Cost(to_goal(s)); });
   }
@@ -227,21 +235,23 @@ class EqSixObjective : public ob::OptimizationObjective {
     double ax, ay, az, ayaw, bx, by, bz, byaw;
     c_.pose(a, ax, ay, az, ayaw);
     c_.pose(b, bx, by, bz, byaw);
-    double d = std::hypot(ax - bx, ay - by);
-    if (c_.aerial) d = std::sqrt(d * d + (az - bz) * (az - bz));
-    return ob::Cost(c_.G.config.distance_weight * d);
+    return ob::Cost(distance_cost(ax, ay, az, bx, by, bz));
   }
 
  private:
+  /// w_dist * the xy (aerial: xyz) distance between two points.
+  double distance_cost(double ax, double ay, double az, double bx, double by, double bz) const {
+    double d = std::hypot(ax - bx, ay - by);
+    if (c_.aerial) d = std::sqrt(d * d + (az - bz) * (az - bz));
+    return c_.G.config.distance_weight * d;
+  }
   double to_goal(const ob::State* s) const {
     double x, y, z, yaw;
     c_.pose(s, x, y, z, yaw);
-    double d = std::hypot(x - gx_, y - gy_);
-    if (c_.aerial) d = std::sqrt(d * d + (z - gz_) * (z - gz_));
-    return c_.G.config.distance_weight * std::max(0.0, d - tol_);
+    return distance_cost(x, y, z, gx_, gy_, gz_);
   }
   const Ctx& c_;
-  double gx_, gy_, gz_, tol_;
+  double gx_, gy_, gz_;
 };
 
 /// Uniform / near / Gaussian sampling over the state bounds with a generator
@@ -592,7 +602,7 @@ PlanResult plan_ompl(const TraversabilityGraph& G, const Eigen::Vector3d& start,
     return finish(PlanStatus::GoalInvalid, o.str());
   }
   if (cfg.objective == "mmnav")
-    pdef->setOptimizationObjective(std::make_shared<EqSixObjective>(si, ctx, pg.x(), pg.y(), pg.z(), tol));
+    pdef->setOptimizationObjective(std::make_shared<EqSixObjective>(si, ctx, pg.x(), pg.y(), pg.z()));
   else
     pdef->setOptimizationObjective(std::make_shared<ob::PathLengthOptimizationObjective>(si));
 

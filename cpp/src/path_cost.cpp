@@ -75,6 +75,20 @@ bool footprint_free_at(const TraversabilityGraph& G, int v, double x, double y, 
   return !tmp.collides(x, y, lo, hi, heading);
 }
 
+/// Can the robot rotate in place at (x, y) (on vertex v's surface) from
+/// `from` through the signed angle `delta` [rad] with its footprint clear at
+/// every heading of the arc?
+bool rotation_free_at(const TraversabilityGraph& G, int v, double x, double y, double from, double delta) {
+  if (G.kind == GraphKind::Aerial) return true;
+  const double d = std::hypot(x - G.positions(v, 0), y - G.positions(v, 1));
+  if (G.clearance[v] - d > G.robot.circumscribed_radius()) return true;
+  const double z = G.positions(v, 2);
+  const double lo = z + detail::band_lo(G), hi = z + detail::band_hi(G);
+  if (G.footprint) return !G.footprint->sweep_collides(x, y, lo, hi, from, delta);
+  const FootprintChecker tmp(G.obstacles, G.robot.length, G.robot.width, G.config.obstacle_margin, G.resolution);
+  return !tmp.sweep_collides(x, y, lo, hi, from, delta);
+}
+
 PathCost evaluate_path(const TraversabilityGraph& G, const Points3& path, const Eigen::VectorXd& headings,
                        const PlannerConfig& cfg, std::optional<double> goal_heading) {
   cfg.validate();
@@ -143,8 +157,8 @@ PathCost evaluate_path(const TraversabilityGraph& G, const Points3& path, const 
   // when the robot can execute it by one of two motions: (A) rotate
   // uniformly from psi_{i-1} to psi_i while translating (how OMPL's SE2 /
   // Dubins paths are interpolated), or (B) rotate in place at p_{i-1}
-  // (checked at the 45 deg slots strictly inside the shorter arc, as the
-  // lattice search does) and then translate at psi_i (the lattice model).
+  // (the footprint clear at every heading of the shorter arc, the exact
+  // sweep the lattice search allows) and then translate at psi_i.
   auto on_surface = [&](int seg, double x, double y, double z) {
     ++pc.samples;
     const int v = surface_vertex(G, x, y, z, ztol, band);
@@ -206,12 +220,11 @@ PathCost evaluate_path(const TraversabilityGraph& G, const Points3& path, const 
     const int va = pc.vertices[i - 1];
     if (va < 0) ok_b = false;
     if (ok_b && dpsi != 0.0) {
-      for (int k = 0; k < 8 && ok_b; ++k) {
-        const double tk = wrap_angle(detail::slot_heading(k) - headings[i - 1]);
-        const bool inside = dpsi > 0 ? (tk > 1e-9 && tk < dpsi - 1e-9) : (tk < -1e-9 && tk > dpsi + 1e-9);
-        if (inside) ok_b = footprint_free_at(G, va, a.x(), a.y(), detail::slot_heading(k));
-      }
-      if (ok_b) ok_b = footprint_free_at(G, va, a.x(), a.y(), headings[i]);
+      const double from = headings[i - 1];
+      ok_b = std::abs(dpsi) >= detail::kPi - 1e-9
+                 ? rotation_free_at(G, va, a.x(), a.y(), from, detail::kPi) ||
+                       rotation_free_at(G, va, a.x(), a.y(), from, -detail::kPi)
+                 : rotation_free_at(G, va, a.x(), a.y(), from, dpsi);
     }
     for (std::size_t j = 0; ok_b && j < samples.size(); ++j)
       ok_b = footprint_free_at(G, samples[j].v, samples[j].x, samples[j].y, headings[i]);

@@ -3,6 +3,7 @@
 #include "mmnav/heading_astar.hpp"
 
 #include "graph_detail.hpp"
+#include "mmnav/footprint.hpp"
 #include "mmnav/ompl_planner.hpp"
 #include "mmnav/validation.hpp"
 
@@ -91,18 +92,56 @@ bool turn_free(std::uint8_t mask, double from, double to) {
   return arc_ok(delta);
 }
 
+/// Is the in-place rotation from slot a to slot b free, given `arcs` (bit j:
+/// the rotation from slot j to slot j+1 is free, graph.hpp arc_mask)?  It
+/// takes the shorter way round, either way for a half turn.
+bool arcs_free(std::uint8_t arcs, int a, int b) {
+  const int up = (b - a + 8) % 8;  // slots passed turning counter-clockwise
+  auto ccw = [&] {
+    for (int j = 0; j < up; ++j)
+      if (!((arcs >> ((a + j) % 8)) & 1u)) return false;
+    return true;
+  };
+  auto cw = [&] {
+    for (int j = 1; j <= 8 - up; ++j)
+      if (!((arcs >> ((a - j + 8) % 8)) & 1u)) return false;
+    return true;
+  };
+  if (up == 0) return true;
+  if (up < 4) return ccw();
+  if (up > 4) return cw();
+  return ccw() || cw();
+}
+
 struct TurnTable {
   std::array<std::array<std::uint8_t, 64>, 256> ok{};
   TurnTable() {
     for (int m = 0; m < 256; ++m)
       for (int a = 0; a < 8; ++a)
-        for (int b = 0; b < 8; ++b)
-          ok[m][a * 8 + b] = turn_free(static_cast<std::uint8_t>(m), detail::slot_heading(a), detail::slot_heading(b));
+        for (int b = 0; b < 8; ++b) ok[m][a * 8 + b] = arcs_free(static_cast<std::uint8_t>(m), a, b);
   }
 };
 const TurnTable& turn_table() {
   static const TurnTable t;
   return t;
+}
+
+/// Is the in-place rotation at vertex v from `from` to `to` [rad] free: the
+/// 45 deg slots strictly inside the shorter arc valid (heading_mask: clear and
+/// supported) and the footprint clear at every heading of the arc (either arc
+/// for a half turn)?
+bool rotation_free(const TraversabilityGraph& G, int v, double from, double to) {
+  const std::uint8_t mask = G.heading_mask[static_cast<std::size_t>(v)];
+  if (G.kind != GraphKind::Ground || !G.footprint || G.clearance[v] > G.robot.circumscribed_radius())
+    return turn_free(mask, from, to);
+  const double z = G.positions(v, 2), lo = z + detail::band_lo(G), hi = z + detail::band_hi(G);
+  auto sweep_free = [&](double delta) {
+    return !G.footprint->sweep_collides(G.positions(v, 0), G.positions(v, 1), lo, hi, from, delta);
+  };
+  const double delta = wrap_angle(to - from);
+  if (!turn_free(mask, from, to)) return false;
+  if (std::abs(delta) >= kPi - 1e-12) return sweep_free(kPi) || sweep_free(-kPi);
+  return sweep_free(delta);
 }
 
 struct HeapEntry {
@@ -292,6 +331,7 @@ struct Query {
   std::array<double, kSlots> final_turn{};  // [rad] signed in-place goal turn per arrival slot
   Eigen::Vector3d pg;
   const double* hot = nullptr;   // graph.search_data: 8 doubles per vertex
+  const std::uint8_t* arcs = nullptr;  // graph.arc_mask: free in-place rotation arcs per vertex
   /// graph.search_records (ground lattice fast path) or nullptr.
   const TraversabilityGraph::SearchRecord* rec = nullptr;
   int gx = 0, gy = 0;  // goal cell (fast path)
@@ -346,13 +386,44 @@ struct Query {
   }
 
   bool turn_allowed(int v, int a, int b) const {
-    const std::uint8_t m = G.heading_mask[v];
+    const std::uint8_t m = arcs[v];
     if (m == 0xFF || a == b) return true;
     if (a < 8) return turn_table().ok[m][a * 8 + b] != 0;
     if (!has_start_heading) return true;
     return b < 8 ? start_turn_ok[b] != 0 : true;
   }
 };
+
+/// When the nearest vertices of start and goal lie in different connected
+/// components, snaps instead to the closest pair (least summed distance) that
+/// shares a component, among the vertices at most half a lattice cell
+/// diagonal farther than the nearest one: a narrow corridor's centre column
+/// can be a dead end for a robot that cannot strafe, while the column beside
+/// it, 0.1 m away, is the corridor's through route.  Leaves `res` unchanged
+/// when no such pair exists (the search then reports no_path).
+void reconnect_endpoints(const TraversabilityGraph& G, const Eigen::Vector3d& start, const Eigen::Vector3d& goal,
+                         PlanResult& res) {
+  const auto& comp = G.component;
+  if (comp.size() != static_cast<std::size_t>(G.num_vertices())) return;
+  if (comp[res.start_vertex] == comp[res.goal_vertex]) return;
+  const double slack = 0.5 * std::sqrt(2.0) * G.resolution + 1e-9;  // [m]
+  const std::vector<int> starts = G.vertices_within(start, res.start_distance + slack);
+  const std::vector<int> goals = G.vertices_within(goal, res.goal_distance + slack);
+  double best = kInf;
+  for (int s : starts)
+    for (int t : goals) {
+      if (comp[s] != comp[t]) continue;
+      const double d = (G.positions.row(s).transpose() - start).norm() + (G.positions.row(t).transpose() - goal).norm();
+      if (d < best) {
+        best = d;
+        res.start_vertex = s;
+        res.goal_vertex = t;
+      }
+    }
+  if (best == kInf) return;
+  res.start_distance = (G.positions.row(res.start_vertex).transpose() - start).norm();
+  res.goal_distance = (G.positions.row(res.goal_vertex).transpose() - goal).norm();
+}
 
 }  // namespace
 
@@ -401,6 +472,8 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
     return res;
   }
 
+  reconnect_endpoints(G, start, goal, res);
+
   Query q(G, cfg);
   q.s = res.start_vertex;
   q.t = res.goal_vertex;
@@ -419,13 +492,17 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
   q.w_h = algorithm == "astar" ? 0.0 : std::min(cfg.goal_heading_weight, cfg.heading_weight);
   q.grid_h = cfg.distance_heuristic == "grid";
   std::vector<double> local_hot;  // graphs edited without finalize()
-  if (G.search_data.size() == static_cast<std::size_t>(V) * 8) {
+  std::vector<std::uint8_t> local_arcs;
+  if (G.search_data.size() == static_cast<std::size_t>(V) * 8 && G.arc_mask.size() == static_cast<std::size_t>(V)) {
     q.hot = G.search_data.data();
+    q.arcs = G.arc_mask.data();
   } else {
     TraversabilityGraph copy = G;
     copy.finalize();
     local_hot = std::move(copy.search_data);
+    local_arcs = std::move(copy.arc_mask);
     q.hot = local_hot.data();
+    q.arcs = local_arcs.data();
   }
   // Ground lattice fast path (graph.hpp SearchRecord): the "grid" heuristic
   // from cell indices, the step's c(n) + w_dist * l from the expanded
@@ -465,7 +542,7 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
       q.turn[a][b] = (a == b || !a_def || b == 8) ? 0.0 : std::abs(wrap_angle(q.slot_angle(b) - q.slot_angle(a)));
     }
   for (int b = 0; b < 8; ++b)
-    q.start_turn_ok[b] = turn_free(G.heading_mask[q.s], q.start_heading, detail::slot_heading(b));
+    q.start_turn_ok[b] = rotation_free(G, q.s, q.start_heading, detail::slot_heading(b));
   const bool can_turn_at_goal = q.hard && cfg.goal_turn_in_place && G.robot.omnidirectional &&
                                 G.footprint_free(q.t, q.goal_heading);
   for (int k = 0; k < kSlots; ++k) {
@@ -482,7 +559,7 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
       q.h_head[k] = std::max(0.0, dpsi - cfg.goal_heading_tolerance);
       if (dpsi <= cfg.goal_heading_tolerance) {
         q.terminal[k] = 0.0;
-      } else if (can_turn_at_goal && turn_free(G.heading_mask[q.t], q.slot_angle(k), q.goal_heading)) {
+      } else if (can_turn_at_goal && rotation_free(G, q.t, q.slot_angle(k), q.goal_heading)) {
         q.terminal[k] = cfg.heading_weight * dpsi;
         q.final_turn[k] = wrap_angle(q.goal_heading - q.slot_angle(k));
       } else {
@@ -737,7 +814,7 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
       const std::uint32_t s0 = static_cast<std::uint32_t>(q.s) * kSlots + 8;
       relax(s0, 0.0, kNone, q.eps > 0 ? h(q.s, 8, q.dist_h(q.s), 0.0) : 0.0);
       if (q.s == q.t && q.terminal[8] < kInf) relax(GOAL, q.terminal[8], s0, q.terminal[8]);
-      const std::uint8_t* masks = G.heading_mask.data();
+      const std::uint8_t* masks = q.arcs;  // 0xFF: every in-place turn is free
       auto search = [&](auto fast_tag) {
         constexpr bool fast = decltype(fast_tag)::value;
         while (!ws.heap.empty()) {

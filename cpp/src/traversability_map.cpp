@@ -139,9 +139,12 @@ std::vector<int> height_filter(const Cloud& cloud, const TraversabilityConfig& c
   double cell = cfg.height_filter_cell_size;
   long long ncx = 0, ncy = 0;
   for (;;) {  // cap the number of columns (memory) by enlarging the column
-    ncx = static_cast<long long>(std::floor((xmax - xmin) / cell)) + 1;
-    ncy = static_cast<long long>(std::floor((ymax - ymin) / cell)) + 1;
-    if (ncx * ncy <= (1LL << 22)) break;
+    const double fx = std::floor((xmax - xmin) / cell) + 1.0, fy = std::floor((ymax - ymin) / cell) + 1.0;
+    if (fx * fy <= static_cast<double>(1LL << 22)) {
+      ncx = static_cast<long long>(fx);
+      ncy = static_cast<long long>(fy);
+      break;
+    }
     cell *= 2.0;
   }
   const std::size_t ncol = static_cast<std::size_t>(ncx * ncy);
@@ -193,6 +196,31 @@ std::vector<int> height_filter(const Cloud& cloud, const TraversabilityConfig& c
   return keep;
 }
 
+
+/// The median of column `axis` over the rows `rows` (an element of it: the
+/// upper median for an even count).
+double median_of(const Eigen::Ref<const Points3>& points, const std::vector<Eigen::Index>& rows, int axis) {
+  std::vector<double> v;
+  v.reserve(rows.size());
+  for (Eigen::Index i : rows) v.push_back(points(i, axis));
+  const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
+  std::nth_element(v.begin(), mid, v.end());
+  return *mid;
+}
+
+/// Stage 2's offset c [m], subtracted from every point before the float32
+/// stages: the median point, shifted by half a grid cell in x and y.  Medians
+/// ignore far outliers (a mean would follow them); in x and y the median is a
+/// point of the cloud, so a cloud sampled on a lattice at the grid resolution
+/// has its points at cell centres (the grid's borders lie on multiples of res
+/// in the recentred frame), not on cell borders, and voxels (aligned by PCL
+/// on multiples of the leaf) nest in cells when res is a multiple of
+/// voxel_size, so a voxel's centroid never leaves the cell of its points.
+Eigen::Vector3d recentring_offset(const Eigen::Ref<const Points3>& points, const std::vector<Eigen::Index>& finite,
+                                  double res) {
+  return {median_of(points, finite, 0) - 0.5 * res, median_of(points, finite, 1) - 0.5 * res,
+          median_of(points, finite, 2)};
+}
 
 /// True when RANSAC cannot fit a plane to `cloud`: fewer than 3 points, or
 /// points that are (nearly) collinear or coincident, i.e. the second-largest
@@ -276,6 +304,9 @@ void fit_ground_plane(const Cloud& cloud, const TraversabilityConfig& cfg, const
   sub->reserve(static_cast<std::size_t>(n / stride + 1));
   for (int i = 0; i < n; i += stride) sub->push_back(cloud[static_cast<std::size_t>(i)]);
   const std::size_t sub_total = sub->size();
+  Eigen::Vector2d mid = Eigen::Vector2d::Zero();  // [m] xy mean of the subsample, recentred frame
+  for (const auto& q : sub->points) mid += Eigen::Vector2d(q.x, q.y);
+  mid /= static_cast<double>(std::max<std::size_t>(1, sub_total));
   bool have_lowest = false;
   Eigen::Vector3d lowest_n = Eigen::Vector3d::UnitZ(), nrm;
   double lowest_d = 0.0, lowest_height = kInf, d = 0.0;
@@ -284,7 +315,7 @@ void fit_ground_plane(const Cloud& cloud, const TraversabilityConfig& cfg, const
     std::size_t below = 0;
     for (const auto& q : sub->points)
       if (nrm.x() * q.x + nrm.y() * q.y + nrm.z() * q.z + d < -below_margin) ++below;
-    const double height_at_centre = -d / nrm.z();  // [m] plane z at the recentred origin
+    const double height_at_centre = -(d + nrm.x() * mid.x() + nrm.y() * mid.y()) / nrm.z();  // [m] plane z at mid
     if (height_at_centre < lowest_height) {
       have_lowest = true;
       lowest_height = height_at_centre;
@@ -465,18 +496,20 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
     fail("points: only " + std::to_string(finite.size()) + " finite point(s), a plane fit needs at least 3");
   timer.lap("sanitise");
 
-  // ---- 2. recentre on the centroid (double), then float32 for PCL.
-  Eigen::Vector3d c = Eigen::Vector3d::Zero();
-  for (Eigen::Index i : finite) c += points.row(i).transpose();
-  c /= static_cast<double>(finite.size());
+  // ---- 2. recentre (double), then float32 for PCL.
+  const Eigen::Vector3d c = recentring_offset(points, finite, cfg.grid_resolution);
   out.centroid = c;
   auto raw = std::make_shared<Cloud>();
-  raw->resize(finite.size());
-  for (std::size_t k = 0; k < finite.size(); ++k) {
-    const Eigen::Index i = finite[k];
-    (*raw)[k] = pcl::PointXYZ(static_cast<float>(points(i, 0) - c.x()), static_cast<float>(points(i, 1) - c.y()),
-                              static_cast<float>(points(i, 2) - c.z()));
+  raw->reserve(finite.size());
+  for (Eigen::Index i : finite) {  // points beyond float range of the median are dropped as non-finite
+    const pcl::PointXYZ q(static_cast<float>(points(i, 0) - c.x()), static_cast<float>(points(i, 1) - c.y()),
+                          static_cast<float>(points(i, 2) - c.z()));
+    if (std::isfinite(q.x) && std::isfinite(q.y) && std::isfinite(q.z)) raw->push_back(q);
   }
+  out.num_nonfinite_dropped += finite.size() - raw->size();
+  if (raw->size() < 3)
+    fail("points: only " + std::to_string(raw->size()) + " point(s) lie within float range (3.4e38 m) of the "
+         "cloud's median, a plane fit needs at least 3");
   timer.lap("recentre");
 
   // ---- 3. height filter around the local ground reference.
@@ -623,12 +656,10 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
     ymin = std::min<double>(ymin, p.y());
     ymax = std::max<double>(ymax, p.y());
   }
-  // The grid starts half a cell before the lowest point, so that a cloud
-  // sampled on a lattice at the grid resolution puts its points at cell
-  // centres instead of on cell borders, where float rounding would send two
-  // rows into one cell and leave the next empty.
-  xmin -= 0.5 * res;
-  ymin -= 0.5 * res;
+  // Cell borders lie on multiples of res in the recentred frame, i.e. on
+  // voxel borders (docs/traversability.md, "recentre").
+  xmin = std::floor(xmin / res) * res;
+  ymin = std::floor(ymin / res) * res;
   {
     const double fx = std::floor((xmax - xmin) / res) + 1.0, fy = std::floor((ymax - ymin) / res) + 1.0;
     const double cells = fx * fy;

@@ -231,5 +231,5 @@ def save_cloud(
         np.save(p, arr, allow_pickle=False)
     elif ext == ".csv":
         np.savetxt(p, arr, fmt="%.17g", delimiter=",", header="x,y,z", comments="")
-    else:
-        np.savetxt(p, arr, fmt="%.17g", delimiter=" ")
+    else:  # the comment line keeps an empty cloud's file non-empty, so it loads back
+        np.savetxt(p, arr, fmt="%.17g", delimiter=" ", header="x y z [m]", comments="# ")

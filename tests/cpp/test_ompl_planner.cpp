@@ -138,6 +138,22 @@ TEST(OmplPlanner, EveryPlannerThroughTheDoorIsCollisionFreeAndTimed) {
   EXPECT_GE(found, 3) << "at least three of the four planners find the door in 0.4 s";
 }
 
+// BIT*'s informed sampler rejects every state whose heuristic solution cost
+// is below the heuristic cost between the start and goal samples.  With a
+// 1.5 m goal tolerance the door lies inside the ellipse around the
+// start-goal segment where a cost-to-go reduced by the tolerance falls below
+// that cost, so such a heuristic keeps BIT* from ever sampling near the door.
+TEST(OmplPlanner, BitstarSamplesTheDoorInsideTheGoalToleranceEllipse) {
+  const auto g = door_graph(small_robot(true));
+  OmplConfig cfg = budget(1.0);
+  cfg.goal_tolerance = 1.5;
+  cfg.stop_at_first_solution = true;
+  const auto r = plan_ompl(g, Eigen::Vector3d(1.0, 0.5, 0.0), Eigen::Vector3d(5.0, 0.5, 0.0), std::nullopt,
+                           std::nullopt, "ompl:bitstar", cfg);
+  ASSERT_TRUE(r.found()) << r.message;
+  expect_path_clear(g, r);
+}
+
 TEST(OmplPlanner, BudgetsHonouredWithinTenPercent) {
   const auto g = door_graph(small_robot(true));
   // Warm-up: the first OMPL query of the process initialises OMPL.

@@ -1,6 +1,7 @@
 // Heading-aware A*: optimality against a brute-force Dijkstra written here
 // over the explicit (vertex, incoming edge) state graph, the documented cost
 // properties, goal-heading modes, the doorway scenario, statuses and threads.
+#include "mmnav/footprint.hpp"
 #include "mmnav/graph.hpp"
 #include "mmnav/heading_astar.hpp"
 #include "mmnav/path_cost.hpp"
@@ -30,7 +31,7 @@ struct RefResult {
   double cost = INFINITY;
 };
 
-bool ref_turn_ok(std::uint8_t mask, double from, double to) {
+bool ref_slots_ok(std::uint8_t mask, double from, double to) {
   if (mask == 0xFF) return true;
   const double delta = wrap(to - from);
   auto arc = [&](double span) {
@@ -43,6 +44,21 @@ bool ref_turn_ok(std::uint8_t mask, double from, double to) {
   };
   if (std::abs(delta) > M_PI - 1e-9) return arc(M_PI) || arc(-M_PI);
   return arc(delta);
+}
+
+// The in-place rotation rule: the slots inside the arc valid, and the box
+// clear over the whole arc (graph.footprint's exact sweep test).
+bool ref_turn_ok(const TraversabilityGraph& g, int v, double from, double to) {
+  const std::uint8_t mask = g.heading_mask[v];
+  if (!ref_slots_ok(mask, from, to)) return false;
+  if (g.clearance[v] > g.robot.circumscribed_radius()) return true;
+  const double z = g.positions(v, 2), delta = wrap(to - from);
+  auto clear = [&](double d) {
+    return !g.footprint->sweep_collides(g.positions(v, 0), g.positions(v, 1), z + g.robot.max_step, z + g.robot.height,
+                                        from, d);
+  };
+  if (std::abs(delta) > M_PI - 1e-9) return clear(M_PI) || clear(-M_PI);
+  return clear(delta);
 }
 
 RefResult brute_force(const TraversabilityGraph& g, int s, int t, std::optional<double> psi_s,
@@ -77,7 +93,7 @@ RefResult brute_force(const TraversabilityGraph& g, int s, int t, std::optional<
     if (soft) return c.goal_heading_weight * dpsi;
     if (dpsi <= c.goal_heading_tolerance) return 0.0;
     if (c.goal_turn_in_place && g.robot.omnidirectional && g.footprint_free(t, *psi_g) &&
-        ref_turn_ok(g.heading_mask[t], *arrival, *psi_g))
+        ref_turn_ok(g, t, *arrival, *psi_g))
       return c.heading_weight * dpsi;
     return INFINITY;
   };
@@ -99,7 +115,7 @@ RefResult brute_force(const TraversabilityGraph& g, int s, int t, std::optional<
       const double h = heading_of(e);
       double turn = 0;
       if (psi) {
-        if (!ref_turn_ok(g.heading_mask[v], *psi, h)) continue;
+        if (!ref_turn_ok(g, v, *psi, h)) continue;
         turn = std::abs(wrap(h - *psi));
       }
       const double nd = d + step(e) + c.heading_weight * turn;
@@ -637,4 +653,102 @@ TEST(HeightmapMap, ObstacleCellsBlockTheBodyNotOnlyTheFeet) {
         }
     }
   }
+}
+
+// An endpoint whose nearest vertex is cut off from the other endpoint snaps
+// to the closest vertex that is connected, but only within half a lattice
+// cell diagonal of the nearest one's distance; farther, the answer stays
+// no_path.  Cell (7, 5) is an island: its 8 neighbours have no surface.
+TEST(Planner, EndpointsSnapToAConnectedVertexWithinHalfACellDiagonal) {
+  Eigen::MatrixXd z = Eigen::MatrixXd::Zero(12, 16);
+  for (int dy = -1; dy <= 1; ++dy)
+    for (int dx = -1; dx <= 1; ++dx)
+      if (dx != 0 || dy != 0) z(5 + dy, 7 + dx) = NAN;
+  RobotProfile r = small_robot();
+  r.length = 0.1;
+  r.width = 0.06;
+  const auto g = build_graph(heightmap_to_map(z, Mask(), 0.1, 0.0, 0.0, Points3(0, 3)), r);
+  const int island = g.nearest_vertex({0.75, 0.55, 0.0}, 0.01, nullptr);
+  ASSERT_GE(island, 0);
+  const Eigen::Vector3d start(0.25, 0.55, 0.0);
+  // Goal 0.09 m from the island's centre, 0.11 m from cell (9, 5): snapped there.
+  const auto near = plan(g, start, {0.84, 0.55, 0.0});
+  ASSERT_EQ(near.status, PlanStatus::Found) << near.message;
+  EXPECT_NE(near.goal_vertex, island);
+  EXPECT_NEAR(near.goal_distance, 0.11, 1e-9);
+  EXPECT_EQ(g.component[near.goal_vertex], g.component[near.start_vertex]);
+  // Goal on the island's centre: the nearest connected vertex is 0.2 m away,
+  // more than half a cell diagonal (0.071 m) beyond the island: no_path.
+  const auto on = plan(g, start, {0.75, 0.55, 0.0});
+  EXPECT_EQ(on.status, PlanStatus::NoPath);
+  EXPECT_EQ(on.goal_vertex, island);
+  // The start snaps the same way.
+  const auto from = plan(g, {0.84, 0.55, 0.0}, start);
+  ASSERT_EQ(from.status, PlanStatus::Found) << from.message;
+  EXPECT_NEAR(from.start_distance, 0.11, 1e-9);
+}
+
+TEST(Graph, ComponentsSeparateWhatNoEdgeJoins) {
+  Eigen::MatrixXd z = Eigen::MatrixXd::Zero(10, 20);
+  z.col(10).setConstant(NAN);  // a gap across the whole map
+  const auto g = build_graph(heightmap_to_map(z, Mask(), 0.1, 0.0, 0.0, Points3(0, 3)), small_robot());
+  ASSERT_EQ(g.component.size(), static_cast<std::size_t>(g.num_vertices()));
+  for (int v = 0; v < g.num_vertices(); ++v) {
+    const bool left = g.positions(v, 0) < 1.0;
+    const int other = g.nearest_vertex({left ? 0.55 : 1.55, 0.55, 0.0}, 0.01, nullptr);
+    EXPECT_EQ(g.component[v], g.component[other]);
+  }
+  const int a = g.nearest_vertex({0.55, 0.55, 0.0}, 0.01, nullptr), b = g.nearest_vertex({1.55, 0.55, 0.0}, 0.01, nullptr);
+  EXPECT_NE(g.component[a], g.component[b]);
+  EXPECT_EQ(plan(g, {0.55, 0.55, 0.0}, {1.55, 0.55, 0.0}).status, PlanStatus::NoPath);
+}
+
+// The exact rotation sweep against FCL at 721 headings: where any sampled
+// heading of the arc collides the sweep does, and where the sweep is free
+// every sample is.
+TEST(Footprint, RotationSweepAgreesWithDenseFclSamples) {
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(-0.6, 0.6), ang(-M_PI, M_PI), span(-M_PI, M_PI);
+  Points3 pts(6, 3);
+  int free_arcs = 0, hit_arcs = 0;
+  for (int trial = 0; trial < 400; ++trial) {
+    for (int i = 0; i < pts.rows(); ++i) pts.row(i) << u(rng), u(rng), 0.3;
+    const FootprintChecker fc(pts, 0.6, 0.2, trial % 2 ? 0.0 : 0.01, 0.1);
+    const double from = ang(rng), delta = span(rng);
+    bool sampled_hit = false;
+    for (int j = 0; j <= 720 && !sampled_hit; ++j) sampled_hit = fc.collides(0.0, 0.0, 0.1, 0.5, from + delta * j / 720.0);
+    const bool swept_hit = fc.sweep_collides(0.0, 0.0, 0.1, 0.5, from, delta);
+    if (sampled_hit) EXPECT_TRUE(swept_hit) << "trial " << trial;
+    (swept_hit ? hit_arcs : free_arcs) += 1;
+  }
+  EXPECT_GT(free_arcs, 40);
+  EXPECT_GT(hit_arcs, 40);
+}
+
+// A point 0.28 m out at 22.5 deg misses the 0.6 m x 0.2 m box at 0 and at
+// 45 deg but not in between: the slots are free, the arc is not, and the
+// search does not turn through it there.
+TEST(HeadingAstar, NoInPlaceTurnThroughAnObstacleBetweenTheSlots) {
+  const Eigen::MatrixXd z = Eigen::MatrixXd::Zero(30, 30);
+  RobotProfile r = small_robot();
+  r.length = 0.6;
+  r.width = 0.2;
+  const Eigen::Vector2d at(1.55, 1.55);  // a cell centre
+  Points3 pole(20, 3);
+  for (int i = 0; i < 20; ++i)
+    pole.row(i) << at.x() + 0.28 * std::cos(M_PI / 8), at.y() + 0.28 * std::sin(M_PI / 8), 0.2 + 0.01 * i;
+  const auto g = build_graph(heightmap_to_map(z, Mask(), 0.1, 0.0, 0.0, pole), r);
+  const int v = g.nearest_vertex({at.x(), at.y(), 0.0}, 0.01, nullptr);
+  ASSERT_GE(v, 0);
+  ASSERT_TRUE(g.heading_mask[v] & 0x01u);
+  ASSERT_TRUE(g.heading_mask[v] & 0x02u);
+  EXPECT_FALSE(g.arc_mask[v] & 0x01u) << "the rotation from 0 to 45 deg sweeps the pole";
+  const int diag = g.neighbors[static_cast<std::size_t>(v) * 8 + 1];
+  ASSERT_GE(diag, 0);
+  const auto res = plan(g, {at.x(), at.y(), 0.0}, g.positions.row(diag).transpose(), 0.0);
+  ASSERT_TRUE(res.found()) << res.message;
+  ASSERT_GE(res.vertices.size(), 2);
+  EXPECT_NE(res.vertices[1], diag) << "turned 45 deg in place through the pole";
+  const PathCost pc = evaluate_path(g, res.path, res.headings);
+  EXPECT_TRUE(pc.collision_free) << pc.message;
 }

@@ -185,7 +185,8 @@ def test_cloud_file_catalogue(tmp_path: Path, case: str, call, exc: type, match:
 MAP_CASES = [
     ("map_unknown_robot_name", lambda: mmnav.build_map(_flat(), "spot"), r"unknown built-in robot profile 'spot'"),
     ("map_robot_wrong_type", lambda: mmnav.build_map(_flat(), 3), r"robot must be a RobotProfile or a built-in name"),
-    ("map_all_points_at_1e300", lambda: mmnav.build_map(_flat() * 1e300, ARTABAN), r"only 1 voxel\(s\) remain"),
+    ("map_all_points_at_1e300", lambda: mmnav.build_map(_flat() * 1e300, ARTABAN),
+     r"only 1 point\(s\) lie within float range \(3.4e38 m\) of the cloud's median"),
     ("map_all_points_at_1e-300", lambda: mmnav.build_map(_flat() * 1e-300, ARTABAN), r"only 1 voxel\(s\) remain"),
     ("map_config_nan", lambda: mmnav.build_map(_flat(), ARTABAN, mmnav.TraversabilityConfig(voxel_size=math.nan)),
      r"config\.voxel_size must be >= 0 \[m\], got nan"),

@@ -352,3 +352,32 @@ def test_isprs_usable_ground_filter(sample: str) -> None:
     rates at most 25 %."""
     rates = isprs_error_rates(sample)
     assert rates["type_I"] <= 0.25 and rates["type_II"] <= 0.25, rates
+
+
+# ---------------------------------------------------------------- the floor beside walls and boxes
+
+
+def _face_distance(scene, pts: np.ndarray) -> np.ndarray:
+    return np.min([b.footprint_distance(pts[:, :2]) for b in scene.boxes], axis=0)
+
+
+@pytest.mark.parametrize("seed, noise", [(3, 0.0), (11, 0.01), (27, 0.0)])
+def test_floor_beside_walls_and_boxes_is_free_and_their_faces_are_not(seed: int, noise: float) -> None:
+    """Floor 0.05-0.3 m from a wall or box face (the band the old 'farther
+    than r_robot' metric hid) is >= 95% free; wall points and the side faces
+    of boxes stay >= 98% obstacle."""
+    scene = scenes.doorway(seed=seed, noise_std=noise)
+    m = mmnav.build_map(scene.points, ARTABAN)
+    labels = labels_at(scene.points, m)
+    d = _face_distance(scene, scene.points)
+    band = scene.mask(Part.FLOOR) & (d > 0.05) & (d <= 0.3)
+    assert band.sum() > 3000
+    assert np.mean(labels[band] == mmnav.FREE) >= 0.95
+    for lo, hi in ((0.05, 0.1), (0.1, 0.2), (0.2, 0.3)):
+        sub = scene.mask(Part.FLOOR) & (d > lo) & (d <= hi)
+        assert np.mean(labels[sub] == mmnav.FREE) >= 0.9, (lo, hi)
+    obstacle = scene.mask(Part.OBSTACLE)
+    top = np.array([b.center[2] + 0.5 * b.size[2] for b in scene.boxes])
+    nearest = np.argmin([b.footprint_distance(scene.points[:, :2]) for b in scene.boxes], axis=0)
+    faces = obstacle & (scene.points[:, 2] < top[nearest] - 0.02)
+    assert np.mean(labels[faces] == mmnav.OBSTACLE) >= 0.98

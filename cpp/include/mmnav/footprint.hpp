@@ -46,6 +46,14 @@ class FootprintChecker {
   /// Same answer without FCL (closed-form box/sphere distance).
   bool collides_fast(double x, double y, double z_lo, double z_hi, double heading) const;
 
+  /// Does the box touch an obstacle anywhere while it rotates in place about
+  /// (x, y) from heading `from` through the signed angle `delta` [rad]
+  /// (|delta| <= pi), ends included?  Exact for margin 0 (closed form: the
+  /// headings at which each point lies in the box form intervals); with a
+  /// margin the box is grown by it along both axes, which contains every
+  /// sphere contact, so the answer errs only towards "collides".
+  bool sweep_collides(double x, double y, double z_lo, double z_hi, double from, double delta) const;
+
   /// Smallest xy distance [m] from (x, y) to an obstacle point whose z lies
   /// in [z_lo - margin, z_hi + margin], searching up to `radius` [m]; +inf if
   /// none is that close.

@@ -144,8 +144,21 @@ struct TraversabilityGraph {
   /// Derived: every edge u -> v (direction d) has its reverse v -> u
   /// (direction opposite to d).  Enables the backward phase of heading_astar.
   bool symmetric_edges = false;
+  /// Derived: (V,) label of each vertex's connected component over the edges
+  /// (taken as undirected; the smallest vertex index in the component).
+  /// With symmetric_edges, two vertices with different labels are not
+  /// connected by any path; the same label is necessary for a path but not
+  /// sufficient for the heading search, whose turns the masks restrict.
+  std::vector<std::int32_t> component;
+  /// Derived: (V,) bit k set <=> the robot can rotate in place at the vertex
+  /// from heading slot k to slot k+1 (mod 8): both end headings are valid
+  /// (heading_mask) and the footprint stays clear at every heading between
+  /// (FootprintChecker::sweep_collides).  Bits k and k+4 agree.  0xFF for
+  /// aerial graphs and wherever the clearance exceeds r_robot.  The searches allow a turn only through free arcs.
+  std::vector<std::uint8_t> arc_mask;
 
-  /// Recomputes the derived data (footprint, search_data, search_records) from the arrays;
+  /// Recomputes the derived data (footprint, search_data, search_records,
+  /// component) from the arrays;
   /// build_graph() and load_graph() call it.  Call it after editing a graph.
   void finalize(bool rebuild_footprint = true);
 
@@ -166,6 +179,8 @@ struct TraversabilityGraph {
   /// `distance` receives the distance [m] (or the distance to the nearest
   /// vertex overall when none is within radius; +inf for an empty graph).
   int nearest_vertex(const Eigen::Vector3d& p, double radius, double* distance) const;
+  /// Every vertex within `radius` [m] (3D) of `p`, nearest first (ties by index).
+  std::vector<int> vertices_within(const Eigen::Vector3d& p, double radius) const;
 
   /// Exact footprint test at an arbitrary heading [rad]: the robot's
   /// oriented length x width box (ground; FCL) or disk (aerial) at vertex v is

@@ -29,9 +29,9 @@
 // (FootprintChecker, FCL, in the height band of graph.footprint_free()):
 //   (A) rotating uniformly from psi_{i-1} to psi_i while translating (how
 //       OMPL's SE2 / Dubins motions interpolate), or
-//   (B) rotating in place at p_{i-1} (checked at the 45 deg slots strictly
-//       inside the shorter arc, and at psi_i) and then translating at psi_i
-//       (the lattice search's model).
+//   (B) rotating in place at p_{i-1} (the box clear at every heading of the
+//       shorter arc, FootprintChecker::sweep_collides; either arc for a half
+//       turn) and then translating at psi_i (the lattice search's model).
 // The check covers every segment (min_clearance too); first_invalid_segment
 // and message name the first failure.
 //

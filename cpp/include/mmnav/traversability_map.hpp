@@ -150,7 +150,7 @@ struct TraversabilityMap {
   TraversabilityGrid grid;
 
   std::size_t num_input = 0;             ///< points given to build_map()
-  std::size_t num_nonfinite_dropped = 0; ///< NaN/Inf points dropped by the sanitise stage
+  std::size_t num_nonfinite_dropped = 0; ///< NaN/Inf points dropped (sanitise), and points beyond float range of the median (recentre)
   std::size_t num_height_filtered = 0;   ///< points dropped by the height filter
   std::size_t num_after_downsample = 0;  ///< points left by the voxel grid
   std::size_t num_outliers_dropped = 0;  ///< isolated points dropped (see outlier_min_neighbors)
