@@ -160,6 +160,14 @@ class ControllerConfig:
             )
 
 
+def _plan_goal_heading(plan: Any) -> Optional[float]:
+    """[rad] a plan-like object's ``.goal_heading``, or None when it has none or its
+    ``.goal_heading_mode`` is ``"ignore"`` (the planner did not honour it)."""
+    if getattr(plan, "goal_heading_mode", None) == "ignore":
+        return None
+    return getattr(plan, "goal_heading", None)
+
+
 def _plan_clearance(plan: Any) -> Any:
     """A plan-like object's per-point ``.clearance`` when it has one for every path point, else None."""
     clearance = getattr(plan, "clearance", None)
@@ -331,7 +339,9 @@ class ReferencePath:
 
         A plan-like object (``mmnav.PlanResult``) must be ``found`` when it has
         that attribute; its ``.headings``, ``.goal_heading`` and ``.clearance``
-        (if any) are used.
+        (if any) are used.  Its ``.goal_heading`` is skipped when its
+        ``.goal_heading_mode`` is ``"ignore"``: the path then ends at the
+        last entry of ``.headings``, like a plan without a goal heading.
         """
         if isinstance(path, ReferencePath):
             if headings is None and goal_heading is None:
@@ -349,7 +359,7 @@ class ReferencePath:
             if headings is None:
                 headings = getattr(path, "headings", None)
             if goal_heading is None:
-                goal_heading = getattr(path, "goal_heading", None)
+                goal_heading = _plan_goal_heading(path)
             return cls(path.path, headings, goal_heading, _plan_clearance(path))
         return cls(path, headings, goal_heading)
 
@@ -515,7 +525,7 @@ class MultiModelPurePursuit:
         if isinstance(path, ReferencePath):
             pts, hd, gh, cl = path.points, path.headings, path.goal_heading, path.clearance
         elif hasattr(path, "path"):
-            pts, hd, gh = path.path, getattr(path, "headings", None), getattr(path, "goal_heading", None)
+            pts, hd, gh = path.path, getattr(path, "headings", None), _plan_goal_heading(path)
             if gh is None and hd is not None:
                 gh = ref.goal_heading  # derived from the headings, compared with them below
             cl = _plan_clearance(path)

@@ -21,7 +21,7 @@ import numpy.typing as npt
 
 from . import _core
 from ._config import core_default
-from .planning import PlannerConfig, PlanResult, _as_heading, _as_point, path_clearance
+from .planning import PlannerConfig, PlanResult, _as_heading, _as_point, path_clearance, wrap_heading
 
 _O = _core.OmplConfig
 
@@ -154,8 +154,9 @@ def plan_ompl(
         raise ValueError(f"algorithm must be one of {list(_core.planner_algorithms())}, got {algorithm!r}")
     s = _as_point(start, "start")
     g = _as_point(goal, "goal")
-    r = _core.plan_ompl(core_graph, s, g, _as_heading(start_heading, "start_heading"),
-                        _as_heading(goal_heading, "goal_heading"), algorithm, cfg.to_core(), cfg.planner.to_core())
+    gh = _as_heading(goal_heading, "goal_heading")
+    r = _core.plan_ompl(core_graph, s, g, _as_heading(start_heading, "start_heading"), gh, algorithm,
+                        cfg.to_core(), cfg.planner.to_core())
     return OmplPlanResult(
         status=r.status, message=r.message, algorithm=r.algorithm,
         path=np.asarray(r.path).reshape(-1, 3), headings=np.asarray(r.headings).reshape(-1),
@@ -165,4 +166,5 @@ def plan_ompl(
         goal_vertex=int(r.goal_vertex), start_distance=float(r.start_distance),
         goal_distance=float(r.goal_distance), time_to_first_solution=float(r.time_to_first_solution),
         clearance=path_clearance(core_graph, np.asarray(r.vertices).reshape(-1)),
+        goal_heading=wrap_heading(gh), goal_heading_mode=str(cfg.planner.goal_heading_mode),
     )

@@ -350,6 +350,13 @@ class PlanResult:
     goal before the limit: then ``path`` and the costs are those of the best
     path found so far, collision-free and exactly costed but not proven
     optimal (``found`` stays False; :attr:`has_path` tells).
+
+    ``goal_heading`` [rad] (wrapped to (-pi, pi], None when none was given)
+    and ``goal_heading_mode`` (the config's ``"soft"``, ``"hard"`` or
+    ``"ignore"``) record the goal heading request.  ``headings[-1]`` is the
+    arrival heading, which in ``"soft"`` mode may differ from it; a rollout
+    ends at ``goal_heading`` unless it is None or the mode is ``"ignore"``
+    (then at ``headings[-1]``), see ``docs/controller.md``.
     """
 
     status: str
@@ -373,6 +380,10 @@ class PlanResult:
     # (K,) [m] the graph's obstacle clearance at each path vertex (NaN off the graph); the
     # controller shortens its lookahead where it is small (ControllerConfig.lookahead_min)
     clearance: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    # [rad] the goal heading asked of plan(), wrapped to (-pi, pi]; None when none was given.
+    # rollout() and the controller end by turning in place to it, except in mode "ignore".
+    goal_heading: float | None = None
+    goal_heading_mode: str = core_default(_P, "goal_heading_mode")  # "soft" | "hard" | "ignore"
 
     @property
     def found(self) -> bool:
@@ -435,6 +446,14 @@ def _as_heading(h: float | None, name: str) -> float | None:
     return float(h)
 
 
+def wrap_heading(h: float | None) -> float | None:
+    """Heading [rad] wrapped to (-pi, pi]; None stays None."""
+    if h is None:
+        return None
+    w = math.remainder(float(h), 2.0 * math.pi)
+    return math.pi if w == -math.pi else w
+
+
 def plan(
     graph: TraversabilityGraph,
     start: npt.ArrayLike,
@@ -482,8 +501,8 @@ def plan(
         raise ValueError(f"algorithm must be one of {list(_core.planner_algorithms())}, got {algorithm!r}")
     s = _as_point(start, "start")
     g = _as_point(goal, "goal")
-    r = _core.plan(core_graph, s, g, _as_heading(start_heading, "start_heading"),
-                   _as_heading(goal_heading, "goal_heading"), algorithm, cfg.to_core())
+    gh = _as_heading(goal_heading, "goal_heading")
+    r = _core.plan(core_graph, s, g, _as_heading(start_heading, "start_heading"), gh, algorithm, cfg.to_core())
     return PlanResult(
         status=r.status,
         message=r.message,
@@ -504,4 +523,6 @@ def plan(
         goal_distance=float(r.goal_distance),
         scratch_bytes=int(r.scratch_bytes),
         clearance=path_clearance(core_graph, np.asarray(r.vertices).reshape(-1)),
+        goal_heading=wrap_heading(gh),
+        goal_heading_mode=str(cfg.goal_heading_mode),
     )

@@ -529,7 +529,10 @@ def rollout(path_or_plan: PathLike, robot: RobotProfile, config: Optional[Contro
     robots then take z, roll and pitch from it.  ``max_time`` [s] default
     3 L / u_max + 30 s.  ``initial_state`` default: at the first path point,
     heading = first planned heading, else the first segment's direction.
-    Deterministic: same inputs, same trajectory.
+    ``goal_heading`` [rad]: the heading to end at, turning in place at the
+    goal; None takes the plan's ``.goal_heading`` (unless its
+    ``.goal_heading_mode`` is ``"ignore"``), else the last planned heading
+    (``docs/controller.md``, step 4).  Deterministic: same inputs, same trajectory.
     """
     dt = _number_field("dt", dt)
     if dt <= 0:
