@@ -132,6 +132,10 @@ void bind_graph(py::module_& m) {
           "(distance then to the nearest vertex overall, inf for an empty graph)")
       .def("footprint_free", &TraversabilityGraph::footprint_free, py::arg("vertex"), py::arg("heading"),
            "Exact (FCL) oriented-footprint test of the robot at vertex, heading [rad].")
+      .def("rotation_free", &TraversabilityGraph::rotation_free, py::arg("vertex"), py::arg("from_heading"),
+           py::arg("to_heading"),
+           "The turning rule: can the robot rotate in place at vertex from from_heading to to_heading [rad] "
+           "(shorter way round), the footprint clear at every heading of the arc?")
       .def("memory_bytes", &TraversabilityGraph::memory_bytes, "bytes held by the graph's arrays")
       .def("check", &TraversabilityGraph::check, "Raises ValueError if an invariant is broken.");
 

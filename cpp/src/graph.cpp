@@ -279,6 +279,40 @@ std::vector<int> TraversabilityGraph::vertices_within(const Eigen::Vector3d& p, 
   return out;
 }
 
+namespace {
+
+/// Are the 45 deg slots strictly inside the rotation from `from` through the
+/// signed `delta` [rad] all set in `mask`?
+bool slots_inside_free(std::uint8_t mask, double from, double delta) {
+  for (int k = 0; k < 8; ++k) {
+    const double t = std::remainder(detail::slot_heading(k) - from, 2.0 * detail::kPi);
+    const double u = delta > 0 ? (t < 0 ? t + 2.0 * detail::kPi : t) : (t > 0 ? t - 2.0 * detail::kPi : t);
+    const bool inside = delta > 0 ? (u > 1e-12 && u < delta - 1e-12) : (u < -1e-12 && u > delta + 1e-12);
+    if (inside && !((mask >> k) & 1u)) return false;
+  }
+  return true;
+}
+
+}  // namespace
+
+bool TraversabilityGraph::rotation_free(int v, double from, double to) const {
+  if (v < 0 || v >= num_vertices())
+    validation::fail("vertex index must be in [0, " + std::to_string(num_vertices()) + "), got " + std::to_string(v));
+  if (!std::isfinite(from) || !std::isfinite(to))
+    validation::fail("rotation headings must be finite [rad], got " + std::to_string(from) + " and " + std::to_string(to));
+  const std::uint8_t mask = heading_mask[static_cast<std::size_t>(v)];
+  const bool swept = kind == GraphKind::Ground && footprint && !(clearance[v] > robot.circumscribed_radius());
+  const double z = positions(v, 2), lo = z + detail::band_lo(*this), hi = z + detail::band_hi(*this);
+  auto arc_free = [&](double delta) {
+    return slots_inside_free(mask, from, delta) &&
+           !(swept && footprint->sweep_collides(positions(v, 0), positions(v, 1), lo, hi, from, delta));
+  };
+  const double delta = std::remainder(to - from, 2.0 * detail::kPi);
+  if (delta == 0.0) return true;
+  if (std::abs(delta) >= detail::kPi - 1e-12) return arc_free(detail::kPi) || arc_free(-detail::kPi);
+  return arc_free(delta);
+}
+
 bool TraversabilityGraph::footprint_free(int v, double heading) const {
   if (v < 0 || v >= num_vertices())
     validation::fail("vertex index must be in [0, " + std::to_string(num_vertices()) + "), got " + std::to_string(v));

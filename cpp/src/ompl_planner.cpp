@@ -370,16 +370,11 @@ class SeededRRTConnect : public og::RRTConnect {
 class PolledPRMstar : public og::PRMstar {
  public:
   PolledPRMstar(const ob::SpaceInformationPtr& si, std::uint32_t seed) : og::PRMstar(si) { rng_.setLocalSeed(seed); }
-  /// Never blocks: when PRM's threads hold the graph lock this poll is
-  /// skipped (answers false), so the termination condition stays responsive.
-  bool roadmap_connects() {
-    std::unique_lock<std::mutex> lock(graphMutex_, std::try_to_lock);
-    if (!lock.owns_lock()) return false;
-    for (auto s : startM_)
-      for (auto g : goalM_)
-        if (sameComponent(s, g)) return true;
-    return false;
-  }
+  /// Has PRM's solution thread found a path yet (its best cost is finite)?
+  /// Reads one double and touches none of PRM's containers: the solution
+  /// thread appends goal milestones to goalM_ without a lock, so walking
+  /// startM_ x goalM_ from the polling thread read a vector while it grew.
+  bool roadmap_connects() const { return std::isfinite(bestCost_.value()); }
 };
 
 std::uint32_t mix(std::uint32_t seed, std::uint32_t salt) {

@@ -74,23 +74,6 @@ constexpr std::uint32_t kNone = 0xFFFFFFFFu;
 static_assert(sizeof(TraversabilityGraph::SearchRecord) == 128, "a search record is 128 bytes");
 constexpr int kSlots = 9;  // 8 edge headings + "start heading"
 
-/// Is the in-place rotation from heading `from` to `to` [rad] free, judged at
-/// the 45 deg slots strictly inside the shorter arc (either arc for a half
-/// turn)?  `mask` bit k: footprint free at heading k*pi/4.
-bool turn_free(std::uint8_t mask, double from, double to) {
-  if (mask == 0xFF) return true;
-  const double delta = wrap_angle(to - from);
-  auto arc_ok = [&](double span) {  // span signed, |span| <= pi
-    for (int k = 0; k < 8; ++k) {
-      const double t = wrap_angle(detail::slot_heading(k) - from);
-      const bool inside = span > 0 ? (t > 1e-12 && t < span - 1e-12) : (t < -1e-12 && t > span + 1e-12);
-      if (inside && !((mask >> k) & 1u)) return false;
-    }
-    return true;
-  };
-  if (std::abs(delta) >= kPi - 1e-12) return arc_ok(kPi) || arc_ok(-kPi);
-  return arc_ok(delta);
-}
 
 /// Is the in-place rotation from slot a to slot b free, given `arcs` (bit j:
 /// the rotation from slot j to slot j+1 is free, graph.hpp arc_mask)?  It
@@ -126,23 +109,6 @@ const TurnTable& turn_table() {
   return t;
 }
 
-/// Is the in-place rotation at vertex v from `from` to `to` [rad] free: the
-/// 45 deg slots strictly inside the shorter arc valid (heading_mask: clear and
-/// supported) and the footprint clear at every heading of the arc (either arc
-/// for a half turn)?
-bool rotation_free(const TraversabilityGraph& G, int v, double from, double to) {
-  const std::uint8_t mask = G.heading_mask[static_cast<std::size_t>(v)];
-  if (G.kind != GraphKind::Ground || !G.footprint || G.clearance[v] > G.robot.circumscribed_radius())
-    return turn_free(mask, from, to);
-  const double z = G.positions(v, 2), lo = z + detail::band_lo(G), hi = z + detail::band_hi(G);
-  auto sweep_free = [&](double delta) {
-    return !G.footprint->sweep_collides(G.positions(v, 0), G.positions(v, 1), lo, hi, from, delta);
-  };
-  const double delta = wrap_angle(to - from);
-  if (!turn_free(mask, from, to)) return false;
-  if (std::abs(delta) >= kPi - 1e-12) return sweep_free(kPi) || sweep_free(-kPi);
-  return sweep_free(delta);
-}
 
 struct HeapEntry {
   double f;       // priority: g + h
@@ -542,7 +508,7 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
       q.turn[a][b] = (a == b || !a_def || b == 8) ? 0.0 : std::abs(wrap_angle(q.slot_angle(b) - q.slot_angle(a)));
     }
   for (int b = 0; b < 8; ++b)
-    q.start_turn_ok[b] = rotation_free(G, q.s, q.start_heading, detail::slot_heading(b));
+    q.start_turn_ok[b] = G.rotation_free(q.s, q.start_heading, detail::slot_heading(b));
   const bool can_turn_at_goal = q.hard && cfg.goal_turn_in_place && G.robot.omnidirectional &&
                                 G.footprint_free(q.t, q.goal_heading);
   for (int k = 0; k < kSlots; ++k) {
@@ -559,7 +525,7 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
       q.h_head[k] = std::max(0.0, dpsi - cfg.goal_heading_tolerance);
       if (dpsi <= cfg.goal_heading_tolerance) {
         q.terminal[k] = 0.0;
-      } else if (can_turn_at_goal && rotation_free(G, q.t, q.slot_angle(k), q.goal_heading)) {
+      } else if (can_turn_at_goal && G.rotation_free(q.t, q.slot_angle(k), q.goal_heading)) {
         q.terminal[k] = cfg.heading_weight * dpsi;
         q.final_turn[k] = wrap_angle(q.goal_heading - q.slot_angle(k));
       } else {

@@ -409,6 +409,7 @@ std::size_t free_wall_foot_points(const TraversabilityGrid& g, const CellBuckets
   return freed;
 }
 
+
 }  // namespace
 
 // ------------------------------------------------------------------ config

@@ -255,6 +255,12 @@ class TraversabilityGraph:
         """Exact (FCL) test: the robot's oriented footprint at ``vertex``, ``heading`` [rad] is clear."""
         return bool(self._core.footprint_free(int(vertex), float(heading)))
 
+    def rotation_free(self, vertex: int, from_heading: float, to_heading: float) -> bool:
+        """The searches' turning rule: the robot can rotate in place at ``vertex``
+        from ``from_heading`` to ``to_heading`` [rad], the shorter way round,
+        with its footprint clear at every heading of the arc (exact sweep)."""
+        return bool(self._core.rotation_free(int(vertex), float(from_heading), float(to_heading)))
+
     # ------------------------------------------------------------------ files
     def save(self, path: str | os.PathLike[str]) -> None:
         """Write the graph to a binary file (format in ``docs/planner.md``)."""

@@ -718,7 +718,9 @@ TEST(Footprint, RotationSweepAgreesWithDenseFclSamples) {
     bool sampled_hit = false;
     for (int j = 0; j <= 720 && !sampled_hit; ++j) sampled_hit = fc.collides(0.0, 0.0, 0.1, 0.5, from + delta * j / 720.0);
     const bool swept_hit = fc.sweep_collides(0.0, 0.0, 0.1, 0.5, from, delta);
-    if (sampled_hit) EXPECT_TRUE(swept_hit) << "trial " << trial;
+    if (sampled_hit) {
+      EXPECT_TRUE(swept_hit) << "trial " << trial;
+    }
     (swept_hit ? hit_arcs : free_arcs) += 1;
   }
   EXPECT_GT(free_arcs, 40);

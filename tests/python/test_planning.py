@@ -36,29 +36,10 @@ def small_robot(**kw) -> mmnav.RobotProfile:
 
 
 # ---------------------------------------------------------------- reference search
-def turn_ok(mask: int, frm: float, to: float) -> bool:
-    """Rotation from `frm` to `to` passes only free 45-degree slots (shorter arc; either for a half turn)."""
-    if mask == 0xFF:
-        return True
-    delta = wrap(to - frm)
-
-    def arc(span: float) -> bool:
-        for k in range(8):
-            t = wrap(k * math.pi / 4 - frm)
-            inside = (1e-9 < t < span - 1e-9) if span > 0 else (span + 1e-9 < t < -1e-9)
-            if inside and not (mask >> k) & 1:
-                return False
-        return True
-
-    if abs(delta) > math.pi - 1e-9:
-        return arc(math.pi) or arc(-math.pi)
-    return arc(delta)
-
-
 def brute_force(g: TraversabilityGraph, s: int, t: int, psi_s, psi_g, c: PlannerConfig) -> float:
     """Dijkstra over the explicit (vertex, incoming edge) state graph; inf if unreachable."""
     E = g.edges
-    P, cost, slope, normals, mask = g.positions, g.cost, g.slope, g.normals, g.heading_mask
+    P, cost, slope, normals = g.positions, g.cost, g.slope, g.normals
     w_dist = g._core.config.distance_weight
     out: dict[int, list[int]] = {}
     for e, (u, _v) in enumerate(E):
@@ -84,7 +65,7 @@ def brute_force(g: TraversabilityGraph, s: int, t: int, psi_s, psi_g, c: Planner
         if dpsi <= c.goal_heading_tolerance:
             return 0.0
         if (c.goal_turn_in_place and g.robot.omnidirectional and g.footprint_free(t, psi_g)
-                and turn_ok(int(mask[t]), psi, psi_g)):
+                and g.rotation_free(t, psi, psi_g)):
             return c.heading_weight * dpsi
         return math.inf
 
@@ -103,7 +84,7 @@ def brute_force(g: TraversabilityGraph, s: int, t: int, psi_s, psi_g, c: Planner
         for e in out.get(v, []):
             turn = 0.0
             if psi is not None:
-                if not turn_ok(int(mask[v]), psi, head[e]):
+                if not g.rotation_free(v, psi, head[e]):
                     continue
                 turn = abs(wrap(head[e] - psi))
             nd = d + step(e) + c.heading_weight * turn
@@ -287,7 +268,7 @@ def test_without_heading_and_slope_terms_cost_is_plain_vertex_dijkstra(data) -> 
     t = data.draw(st.integers(0, g.num_vertices - 1))
     c = PlannerConfig(heading_weight=0.0, terrain_weight=0.0, goal_heading_weight=0.0)
     ref = vertex_dijkstra(g, s, t)
-    all_free = bool(np.all(g.heading_mask == 0xFF))
+    all_free = bool(np.all(g.clearance > g.robot.circumscribed_radius))  # every turn free
     for alg in ("heading_astar", "astar", "dijkstra"):
         r = plan(g, g.positions[s], g.positions[t], algorithm=alg, config=c)
         if not math.isfinite(ref):

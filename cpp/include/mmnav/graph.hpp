@@ -186,6 +186,13 @@ struct TraversabilityGraph {
   /// oriented length x width box (ground; FCL) or disk (aerial) at vertex v is
   /// clear of obstacles.  Thread-safe.  Throws std::invalid_argument for a bad v.
   bool footprint_free(int v, double heading) const;
+  /// Can the robot rotate in place at vertex v from heading `from` to `to`
+  /// [rad], the shorter way round (either way for a half turn)?  The 45 deg
+  /// slots strictly inside the arc must be valid (heading_mask: clear and
+  /// supported) and the footprint clear at every heading of the arc (exact
+  /// sweep, FootprintChecker::sweep_collides).  The searches' turning rule.
+  /// Thread-safe.  Throws std::invalid_argument for a bad v or a non-finite angle.
+  bool rotation_free(int v, double from, double to) const;
 
   /// Verifies every invariant (sizes, index ranges, finite values); throws
   /// std::invalid_argument naming the broken one.
