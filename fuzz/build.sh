@@ -26,16 +26,18 @@ FLAGS=(-std=c++17 -O1 -g -fno-omit-frame-pointer
        -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all
        -Icpp/include -isystem /usr/include/eigen3 -isystem /usr/include/pcl-1.13)
 LIBS=(-lpcl_io -lpcl_io_ply -lpcl_common)
+# The readers, and the guard that keeps PCL quiet while they call it.
+SOURCES=(cpp/src/cloud_io.cpp cpp/src/pcl_quiet.cpp)
 
 build_target() {  # name extension
   local src
   if [ -x "$OUT/$1" ]; then  # up to date: nothing it is built from is newer
-    src=$(find fuzz/fuzz_cloud_io.cpp cpp/src/cloud_io.cpp cpp/include/mmnav -newer "$OUT/$1" -print -quit)
+    src=$(find fuzz/fuzz_cloud_io.cpp "${SOURCES[@]}" cpp/src/pcl_quiet.hpp cpp/include/mmnav -newer "$OUT/$1" -print -quit)
     [ -z "$src" ] && return 0
   fi
   echo "[fuzz] building $OUT/$1" >&2
   "$CXX" "${FLAGS[@]}" -DMMNAV_FUZZ_EXTENSION="\"$2\"" \
-    fuzz/fuzz_cloud_io.cpp cpp/src/cloud_io.cpp "${LIBS[@]}" -o "$OUT/$1"
+    fuzz/fuzz_cloud_io.cpp "${SOURCES[@]}" "${LIBS[@]}" -o "$OUT/$1"
 }
 build_target fuzz_pcd .pcd
 build_target fuzz_ply .ply
