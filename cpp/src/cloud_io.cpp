@@ -546,6 +546,8 @@ void check_ply(const std::string& path, std::uint64_t file_size, std::uint64_t& 
     if (xyz[k] == v.props.size()) fail(path, std::string("PLY vertex element has no '") + names[k] + "' property");
     if (v.props[xyz[k]].is_list) fail(path, std::string("PLY vertex property '") + names[k] + "' is a list");
   }
+  for (const auto& q : v.props)  // PCL's PLY reader asserts (aborts) on a list property of the vertex
+    if (q.is_list) fail(path, "PLY vertex property '" + q.name + "' is a list; vertex list properties are not supported");
   vertices = v.count;
   if (v.count == 0) return;
   bool fixed = true;  // all records up to and including the vertices have a fixed size
