@@ -10,23 +10,41 @@ Formats, chosen by the (case-insensitive) extension:
 - ``.xyz``, ``.txt``, ``.csv``: text with x y z in the first three columns,
   separated by whitespace or commas; ``#`` starts a comment; one header line
   (e.g. ``x,y,z``) may come first; further columns are ignored.
+- ROS bags, read with the pure-Python ``rosbags`` package (no ROS install):
+  a ROS 1 ``.bag`` file, a ROS 2 bag folder (holding ``metadata.yaml`` and
+  sqlite3 or mcap storage) or a single ``.mcap`` file.  The clouds are the
+  ``sensor_msgs/msg/PointCloud2`` messages of one topic (``topic=``; needed
+  when the bag has several PointCloud2 topics), all of them merged (they
+  must share one ``header.frame_id``) or one picked by ``index=``.  x/y/z
+  may be any PointField numeric type at any offset, with any
+  ``point_step``/``row_step``, organised (height > 1) or not, little or big
+  endian.
+- ``.las``, ``.laz``: through ``laspy`` (``lazrs`` decompresses LAZ); x/y/z
+  are the scaled integers, X * scale + offset, computed in float64.
 
-Coordinates come back exactly as stored (the file's frame, metres by
-convention), as a C-contiguous float64 array of shape (N, 3).  Rows holding
-NaN or Inf are kept; :func:`mmnav.build_map` drops and counts them.
+Coordinates come back exactly as stored (the file's or message's frame,
+metres by convention), as a C-contiguous float64 array of shape (N, 3).
+Rows holding NaN or Inf are kept (a PointCloud2 with ``is_dense`` false
+keeps its NaN points); :func:`mmnav.build_map` drops and counts them.
 
 Errors: a missing file raises ``FileNotFoundError``; anything else wrong
-(a directory, an empty or truncated file, a malformed header, missing x/y/z,
-too few columns, non-numeric text, an unsupported extension) raises
-``ValueError`` whose message names the file and the problem.
+(a directory that is not a ROS 2 bag, an empty or truncated file, a
+malformed header, missing x/y/z, too few columns, non-numeric text, an
+unsupported extension, a corrupt bag, a missing or ambiguous topic, an
+index out of range) raises ``ValueError`` whose message names the file and
+the problem.  Nothing is printed.
 """
 
 from __future__ import annotations
 
+import contextlib
+import functools
+import logging
 import os
 import re
+import struct
 from pathlib import Path
-from typing import Union
+from typing import Any, Iterator, Optional, Union
 
 import numpy as np
 
@@ -34,16 +52,25 @@ from . import _core
 
 PathLike = Union[str, "os.PathLike[str]"]
 
-#: Extensions load_cloud understands.
-CLOUD_EXTENSIONS = (".pcd", ".ply", ".npy", ".xyz", ".txt", ".csv")
+#: Extensions load_cloud understands (a ROS 2 bag folder needs none).
+CLOUD_EXTENSIONS = (".pcd", ".ply", ".npy", ".xyz", ".txt", ".csv", ".bag", ".mcap", ".las", ".laz")
+#: Extensions save_cloud writes.
+SAVE_EXTENSIONS = (".pcd", ".ply", ".npy", ".xyz", ".txt", ".csv")
+_BAG_EXTENSIONS = (".bag", ".mcap")
+_LAS_EXTENSIONS = (".las", ".laz")
+_ROS2_BAG_FOLDER = "ROS 2 bag folder"
 _TEXT_EXTENSIONS = (".xyz", ".txt", ".csv")
 _PCD_ENCODINGS = ("ascii", "binary", "binary_compressed")
 _PRECISIONS = ("float32", "float64")
 _SPLIT = re.compile(r"[,\s]+")
 
 
+class _CloudFileError(ValueError):
+    """A problem with the input that this module found and described itself."""
+
+
 def _fail(path: str, what: str) -> ValueError:
-    return ValueError(f"cloud file '{path}': {what}")
+    return _CloudFileError(f"cloud file '{path}': {what}")
 
 
 def _fspath(path: PathLike) -> str:
@@ -57,34 +84,61 @@ def _fspath(path: PathLike) -> str:
 
 
 def _check_input_file(path: str) -> str:
-    """Existence and kind checks shared by every format; returns the extension."""
+    """Existence and kind checks shared by every format; returns the extension
+    (or ``_ROS2_BAG_FOLDER`` for a directory holding ``metadata.yaml``)."""
     if not os.path.exists(path):
         raise FileNotFoundError(f"cloud file not found: '{path}'")
     if os.path.isdir(path):
-        raise _fail(path, "is a directory, not a file")
+        if os.path.isfile(os.path.join(path, "metadata.yaml")):
+            return _ROS2_BAG_FOLDER
+        raise _fail(path, "is a directory, not a file (a ROS 2 bag folder holds metadata.yaml)")
     if not os.path.isfile(path):
         raise _fail(path, "is not a regular file")
     ext = Path(path).suffix.lower()
     if ext not in CLOUD_EXTENSIONS:
-        raise _fail(path, f"unsupported extension '{ext}' (supported: {', '.join(CLOUD_EXTENSIONS)})")
+        raise _fail(path, f"unsupported extension '{ext}' (supported: {', '.join(CLOUD_EXTENSIONS)}, "
+                          f"or a ROS 2 bag folder)")
     if os.path.getsize(path) == 0:
         raise _fail(path, "file is empty (0 bytes)")
     return ext
 
 
-def load_cloud(path: PathLike) -> np.ndarray:
+def load_cloud(path: PathLike, *, topic: Optional[str] = None, index: Optional[int] = None) -> np.ndarray:
     """Load a point cloud file as a float64 array of shape (N, 3) [m].
 
-    See the module docstring for the formats and errors.  A well-formed file
-    holding zero points gives an array of shape (0, 3).
+    ``topic`` and ``index`` apply to ROS bags only: the PointCloud2 topic
+    (default: the bag's only one) and the message on it (default None: all
+    merged; an int picks one, negative counts from the end).  See the module
+    docstring for the formats and errors.  A well-formed file holding zero
+    points gives an array of shape (0, 3).
     """
     p = _fspath(path)
     ext = _check_input_file(p)
+    is_bag = ext in _BAG_EXTENSIONS or ext == _ROS2_BAG_FOLDER
+    if not is_bag and (topic is not None or index is not None):
+        raise _fail(p, "topic= and index= apply to ROS bags (.bag, .mcap, a ROS 2 bag folder) only")
+    if is_bag:
+        return _load_bag(p, ext, topic, index)
+    if ext in _LAS_EXTENSIONS:
+        return _load_las(p)
     if ext in (".pcd", ".ply"):
-        return np.ascontiguousarray(_core.read_cloud(p), dtype=np.float64)
+        return _load_with_pcl(p)
     if ext == ".npy":
         return _load_npy(p)
     return _load_text(p)
+
+
+def _load_with_pcl(path: str) -> np.ndarray:
+    """PCD/PLY through the C++ core; a message holding the file's non-UTF-8
+    bytes becomes a ValueError with those bytes escaped."""
+    try:
+        pts = _core.read_cloud(path)
+    except UnicodeDecodeError as exc:
+        raw = exc.object if isinstance(exc.object, bytes) else bytes(exc.object)
+        text = raw.decode("utf-8", "backslashreplace")
+        prefix = f"cloud file '{path}': "
+        raise _fail(path, text[len(prefix):] if text.startswith(prefix) else text) from None
+    return np.ascontiguousarray(pts, dtype=np.float64)
 
 
 def _load_npy(path: str) -> np.ndarray:
@@ -180,6 +234,258 @@ def _load_text(path: str) -> np.ndarray:
     return np.array(rows, dtype=np.float64).reshape(-1, 3)
 
 
+# --------------------------------------------------------------------------- ROS bags
+_POINTCLOUD2 = "sensor_msgs/msg/PointCloud2"
+#: PointField datatype -> numpy type code (sensor_msgs/PointField INT8 = 1 ... FLOAT64 = 8).
+_POINTFIELD_TYPES = {1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4", 8: "f8"}
+
+
+@contextlib.contextmanager
+def _quiet_logger(name: str) -> Iterator[None]:
+    """Silence the named library logger (and its children) while the block runs:
+    what it would report reaches the caller as the ValueError instead."""
+    logger = logging.getLogger(name)
+    was = logger.disabled
+    logger.disabled = True
+    try:
+        yield
+    finally:
+        logger.disabled = was
+
+
+def _rosbags_reader(path: str) -> Any:
+    """``rosbags.highlevel.AnyReader``, or a ValueError saying what to install."""
+    try:
+        from rosbags.highlevel import AnyReader
+    except ImportError:
+        raise _fail(path, "reading ROS bags needs the 'rosbags' package: pip install rosbags") from None
+    return AnyReader
+
+
+@functools.lru_cache(maxsize=1)
+def _ros2_typestore() -> Any:
+    """Message definitions for bags that carry none (ROS 2 bags recorded before Iron)."""
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_HUMBLE)
+
+
+def _load_bag(path: str, kind: str, topic: Optional[str], index: Optional[int]) -> np.ndarray:
+    """The PointCloud2 messages of one topic of a ROS 1/ROS 2 bag, as (N, 3) float64 [m].
+
+    ``kind``: ".bag", ".mcap" or ``_ROS2_BAG_FOLDER``."""
+    any_reader = _rosbags_reader(path)
+    _check_bag_name(path, kind)
+    if topic is not None and not isinstance(topic, str):
+        raise ValueError(f"topic must be a string or None, got {topic!r}")
+    if index is not None and (isinstance(index, bool) or not isinstance(index, (int, np.integer))):
+        raise ValueError(f"index must be an int or None, got {index!r}")
+    try:
+        with _quiet_logger("rosbags"), any_reader([Path(path)], default_typestore=_ros2_typestore()) as reader:
+            name, conns = _cloud_topic(path, reader, topic)
+            clouds = _topic_clouds(path, reader, name, conns, index)
+    except _CloudFileError:
+        raise
+    except MemoryError:
+        raise
+    except Exception as exc:  # rosbags' reader errors, apsw/sqlite errors on a damaged database
+        raise _fail(path, f"is not a readable ROS bag ({type(exc).__name__}: {exc})") from None
+    frames = sorted({frame for frame, _ in clouds})
+    if len(frames) > 1:
+        raise _fail(path, f"the {len(clouds)} messages on topic '{name}' are in different frames {frames}; "
+                          f"pick one with index=")
+    return clouds[0][1] if len(clouds) == 1 else np.concatenate([xyz for _, xyz in clouds])
+
+
+def _check_bag_name(path: str, kind: str) -> None:
+    """rosbags tells a ROS 1 bag from a ROS 2 one by the exact suffix '.bag', and an MCAP file by '.mcap'."""
+    suffix = Path(path).suffix
+    if kind in _BAG_EXTENSIONS and suffix != kind:
+        raise _fail(path, f"rosbags reads a '{kind}' file only with the suffix in lower case; rename it")
+    if kind == _ROS2_BAG_FOLDER and suffix == ".bag":
+        raise _fail(path, "is a ROS 2 bag folder named '.bag', which rosbags takes for a ROS 1 bag; rename it")
+
+
+def _topic_list(reader: Any) -> str:
+    topics = reader.topics
+    if not topics:
+        return "the bag holds no topics"
+    return "topics: " + ", ".join(f"{n} ({info.msgtype})" for n, info in sorted(topics.items()))
+
+
+def _cloud_topic(path: str, reader: Any, topic: Optional[str]) -> tuple[str, list[Any]]:
+    """The chosen PointCloud2 topic and its connections."""
+    topics = reader.topics
+    if topic is None:
+        clouds = sorted(n for n, info in topics.items() if info.msgtype == _POINTCLOUD2)
+        if not clouds:
+            raise _fail(path, f"has no {_POINTCLOUD2} topic ({_topic_list(reader)})")
+        if len(clouds) > 1:
+            raise _fail(path, f"has {len(clouds)} {_POINTCLOUD2} topics {clouds}; choose one with topic=")
+        topic = clouds[0]
+    elif topic not in topics:
+        raise _fail(path, f"has no topic '{topic}' ({_topic_list(reader)})")
+    elif topics[topic].msgtype != _POINTCLOUD2:
+        raise _fail(path, f"topic '{topic}' holds {topics[topic].msgtype}, not {_POINTCLOUD2}")
+    return topic, [c for c in reader.connections if c.topic == topic]
+
+
+def _topic_clouds(path: str, reader: Any, topic: str, conns: list[Any],
+                  index: Optional[int]) -> list[tuple[str, np.ndarray]]:
+    """(frame_id, (N, 3) points) of every message on the topic, or of message ``index`` only."""
+    count = sum(int(c.msgcount) for c in conns)
+    if count == 0:
+        raise _fail(path, f"topic '{topic}' holds no messages")
+    wanted = None
+    if index is not None:
+        if not -count <= index < count:
+            raise _fail(path, f"index {index} is out of range: topic '{topic}' holds {count} message(s)")
+        wanted = int(index) % count
+    out = []
+    for k, (conn, _, raw) in enumerate(reader.messages(connections=conns)):
+        if wanted is not None and k != wanted:
+            continue
+        msg = reader.deserialize(raw, conn.msgtype)
+        out.append((str(msg.header.frame_id), _pointcloud2_xyz(path, msg, f"message {k} on '{topic}'")))
+        if wanted is not None:
+            return out
+    if len(out) != count:
+        raise _fail(path, f"topic '{topic}' should hold {count} messages by the bag's index, "
+                          f"but {len(out)} could be read")
+    return out
+
+
+def _xyz_dtype(path: str, msg: Any, where: str) -> np.dtype:
+    """A structured dtype viewing one point's x, y, z in the message's byte order."""
+    fields: dict[str, Any] = {}
+    for f in msg.fields:
+        fields.setdefault(str(f.name), f)
+    missing = [c for c in "xyz" if c not in fields]
+    if missing:
+        raise _fail(path, f"{where}: PointCloud2 has no field(s) {missing} (fields: {list(fields)})")
+    order = ">" if msg.is_bigendian else "<"
+    step = int(msg.point_step)
+    formats, offsets, ends = [], [], []
+    for c in "xyz":
+        f = fields[c]
+        code = _POINTFIELD_TYPES.get(int(f.datatype))
+        if code is None:
+            raise _fail(path, f"{where}: field '{c}' has datatype {int(f.datatype)}, "
+                              f"not a PointField type (1 = INT8 ... 8 = FLOAT64)")
+        size = np.dtype(code).itemsize
+        if int(f.offset) + size > step:
+            raise _fail(path, f"{where}: field '{c}' ({size} bytes at offset {int(f.offset)}) "
+                              f"does not fit in point_step {step}")
+        formats.append(order + code)
+        offsets.append(int(f.offset))
+        ends.append(int(f.offset) + size)
+    return np.dtype({"names": ["x", "y", "z"], "formats": formats, "offsets": offsets, "itemsize": max(ends)})
+
+
+def _pointcloud2_xyz(path: str, msg: Any, where: str) -> np.ndarray:
+    """x, y, z of a PointCloud2 as (height * width, 3) float64, row by row, NaN points kept."""
+    dtype = _xyz_dtype(path, msg, where)
+    height, width = int(msg.height), int(msg.width)
+    step, row = int(msg.point_step), int(msg.row_step)
+    if height * width == 0:
+        return np.empty((0, 3), dtype=np.float64)
+    if height > 1 and row < width * step:
+        raise _fail(path, f"{where}: row_step {row} is less than width {width} x point_step {step}")
+    data = msg.data if isinstance(msg.data, np.ndarray) else np.frombuffer(msg.data, dtype=np.uint8)
+    need = (height - 1) * row + width * step
+    if data.nbytes < need:
+        raise _fail(path, f"{where}: data holds {data.nbytes} bytes, {height} x {width} points "
+                          f"(point_step {step}, row_step {row}) need {need}")
+    points = np.ndarray((height, width), dtype=dtype, buffer=np.ascontiguousarray(data).view(np.uint8),
+                        strides=(row if height > 1 else need, step))
+    out = np.empty((height, width, 3), dtype=np.float64)
+    for j, c in enumerate("xyz"):
+        out[:, :, j] = points[c]
+    return out.reshape(-1, 3)
+
+
+# --------------------------------------------------------------------------- LAS / LAZ
+def _laspy(path: str) -> Any:
+    """The ``laspy`` module, or a ValueError saying what to install."""
+    try:
+        import laspy
+    except ImportError:
+        raise _fail(path, "reading LAS/LAZ needs the 'laspy' package (LAZ also 'lazrs'): "
+                          "pip install 'laspy[lazrs]'") from None
+    return laspy
+
+
+#: Points decompressed per LAZ block: memory follows the data, not a header's point count.
+_LAZ_BLOCK = 1 << 20
+_LAS_HEADER_MIN = 227  # [bytes] public header block of LAS 1.0-1.2
+_LAS_VLR_HEADER = 54  # [bytes] header of one variable length record
+
+
+def _load_las(path: str) -> np.ndarray:
+    """x, y, z of a LAS/LAZ file: X * scale + offset in float64 [m], in the file's CRS."""
+    laspy = _laspy(path)
+    _check_las_header(path)
+    xyz_only = laspy.DecompressionSelection.base().decompress_z()  # point formats 6-10: skip other layers
+    try:
+        with _quiet_logger("laspy"), laspy.open(path, read_evlrs=False, decompression_selection=xyz_only) as reader:
+            header = reader.header
+            if header.are_points_compressed:
+                blocks = [_las_xyz(header, pts) for pts in reader.chunk_iterator(_LAZ_BLOCK)]
+            else:
+                _check_las_size(path, header)
+                blocks = [_las_xyz(header, reader.read_points(-1))]
+    except _CloudFileError:
+        raise
+    except MemoryError:
+        raise
+    except Exception as exc:  # laspy's header errors, lazrs' decompression errors
+        raise _fail(path, f"is not a readable LAS/LAZ file ({type(exc).__name__}: {exc})") from None
+    n = sum(len(b) for b in blocks)
+    if n != header.point_count:
+        raise _fail(path, f"holds {n} of the {header.point_count} points its header announces")
+    if len(blocks) == 1:
+        return blocks[0]
+    return np.concatenate(blocks) if blocks else np.empty((0, 3), dtype=np.float64)
+
+
+def _las_xyz(header: Any, points: Any) -> np.ndarray:
+    """(n, 3) float64 [m] from the records' integer X, Y, Z, the header's scales and offsets."""
+    out = np.empty((len(points), 3), dtype=np.float64)
+    for j, c in enumerate("XYZ"):
+        np.multiply(points.array[c], header.scales[j], out=out[:, j], dtype=np.float64)
+        out[:, j] += header.offsets[j]
+    return out
+
+
+def _check_las_header(path: str) -> None:
+    """The header fields laspy trusts to size its loops: the VLR count must fit
+    between the header and the point data, which must start inside the file."""
+    with open(path, "rb") as f:
+        head = f.read(_LAS_HEADER_MIN)
+    if head[:4] != b"LASF":
+        raise _fail(path, "is not a LAS/LAZ file (no 'LASF' signature at byte 0)")
+    if len(head) < _LAS_HEADER_MIN:
+        raise _fail(path, f"is truncated: {len(head)} bytes, a LAS header needs {_LAS_HEADER_MIN}")
+    header_size, data_offset, n_vlrs = struct.unpack_from("<HII", head, 94)
+    size = os.path.getsize(path)
+    if not _LAS_HEADER_MIN <= header_size <= data_offset <= size:
+        raise _fail(path, f"header is corrupt: header size {header_size} and point data offset {data_offset} "
+                          f"must satisfy {_LAS_HEADER_MIN} <= header size <= offset <= file size {size}")
+    if n_vlrs * _LAS_VLR_HEADER > data_offset - header_size:
+        raise _fail(path, f"header is corrupt: {n_vlrs} VLRs do not fit in the "
+                          f"{data_offset - header_size} bytes between the header and the point data")
+
+
+def _check_las_size(path: str, header: Any) -> None:
+    """Refuse an uncompressed LAS whose point records run past the end of the file."""
+    size = header.point_format.size
+    need = header.offset_to_point_data + header.point_count * size
+    have = os.path.getsize(path)
+    if have < need:
+        raise _fail(path, f"is truncated: {header.point_count} points of {size} bytes from byte "
+                          f"{header.offset_to_point_data} need {need} bytes, the file has {have}")
+
+
 def save_cloud(
     path: PathLike,
     points: np.ndarray,
@@ -206,8 +512,8 @@ def save_cloud(
         raise ValueError(f"points must be a numeric array of shape (N, 3), got {arr.dtype} {arr.shape}")
     arr = np.ascontiguousarray(arr, dtype=np.float64)
     ext = Path(p).suffix.lower()
-    if ext not in CLOUD_EXTENSIONS:
-        raise _fail(p, f"unsupported extension '{ext}' (supported: {', '.join(CLOUD_EXTENSIONS)})")
+    if ext not in SAVE_EXTENSIONS:
+        raise _fail(p, f"unsupported extension '{ext}' for writing (supported: {', '.join(SAVE_EXTENSIONS)})")
     if precision not in _PRECISIONS:
         raise ValueError(f"precision must be one of {_PRECISIONS}, got {precision!r}")
     prec = getattr(_core.CloudPrecision, precision)
