@@ -10,7 +10,7 @@ traversability graph) when given, else z from the path and zero roll/pitch;
 an aerial robot integrates z and keeps roll = pitch = 0.
 
 Export formats (CSV, JSON, ``nav_msgs/Path``, ``geometry_msgs/Twist``
-stream, Quad-SDK ``quad_msgs/RobotPlan``) are specified in
+stream, a ROS 2 bag of both, Quad-SDK ``quad_msgs/RobotPlan``) are specified in
 ``docs/trajectory_formats.md``.
 """
 
@@ -20,6 +20,8 @@ import csv
 import json
 import math
 import os
+import shutil
+import tempfile
 from dataclasses import dataclass, field
 from typing import Any, Optional
 
@@ -373,6 +375,48 @@ class Trajectory:
             })
         return out
 
+    def to_rosbag(self, path: str | os.PathLike[str], *, frame_id: str = "map", base_frame_id: str = "base_link",
+                  stamp: float = 0.0) -> None:
+        """Write a ROS 2 bag: ``/mmnav/path`` and ``/mmnav/cmd_vel`` (needs the ``rosbags`` package).
+
+        ``/mmnav/path``: one ``nav_msgs/msg/Path`` (:meth:`to_nav_path`, poses
+        in ``frame_id``) recorded at ``stamp`` [s].  ``/mmnav/cmd_vel``: one
+        ``geometry_msgs/msg/TwistStamped`` per row (:meth:`to_twist_stream`,
+        body-frame twist in ``base_frame_id``), recorded and stamped at
+        ``stamp + t[k]``.  ``path`` ending in ``.mcap`` gives a single MCAP
+        file; any other path a bag folder (metadata.yaml, sqlite3 storage,
+        bag format version 8).  Raises ``ValueError`` if ``path`` exists or
+        its directory does not.
+        """
+        stamp = _number_field("stamp", stamp)
+        if stamp < 0:
+            raise ValueError(f"stamp must be >= 0 [s], got {stamp}")
+        p = os.fspath(path)
+        if os.path.lexists(p):
+            raise ValueError(f"rosbag '{p}' exists already; choose a new path")
+        parent = os.path.dirname(os.path.abspath(p))
+        if not os.path.isdir(parent):
+            raise ValueError(f"rosbag '{p}' cannot be written: directory '{parent}' does not exist")
+        try:
+            from rosbags.rosbag2 import StoragePlugin, Writer
+            from rosbags.typesys import Stores, get_typestore
+        except ImportError:
+            raise ValueError("Trajectory.to_rosbag needs the 'rosbags' package: pip install rosbags") from None
+        store = get_typestore(Stores.ROS2_HUMBLE)
+        path_msg = _ros2_message(store, "nav_msgs/msg/Path", self.to_nav_path(frame_id, stamp, ros_version=2))
+        twists = [_ros2_message(store, "geometry_msgs/msg/TwistStamped", d)
+                  for d in self.to_twist_stream(base_frame_id, stamp, ros_version=2)]
+        if not p.lower().endswith(".mcap"):
+            _write_ros2_bag(Writer, StoragePlugin.SQLITE3, store, p, stamp, path_msg, twists, self.t)
+            return
+        tmp = tempfile.mkdtemp(prefix=".mmnav-bag-", dir=parent)
+        try:
+            folder = os.path.join(tmp, "bag")
+            _write_ros2_bag(Writer, StoragePlugin.MCAP, store, folder, stamp, path_msg, twists, self.t)
+            os.replace(os.path.join(folder, "bag.mcap"), p)
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+
     def resample(self, dt: float) -> dict[str, np.ndarray]:
         """Poses and world-frame twists at even spacing ``dt`` [s] (linear interpolation).
 
@@ -448,6 +492,37 @@ class Trajectory:
         }
 
 
+def _ros2_message(store: Any, msgtype: str, value: Any) -> Any:
+    """A rosbags message object of ``msgtype`` from a dict with its field names (nested dicts, lists)."""
+    from rosbags.interfaces import Nodetype
+
+    kwargs = {}
+    for name, (kind, spec) in store.fielddefs[msgtype][1]:
+        v = value[name]
+        if kind == Nodetype.NAME:
+            kwargs[name] = _ros2_message(store, spec, v)
+        elif kind == Nodetype.SEQUENCE and spec[0][0] == Nodetype.NAME:
+            kwargs[name] = [_ros2_message(store, spec[0][1], x) for x in v]
+        else:
+            kwargs[name] = v
+    return store.types[msgtype](**kwargs)
+
+
+def _write_ros2_bag(writer_cls: Any, storage: Any, store: Any, path: str, stamp: float, path_msg: Any,
+                    twists: list[Any], t: np.ndarray) -> None:
+    """The bag of :meth:`Trajectory.to_rosbag`; record times [ns] are the header stamps."""
+    with writer_cls(path, version=8, storage_plugin=storage) as w:
+        c_path = w.add_connection("/mmnav/path", "nav_msgs/msg/Path", typestore=store)
+        c_cmd = w.add_connection("/mmnav/cmd_vel", "geometry_msgs/msg/TwistStamped", typestore=store)
+        w.write(c_path, _ns(path_msg.header.stamp), store.serialize_cdr(path_msg, "nav_msgs/msg/Path"))
+        for msg in twists:
+            w.write(c_cmd, _ns(msg.header.stamp), store.serialize_cdr(msg, "geometry_msgs/msg/TwistStamped"))
+
+
+def _ns(time_msg: Any) -> int:
+    return int(time_msg.sec) * 1_000_000_000 + int(time_msg.nanosec)
+
+
 def _check_ros(v: int) -> None:
     if v not in (1, 2):
         raise ValueError(f"ros_version must be 1 or 2, got {v!r}")
@@ -516,7 +591,7 @@ def _path_z_xy(ref: ReferencePath, x: float, y: float, st: list, window: float, 
 MAX_ROLLOUT_STEPS = 2_000_000
 
 
-def rollout(path_or_plan: PathLike, robot: RobotProfile, config: Optional[ControllerConfig] = None,
+def rollout(path_or_plan: PathLike, robot: RobotProfile, *, config: Optional[ControllerConfig] = None,
             dt: float = 0.02, terrain: Any = None, max_time: Optional[float] = None,
             initial_state: Optional[RobotState] = None, goal_heading: Optional[float] = None) -> Trajectory:
     """Close the loop of the pure pursuit on the kinematic models (Eqs. 8-13).

@@ -1,5 +1,5 @@
 """load_cloud on ROS bags (ROS 1 .bag, ROS 2 sqlite3 and mcap folders, a
-single .mcap file).  The bags are written here
+single .mcap file) and Trajectory.to_rosbag.  The bags are written here
 with rosbags, holding PointCloud2 messages laid out by hand."""
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ import pytest
 import mmnav
 
 rosbags = pytest.importorskip("rosbags")
+from rosbags.highlevel import AnyReader  # noqa: E402
 from rosbags.rosbag1 import Writer as Writer1  # noqa: E402
 from rosbags.rosbag2 import StoragePlugin, Writer as Writer2  # noqa: E402
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
@@ -333,3 +334,69 @@ def test_without_rosbags_installed_says_what_to_install(tmp_path: Path, monkeypa
     with pytest.raises(ValueError, match=r"run\.bag': reading ROS bags needs the 'rosbags' package: "
                                          r"pip install rosbags"):
         mmnav.load_cloud(bag)
+
+
+# ---------------------------------------------------------------- Trajectory.to_rosbag
+
+
+@pytest.fixture(scope="module")
+def trajectory() -> mmnav.Trajectory:
+    path = np.array([[0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [2.0, 1.5, 0.2]])
+    return mmnav.rollout(path, mmnav.RobotProfile.builtin("artaban"))
+
+
+def _read_back(path: Path) -> dict[str, list[tuple[int, Any]]]:
+    out: dict[str, list[tuple[int, Any]]] = {}
+    with AnyReader([path]) as r:
+        for conn, t, raw in r.messages(connections=r.connections):
+            out.setdefault(conn.topic, []).append((t, r.deserialize(raw, conn.msgtype)))
+    return out
+
+
+def _sec(stamp: Any) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+@pytest.mark.parametrize("name", ["traj", "traj.mcap"])
+def test_to_rosbag_round_trip(tmp_path: Path, trajectory: mmnav.Trajectory, name: str) -> None:
+    out = tmp_path / name
+    trajectory.to_rosbag(out, frame_id="odom", base_frame_id="base", stamp=12.25)
+    assert out.is_file() == name.endswith(".mcap")
+    assert [p.name for p in tmp_path.iterdir()] == [name]  # nothing left behind
+    got = _read_back(out)
+    assert sorted(got) == ["/mmnav/cmd_vel", "/mmnav/path"]
+    (t_path, path_msg), = got["/mmnav/path"]
+    assert t_path == 12_250_000_000 and path_msg.header.frame_id == "odom"
+    poses = path_msg.poses
+    assert len(poses) == len(trajectory)
+    pos = np.array([[p.pose.position.x, p.pose.position.y, p.pose.position.z] for p in poses])
+    quat = np.array([[p.pose.orientation.x, p.pose.orientation.y, p.pose.orientation.z, p.pose.orientation.w]
+                     for p in poses])
+    np.testing.assert_array_equal(pos, trajectory.position)
+    np.testing.assert_array_equal(quat, trajectory.orientation)
+    stamps = np.array([_sec(p.header.stamp) for p in poses])
+    np.testing.assert_allclose(stamps, 12.25 + trajectory.t, atol=1e-9)
+    cmds = got["/mmnav/cmd_vel"]
+    assert len(cmds) == len(trajectory)
+    assert {m.header.frame_id for _, m in cmds} == {"base"}
+    lin = np.array([[m.twist.linear.x, m.twist.linear.y, m.twist.linear.z] for _, m in cmds])
+    ang = np.array([[m.twist.angular.x, m.twist.angular.y, m.twist.angular.z] for _, m in cmds])
+    np.testing.assert_array_equal(lin, trajectory.body_velocity)
+    np.testing.assert_array_equal(ang[:, 2], trajectory.yaw_rate)
+    assert not ang[:, :2].any()
+    rec = np.array([t for t, _ in cmds]) * 1e-9
+    np.testing.assert_allclose(rec, 12.25 + trajectory.t, atol=1e-9)
+    np.testing.assert_allclose([_sec(m.header.stamp) for _, m in cmds], rec, atol=1e-9)
+
+
+def test_to_rosbag_refuses_existing_and_bad_paths(tmp_path: Path, trajectory: mmnav.Trajectory) -> None:
+    (tmp_path / "there").mkdir()
+    (tmp_path / "there.mcap").write_bytes(b"keep")
+    for name in ("there", "there.mcap"):
+        with pytest.raises(ValueError, match=rf"rosbag '.*{name}' exists already"):
+            trajectory.to_rosbag(tmp_path / name)
+    assert (tmp_path / "there.mcap").read_bytes() == b"keep"
+    with pytest.raises(ValueError, match=r"directory '.*no_dir' does not exist"):
+        trajectory.to_rosbag(tmp_path / "no_dir" / "b")
+    with pytest.raises(ValueError, match=r"stamp must be >= 0"):
+        trajectory.to_rosbag(tmp_path / "neg", stamp=-1.0)
