@@ -177,7 +177,7 @@ def main() -> None:
         holder = {}
 
         def run() -> None:
-            holder["tr"] = mmnav.rollout(pth, rb, cfg, dt=0.02, terrain=terr)
+            holder["tr"] = mmnav.rollout(pth, rb, config=cfg, dt=0.02, terrain=terr)
 
         t = median_time(run, args.repeats)
         tr = holder["tr"]

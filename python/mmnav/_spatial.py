@@ -100,3 +100,39 @@ def _within(q: np.ndarray, r: np.ndarray, max_distance: float, block: int) -> tu
     best_i[out_of_range] = -1
     best_i[best_i >= 0] = r_idx[best_i[best_i >= 0]]
     return dist, best_i
+
+
+def median_spacing(points: np.ndarray, max_samples: int = 20000, seed: int = 0) -> float:
+    """[m] Median distance from a point of the cloud to its nearest other point.
+
+    Measured on a random sample of ``m = min(max_samples, N // 20)`` points
+    (at least 1; fixed ``seed``, so the same cloud gives the same value)
+    against the other ``N - m`` points.  Leaving the sample out biases the
+    value by at most ``sqrt(N / (N - m)) - 1`` = 2.6 % (a random cloud; a
+    lattice keeps its spacing exactly).  The search radius starts at the
+    spacing of N points spread evenly over the xy bounding box and grows 8x
+    until more than half of the sample has a neighbour.  Non-finite rows are
+    ignored.  Raises ``ValueError`` for fewer than 2 finite points, or when
+    they all coincide.
+    """
+    p = np.asarray(points, dtype=np.float64)
+    p = p[np.isfinite(p).all(axis=1)]
+    n = len(p)
+    if n < 2:
+        raise ValueError(f"points: need at least 2 finite points to measure their spacing, got {n}")
+    extent = np.ptp(p, axis=0)
+    if not np.any(extent > 0):
+        raise ValueError("points: all points coincide, their spacing is undefined")
+    m = max(1, min(max_samples, n // 20))
+    pick = np.zeros(n, dtype=bool)
+    pick[np.random.default_rng(seed).choice(n, m, replace=False)] = True
+    query, reference = p[pick], p[~pick]
+    radius = max(float(np.sqrt(max(extent[0] * extent[1], 0.0) / n)), float(extent.max()) / n, 1e-9)
+    dist = np.full(m, np.inf)
+    while True:
+        todo = ~np.isfinite(dist)
+        dist[todo], _ = nearest_neighbor(query[todo], reference, 8.0 * radius)
+        if np.count_nonzero(np.isfinite(dist)) * 2 > m or radius > float(extent.max()):
+            break
+        radius *= 8.0
+    return float(np.median(dist))

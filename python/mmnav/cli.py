@@ -31,8 +31,12 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from . import settings
+
 EXIT_OK = 0
 EXIT_BAD_INPUT = 2
+#: The settings sections ``mmnav map`` takes (``--config``, ``--set``).
+MAP_SECTIONS = ("map",)
 
 
 @dataclass(frozen=True)
@@ -54,34 +58,9 @@ class InputError(Exception):
 
 
 def _robot_from_arg(value: str) -> Any:
-    from .robot import RobotProfile
+    from .robot import as_robot
 
-    if value.endswith((".yaml", ".yml")):
-        return RobotProfile.from_yaml(value)
-    return RobotProfile.builtin(value)
-
-
-def _config_from_arg(value: str | None) -> Any:
-    """A TraversabilityConfig from a YAML mapping of its fields (None: defaults)."""
-    from .mapping import TraversabilityConfig
-
-    if value is None:
-        return TraversabilityConfig()
-    import dataclasses
-
-    import yaml
-
-    path = Path(value)
-    if not path.is_file():
-        raise FileNotFoundError(f"config file not found: '{value}'")
-    data = yaml.safe_load(path.read_text()) or {}
-    if not isinstance(data, dict):
-        raise ValueError(f"config file '{value}' must hold a mapping of TraversabilityConfig fields")
-    known = {f.name for f in dataclasses.fields(TraversabilityConfig)}
-    unknown = sorted(set(data) - known)
-    if unknown:
-        raise ValueError(f"config file '{value}': unknown TraversabilityConfig field(s) {unknown}")
-    return TraversabilityConfig(**data)
+    return as_robot(value)
 
 
 def _add_robot_option(p: argparse.ArgumentParser) -> None:
@@ -108,12 +87,7 @@ def _add_map(p: argparse.ArgumentParser) -> None:
         help="colour of free points: slope θ [deg], elevation z [m] or cost (collision + slope terms "
         "of paper Eq. 1, dimensionless); obstacles are red (default: slope)",
     )
-    p.add_argument(
-        "--config",
-        metavar="YAML",
-        help="TraversabilityConfig fields as a YAML mapping, lengths in metres and angles in radians, "
-        "e.g. 'voxel_size: 0.1' (default: the built-in defaults, tuned for dense ground-robot scans)",
-    )
+    settings.add_arguments(p, MAP_SECTIONS)
     p.add_argument("--dpi", type=int, default=150, help="PNG resolution [dots per inch] (default: 150)")
 
 
@@ -123,9 +97,9 @@ def _run_map(args: argparse.Namespace) -> int:
     from .plotting import save_map_png
 
     robot = _robot_from_arg(args.robot)
-    config = _config_from_arg(args.config)
+    chosen = settings.from_args(args, MAP_SECTIONS)
     points = load_cloud(args.cloud)
-    m = build_map(points, robot, config)
+    m = build_map(points, robot, chosen.map_config(points, robot))
     out = Path(args.output)
     save_map_png(m, out, color=args.color, robot=robot, dpi=args.dpi,
                  title=f"{Path(args.cloud).name}: {robot.name}, coloured by {args.color}")

@@ -33,6 +33,7 @@ from typing import Any, Optional, Union
 
 import numpy as np
 
+from ._config import ConfigMixin, coerce_config
 from .robot import OMNI, UNICYCLE, RobotProfile
 
 MULTI = "multi"
@@ -61,7 +62,7 @@ def _number(name: str, value: Any) -> float:
 
 # --------------------------------------------------------------------------- config
 @dataclass
-class ControllerConfig:
+class ControllerConfig(ConfigMixin):
     """Parameters of :class:`MultiModelPurePursuit` (paper Sec. 2.3).
 
     Validation lives here (there is no C++ mirror): :meth:`validate` raises
@@ -426,10 +427,8 @@ class MultiModelPurePursuit:
     def __init__(self, robot: RobotProfile, config: Optional[ControllerConfig] = None) -> None:
         if not hasattr(robot, "models"):
             raise ValueError(f"robot must be an mmnav.RobotProfile, got {type(robot).__name__}")
-        if config is not None and not isinstance(config, ControllerConfig):
-            raise ValueError(f"config must be an mmnav.ControllerConfig, got {type(config).__name__}")
         self.robot = robot
-        self.config = ControllerConfig() if config is None else config
+        self.config = coerce_config(config, ControllerConfig)
         self.config.validate(robot)
         c = self.config
         self._ld = float(c.lookahead_distance)

@@ -17,6 +17,8 @@ import numpy as np
 import numpy.typing as npt
 
 from . import _core
+from ._config import coerce_config
+from ._plan_common import PlannerConfig
 
 
 @dataclass(frozen=True)
@@ -45,8 +47,8 @@ class PathCost:
                       for name in cls.__dataclass_fields__})
 
 
-def evaluate_path(graph: object, path: npt.ArrayLike, headings: npt.ArrayLike, config: object | None = None,
-                  *, goal_heading: float | None = None) -> PathCost:
+def evaluate_path(graph: object, path: npt.ArrayLike, headings: npt.ArrayLike, *,
+                  config: PlannerConfig | None = None, goal_heading: float | None = None) -> PathCost:
     """Score ``path`` on ``graph`` with the heading-aware A* cost (Eq. 6).
 
     Args:
@@ -61,14 +63,10 @@ def evaluate_path(graph: object, path: npt.ArrayLike, headings: npt.ArrayLike, c
         ValueError: mis-shaped or non-finite input, an empty path, an empty
             graph or a bad config value.
     """
-    from .planning import PlannerConfig
-
     core_graph = getattr(graph, "_core", graph)
     if not isinstance(core_graph, _core.TraversabilityGraph):
         raise ValueError(f"graph must be a TraversabilityGraph, got {type(graph).__name__}")
-    cfg = config if config is not None else PlannerConfig()
-    if not isinstance(cfg, PlannerConfig):
-        raise ValueError(f"config must be a PlannerConfig, got {type(cfg).__name__}")
+    cfg = coerce_config(config, PlannerConfig)
     try:
         p = np.ascontiguousarray(path, dtype=np.float64)
         h = np.ascontiguousarray(headings, dtype=np.float64).reshape(-1)

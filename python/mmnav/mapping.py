@@ -16,7 +16,6 @@ metres, radians.
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -24,8 +23,8 @@ import numpy as np
 import numpy.typing as npt
 
 from . import _core
-from ._config import core_default, to_core
-from .robot import RobotProfile
+from ._config import ConfigMixin, check_field_types, coerce_config, core_default, to_core
+from .robot import RobotProfile, as_robot, robot_core
 
 _C = _core.TraversabilityConfig
 
@@ -39,7 +38,7 @@ LAYERS = ("elevation", "bottom", "slope", "step", "roughness", "clearance", "num
 
 
 @dataclass
-class TraversabilityConfig:
+class TraversabilityConfig(ConfigMixin):
     """Parameters of each :func:`build_map` stage (mirrors C++ ``mmnav::TraversabilityConfig``).
 
     Defaults come from the C++ struct and suit a ~0.9 m quadruped on a dense
@@ -80,21 +79,52 @@ class TraversabilityConfig:
     kdtree_search: bool = core_default(_C, "kdtree_search")  # PCL kd-tree instead of the column index
 
     def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            if f.type in ("bool", bool):
-                if not isinstance(v, (bool, np.bool_)):
-                    raise ValueError(f"config.{f.name} must be true or false, got {v!r}")
-                setattr(self, f.name, bool(v))
-                continue
-            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
-                raise ValueError(f"config.{f.name} must be a number, got {v!r}")
-            if f.type in ("int", int):
-                if float(v) != int(v):
-                    raise ValueError(f"config.{f.name} must be an integer, got {v!r}")
-                setattr(self, f.name, int(v))
-            else:
-                setattr(self, f.name, float(v))
+        check_field_types(self, "config")
+
+    @classmethod
+    def for_cloud(cls, points: npt.ArrayLike, robot: RobotProfile | str, **overrides: Any) -> TraversabilityConfig:
+        """Settings derived from the cloud's measured spacing and the robot (the ``"auto"`` config).
+
+        ``s`` is the median distance from a point to its nearest neighbour
+        (:func:`cloud_spacing`).  Each length is the default or the spacing
+        rule below, whichever is larger, so a dense scan (s <= 0.033 m) keeps
+        the defaults exactly and only a sparser cloud coarsens the map:
+
+        * ``voxel_size``: 0 (off) when s >= the default voxel, else the default;
+        * ``normal_radius`` and ``cluster_tolerance``: 4.5 s (about 60
+          neighbours on a surface for the normals; obstacle returns 4.5 s
+          apart still form one cluster);
+        * ``grid_resolution``: 1.25 s (about 1.6 points per cell);
+        * ``slope_fit_radius``: 1.5 cells (the Eq. 3 fit over the cell and
+          its ring of neighbours);
+        * ``height_filter_cell_size``: 15 s (a ground reference over
+          about 100 points);
+        * ``max_roughness``: the default scaled with the cell size (the fit
+          spans more terrain curvature), capped at ``robot.max_step / 2``: a
+          surface whose bumps stay within a climbable step about the plane
+          has an RMS residual of at most half of it.
+
+        ``overrides`` then set fields by name.  Reasons and the airborne
+        results: ``docs/traversability.md``.  Raises ``ValueError`` for a bad
+        cloud (fewer than 2 finite points) or robot, or a bad override.
+        """
+        from ._spatial import median_spacing
+
+        spacing = median_spacing(_as_points(points))
+        prof = as_robot(robot)
+        d = cls()
+        res = max(d.grid_resolution, 1.25 * spacing)
+        roughness_cap = max(d.max_roughness, 0.5 * prof.max_step)
+        derived = dict(
+            voxel_size=0.0 if spacing >= d.voxel_size else d.voxel_size,
+            normal_radius=max(d.normal_radius, 4.5 * spacing),
+            cluster_tolerance=max(d.cluster_tolerance, 4.5 * spacing),
+            grid_resolution=res,
+            slope_fit_radius=max(d.slope_fit_radius, 1.5 * res),
+            height_filter_cell_size=max(d.height_filter_cell_size, 15.0 * spacing),
+            max_roughness=min(roughness_cap, d.max_roughness * (res / d.grid_resolution)),
+        )
+        return cls.from_dict({**derived, **overrides}, source="TraversabilityConfig.for_cloud")
 
     def to_core(self) -> Any:
         return to_core(self, _C)
@@ -105,7 +135,7 @@ class TraversabilityConfig:
         if robot is None:
             core.validate()
         else:
-            core.validate_for(_robot_core(robot))
+            core.validate_for(robot_core(robot))
 
 
 @dataclass(frozen=True)
@@ -294,14 +324,6 @@ class TraversabilityMap:
         )
 
 
-def _robot_core(robot: RobotProfile | str) -> Any:
-    if isinstance(robot, str):
-        robot = RobotProfile.builtin(robot)
-    if not isinstance(robot, RobotProfile):
-        raise ValueError(f"robot must be a RobotProfile or a built-in name, got {type(robot).__name__}")
-    return robot.to_core()
-
-
 def _as_points(points: npt.ArrayLike) -> np.ndarray:
     """C-contiguous float64 (N, 3) copy-or-view of ``points``; ValueError naming what was wrong."""
     try:
@@ -320,7 +342,7 @@ def _as_points(points: npt.ArrayLike) -> np.ndarray:
 def build_map(
     points: npt.ArrayLike,
     robot: RobotProfile | str,
-    config: TraversabilityConfig | None = None,
+    config: TraversabilityConfig | Literal["auto"] | None = None,
 ) -> TraversabilityMap:
     """Build the traversability map of a point cloud (paper Sec. 2.1).
 
@@ -328,7 +350,8 @@ def build_map(
         points: (N, 3) array-like of x, y, z [m] in the world (ENU) frame;
             converted to C-contiguous float64.  NaN/Inf rows are dropped.
         robot: a :class:`RobotProfile` or a built-in name (``"artaban"``, ``"x3"``).
-        config: stage parameters; ``None`` for the defaults.
+        config: stage parameters; ``None`` for the defaults; ``"auto"`` for
+            :meth:`TraversabilityConfig.for_cloud` of these points and robot.
 
     Returns:
         The map, in the input frame.
@@ -339,8 +362,9 @@ def build_map(
             or a bad config value (the message names the field and bound).
     """
     arr = _as_points(points)
-    core_robot = _robot_core(robot)
-    cfg = config if config is not None else TraversabilityConfig()
-    if not isinstance(cfg, TraversabilityConfig):
-        raise ValueError(f"config must be a TraversabilityConfig, got {type(cfg).__name__}")
+    core_robot = robot_core(robot)
+    if isinstance(config, str) and config == "auto":
+        cfg = TraversabilityConfig.for_cloud(arr, robot)
+    else:
+        cfg = coerce_config(config, TraversabilityConfig)
     return TraversabilityMap(_core.build_map(arr, core_robot, cfg.to_core()))

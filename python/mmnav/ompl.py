@@ -16,12 +16,12 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
 import numpy.typing as npt
 
 from . import _core
-from ._config import core_default
-from .planning import PlannerConfig, PlanResult, _as_heading, _as_point, path_clearance, wrap_heading
+from ._config import ConfigMixin, check_field_types, coerce_config, core_default
+from .robot import robot_core
+from ._plan_common import PlannerConfig, PlanResult, as_heading, as_point, result_from_core
 
 _O = _core.OmplConfig
 
@@ -30,7 +30,7 @@ OMPL_ALGORITHMS = tuple(_core.ompl_algorithms())
 
 
 @dataclass
-class OmplConfig:
+class OmplConfig(ConfigMixin):
     """Parameters of the OMPL planners (mirrors C++ ``mmnav::OmplConfig``).
 
     * ``budget`` [s]: wall time of the whole query (> 0).
@@ -60,25 +60,9 @@ class OmplConfig:
     def __post_init__(self) -> None:
         if not isinstance(self.planner, PlannerConfig):
             raise ValueError(f"ompl.planner must be a PlannerConfig, got {type(self.planner).__name__}")
-        for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            if f.name == "planner":
-                continue
-            if f.type == "str":
-                if not isinstance(v, str):
-                    raise ValueError(f"ompl.{f.name} must be a string, got {v!r}")
-            elif f.type == "bool":
-                if not isinstance(v, (bool, np.bool_)):
-                    raise ValueError(f"ompl.{f.name} must be true or false, got {v!r}")
-                setattr(self, f.name, bool(v))
-            elif f.type == "int":
-                if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) or not 0 <= int(v) < 2**32:
-                    raise ValueError(f"ompl.{f.name} must be an integer in [0, 2**32), got {v!r}")
-                setattr(self, f.name, int(v))
-            else:
-                if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
-                    raise ValueError(f"ompl.{f.name} must be a number, got {v!r}")
-                setattr(self, f.name, float(v))
+        check_field_types(self, "ompl")
+        if not 0 <= self.seed < 2**32:
+            raise ValueError(f"ompl.seed must be an integer in [0, 2**32), got {self.seed!r}")
 
     def to_core(self) -> Any:
         core = _O()
@@ -106,15 +90,14 @@ class OmplPlanResult(PlanResult):
 
 def state_space(graph: Any, config: OmplConfig | None = None) -> str:
     """The state space ``config.state_space`` resolves to on ``graph``."""
-    cfg = config if config is not None else OmplConfig()
+    cfg = coerce_config(config, OmplConfig)
     return str(_core.ompl_state_space(getattr(graph, "_core", graph), cfg.to_core()))
 
 
 def turning_radius(robot: Any, config: OmplConfig | None = None) -> float:
     """[m] Dubins / Reeds-Shepp turning radius derived for ``robot`` (see ``docs/ompl.md``)."""
-    cfg = config if config is not None else OmplConfig()
-    core = robot.to_core() if hasattr(robot, "to_core") else robot
-    return float(_core.ompl_turning_radius(core, cfg.to_core()))
+    cfg = coerce_config(config, OmplConfig)
+    return float(_core.ompl_turning_radius(robot_core(robot), cfg.to_core()))
 
 
 def plan_ompl(
@@ -142,29 +125,13 @@ def plan_ompl(
     core_graph = getattr(graph, "_core", graph)
     if not isinstance(core_graph, _core.TraversabilityGraph):
         raise ValueError(f"graph must be a TraversabilityGraph, got {type(graph).__name__}")
-    if config is None:
-        cfg = OmplConfig()
-    elif isinstance(config, OmplConfig):
-        cfg = config
-    elif isinstance(config, PlannerConfig):
-        cfg = OmplConfig(budget=config.time_limit, planner=config)
-    else:
-        raise ValueError(f"config must be an OmplConfig or a PlannerConfig, got {type(config).__name__}")
+    cfg = OmplConfig(budget=config.time_limit, planner=config) if isinstance(config, PlannerConfig) \
+        else coerce_config(config, OmplConfig)
     if algorithm not in OMPL_ALGORITHMS:
         raise ValueError(f"algorithm must be one of {list(_core.planner_algorithms())}, got {algorithm!r}")
-    s = _as_point(start, "start")
-    g = _as_point(goal, "goal")
-    gh = _as_heading(goal_heading, "goal_heading")
-    r = _core.plan_ompl(core_graph, s, g, _as_heading(start_heading, "start_heading"), gh, algorithm,
+    s = as_point(start, "start")
+    g = as_point(goal, "goal")
+    gh = as_heading(goal_heading, "goal_heading")
+    r = _core.plan_ompl(core_graph, s, g, as_heading(start_heading, "start_heading"), gh, algorithm,
                         cfg.to_core(), cfg.planner.to_core())
-    return OmplPlanResult(
-        status=r.status, message=r.message, algorithm=r.algorithm,
-        path=np.asarray(r.path).reshape(-1, 3), headings=np.asarray(r.headings).reshape(-1),
-        vertices=np.asarray(r.vertices).reshape(-1), cost=float(r.cost), cost_base=float(r.cost_base),
-        cost_heading=float(r.cost_heading), cost_slope=float(r.cost_slope), goal_turn=float(r.goal_turn),
-        expansions=int(r.expansions), time_s=float(r.time_s), start_vertex=int(r.start_vertex),
-        goal_vertex=int(r.goal_vertex), start_distance=float(r.start_distance),
-        goal_distance=float(r.goal_distance), time_to_first_solution=float(r.time_to_first_solution),
-        clearance=path_clearance(core_graph, np.asarray(r.vertices).reshape(-1)),
-        goal_heading=wrap_heading(gh), goal_heading_mode=str(cfg.planner.goal_heading_mode),
-    )
+    return result_from_core(r, core_graph, gh, cfg.planner.goal_heading_mode, OmplPlanResult)

@@ -18,47 +18,30 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
 import numpy.typing as npt
 
 from . import _core
-from ._config import core_default, to_core
-from .robot import RobotProfile
+from ._config import ConfigMixin, check_field_types, coerce_config, core_default, to_core
+from ._plan_common import (STATUSES, GoalHeadingMode, PlannerConfig, PlanResult, Status, as_heading, as_point,
+                           path_clearance, result_from_core, wrap_heading)
+from .ompl import OmplConfig, plan_ompl
+from .robot import RobotProfile, robot_core
 
 _G = _core.GraphConfig
-_P = _core.PlannerConfig
 
-#: Status values of :class:`PlanResult`.
-STATUSES = ("found", "no_path", "start_invalid", "goal_invalid", "limit")
-Algorithm = Literal["heading_astar", "astar", "dijkstra"]
-
-
-def _check_numbers(obj: Any, prefix: str) -> None:
-    for f in dataclasses.fields(obj):
-        v = getattr(obj, f.name)
-        if f.type in ("str", str):
-            if not isinstance(v, str):
-                raise ValueError(f"{prefix}.{f.name} must be a string, got {v!r}")
-        elif f.type in ("bool", bool):
-            if not isinstance(v, (bool, np.bool_)):
-                raise ValueError(f"{prefix}.{f.name} must be true or false, got {v!r}")
-            setattr(obj, f.name, bool(v))
-        else:
-            if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
-                raise ValueError(f"{prefix}.{f.name} must be a number, got {v!r}")
-            if f.type in ("int", int):
-                if not math.isfinite(float(v)) or float(v) != int(v):
-                    raise ValueError(f"{prefix}.{f.name} must be an integer, got {v!r}")
-                setattr(obj, f.name, int(v))
-            else:
-                setattr(obj, f.name, float(v))
+#: Algorithms of :func:`plan`: the heading-aware A* and its baselines, and the OMPL planners.
+Algorithm = Literal["heading_astar", "astar", "dijkstra", "ompl:rrtstar", "ompl:bitstar", "ompl:prmstar",
+                    "ompl:rrtconnect"]
+__all__ = ["STATUSES", "Algorithm", "GoalHeadingMode", "GraphConfig", "PlannerConfig", "PlanResult", "Status",
+           "TraversabilityGraph", "build_graph", "heightmap_to_map", "path_clearance", "plan", "wrap_heading"]
 
 
 @dataclass
-class GraphConfig:
+class GraphConfig(ConfigMixin):
     """Parameters of :func:`build_graph` (mirrors C++ ``mmnav::GraphConfig``).
 
     Vertex cost, paper Eq. 1: ``c(v) = w_coll * A * exp(-(clearance/sigma)^2)
@@ -81,65 +64,13 @@ class GraphConfig:
     num_threads: int = core_default(_G, "num_threads")  # OpenMP threads, 0 = default
 
     def __post_init__(self) -> None:
-        _check_numbers(self, "graph")
+        check_field_types(self, "graph")
 
     def to_core(self) -> Any:
         return to_core(self, _G)
 
     def validate(self) -> None:
         self.to_core().validate()
-
-
-@dataclass
-class PlannerConfig:
-    """Parameters of :func:`plan` (mirrors C++ ``mmnav::PlannerConfig``).
-
-    * ``heading_weight`` w_psi (Eq. 4) [cost/rad]; ``terrain_weight`` w_slope
-      of Eq. 5; ``uphill_bias`` beta in [0, 1]: C_slope = w_slope sin(theta)
-      (1 + beta cos(phi)), phi from the uphill direction, never negative.
-    * ``goal_heading_weight`` w_goal (Eq. 7); ``goal_heading_mode``
-      ``"soft"`` (terminal cost w_goal |dpsi|), ``"hard"`` (within
-      ``goal_heading_tolerance``; omnidirectional robots may turn in place at
-      the goal when ``goal_turn_in_place``), or ``"ignore"``.
-    * The heuristic is admissible (optimal paths) with
-      ``heuristic_inflation == 1``: its distance term weighs w_dist, the
-      cheapest cost per metre, and its heading term min(w_goal, w_psi).
-    * ``max_expansions`` and ``time_limit`` [s] end the search with status
-      ``"limit"``; if it had reached the goal by then, the result also carries
-      the best path found so far (see :class:`PlanResult`).
-    """
-
-    heading_weight: float = core_default(_P, "heading_weight")  # w_psi [cost/rad]
-    terrain_weight: float = core_default(_P, "terrain_weight")  # w_slope of Eq. 5
-    uphill_bias: float = core_default(_P, "uphill_bias")  # beta in [0, 1]
-    goal_heading_weight: float = core_default(_P, "goal_heading_weight")  # w_goal [cost/rad]
-    goal_heading_mode: str = core_default(_P, "goal_heading_mode")  # "soft" | "hard" | "ignore"
-    goal_heading_tolerance: float = core_default(_P, "goal_heading_tolerance")  # [rad] for "hard"
-    goal_turn_in_place: bool = core_default(_P, "goal_turn_in_place")
-    distance_heuristic: str = core_default(_P, "distance_heuristic")  # "grid" | "euclidean"
-    heuristic_inflation: float = core_default(_P, "heuristic_inflation")  # eps >= 1
-    snap_tolerance: float = core_default(_P, "snap_tolerance")  # [m]
-    max_expansions: int = core_default(_P, "max_expansions")
-    time_limit: float = core_default(_P, "time_limit")  # [s]
-
-    def __post_init__(self) -> None:
-        _check_numbers(self, "planner")
-
-    def to_core(self) -> Any:
-        return to_core(self, _P)
-
-    def validate(self) -> None:
-        self.to_core().validate()
-
-
-def _robot_core(robot: RobotProfile | str) -> Any:
-    if isinstance(robot, str):
-        robot = RobotProfile.builtin(robot)
-    if isinstance(robot, _core.RobotProfile):
-        return robot
-    if not isinstance(robot, RobotProfile):
-        raise ValueError(f"robot must be a RobotProfile or a built-in name, got {type(robot).__name__}")
-    return robot.to_core()
 
 
 def _graph_path(path: str | os.PathLike[str]) -> str:
@@ -247,7 +178,7 @@ class TraversabilityGraph:
     # ------------------------------------------------------------------ queries
     def nearest_vertex(self, point: npt.ArrayLike, radius: float = math.inf) -> tuple[int, float]:
         """(vertex, distance [m]) of the vertex nearest ``point`` (3,) within ``radius`` [m]; vertex -1 if none."""
-        p = _as_point(point, "point")
+        p = as_point(point, "point")
         v, d = self._core.nearest_vertex(p, float(min(radius, 1e6)))
         return int(v), float(d)
 
@@ -302,10 +233,8 @@ def build_graph(tmap: Any, robot: RobotProfile | str, config: GraphConfig | None
     core_map = getattr(tmap, "_core", tmap)
     if not isinstance(core_map, _core.TraversabilityMap):
         raise ValueError(f"tmap must be a TraversabilityMap, got {type(tmap).__name__}")
-    cfg = config if config is not None else GraphConfig()
-    if not isinstance(cfg, GraphConfig):
-        raise ValueError(f"config must be a GraphConfig, got {type(cfg).__name__}")
-    return TraversabilityGraph(_core.build_graph(core_map, _robot_core(robot), cfg.to_core()))
+    cfg = coerce_config(config, GraphConfig)
+    return TraversabilityGraph(_core.build_graph(core_map, robot_core(robot), cfg.to_core()))
 
 
 def heightmap_to_map(
@@ -341,125 +270,6 @@ def heightmap_to_map(
     return TraversabilityMap(_core.heightmap_to_map(z, obs, float(resolution), float(x0), float(y0), pts))
 
 
-@dataclass(frozen=True)
-class PlanResult:
-    """Outcome of :func:`plan`.
-
-    ``status`` is one of ``"found"``, ``"no_path"``, ``"start_invalid"``,
-    ``"goal_invalid"``, ``"limit"``; ``message`` explains it (for an invalid
-    endpoint: which one, and how far it lies from the nearest valid vertex).
-    ``cost == cost_base + cost_heading + cost_slope`` (Eq. 6 summed over the
-    path, plus the goal heading term in ``cost_heading``), evaluated the same
-    way for every algorithm.
-
-    With ``"limit"`` the path is empty, unless the search had reached the
-    goal before the limit: then ``path`` and the costs are those of the best
-    path found so far, collision-free and exactly costed but not proven
-    optimal (``found`` stays False; :attr:`has_path` tells).
-
-    ``goal_heading`` [rad] (wrapped to (-pi, pi], None when none was given)
-    and ``goal_heading_mode`` (the config's ``"soft"``, ``"hard"`` or
-    ``"ignore"``) record the goal heading request.  ``headings[-1]`` is the
-    arrival heading, which in ``"soft"`` mode may differ from it; a rollout
-    ends at ``goal_heading`` unless it is None or the mode is ``"ignore"``
-    (then at ``headings[-1]``), see ``docs/controller.md``.
-    """
-
-    status: str
-    message: str
-    algorithm: str
-    path: np.ndarray  # float64 (K, 3) [m] vertex positions, start to goal
-    headings: np.ndarray  # float64 (K,) [rad] heading at each vertex
-    vertices: np.ndarray  # int32 (K,) vertex indices
-    cost: float
-    cost_base: float  # sum of c(v_n) + w_dist * l
-    cost_heading: float  # sum of w_psi |dpsi| (+ goal heading term)
-    cost_slope: float  # sum of the non-negative Eq. 5 term
-    goal_turn: float  # [rad] signed in-place turn at the goal ("hard" mode)
-    expansions: int
-    time_s: float  # [s] query wall time
-    start_vertex: int
-    goal_vertex: int
-    start_distance: float  # [m] start point to its snapped (or nearest) vertex
-    goal_distance: float  # [m] goal point to its snapped (or nearest) vertex
-    scratch_bytes: int = 0  # bytes of the per-state search buffers of the thread that ran the query
-    # (K,) [m] the graph's obstacle clearance at each path vertex (NaN off the graph); the
-    # controller shortens its lookahead where it is small (ControllerConfig.lookahead_min)
-    clearance: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    # [rad] the goal heading asked of plan(), wrapped to (-pi, pi]; None when none was given.
-    # rollout() and the controller end by turning in place to it, except in mode "ignore".
-    goal_heading: float | None = None
-    goal_heading_mode: str = core_default(_P, "goal_heading_mode")  # "soft" | "hard" | "ignore"
-
-    @property
-    def found(self) -> bool:
-        return self.status == "found"
-
-    def __bool__(self) -> bool:
-        return self.found
-
-    @property
-    def has_path(self) -> bool:
-        """A path is present: ``"found"``, or ``"limit"`` with the best path so far."""
-        return len(self.path) > 0
-
-    @property
-    def breakdown(self) -> dict[str, float]:
-        """``{"base", "heading", "slope"}`` terms of :attr:`cost`."""
-        return {"base": self.cost_base, "heading": self.cost_heading, "slope": self.cost_slope}
-
-    @property
-    def length(self) -> float:
-        """[m] 3D length of the path."""
-        return float(np.linalg.norm(np.diff(self.path, axis=0), axis=1).sum()) if len(self.path) > 1 else 0.0
-
-    @property
-    def total_turning(self) -> float:
-        """[rad] sum of |heading changes| along the path (incl. an in-place goal turn)."""
-        if len(self.headings) < 2:
-            return 0.0
-        d = np.diff(self.headings)
-        return float(np.abs((d + np.pi) % (2 * np.pi) - np.pi).sum())
-
-
-def path_clearance(graph: TraversabilityGraph, vertices: np.ndarray) -> np.ndarray:
-    """(K,) [m] ``graph.clearance`` at each of ``vertices`` (NaN where a vertex is -1)."""
-    out = np.full(len(vertices), np.nan)
-    ok = vertices >= 0
-    out[ok] = np.asarray(graph.clearance)[vertices[ok]]
-    return out
-
-
-def _as_point(p: npt.ArrayLike, name: str) -> np.ndarray:
-    try:
-        arr = np.asarray(p, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be 3 numbers (x, y, z) [m]: {exc}") from exc
-    if arr.shape != (3,):
-        raise ValueError(f"{name} must have shape (3,) (x, y, z) [m], got {arr.size} values")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite [m], got {arr.tolist()}")
-    return arr
-
-
-def _as_heading(h: float | None, name: str) -> float | None:
-    if h is None:
-        return None
-    if isinstance(h, (bool, np.bool_)) or not isinstance(h, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{name} must be a number [rad] or None, got {h!r}")
-    if not math.isfinite(float(h)):
-        raise ValueError(f"{name} must be finite [rad], got {h!r}")
-    return float(h)
-
-
-def wrap_heading(h: float | None) -> float | None:
-    """Heading [rad] wrapped to (-pi, pi]; None stays None."""
-    if h is None:
-        return None
-    w = math.remainder(float(h), 2.0 * math.pi)
-    return math.pi if w == -math.pi else w
-
-
 def plan(
     graph: TraversabilityGraph,
     start: npt.ArrayLike,
@@ -468,7 +278,7 @@ def plan(
     start_heading: float | None = None,
     goal_heading: float | None = None,
     algorithm: Algorithm = "heading_astar",
-    config: PlannerConfig | None = None,
+    config: PlannerConfig | OmplConfig | None = None,
 ) -> PlanResult:
     """Plan a path on ``graph`` (paper Algorithm 1).
 
@@ -481,7 +291,9 @@ def plan(
             step cost Eq. 6, heuristic Eq. 7), ``"dijkstra"`` (same states and
             costs, no heuristic: the optimality reference) or ``"astar"``
             (vertices only, no heading state).
-        config: :class:`PlannerConfig`; ``None`` for the defaults.
+        config: :class:`PlannerConfig`; ``None`` for the defaults.  For an
+            ``"ompl:*"`` algorithm an :class:`~mmnav.OmplConfig` (or a
+            :class:`PlannerConfig`, see :func:`~mmnav.plan_ompl`).
 
     Returns:
         A :class:`PlanResult`; expected failures (no path, an endpoint off the
@@ -492,43 +304,18 @@ def plan(
             algorithm, or a bad config value.
     """
     if isinstance(algorithm, str) and algorithm.startswith("ompl:"):
-        # OMPL comparison planners (mmnav/ompl.py, docs/ompl.md); config may be an OmplConfig.
-        from .ompl import plan_ompl
-
+        if config is not None and not isinstance(config, (OmplConfig, PlannerConfig)):
+            raise ValueError(f"config must be an mmnav.OmplConfig or mmnav.PlannerConfig, got {type(config).__name__}")
         return plan_ompl(graph, start, goal, start_heading=start_heading, goal_heading=goal_heading,
                          algorithm=algorithm, config=config)
     core_graph = getattr(graph, "_core", graph)
     if not isinstance(core_graph, _core.TraversabilityGraph):
         raise ValueError(f"graph must be a TraversabilityGraph, got {type(graph).__name__}")
-    cfg = config if config is not None else PlannerConfig()
-    if not isinstance(cfg, PlannerConfig):
-        raise ValueError(f"config must be a PlannerConfig, got {type(cfg).__name__}")
+    cfg = coerce_config(config, PlannerConfig)
     if algorithm not in _core.planner_algorithms():
         raise ValueError(f"algorithm must be one of {list(_core.planner_algorithms())}, got {algorithm!r}")
-    s = _as_point(start, "start")
-    g = _as_point(goal, "goal")
-    gh = _as_heading(goal_heading, "goal_heading")
-    r = _core.plan(core_graph, s, g, _as_heading(start_heading, "start_heading"), gh, algorithm, cfg.to_core())
-    return PlanResult(
-        status=r.status,
-        message=r.message,
-        algorithm=r.algorithm,
-        path=np.asarray(r.path).reshape(-1, 3),
-        headings=np.asarray(r.headings).reshape(-1),
-        vertices=np.asarray(r.vertices).reshape(-1),
-        cost=float(r.cost),
-        cost_base=float(r.cost_base),
-        cost_heading=float(r.cost_heading),
-        cost_slope=float(r.cost_slope),
-        goal_turn=float(r.goal_turn),
-        expansions=int(r.expansions),
-        time_s=float(r.time_s),
-        start_vertex=int(r.start_vertex),
-        goal_vertex=int(r.goal_vertex),
-        start_distance=float(r.start_distance),
-        goal_distance=float(r.goal_distance),
-        scratch_bytes=int(r.scratch_bytes),
-        clearance=path_clearance(core_graph, np.asarray(r.vertices).reshape(-1)),
-        goal_heading=wrap_heading(gh),
-        goal_heading_mode=str(cfg.goal_heading_mode),
-    )
+    s = as_point(start, "start")
+    g = as_point(goal, "goal")
+    gh = as_heading(goal_heading, "goal_heading")
+    r = _core.plan(core_graph, s, g, as_heading(start_heading, "start_heading"), gh, algorithm, cfg.to_core())
+    return result_from_core(r, core_graph, gh, cfg.goal_heading_mode, PlanResult)

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from . import _core
-from ._config import core_default, from_core, to_core
+from ._config import core_default, from_core, read_yaml_mapping, to_core
 
 _C = _core.RobotProfile
 
@@ -97,22 +97,8 @@ class RobotProfile:
         plus optionally ``models: [unicycle, omni]`` and ``base: artaban`` to
         start from a built-in profile.  Unknown keys raise ``ValueError``.
         """
-        import yaml
-
         path = os.fspath(path)
-        if not os.path.exists(path):
-            raise FileNotFoundError(f"robot profile file not found: {path}")
-        if not os.path.isfile(path):
-            raise ValueError(f"{path}: a robot profile must be a regular file (a directory or device given)")
-        try:
-            with open(path, encoding="utf-8") as fh:
-                data = yaml.safe_load(fh)
-        except yaml.YAMLError as exc:
-            raise ValueError(f"{path}: not valid YAML: {exc}") from exc
-        except UnicodeDecodeError as exc:
-            raise ValueError(f"{path}: not UTF-8 text: {exc}") from exc
-        if not isinstance(data, dict):
-            raise ValueError(f"{path}: a robot profile must be a YAML mapping of field: value")
+        data = read_yaml_mapping(path, "robot profile")
         data = dict(data)
         base = data.pop("base", None)
         if base is not None and not isinstance(base, str):
@@ -144,3 +130,28 @@ class RobotProfile:
             return cls(**kwargs)
         except ValueError as exc:
             raise ValueError(f"{path}: {exc}") from exc
+
+
+def as_robot(robot: RobotProfile | str, what: str = "robot") -> RobotProfile:
+    """A :class:`RobotProfile` from a profile, a built-in name or a ``.yaml``/``.yml`` file path.
+
+    Raises ``ValueError`` for anything else (naming ``what``), for an unknown
+    built-in name (listing the names) and for a bad profile file.
+    """
+    if isinstance(robot, RobotProfile):
+        return robot
+    if isinstance(robot, (str, os.PathLike)):
+        name = os.fspath(robot)
+        if isinstance(name, str) and name.endswith((".yaml", ".yml")):
+            return RobotProfile.from_yaml(name)
+        if isinstance(name, str):
+            return RobotProfile.builtin(name)
+    raise ValueError(f"{what} must be an mmnav.RobotProfile, a built-in name {RobotProfile.builtin_names()} "
+                     f"or a profile .yaml file, got {type(robot).__name__}")
+
+
+def robot_core(robot: RobotProfile | str | Any, what: str = "robot") -> Any:
+    """The C++ ``mmnav::RobotProfile`` of ``robot`` (see :func:`as_robot`); a core profile passes through."""
+    if isinstance(robot, _C):
+        return robot
+    return as_robot(robot, what).to_core()

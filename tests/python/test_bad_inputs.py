@@ -83,7 +83,7 @@ def test_regression_robot_yaml_directory_binary_and_bad_base(tmp_path: Path) -> 
     with pytest.raises(ValueError, match="must be a regular file"):
         mmnav.RobotProfile.from_yaml(tmp_path)
     (tmp_path / "b.yaml").write_bytes(b"\xff\xfe\x00width: 1\n")
-    with pytest.raises(ValueError, match=r"b\.yaml: not UTF-8 text"):
+    with pytest.raises(ValueError, match=r"b\.yaml'?: not UTF-8 text"):
         mmnav.RobotProfile.from_yaml(tmp_path / "b.yaml")
     (tmp_path / "base.yaml").write_text("base: 3\n")
     with pytest.raises(ValueError, match=r"base must be a built-in profile name .*got 3"):
@@ -184,7 +184,7 @@ def test_cloud_file_catalogue(tmp_path: Path, case: str, call, exc: type, match:
 
 MAP_CASES = [
     ("map_unknown_robot_name", lambda: mmnav.build_map(_flat(), "spot"), r"unknown built-in robot profile 'spot'"),
-    ("map_robot_wrong_type", lambda: mmnav.build_map(_flat(), 3), r"robot must be a RobotProfile or a built-in name"),
+    ("map_robot_wrong_type", lambda: mmnav.build_map(_flat(), 3), r"robot must be an mmnav.RobotProfile, a built-in name"),
     ("map_all_points_at_1e300", lambda: mmnav.build_map(_flat() * 1e300, ARTABAN),
      r"only 1 point\(s\) lie within float range \(3.4e38 m\) of the cloud's median"),
     ("map_all_points_at_1e-300", lambda: mmnav.build_map(_flat() * 1e-300, ARTABAN), r"only 1 voxel\(s\) remain"),

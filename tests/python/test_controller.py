@@ -356,10 +356,10 @@ def test_small_clearance_shortens_the_lookahead_so_the_corner_is_cut_less(model)
     (about in proportion to the lookahead) and slows there."""
     tight = np.where(np.hypot(_L_PATH[:, 0] - 4.0, _L_PATH[:, 1]) < 1.5, 0.3, np.inf)
     cfg = ControllerConfig(model=model)
-    free = mmnav.rollout(ReferencePath(_L_PATH, clearance=np.full(len(_L_PATH), np.inf)), ARTABAN, cfg)
-    near = mmnav.rollout(ReferencePath(_L_PATH, clearance=tight), ARTABAN, cfg)
+    free = mmnav.rollout(ReferencePath(_L_PATH, clearance=np.full(len(_L_PATH), np.inf)), ARTABAN, config=cfg)
+    near = mmnav.rollout(ReferencePath(_L_PATH, clearance=tight), ARTABAN, config=cfg)
     fixed = mmnav.rollout(ReferencePath(_L_PATH, clearance=tight), ARTABAN,
-                          dataclasses.replace(cfg, lookahead_min=None))
+                          config=dataclasses.replace(cfg, lookahead_min=None))
     assert free.reached and near.reached and fixed.reached
     # Unbounded clearance, or the feature off: the same trajectory.
     np.testing.assert_array_equal(free.position, fixed.position)

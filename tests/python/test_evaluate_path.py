@@ -50,7 +50,7 @@ def test_total_equals_heading_astar_cost(bumpy_graph, sx, sy, gx, gy, sh, gh, w_
     r = plan(g, (sx, sy, zs), (gx, gy, zg), start_heading=sh, goal_heading=gh, config=cfg)
     if not r.found:
         return
-    e = evaluate_path(g, r.path, r.headings, cfg, goal_heading=gh)
+    e = evaluate_path(g, r.path, r.headings, config=cfg, goal_heading=gh)
     assert e.total == pytest.approx(r.cost, rel=1e-9, abs=1e-12)
     assert e.base_cost == pytest.approx(r.cost_base, rel=1e-9, abs=1e-12)
     assert e.heading_cost == pytest.approx(r.cost_heading, rel=1e-9, abs=1e-12)
@@ -73,10 +73,10 @@ def test_ramp_slope_term_is_analytic():
     cfg = PlannerConfig(terrain_weight=1.0, uphill_bias=0.5)
     xs = 1.05 + 0.1 * np.arange(11)
     up = np.stack([xs, np.full(11, 1.05), 0.2 * xs], axis=1)
-    e = evaluate_path(g, up, np.zeros(11), cfg)
+    e = evaluate_path(g, up, np.zeros(11), config=cfg)
     s = math.sin(math.atan(0.2))
     assert e.slope_cost == pytest.approx(10 * s * 1.5, rel=1e-6)
-    d = evaluate_path(g, up[::-1], np.full(11, math.pi), cfg)
+    d = evaluate_path(g, up[::-1], np.full(11, math.pi), config=cfg)
     assert d.slope_cost == pytest.approx(10 * s * 0.5, rel=1e-6)
     assert e.collision_free and d.collision_free
 
@@ -106,4 +106,4 @@ def test_bad_input():
     with pytest.raises(ValueError, match="config"):
         evaluate_path(g, np.zeros((1, 3)), np.zeros(1), config="fast")
     with pytest.raises(ValueError, match="planner.heading_weight"):
-        evaluate_path(g, np.zeros((1, 3)), np.zeros(1), PlannerConfig(heading_weight=-1.0))
+        evaluate_path(g, np.zeros((1, 3)), np.zeros(1), config=PlannerConfig(heading_weight=-1.0))

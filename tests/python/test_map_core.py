@@ -154,9 +154,9 @@ def test_config_field_types_are_checked() -> None:
 def test_bad_robot_and_config_objects(scene: np.ndarray) -> None:
     with pytest.raises(ValueError, match=r"unknown built-in robot profile 'spot'"):
         build_map(scene, "spot")
-    with pytest.raises(ValueError, match=r"robot must be a RobotProfile"):
+    with pytest.raises(ValueError, match=r"robot must be an mmnav.RobotProfile"):
         build_map(scene, 3)  # type: ignore[arg-type]
-    with pytest.raises(ValueError, match=r"config must be a TraversabilityConfig"):
+    with pytest.raises(ValueError, match=r"config must be an mmnav.TraversabilityConfig"):
         build_map(scene, "artaban", {"voxel_size": 0.1})  # type: ignore[arg-type]
 
 

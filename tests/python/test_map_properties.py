@@ -302,14 +302,14 @@ AIRBORNE = dict(voxel_size=0, normal_radius=3, grid_resolution=1, slope_fit_radi
                 max_roughness=0.5)
 
 
-def isprs_error_rates(sample: str) -> dict[str, float]:
+def isprs_error_rates(sample: str, config: object = None) -> dict[str, float]:
     full = mmnav.load_cloud(DATA / "isprs_terrain" / f"{sample}-utm.pcd")
     ground = mmnav.load_cloud(DATA / "isprs_terrain" / f"{sample}-utm-ground.pcd")
     # The reference ground is a subset of the full cloud: match exact float32 coordinates.
     as_keys = lambda a: np.ascontiguousarray(a.astype(np.float32)).view(np.dtype((np.void, 12))).ravel()  # noqa: E731
     is_ground = np.isin(as_keys(full), as_keys(ground))
     assert np.isin(as_keys(ground), as_keys(full)).all()  # (the full cloud repeats a few points)
-    m = mmnav.build_map(full, GROUND_PROFILE, mmnav.TraversabilityConfig(**AIRBORNE))
+    m = mmnav.build_map(full, GROUND_PROFILE, config if config is not None else mmnav.TraversabilityConfig(**AIRBORNE))
     labels = labels_at(full, m, radius=3.0)
     matched = labels >= 0
     return {
@@ -344,13 +344,28 @@ def test_isprs_ground_segmentation_error_rates(sample: str, record_property) -> 
     assert rates["type_I"] + rates["type_II"] < 0.9, rates
 
 
-@pytest.mark.xfail(strict=True, reason="known gap: at 1 pt/m^2 the step check compares ground cells with neighbour "
-                                        "cells holding only vegetation/roof returns, rejecting much of the ground")
+@pytest.mark.parametrize("sample", ["samp11", "samp12"])
+def test_isprs_auto_settings_keep_the_ground(sample: str, record_property) -> None:
+    """``build_map(..., "auto")`` (settings from the measured spacing) on the
+    airborne samples: reference ground labelled obstacle (type I) at most
+    25 %, and still better than chance (type I + type II < 0.9).  The rules
+    were chosen on samp11; samp12 was never tuned on."""
+    rates = isprs_error_rates(sample, "auto")
+    for k, v in rates.items():
+        record_property(f"{sample}_auto_{k}", round(v, 4))
+    assert rates["unmatched"] < 0.02
+    assert rates["type_I"] <= 0.25, rates
+    assert rates["type_I"] + rates["type_II"] < 0.9, rates
+
+
+@pytest.mark.xfail(strict=True, reason="known gap: with 'auto', objects accepted as ground (type II) are 35 % "
+                                        "(samp11) and 57 % (samp12): at 1 pt/m^2 a 1 m cell of low vegetation or a "
+                                        "flat roof edge is indistinguishable from ground by slope and roughness")
 @pytest.mark.parametrize("sample", ["samp11", "samp12"])
 def test_isprs_usable_ground_filter(sample: str) -> None:
     """The target for a usable ground filter on these samples: both error
-    rates at most 25 %."""
-    rates = isprs_error_rates(sample)
+    rates at most 25 %, with the automatic settings."""
+    rates = isprs_error_rates(sample, "auto")
     assert rates["type_I"] <= 0.25 and rates["type_II"] <= 0.25, rates
 
 

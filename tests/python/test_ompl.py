@@ -182,15 +182,11 @@ def test_bad_input(door_graph):
 
 
 def test_turning_radius_that_cannot_be_derived():
-    class Profile:  # a profile-like object that skips RobotProfile's validation
-        def to_core(self):
-            c = robot(unicycle=True, omnidirectional=False).to_core()
-            c.max_yaw_rate = 0.0
-            return c
-
+    core = robot(unicycle=True, omnidirectional=False).to_core()  # the core struct skips RobotProfile's validation
+    core.max_yaw_rate = 0.0
     with pytest.raises(ValueError, match="robot.min_turning_radius"):
-        turning_radius(Profile())
-    assert turning_radius(Profile(), OmplConfig(turning_radius=0.7)) == pytest.approx(0.7)
+        turning_radius(core)
+    assert turning_radius(core, OmplConfig(turning_radius=0.7)) == pytest.approx(0.7)
 
 
 def test_multilevel_goal_on_the_deck_is_never_reached_from_below():

@@ -181,7 +181,7 @@ def test_stairs_plan_climbs_the_flight_and_switches_on_delta_z() -> None:
     assert np.all(np.abs(path[on_flight, 1] - s.extra["flight_y"]) < 0.8)  # on the flight, not beside it
     assert np.max(np.abs(np.diff(path[:, 2]))) <= ROBOT.max_step
     cfg = mmnav.ControllerConfig()
-    traj = mmnav.rollout(p, ROBOT, cfg, terrain=graph, goal_heading=s.goal_heading)
+    traj = mmnav.rollout(p, ROBOT, config=cfg, terrain=graph, goal_heading=s.goal_heading)
     assert traj.status == "goal_reached"
     dz_branch = (np.abs(traj.z_disp) >= cfg.delta_z) & (np.abs(traj.delta_psi) < cfg.delta_psi)
     assert dz_branch.any()

@@ -91,7 +91,7 @@ def test_curved_path_cross_track_bound(lookahead):
     plan = SimpleNamespace(path=path, headings=headings, found=True, status="found")
     cfg = ControllerConfig(lookahead_distance=lookahead)
     dt = 0.02
-    tr = rollout(plan, ARTABAN, cfg, dt=dt)
+    tr = rollout(plan, ARTABAN, config=cfg, dt=dt)
     assert tr.reached
     u, kw, ld = ARTABAN.max_speed, cfg.k_omega, lookahead
     zeta = 0.5 * math.sqrt(kw * ld / u)
@@ -127,7 +127,7 @@ def test_stops_at_the_goal_and_turns_to_the_goal_heading():
     cfg = ControllerConfig()
     for robot in (ARTABAN, DIFF_DRIVE, X3):
         p = path + [0, 0, 1.0] if robot.aerial else path
-        tr = rollout(p, robot, cfg, goal_heading=-2.5)
+        tr = rollout(p, robot, config=cfg, goal_heading=-2.5)
         assert tr.reached, robot.name
         assert np.linalg.norm(tr.position[-1] - p[-1]) < cfg.goal_tolerance
         assert abs(math.remainder(tr.yaw[-1] + 2.5, 2 * math.pi)) < cfg.goal_heading_tolerance
@@ -183,7 +183,7 @@ def test_logged_switches_match_eq18_recomputed():
     non-goal row's model must be the one Eq. 18 gives for its logged Δψ and z_disp."""
     path = SWITCHY
     cfg = ControllerConfig(hysteresis=0.0)
-    tr = rollout(path, ARTABAN, cfg, initial_state=RobotState(position=[0, -1.0, 0], yaw=-1.0))
+    tr = rollout(path, ARTABAN, config=cfg, initial_state=RobotState(position=[0, -1.0, 0], yaw=-1.0))
     assert tr.reached
     rows = ~tr.goal_phase
     expected = np.where((np.abs(tr.delta_psi) < cfg.delta_psi) & (np.abs(tr.z_disp) < cfg.delta_z),
@@ -202,7 +202,7 @@ def test_default_hysteresis_decisions_match_the_rule_recomputed():
     below (1 - h) times the thresholds -- and compare with every logged non-goal decision."""
     cfg = ControllerConfig()
     assert cfg.hysteresis == 0.2
-    tr = rollout(SWITCHY, ARTABAN, cfg, initial_state=RobotState(position=[0, -1.0, 0], yaw=-1.0))
+    tr = rollout(SWITCHY, ARTABAN, config=cfg, initial_state=RobotState(position=[0, -1.0, 0], yaw=-1.0))
     assert tr.reached and tr.switches >= 2
     prev = None
     for k in np.flatnonzero(~tr.goal_phase):
@@ -215,9 +215,9 @@ def test_default_hysteresis_decisions_match_the_rule_recomputed():
 
 def test_hysteresis_reduces_switching():
     path = np.array([[0, 0, 0], [4, 0, 0], [4, 3, 0], [6, 3, 0], [6, 0, 0], [9, 0, 0]], float)
-    plain = rollout(path, ARTABAN, ControllerConfig(hysteresis=0.0))
-    default = rollout(path, ARTABAN, ControllerConfig())
-    guarded = rollout(path, ARTABAN, ControllerConfig(hysteresis=0.5, min_dwell_time=0.5))
+    plain = rollout(path, ARTABAN, config=ControllerConfig(hysteresis=0.0))
+    default = rollout(path, ARTABAN, config=ControllerConfig())
+    guarded = rollout(path, ARTABAN, config=ControllerConfig(hysteresis=0.5, min_dwell_time=0.5))
     assert plain.reached and default.reached and guarded.reached
     assert guarded.switches <= default.switches < plain.switches / 2  # pure Eq. 18 chatters at corners
     # dwell: no two switches closer than 0.5 s
@@ -265,7 +265,7 @@ def test_random_paths_end_in_a_status_within_limits(pts, robot, h):
     the models it has."""
     path = np.array(pts, dtype=np.float64)
     cfg = ControllerConfig(hysteresis=h)
-    tr = rollout(path, robot, cfg)
+    tr = rollout(path, robot, config=cfg)
     assert tr.status in ("goal_reached", "timeout")
     assert tr.reached  # every polyline here is reachable well within the default time limit
     assert np.all(np.diff(tr.progress) >= 0.0)

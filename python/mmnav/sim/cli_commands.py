@@ -17,11 +17,9 @@ QUICK_LIDAR = {"num_azimuth": 360, "num_ground_beams": 64, "num_upper_beams": 24
 
 
 def _robot(name: str) -> Any:
-    import mmnav
+    from ..robot import as_robot
 
-    if os.path.splitext(name)[1] in (".yaml", ".yml"):
-        return mmnav.RobotProfile.from_yaml(name)
-    return mmnav.RobotProfile.builtin(name)
+    return as_robot(name)
 
 
 def _config(quick: bool) -> Any:
@@ -61,7 +59,7 @@ def _simulate(scene: str, robot: Any, planner: str, controller: str, seed: int, 
             save_map_png = None
         if save_map_png is not None:
             written.append(str(save_map_png(result.tmap, os.path.join(out, "map.png"), color="slope",
-                                            robot=harness._profile(robot),
+                                            robot=_robot(robot),
                                             title=f"{scene} (seed {seed}): map from the simulated LiDAR")))
     _print_summary(result, written, time.perf_counter() - t0)
     return 0 if result.success else 1
@@ -103,51 +101,48 @@ def cmd_sim(args: argparse.Namespace) -> int:
     scene_robot = scenes.make_scene(args.scene, args.seed).robot  # ValueError naming a bad scene or seed
     robot = args.robot if args.robot is not None else scene_robot
     out = args.out or os.path.join("out", "sim", f"{args.scene}_{args.planner}_{args.controller}_s{args.seed}")
-    return _simulate(args.scene, _robot(robot) if isinstance(robot, str) else robot, args.planner, args.controller,
+    return _simulate(args.scene, _robot(robot), args.planner, args.controller,
                      args.seed, out, args.quick, not args.no_progress, figures=not args.no_figures)
 
 
-def cmd_plan(args: argparse.Namespace) -> int:
+def _plan_on_cloud(args: argparse.Namespace, bar: Any) -> tuple[Any, Any, Any, Any, Any]:
+    """Load, map, graph and plan for ``mmnav plan``: (robot, settings, map, graph, plan)."""
     import numpy as np
 
     import mmnav
 
-    from . import figures, harness
-    from .progress import ProgressBar
+    from .. import settings
 
-    bar = ProgressBar(enabled=not args.no_progress)
     robot = _robot(args.robot)
+    chosen = settings.from_args(args)
     bar(0.0, "load")
-    cloud = mmnav.load_cloud(args.cloud)
+    cloud = mmnav.load_cloud(args.cloud, **_bag_options(args))
     bar(0.1, "map")
-    tmap = harness._api("build_map")(cloud, robot)
+    tmap = mmnav.build_map(cloud, robot, chosen.map_config(cloud, robot))
     bar(0.5, "graph")
-    graph = harness._api("build_graph")(tmap, robot)
+    graph = mmnav.build_graph(tmap, robot, chosen.config("graph"))
     bar(0.8, "plan")
-    start_h = None if args.start_heading is None else float(args.start_heading)
-    goal_h = None if args.goal_heading is None else float(args.goal_heading)
-    plan = harness._api("plan")(graph, np.array(args.start, dtype=np.float64), np.array(args.goal, dtype=np.float64),
-                                start_heading=start_h, goal_heading=goal_h, algorithm=args.planner)
-    if not plan.found:
-        bar(1.0, "no path")
-        print(f"no path: status {plan.status}: {plan.message}", file=sys.stderr)
-        return 2
-    bar(0.9, "trajectory")
-    ccfg = harness._api("ControllerConfig")(model=args.controller)
-    traj = harness._api("rollout")(plan, robot, ccfg, dt=0.02, terrain=None if robot.aerial else graph,
-                                   goal_heading=goal_h)
-    out = args.output
-    os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
-    path = np.asarray(plan.path)
-    headings = np.asarray(plan.headings) if getattr(plan, "headings", None) is not None \
-        else np.full(len(path), np.nan)
-    np.savetxt(out, np.column_stack([path, headings]), delimiter=",", header="x_m,y_m,z_m,heading_rad",
-               comments="", fmt="%.6f")
-    stem = os.path.splitext(out)[0]
-    traj.to_csv(stem + "_trajectory.csv")
-    fig_path = args.figure or stem + ".png"
+    pcfg = chosen.config("planner")
+    config = mmnav.OmplConfig(planner=pcfg) if args.planner.startswith("ompl:") else pcfg
+    plan = mmnav.plan(graph, np.array(args.start, dtype=np.float64), np.array(args.goal, dtype=np.float64),
+                      start_heading=args.start_heading, goal_heading=args.goal_heading, algorithm=args.planner,
+                      config=config)
+    return robot, chosen, tmap, graph, plan
+
+
+def _bag_options(args: argparse.Namespace) -> dict[str, Any]:
+    """``load_cloud``'s bag options, passed only when given (other formats refuse them)."""
+    return {k: v for k, v in (("topic", args.topic), ("index", args.index)) if v is not None}
+
+
+def _plan_figure(args: argparse.Namespace, robot: Any, tmap: Any, plan: Any, traj: Any, fig_path: str,
+                 controller: str) -> None:
+    import numpy as np
+
+    from . import figures, harness
+
     result = harness.SimResult(scene=os.path.basename(args.cloud), robot=robot.name, planner=args.planner,
-                               controller=args.controller, seed=0, status=str(plan.status), success=True,
+                               controller=controller, seed=0, status=str(plan.status), success=True,
                                time_to_goal=math.nan, path_length=0.0, travelled_length=0.0, goal_error=math.nan,
                                position_rmse=np.full(3, np.nan), orientation_rmse=np.full(3, np.nan),
                                mode_switches=0, energy=0.0, min_clearance=math.nan, contact_time=0.0,
@@ -161,8 +156,40 @@ def cmd_plan(args: argparse.Namespace) -> int:
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, borderaxespad=0.0)
     fig.tight_layout()
     fig.savefig(fig_path, dpi=110)
+
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    import numpy as np
+
+    import mmnav
+
+    from .progress import ProgressBar
+
+    bar = ProgressBar(enabled=not args.no_progress)
+    robot, chosen, tmap, graph, plan = _plan_on_cloud(args, bar)
+    if not plan.found:
+        bar(1.0, "no path")
+        print(f"no path: status {plan.status}: {plan.message}", file=sys.stderr)
+        return 2
+    bar(0.9, "trajectory")
+    ccfg = chosen.config("controller")
+    if args.controller is not None:
+        ccfg = dataclasses.replace(ccfg, model=args.controller)
+    traj = mmnav.rollout(plan, robot, config=ccfg, dt=0.02, terrain=None if robot.aerial else graph,
+                         goal_heading=args.goal_heading)
+    out = args.output
+    os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
+    path = np.asarray(plan.path)
+    np.savetxt(out, np.column_stack([path, np.asarray(plan.headings)]), delimiter=",",
+               header="x_m,y_m,z_m,heading_rad", comments="", fmt="%.6f")
+    stem = os.path.splitext(out)[0]
+    traj.to_csv(stem + "_trajectory.csv")
+    fig_path = args.figure or stem + ".png"
+    _plan_figure(args, robot, tmap, plan, traj, fig_path, ccfg.model)
     bar(1.0, "done")
-    print(f"path: {len(path)} points, {float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1))):.2f} m -> "
+    print(f"path: {len(path)} points, {plan.length:.2f} m -> "
           f"{out}; trajectory {traj.duration:.2f} s -> {stem}_trajectory.csv; picture -> {fig_path}")
     return 0
 
@@ -259,14 +286,23 @@ def add_sim_arguments(p: argparse.ArgumentParser) -> None:
 def add_plan_arguments(p: argparse.ArgumentParser) -> None:
     from . import harness
 
-    p.add_argument("cloud", help="point cloud file [m]: .pcd, .ply, .npy, .xyz, .txt or .csv")
+    from .. import settings
+
+    p.add_argument("cloud", help="point cloud [m]: .pcd, .ply, .npy, .xyz, .txt, .csv, .las, .laz, a ROS bag "
+                   "(.bag, .mcap or a ROS 2 bag folder)")
+    p.add_argument("--topic", default=None, help="bag topic of sensor_msgs/PointCloud2 (default: the only one)")
+    p.add_argument("--index", type=int, default=None,
+                   help="bag: take only this message of the topic (negative counts from the end; "
+                   "default: merge all of them, which must share one frame)")
     p.add_argument("--start", nargs=3, type=float, required=True, metavar=("X", "Y", "Z"), help="start [m]")
     p.add_argument("--goal", nargs=3, type=float, required=True, metavar=("X", "Y", "Z"), help="goal [m]")
     p.add_argument("--start-heading", type=float, default=None, help="start heading [rad] in (-pi, pi]")
     p.add_argument("--goal-heading", type=float, default=None, help="goal heading [rad] in (-pi, pi]")
     p.add_argument("--robot", default="artaban", help="built-in profile name or YAML profile path")
     p.add_argument("--planner", choices=harness.PLANNERS, default="heading_astar", help="search")
-    p.add_argument("--controller", choices=harness.CONTROLLERS, default="multi", help="model for the trajectory")
+    p.add_argument("--controller", choices=harness.CONTROLLERS, default=None,
+                   help="model for the trajectory (default: controller.model of the settings, multi)")
+    settings.add_arguments(p)
     p.add_argument("-o", "--output", default="path.csv", help="path CSV (default path.csv)")
     p.add_argument("--figure", default=None, help="picture path (default <output stem>.png)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

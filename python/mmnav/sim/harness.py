@@ -28,6 +28,9 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from .. import ControllerConfig, MultiModelPurePursuit, ReferencePath, RobotState, build_graph, build_map, rollout
+from ..planning import plan as plan_query
+from ..robot import as_robot
 from . import lidar as lidar_mod
 from . import robots as robots_mod
 from . import scenes as scenes_mod
@@ -143,35 +146,6 @@ class SimResult:
         }
 
 
-def _profile(robot: Any):  # noqa: ANN202
-    import mmnav
-
-    if isinstance(robot, mmnav.RobotProfile):
-        return robot
-    if isinstance(robot, str):
-        return mmnav.RobotProfile.builtin(robot)
-    raise ValueError(f"robot must be a profile name {mmnav.RobotProfile.builtin_names()} or an "
-                     f"mmnav.RobotProfile, got {robot!r}")
-
-
-def _api(name: str) -> Any:
-    """``mmnav.<name>`` (the controller's names also from their modules)."""
-    import importlib
-
-    import mmnav
-
-    fn = getattr(mmnav, name, None)
-    for mod in ("controller", "trajectory"):
-        if fn is None:
-            try:
-                fn = getattr(importlib.import_module(f"mmnav.{mod}"), name, None)
-            except ImportError:
-                pass
-    if fn is None:
-        raise RuntimeError(f"mmnav.{name} is not available in this build; the closed loop needs the full pipeline")
-    return fn
-
-
 class _ContactMonitor:
     """Contacts and clearance between the robot's collision geoms and the
     scene's obstacle geoms, from MuJoCo's collision and distance queries."""
@@ -239,9 +213,9 @@ def _controller_config(cfg: SimConfig, controller: str) -> Any:
     if cfg.controller_config is not None:
         base = cfg.controller_config
     elif cfg.lookahead_distance is not None:
-        base = _api("ControllerConfig")(lookahead_distance=cfg.lookahead_distance)
+        base = ControllerConfig(lookahead_distance=cfg.lookahead_distance)
     else:
-        base = _api("ControllerConfig")()
+        base = ControllerConfig()
     return dataclasses.replace(base, model=controller)
 
 
@@ -254,9 +228,9 @@ def closed_loop(scene: scenes_mod.Scene, profile: Any, path: Any, *, controller:
     wall time, goal time)."""
     cfg = config or SimConfig()
     cfg.validate()
-    ctrl = _api("MultiModelPurePursuit")(profile, _controller_config(cfg, controller))
-    ref_path = _api("ReferencePath").from_any(path, goal_heading=scene.goal_heading)
-    robot_state = _api("RobotState")
+    ctrl = MultiModelPurePursuit(profile, _controller_config(cfg, controller))
+    ref_path = ReferencePath.from_any(path, goal_heading=scene.goal_heading)
+    robot_state = RobotState
     robot = robots_mod.make_robot(profile)
     model, data = robots_mod.build_world(scene, robot)
     offset = np.array([0.0, 0.0, getattr(getattr(robot, "cfg", None), "stand_height", 0.0) if not profile.aerial
@@ -382,7 +356,7 @@ def prepare(scene: str | scenes_mod.Scene, robot: Any = None, *, seed: int = 0, 
     cfg = config or SimConfig()
     cfg.validate()
     sc = scenes_mod.make_scene(scene, seed) if isinstance(scene, str) else scene
-    profile = _profile(robot if robot is not None else sc.robot)
+    profile = as_robot(robot if robot is not None else sc.robot)
     report = progress or (lambda stage, frac: None)
     times: dict[str, float] = {}
     t = time.perf_counter()
@@ -392,11 +366,11 @@ def prepare(scene: str | scenes_mod.Scene, robot: Any = None, *, seed: int = 0, 
     t1 = time.perf_counter()
     times["lidar"] = t1 - t
     report("map", 0.1)
-    tmap = _api("build_map")(cloud, profile, cfg.map_config)
+    tmap = build_map(cloud, profile, cfg.map_config)
     t2 = time.perf_counter()
     times["map"] = t2 - t1
     report("graph", 0.2)
-    graph = _api("build_graph")(tmap, profile, cfg.graph_config)
+    graph = build_graph(tmap, profile, cfg.graph_config)
     times["graph"] = time.perf_counter() - t2
     return Prepared(scene=sc, profile=profile, seed=seed, cloud=cloud, tmap=tmap, graph=graph, stage_times=times)
 
@@ -449,7 +423,7 @@ def run_prepared(prep: Prepared, *, planner: str = "heading_astar", controller: 
                                    "algorithm": planner}
     if cfg.planner_config is not None:
         plan_kwargs["config"] = cfg.planner_config
-    plan = _api("plan")(graph, np.asarray(sc.start, dtype=np.float64), np.asarray(sc.goal, dtype=np.float64),
+    plan = plan_query(graph, np.asarray(sc.start, dtype=np.float64), np.asarray(sc.goal, dtype=np.float64),
                         **plan_kwargs)
     t = tick("plan", t)
     base = dict(scene=sc.name, robot=profile.name, planner=planner, controller=controller, seed=prep.seed,
@@ -462,7 +436,7 @@ def run_prepared(prep: Prepared, *, planner: str = "heading_astar", controller: 
                          energy=0.0, min_clearance=math.nan, contact_time=0.0, stage_times=times, sim_time=0.0,
                          real_time_factor=math.nan, **base)
     report("reference", 0.35)
-    reference = _api("rollout")(plan, profile, _controller_config(cfg, controller), dt=1.0 / cfg.control_rate,
+    reference = rollout(plan, profile, config=_controller_config(cfg, controller), dt=1.0 / cfg.control_rate,
                                 terrain=None if profile.aerial else graph, goal_heading=sc.goal_heading)
     t = tick("reference", t)
     report("simulate", 0.4)

@@ -114,7 +114,7 @@ def _metrics(graph: Any, r: Any, cfg: PlannerConfig, goal_heading: float | None)
     if not r.found:
         return {"cost": math.nan, "length": math.nan, "total_turning": math.nan, "min_clearance": math.nan,
                 "collision_free": ""}
-    e = evaluate_path(graph, r.path, r.headings, cfg, goal_heading=goal_heading)
+    e = evaluate_path(graph, r.path, r.headings, config=cfg, goal_heading=goal_heading)
     return {"cost": e.total, "length": e.length, "total_turning": e.total_turning, "min_clearance": e.min_clearance,
             "collision_free": e.collision_free}
 
