@@ -141,6 +141,12 @@ def _load_with_pcl(path: str) -> np.ndarray:
     return np.ascontiguousarray(pts, dtype=np.float64)
 
 
+def _as_float64(arr: np.ndarray) -> np.ndarray:
+    """C-contiguous float64 copy; a float32 signalling NaN becomes a quiet NaN without a RuntimeWarning."""
+    with np.errstate(invalid="ignore"):
+        return np.ascontiguousarray(arr, dtype=np.float64)
+
+
 def _load_npy(path: str) -> np.ndarray:
     try:
         arr = np.load(path, allow_pickle=False)
@@ -159,12 +165,12 @@ def _load_npy(path: str) -> np.ndarray:
         cols = [arr[n] for n in ("x", "y", "z")]
         if arr.ndim != 1 or any(c.ndim != 1 or c.dtype.kind not in "iuf" for c in cols):
             raise _fail(path, "structured array fields x, y, z must be numeric scalars in a 1-D array")
-        return np.ascontiguousarray(np.stack(cols, axis=1), dtype=np.float64)
+        return _as_float64(np.stack(cols, axis=1))
     if arr.dtype.kind not in "iuf":
         raise _fail(path, f"array dtype must be integer or float, got {arr.dtype}")
     if arr.ndim != 2 or arr.shape[1] < 3:
         raise _fail(path, f"array shape must be (N, 3) or (N, >=3), got {arr.shape}")
-    return np.ascontiguousarray(arr[:, :3], dtype=np.float64)
+    return _as_float64(arr[:, :3])
 
 
 def _parse_row(tokens: list[str]) -> list[float] | None:
@@ -253,6 +259,14 @@ def _quiet_logger(name: str) -> Iterator[None]:
         logger.disabled = was
 
 
+def _library_failure(path: str, what: str, exc: BaseException) -> ValueError:
+    """The ValueError for an exception that a reading library raised on the file."""
+    if isinstance(exc, MemoryError):
+        return _fail(path, f"is not a readable {what} (MemoryError: a length in it asks for more memory than "
+                           f"is free: a corrupt file, or one too large for this machine)")
+    return _fail(path, f"is not a readable {what} ({type(exc).__name__}: {exc})")
+
+
 def _rosbags_reader(path: str) -> Any:
     """``rosbags.highlevel.AnyReader``, or a ValueError saying what to install."""
     try:
@@ -286,10 +300,8 @@ def _load_bag(path: str, kind: str, topic: Optional[str], index: Optional[int]) 
             clouds = _topic_clouds(path, reader, name, conns, index)
     except _CloudFileError:
         raise
-    except MemoryError:
-        raise
     except Exception as exc:  # rosbags' reader errors, apsw/sqlite errors on a damaged database
-        raise _fail(path, f"is not a readable ROS bag ({type(exc).__name__}: {exc})") from None
+        raise _library_failure(path, "ROS bag", exc) from None
     frames = sorted({frame for frame, _ in clouds})
     if len(frames) > 1:
         raise _fail(path, f"the {len(clouds)} messages on topic '{name}' are in different frames {frames}; "
@@ -399,8 +411,9 @@ def _pointcloud2_xyz(path: str, msg: Any, where: str) -> np.ndarray:
     points = np.ndarray((height, width), dtype=dtype, buffer=np.ascontiguousarray(data).view(np.uint8),
                         strides=(row if height > 1 else need, step))
     out = np.empty((height, width, 3), dtype=np.float64)
-    for j, c in enumerate("xyz"):
-        out[:, :, j] = points[c]
+    with np.errstate(invalid="ignore"):  # a float32 signalling NaN becomes a quiet NaN, silently
+        for j, c in enumerate("xyz"):
+            out[:, :, j] = points[c]
     return out.reshape(-1, 3)
 
 
@@ -426,20 +439,27 @@ def _load_las(path: str) -> np.ndarray:
     laspy = _laspy(path)
     _check_las_header(path)
     xyz_only = laspy.DecompressionSelection.base().decompress_z()  # point formats 6-10: skip other layers
+    # lazrs' sequential decompressor: on corrupt chunks its parallel one panicked where this one fails cleanly
+    backend = laspy.LazBackend.Lazrs
     try:
-        with _quiet_logger("laspy"), laspy.open(path, read_evlrs=False, decompression_selection=xyz_only) as reader:
+        with _quiet_logger("laspy"), laspy.open(path, read_evlrs=False, decompression_selection=xyz_only,
+                                                laz_backend=backend) as reader:
             header = reader.header
             if header.are_points_compressed:
+                if not backend.is_available():
+                    raise _fail(path, "reading LAZ needs the 'lazrs' package: pip install 'laspy[lazrs]'")
                 blocks = [_las_xyz(header, pts) for pts in reader.chunk_iterator(_LAZ_BLOCK)]
             else:
                 _check_las_size(path, header)
                 blocks = [_las_xyz(header, reader.read_points(-1))]
     except _CloudFileError:
         raise
-    except MemoryError:
-        raise
     except Exception as exc:  # laspy's header errors, lazrs' decompression errors
-        raise _fail(path, f"is not a readable LAS/LAZ file ({type(exc).__name__}: {exc})") from None
+        raise _library_failure(path, "LAS/LAZ file", exc) from None
+    except BaseException as exc:  # a Rust panic in lazrs is pyo3's PanicException, a BaseException
+        if type(exc).__name__ != "PanicException":
+            raise
+        raise _library_failure(path, "LAS/LAZ file", exc) from None
     n = sum(len(b) for b in blocks)
     if n != header.point_count:
         raise _fail(path, f"holds {n} of the {header.point_count} points its header announces")
@@ -474,6 +494,33 @@ def _check_las_header(path: str) -> None:
     if n_vlrs * _LAS_VLR_HEADER > data_offset - header_size:
         raise _fail(path, f"header is corrupt: {n_vlrs} VLRs do not fit in the "
                           f"{data_offset - header_size} bytes between the header and the point data")
+    point_format, point_size = struct.unpack_from("<BH", head, 104)
+    if point_format & 0x80:  # the LASzip convention marks compressed point data in the format id
+        _check_laz_chunk_table(path, data_offset, max(point_size, 1), size)
+
+
+def _check_laz_chunk_table(path: str, data_offset: int, point_size: int, size: int) -> None:
+    """lazrs reserves memory for the chunk table's chunk count before reading the chunks (and
+    aborts the process if that fails); every chunk starts with one raw point record, so the
+    count cannot exceed the compressed bytes over the point size."""
+    with open(path, "rb") as f:
+        f.seek(data_offset)
+        raw = f.read(8)
+        table = struct.unpack("<q", raw)[0] if len(raw) == 8 else -1
+        if table <= data_offset and size >= 8:  # the writer could not seek back: the offset is at the end
+            f.seek(size - 8)
+            table = struct.unpack("<q", f.read(8))[0]
+        if table <= data_offset:
+            return  # no chunk table: lazrs reads the chunks in sequence
+        if table + 8 > size:
+            raise _fail(path, f"is truncated: the LAZ chunk table at byte {table} lies beyond the end "
+                              f"of the file ({size} bytes)")
+        f.seek(table + 4)
+        chunks = struct.unpack("<I", f.read(4))[0]
+    most = (table - data_offset - 8) // point_size
+    if chunks > most:
+        raise _fail(path, f"LAZ chunk table is corrupt: {chunks} chunks cannot fit in the "
+                          f"{table - data_offset - 8} bytes of compressed points")
 
 
 def _check_las_size(path: str, header: Any) -> None:

@@ -1,6 +1,7 @@
 """load_cloud on LAS and LAZ files written here with laspy: coordinates are
 the scaled integers X * scale + offset in float64, exact at UTM offsets.
-Last, a PCD/PLY header with non-UTF-8 bytes (a ValueError, not UnicodeDecodeError)."""
+Last, edge cases of the other formats: a PCD/PLY header with non-UTF-8 bytes (a ValueError,
+not UnicodeDecodeError) and float32 signalling NaNs in .npy (NaN, without a RuntimeWarning)."""
 
 from __future__ import annotations
 
@@ -147,7 +148,45 @@ def test_vlr_count_beyond_the_header_is_refused(tmp_path: Path) -> None:
         mmnav.load_cloud(p)
 
 
-# ---------------------------------------------------------------- the PCL readers' messages
+@needs_laspy
+def test_corrupt_laz_chunk_table_is_refused_before_lazrs_reads_it(tmp_path: Path, capfd) -> None:
+    """lazrs reserves the chunk table's chunk count up front and aborts the process when that fails."""
+    p = tmp_path / "c.laz"
+    _write_las(p, n=3000)
+    raw = bytearray(p.read_bytes())
+    data = int.from_bytes(raw[96:100], "little")
+    table = int.from_bytes(raw[data:data + 8], "little")
+    capfd.readouterr()
+    huge = bytearray(raw)
+    huge[table + 4:table + 8] = (2**32 - 1).to_bytes(4, "little")
+    p.write_bytes(bytes(huge))
+    with pytest.raises(ValueError, match=r"c\.laz': LAZ chunk table is corrupt: 4294967295 chunks cannot fit"):
+        mmnav.load_cloud(p)
+    beyond = bytearray(raw)
+    beyond[data:data + 8] = (len(raw) + 100).to_bytes(8, "little")
+    p.write_bytes(bytes(beyond))
+    with pytest.raises(ValueError, match=rf"c\.laz': is truncated: the LAZ chunk table at byte {len(raw) + 100}"):
+        mmnav.load_cloud(p)
+    assert capfd.readouterr() == ("", "")
+
+
+@needs_laspy
+def test_library_exceptions_become_value_errors(tmp_path: Path, monkeypatch) -> None:
+    """A MemoryError (a corrupt length) and a Rust panic in lazrs (pyo3's PanicException, a
+    BaseException) come back as the ValueError naming the file."""
+    p = tmp_path / "m.laz"
+    _write_las(p, n=10)
+    panic = type("PanicException", (BaseException,), {})
+    for exc, match in ((MemoryError(), r"MemoryError: a length in it asks for more memory"),
+                       (panic("capacity overflow"), r"PanicException: capacity overflow")):
+        def boom(*args, exc=exc, **kwargs):
+            raise exc
+        monkeypatch.setattr(laspy, "open", boom)
+        with pytest.raises(ValueError, match=rf"m\.laz': is not a readable LAS/LAZ file \({match}"):
+            mmnav.load_cloud(p)
+
+
+# ---------------------------------------------------------------- other formats: edge cases found here
 
 
 def test_non_utf8_header_bytes_give_a_value_error(tmp_path: Path) -> None:
@@ -164,3 +203,17 @@ def test_non_utf8_header_bytes_give_a_value_error(tmp_path: Path) -> None:
         p.write_bytes(data)
         with pytest.raises(ValueError, match=rf"^cloud file '{p}': {match}"):
             mmnav.load_cloud(p)
+
+
+def test_float32_signalling_nan_in_npy_loads_as_nan_silently(tmp_path: Path, capfd) -> None:
+    pts = np.array([[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]], dtype=np.float32)
+    pts.view(np.uint32)[1, 2] = 0x7F800001  # signalling NaN
+    p = tmp_path / "s.npy"
+    np.save(p, pts)
+    got = mmnav.load_cloud(p)  # filterwarnings=error: a RuntimeWarning would fail here
+    assert got[0].tolist() == [1.0, 2.0, 3.0] and got[1, :2].tolist() == [4.0, 5.0] and np.isnan(got[1, 2])
+    rec = np.zeros(2, dtype=[("x", "<f4"), ("y", "<f4"), ("z", "<f4")])
+    rec["z"].view(np.uint32)[0] = 0x7F800001
+    np.save(p, rec)
+    assert np.isnan(mmnav.load_cloud(p)[0, 2])
+    assert capfd.readouterr() == ("", "")

@@ -15,6 +15,7 @@ import pytest
 import mmnav
 
 rosbags = pytest.importorskip("rosbags")
+import rosbags.highlevel  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402
 from rosbags.rosbag1 import Writer as Writer1  # noqa: E402
 from rosbags.rosbag2 import StoragePlugin, Writer as Writer2  # noqa: E402
@@ -146,6 +147,18 @@ def test_organised_cloud_with_row_padding_and_nans(tmp_path: Path) -> None:
     want = _as32(grid)
     np.testing.assert_array_equal(got, want)  # NaN compares equal in the same places
     assert np.isnan(got).any(axis=1).sum() == 1 + 7
+
+
+def test_float32_signalling_nan_becomes_nan_silently(tmp_path: Path, capfd) -> None:
+    msg = _pointcloud2(ROS2, _points(3, 9))
+    data = msg.data.copy()
+    data[16 + 4:16 + 8] = np.frombuffer((0x7F800001).to_bytes(4, "little"), np.uint8)  # point 1's y
+    msg.data = data
+    bag = _write_bag(tmp_path, "mcap_file", {"/p": (PC2, [msg])})
+    capfd.readouterr()
+    got = mmnav.load_cloud(bag)  # filterwarnings=error: a RuntimeWarning would fail here
+    assert np.isnan(got[1, 1]) and np.isfinite(np.delete(got.reshape(-1), 4)).all()
+    assert capfd.readouterr() == ("", "")
 
 
 def test_empty_message_gives_no_points(tmp_path: Path) -> None:
@@ -326,6 +339,18 @@ def test_good_and_bad_reads_print_nothing(tmp_path: Path, capfd) -> None:
         with pytest.raises(ValueError):
             mmnav.load_cloud(bag, **kw)
     assert capfd.readouterr() == ("", "")
+
+
+def test_memory_error_from_rosbags_is_a_value_error(tmp_path: Path, monkeypatch) -> None:
+    """A corrupt record length makes rosbags ask for terabytes: a MemoryError, reported as a bad file."""
+    bag = _write_bag(tmp_path, "mcap_file", {"/p": (PC2, _three_scans(ROS2)[1])})
+
+    def boom(*args, **kwargs):
+        raise MemoryError
+
+    monkeypatch.setattr(rosbags.highlevel, "AnyReader", boom)
+    with pytest.raises(ValueError, match=r"run\.mcap': is not a readable ROS bag \(MemoryError: a length in it"):
+        mmnav.load_cloud(bag)
 
 
 def test_without_rosbags_installed_says_what_to_install(tmp_path: Path, monkeypatch) -> None:
