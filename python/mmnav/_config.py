@@ -18,6 +18,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import typing
 from typing import Any, Mapping, TypeVar
 
 import numpy as np
@@ -60,9 +61,10 @@ def check_field_types(obj: Any, prefix: str) -> None:
     Fields of other annotated types are left to the class.  Raises
     ``ValueError`` naming ``prefix.field`` and the value.
     """
+    kinds = field_kinds(type(obj))
     for f in dataclasses.fields(obj):
         v = getattr(obj, f.name)
-        kind = f.type if isinstance(f.type, str) else getattr(f.type, "__name__", "")
+        kind = kinds[f.name]
         if kind == "str":
             if not isinstance(v, str):
                 raise ValueError(f"{prefix}.{f.name} must be a string, got {v!r}")
@@ -79,6 +81,23 @@ def check_field_types(obj: Any, prefix: str) -> None:
                 setattr(obj, f.name, int(v))
             else:
                 setattr(obj, f.name, float(v))
+
+
+def field_kinds(cls: type) -> dict[str, str]:
+    """Field name -> ``"str"``, ``"bool"``, ``"int"``, ``"float"`` or ``""`` (other) of dataclass ``cls``.
+
+    A ``Literal`` of strings (a mode name) counts as ``"str"``; its allowed
+    values are checked by the config's ``validate()``.
+    """
+    hints = typing.get_type_hints(cls)
+    out = {}
+    for f in dataclasses.fields(cls):
+        hint = hints.get(f.name)
+        if typing.get_origin(hint) is typing.Literal and all(isinstance(a, str) for a in typing.get_args(hint)):
+            out[f.name] = "str"
+        else:
+            out[f.name] = hint.__name__ if hint in (str, bool, int, float) else ""
+    return out
 
 
 def coerce_config(config: Any, cls: type[T], what: str = "config") -> T:

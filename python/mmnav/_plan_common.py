@@ -26,6 +26,8 @@ STATUSES = ("found", "no_path", "start_invalid", "goal_invalid", "limit")
 Status = Literal["found", "no_path", "start_invalid", "goal_invalid", "limit"]
 #: Goal heading modes of :attr:`PlannerConfig.goal_heading_mode`.
 GoalHeadingMode = Literal["soft", "hard", "ignore"]
+#: Distance terms of the heuristic (Eq. 7): lattice (octile) or straight-line distance.
+DistanceHeuristic = Literal["grid", "euclidean"]
 R = TypeVar("R", bound="PlanResult")
 
 
@@ -52,10 +54,10 @@ class PlannerConfig(ConfigMixin):
     terrain_weight: float = core_default(_P, "terrain_weight")  # w_slope of Eq. 5
     uphill_bias: float = core_default(_P, "uphill_bias")  # beta in [0, 1]
     goal_heading_weight: float = core_default(_P, "goal_heading_weight")  # w_goal [cost/rad]
-    goal_heading_mode: str = core_default(_P, "goal_heading_mode")  # "soft" | "hard" | "ignore"
+    goal_heading_mode: GoalHeadingMode = core_default(_P, "goal_heading_mode")
     goal_heading_tolerance: float = core_default(_P, "goal_heading_tolerance")  # [rad] for "hard"
     goal_turn_in_place: bool = core_default(_P, "goal_turn_in_place")
-    distance_heuristic: str = core_default(_P, "distance_heuristic")  # "grid" | "euclidean"
+    distance_heuristic: DistanceHeuristic = core_default(_P, "distance_heuristic")
     heuristic_inflation: float = core_default(_P, "heuristic_inflation")  # eps >= 1
     snap_tolerance: float = core_default(_P, "snap_tolerance")  # [m]
     max_expansions: int = core_default(_P, "max_expansions")
@@ -96,7 +98,7 @@ class PlanResult:
     (then at ``headings[-1]``), see ``docs/controller.md``.
     """
 
-    status: str
+    status: Status
     message: str
     algorithm: str
     path: np.ndarray  # float64 (K, 3) [m] vertex positions, start to goal
@@ -120,7 +122,7 @@ class PlanResult:
     # [rad] the goal heading asked of plan(), wrapped to (-pi, pi]; None when none was given.
     # rollout() and the controller end by turning in place to it, except in mode "ignore".
     goal_heading: float | None = None
-    goal_heading_mode: str = core_default(_P, "goal_heading_mode")  # "soft" | "hard" | "ignore"
+    goal_heading_mode: GoalHeadingMode = core_default(_P, "goal_heading_mode")
 
     @property
     def found(self) -> bool:
@@ -191,7 +193,7 @@ def wrap_heading(h: float | None) -> float | None:
     return math.pi if w == -math.pi else w
 
 
-def result_from_core(r: Any, core_graph: Any, goal_heading: float | None, goal_heading_mode: str,
+def result_from_core(r: Any, core_graph: Any, goal_heading: float | None, goal_heading_mode: GoalHeadingMode,
                      cls: type[R], **extra: Any) -> R:
     """A ``cls`` (:class:`PlanResult` or a subclass) from the C++ result ``r``.
 

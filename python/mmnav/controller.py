@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 import sys
 from dataclasses import dataclass, field
-from typing import Any, Optional, Union
+from typing import Any, Literal, Optional, Union
 
 import numpy as np
 
@@ -37,6 +37,10 @@ from ._config import ConfigMixin, coerce_config
 from .robot import OMNI, UNICYCLE, RobotProfile
 
 MULTI = "multi"
+#: Controller model names: Eq. 18 switching, or one model forced (the single-model baselines).
+ControllerModel = Literal["multi", "unicycle", "omni"]
+#: Omni-mode yaw policies.
+YawPolicy = Literal["tangent", "hold"]
 MODEL_CHOICES = (MULTI, UNICYCLE, OMNI)
 YAW_POLICIES = ("tangent", "hold")
 
@@ -108,8 +112,8 @@ class ControllerConfig(ConfigMixin):
     goal_heading_tolerance: float = 0.05  # [rad] final-turn tolerance on the goal heading
     hysteresis: float = 0.2  # [-] in [0, 1): re-enter the unicycle below (1 - h) δ_ψ, (1 - h) δ_z; 0 = pure Eq. 18
     min_dwell_time: float = 0.0  # [s] keep a model at least this long after a switch; 0 = off
-    yaw_policy: str = "tangent"  # omni-mode yaw: "tangent" (turn to path direction at k_ω) or "hold"
-    model: str = MULTI  # "multi" (Eq. 18 switching), or a forced baseline: "unicycle" or "omni"
+    yaw_policy: YawPolicy = "tangent"  # omni-mode yaw: "tangent" (turn to path direction at k_ω) or "hold"
+    model: ControllerModel = "multi"  # "multi" (Eq. 18 switching), or a forced baseline: "unicycle" or "omni"
     search_window: Optional[float] = None  # [m] forward arc-length window of the projection search; None -> L_d
     # [m] L_d near obstacles: where the path's clearance ahead is at most the robot's circumscribed
     # radius r, the lookahead shrinks to this (capped at L_d), growing linearly back to L_d at

@@ -14,7 +14,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 import numpy.typing as npt
 
@@ -24,6 +24,10 @@ from .robot import robot_core
 from ._plan_common import PlannerConfig, PlanResult, as_heading, as_point, result_from_core
 
 _O = _core.OmplConfig
+#: State spaces of :attr:`OmplConfig.state_space`.
+StateSpace = Literal["auto", "se2", "dubins", "reeds_shepp", "xyz"]
+#: Objectives of :attr:`OmplConfig.objective`.
+Objective = Literal["mmnav", "length"]
 
 #: Algorithm names of the OMPL planners.
 OMPL_ALGORITHMS = tuple(_core.ompl_algorithms())
@@ -48,9 +52,9 @@ class OmplConfig(ConfigMixin):
 
     budget: float = core_default(_O, "budget")  # [s]
     seed: int = core_default(_O, "seed")
-    state_space: str = core_default(_O, "state_space")
+    state_space: StateSpace = core_default(_O, "state_space")
     turning_radius: float = core_default(_O, "turning_radius")  # [m]
-    objective: str = core_default(_O, "objective")
+    objective: Objective = core_default(_O, "objective")
     range: float = core_default(_O, "range")  # [m] 0 = OMPL default
     goal_bias: float = core_default(_O, "goal_bias")  # [-]
     goal_tolerance: float = core_default(_O, "goal_tolerance")  # [m] < 0: resolution / 2

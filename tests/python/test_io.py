@@ -183,9 +183,9 @@ def test_empty_file(tmp_path: Path, ext: str) -> None:
 
 
 def test_unsupported_extension(tmp_path: Path) -> None:
-    p = tmp_path / "cloud.las"
-    p.write_bytes(b"LASF")
-    with pytest.raises(ValueError, match=r"cloud\.las.*unsupported extension '\.las'"):
+    p = tmp_path / "cloud.e57"
+    p.write_bytes(b"ASTM-E57")
+    with pytest.raises(ValueError, match=r"cloud\.e57.*unsupported extension '\.e57'"):
         mmnav.load_cloud(p)
     with pytest.raises(ValueError, match="unsupported extension"):
         mmnav.save_cloud(tmp_path / "out.obj", np.zeros((1, 3)))

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -191,3 +192,40 @@ def test_energy_proxy_grows_with_motion() -> None:
     mu, mass = robots.QuadrupedConfig().foot_friction, robot.model.body_subtreemass[robot.body_id]
     expected = mu * mass * robots.GRAVITY * 0.6 * 2.0
     assert 0.5 * expected < walking < 2.0 * expected
+
+
+def test_plan_command_on_a_ros_bag_with_settings(tmp_path: os.PathLike) -> None:
+    """``mmnav plan run.bag --topic /points --config FILE --set ...``: the bag's
+    scan gives the same path as the same points from a file; two cloud topics
+    need --topic; a bad --set key is exit 2 before any work."""
+    import argparse
+
+    pytest.importorskip("rosbags")
+    from test_io_rosbag import ROS2, _pointcloud2, _write_bag
+
+    from mmnav import cli
+    from mmnav.sim import cli_commands
+
+    scene = scenes.make_scene("doorway", 3)
+    cloud = lidar.scan_scene(scene, QUICK.lidar).points.astype(np.float32).astype(np.float64)
+    tmp = Path(os.fspath(tmp_path))
+    bag = _write_bag(tmp, "sqlite3", {"/points": ("sensor_msgs/msg/PointCloud2", [_pointcloud2(ROS2, cloud)]),
+                                      "/other": ("sensor_msgs/msg/PointCloud2", [_pointcloud2(ROS2, cloud[:10])])})
+    np.save(tmp / "scan.npy", cloud)
+    (tmp / "run.yaml").write_text("planner:\n  heading_weight: 0.5\n")
+    parser = argparse.ArgumentParser(prog="mmnav")
+    cli_commands.add_commands(parser.add_subparsers(dest="command"))
+    common = ["--start", *map(str, scene.start), "--goal", *map(str, scene.goal), "--no-progress",
+              "--config", str(tmp / "run.yaml"), "--set", "controller.model=omni"]
+    paths = []
+    for source, extra in ((str(bag), ["--topic", "/points"]), (str(tmp / "scan.npy"), [])):
+        out = str(tmp / f"{len(paths)}" / "path.csv")
+        args = parser.parse_args(["plan", source, *extra, *common, "-o", out])
+        assert args.func(args) == 0
+        paths.append(np.loadtxt(out, delimiter=",", skiprows=1))
+    np.testing.assert_array_equal(paths[0], paths[1])
+    with pytest.raises(ValueError, match=r"/points.*/other|/other.*/points"):
+        args = parser.parse_args(["plan", str(bag), *common, "-o", str(tmp / "x.csv")])
+        args.func(args)
+    assert cli.main(["plan", str(bag), "--topic", "/points", *common, "--set", "planner.bogus=1",
+                     "-o", str(tmp / "x.csv")]) == 2
