@@ -70,8 +70,9 @@ void bind_cloud_io(py::module_& m) {
         py::gil_scoped_release release;
         mmnav::write_pcd(path, points, encoding, precision);
       },
-      py::arg("path"), py::arg("points"), py::arg("encoding") = mmnav::PcdEncoding::BinaryCompressed,
-      py::arg("precision") = mmnav::CloudPrecision::Float64,
+      py::arg("path"), py::arg("points"),
+      py::arg_v("encoding", mmnav::PcdEncoding::BinaryCompressed, "PcdEncoding.binary_compressed"),
+      py::arg_v("precision", mmnav::CloudPrecision::Float64, "CloudPrecision.float64"),
       "Write points (float64 array of shape (N, 3) [m], C-contiguous) as a PCD file with "
       "fields x y z through PCL's PCDWriter. precision float64 ('F 8') is lossless; float32 "
       "('F 4') is the common PCL convention. Raises ValueError naming the file if it cannot "
@@ -84,7 +85,7 @@ void bind_cloud_io(py::module_& m) {
         mmnav::write_ply(path, points, binary, precision);
       },
       py::arg("path"), py::arg("points"), py::arg("binary") = true,
-      py::arg("precision") = mmnav::CloudPrecision::Float64,
+      py::arg_v("precision", mmnav::CloudPrecision::Float64, "CloudPrecision.float64"),
       "Write points (float64 array of shape (N, 3) [m]) as a PLY file with one 'vertex' "
       "element of properties x y z (binary_little_endian, or ascii when binary=False).");
 }

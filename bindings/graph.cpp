@@ -17,8 +17,8 @@ namespace {
 
 // Read-only numpy view of `n` x `cols` elements at `ptr`, owned by `base`.
 template <class T>
-py::array view(const T* ptr, py::ssize_t n, py::ssize_t cols, py::handle base) {
-  py::array a = cols == 0 ? py::array_t<T>({n}, {static_cast<py::ssize_t>(sizeof(T))}, ptr, base)
+py::array_t<T> view(const T* ptr, py::ssize_t n, py::ssize_t cols, py::handle base) {
+  py::array_t<T> a = cols == 0 ? py::array_t<T>({n}, {static_cast<py::ssize_t>(sizeof(T))}, ptr, base)
                           : py::array_t<T>({n, cols}, {static_cast<py::ssize_t>(sizeof(T)) * cols,
                                                        static_cast<py::ssize_t>(sizeof(T))},
                                            ptr, base);
@@ -146,7 +146,7 @@ void bind_graph(py::module_& m) {
           return std::make_shared<TraversabilityGraph>(mmnav::build_graph(map, robot, config, cancel));
         });
       },
-      py::arg("tmap"), py::arg("robot"), py::arg("config") = GraphConfig(),
+      py::arg("tmap"), py::arg("robot"), py::arg_v("config", GraphConfig(), "GraphConfig()"),
       "Traversability graph of a TraversabilityMap (paper Sec. 2.1, Eqs. 1-3): ground graph on every free level "
       "(8-connected, step/slope limits, oriented footprint), or aerial voxel graph (26-connected) for an aerial "
       "robot. Raises ValueError for a bad config/profile or inconsistent map. Releases the GIL; Ctrl-C raises "

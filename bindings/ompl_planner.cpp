@@ -43,14 +43,17 @@ void bind_ompl_planner(py::module_& m) {
         });
       },
       py::arg("graph"), py::arg("start"), py::arg("goal"), py::arg("start_heading") = py::none(),
-      py::arg("goal_heading") = py::none(), py::arg("algorithm") = "ompl:rrtstar", py::arg("config") = OmplConfig(),
-      py::arg("planner") = mmnav::PlannerConfig(),
+      py::arg("goal_heading") = py::none(), py::arg("algorithm") = "ompl:rrtstar",
+      py::arg_v("config", OmplConfig(), "OmplConfig()"),
+      py::arg_v("planner", mmnav::PlannerConfig(), "PlannerConfig()"),
       "OMPL comparison planner ('ompl:rrtstar', 'ompl:bitstar', 'ompl:prmstar', 'ompl:rrtconnect') on the graph's "
       "map with its footprint check; the result's cost is evaluate_path's (Eq. 6). start, goal: float64 (3,) [m]; "
       "headings [rad] or None. Releases the GIL; Ctrl-C raises KeyboardInterrupt within milliseconds.");
   m.def("ompl_algorithms", &mmnav::ompl_algorithms, "Names plan_ompl accepts.");
-  m.def("ompl_state_space", &mmnav::ompl_state_space, py::arg("graph"), py::arg("config") = OmplConfig(),
+  m.def("ompl_state_space", &mmnav::ompl_state_space, py::arg("graph"),
+        py::arg_v("config", OmplConfig(), "OmplConfig()"),
         "State space 'auto' resolves to for this graph ('se2', 'dubins', 'reeds_shepp', 'xyz').");
-  m.def("ompl_turning_radius", &mmnav::ompl_turning_radius, py::arg("robot"), py::arg("config") = OmplConfig(),
+  m.def("ompl_turning_radius", &mmnav::ompl_turning_radius, py::arg("robot"),
+        py::arg_v("config", OmplConfig(), "OmplConfig()"),
         "[m] Dubins/Reeds-Shepp turning radius derived from the robot profile.");
 }

@@ -33,7 +33,8 @@ void bind_path_cost(py::module_& m) {
         py::gil_scoped_release release;
         return mmnav::evaluate_path(g, path, headings, config, goal_heading);
       },
-      py::arg("graph"), py::arg("path"), py::arg("headings"), py::arg("config") = mmnav::PlannerConfig(),
+      py::arg("graph"), py::arg("path"), py::arg("headings"),
+      py::arg_v("config", mmnav::PlannerConfig(), "PlannerConfig()"),
       py::arg("goal_heading") = py::none(),
       "Scores a path with the heading-aware A* step cost (Eq. 6 = Eq. 1 + Eq. 4 + non-negative Eq. 5) and checks "
       "its footprint densely (spacing resolution/2). path: float64 (K, 3) [m]; headings: float64 (K,) [rad]. "

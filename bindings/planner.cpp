@@ -64,7 +64,7 @@ void bind_planner(py::module_& m) {
       },
       py::arg("graph"), py::arg("start"), py::arg("goal"), py::arg("start_heading") = py::none(),
       py::arg("goal_heading") = py::none(), py::arg("algorithm") = "heading_astar",
-      py::arg("config") = PlannerConfig(),
+      py::arg_v("config", PlannerConfig(), "PlannerConfig()"),
       "Heading-aware A* (paper Algorithm 1; step cost Eq. 6 = Eq. 1 + Eq. 4 + non-negative Eq. 5; heuristic Eq. 7) "
       "or a baseline ('astar', 'dijkstra'). start, goal: float64 (3,) [m]; headings [rad] or None. "
       "Releases the GIL; Ctrl-C raises KeyboardInterrupt within milliseconds.");

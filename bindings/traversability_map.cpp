@@ -112,7 +112,8 @@ void bind_traversability_map(py::module_& m) {
           return mmnav::build_map(points, robot, config, cancel);
         });
       },
-      py::arg("points"), py::arg("robot"), py::arg("config") = TraversabilityConfig(),
+      py::arg("points"), py::arg("robot"),
+      py::arg_v("config", TraversabilityConfig(), "TraversabilityConfig()"),
       "Traversability map of a point cloud (paper Sec. 2.1).\n\n"
       "points: float64 array (N, 3) [m], input (world, ENU) frame. robot: RobotProfile. "
       "Stages: sanitise, recentre, height filter, voxel grid, RANSAC ground plane, normals, "
