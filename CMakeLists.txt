@@ -23,6 +23,7 @@ option(MMNAV_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(MMNAV_BUILD_BENCHMARKS "Build the Google Benchmark programs" OFF)
 option(MMNAV_BUILD_PYTHON "Build the pybind11 module mmnav._core" ON)
 option(MMNAV_SANITIZE "Build core and tests with ASan and UBSan" OFF)
+option(MMNAV_STUBS "Generate the type stub mmnav/_core.pyi with pybind11-stubgen (with MMNAV_BUILD_PYTHON)" ON)
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(PCL 1.10 REQUIRED COMPONENTS common io filters sample_consensus segmentation features kdtree search)
@@ -63,6 +64,10 @@ if(MMNAV_BUILD_PYTHON)
   target_link_libraries(_core PRIVATE mmnav_core)
   target_compile_options(_core PRIVATE ${MMNAV_WARNINGS})
   install(TARGETS _core LIBRARY DESTINATION mmnav COMPONENT python)
+  if(MMNAV_STUBS)
+    include(cmake/MmnavStubs.cmake)
+    mmnav_add_stubs(_core)
+  endif()
 endif()
 
 # ---------------------------------------------------------------- C++ package
