@@ -19,11 +19,15 @@ import dataclasses
 import math
 import os
 import typing
-from typing import Any, Mapping, TypeVar
+from typing import TYPE_CHECKING, Any, Mapping, TypeVar
 
 import numpy as np
 
+if TYPE_CHECKING:
+    from _typeshed import DataclassInstance
+
 T = TypeVar("T")
+D = TypeVar("D", bound="DataclassInstance")
 C = TypeVar("C", bound="ConfigMixin")
 
 
@@ -46,7 +50,7 @@ def to_core(obj: Any, core_cls: type[T]) -> T:
     return core
 
 
-def from_core(core: Any, cls: type[T], **extra: Any) -> T:
+def from_core(core: Any, cls: type[D], **extra: Any) -> D:
     """Build dataclass ``cls`` from the fields of a core struct."""
     kwargs = {f.name: getattr(core, f.name) for f in dataclasses.fields(cls) if hasattr(core, f.name)}
     kwargs.update(extra)
@@ -180,8 +184,8 @@ class ConfigMixin:
 
 def _nested_value(cls: type, name: str, value: Any, source: str) -> Any:
     default = next(f for f in dataclasses.fields(cls) if f.name == name)
-    if default.default_factory is not dataclasses.MISSING:  # type: ignore[misc]
-        sub = default.default_factory()  # type: ignore[misc]
+    if default.default_factory is not dataclasses.MISSING:
+        sub = default.default_factory()
         if isinstance(sub, ConfigMixin) and isinstance(value, Mapping):
             return type(sub).from_dict(value, source)
     return value

@@ -207,6 +207,11 @@ class RobotState:
             setattr(self, name, a)
 
 
+#: The fields of a :class:`Command` as the control law returns them (lookahead and error as 3-tuples).
+_CommandFields = tuple[str, float, float, float, float, tuple[float, float, float], tuple[float, float, float],
+                       float, float, float, float, bool, bool]
+
+
 @dataclass(**_SLOTS)
 class Command:
     """One controller output.  Velocities are in the robot (body) frame.
@@ -273,6 +278,19 @@ class ReferencePath:
     __slots__ = ("points", "headings", "goal_heading", "arc_length", "length",
                  "_px", "_py", "_pz", "_s", "_len", "_ux", "_uy", "_uz", "_tan", "_nseg", "_flat_z",
                  "_hlen", "clearance", "_clr")
+    # merged geometry as plain floats for the per-step loops: point coordinates, arc length at each
+    # point, per-segment length, unit direction and horizontal length
+    _px: list[float]
+    _py: list[float]
+    _pz: list[float]
+    _s: list[float]
+    _len: list[float]
+    _ux: list[float]
+    _uy: list[float]
+    _uz: list[float]
+    _hlen: list[float]
+    _tan: list[Optional[float]]
+    _clr: Optional[list[float]]
 
     def __init__(self, points: Any, headings: Any = None, goal_heading: Optional[float] = None,
                  clearance: Any = None) -> None:
@@ -540,16 +558,17 @@ class MultiModelPurePursuit:
             return False
         if p.shape != ref.points.shape or not np.array_equal(p, ref.points):
             return False
-        if (hd is None) != (ref.headings is None):
+        ref_hd, ref_cl = ref.headings, ref.clearance
+        if (hd is None) != (ref_hd is None):
             return False
-        if hd is not None:
+        if hd is not None and ref_hd is not None:
             h = np.asarray(hd, dtype=np.float64).reshape(-1)
-            if h.shape != ref.headings.shape or not np.array_equal(h, ref.headings):  # type: ignore[union-attr]
+            if h.shape != ref_hd.shape or not np.array_equal(h, ref_hd):
                 return False
-        if (cl is None) != (ref.clearance is None):
+        if (cl is None) != (ref_cl is None):
             return False
-        if cl is not None and not np.array_equal(np.asarray(cl, dtype=np.float64).reshape(-1), ref.clearance,
-                                                 equal_nan=True):
+        if cl is not None and ref_cl is not None and not np.array_equal(
+                np.asarray(cl, dtype=np.float64).reshape(-1), ref_cl, equal_nan=True):
             return False
         gh = None if gh is None else wrap_angle(float(gh))
         return gh == ref.goal_heading
@@ -671,7 +690,7 @@ class MultiModelPurePursuit:
         return n - 1, L[n - 1], px[-1], py[-1], pz[-1], True
 
     def _compute(self, x: float, y: float, z: float, roll: float, pitch: float, yaw: float,
-                 t: float) -> tuple:
+                 t: float) -> _CommandFields:
         """The control law on floats; returns the fields of :class:`Command` as a tuple."""
         if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z) and math.isfinite(roll)
                 and math.isfinite(pitch) and math.isfinite(yaw) and math.isfinite(t)):

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -42,9 +43,9 @@ class PathCost:
     message: str  # what failed, where; "" when valid
 
     @classmethod
-    def _from_core(cls, c: object) -> PathCost:
-        return cls(**{name: (np.asarray(getattr(c, name)).reshape(-1) if name == "vertices" else getattr(c, name))
-                      for name in cls.__dataclass_fields__})
+    def _from_core(cls, c: _core.PathCost) -> PathCost:
+        scalars: dict[str, Any] = {name: getattr(c, name) for name in cls.__dataclass_fields__ if name != "vertices"}
+        return cls(vertices=np.asarray(c.vertices).reshape(-1), **scalars)
 
 
 def evaluate_path(graph: object, path: npt.ArrayLike, headings: npt.ArrayLike, *,

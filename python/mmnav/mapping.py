@@ -196,7 +196,7 @@ class TraversabilityMap:
     points without isolated outliers (N'), in the input frame.
     """
 
-    def __init__(self, core: Any) -> None:
+    def __init__(self, core: _core.TraversabilityMap) -> None:
         self._core = core
         g = core.grid
         self.grid = Grid(
@@ -220,48 +220,52 @@ class TraversabilityMap:
 
     # ------------------------------------------------------------------ per point
     @property
-    def points(self) -> np.ndarray:
+    def points(self) -> npt.NDArray[np.float64]:
         """float64 (N', 3) [m], input frame."""
         return self._core.points
 
     @property
-    def labels(self) -> np.ndarray:
+    def labels(self) -> npt.NDArray[np.uint8]:
         """uint8 (N',): FREE (0) or OBSTACLE (1)."""
         return self._core.labels
 
     @property
-    def normals(self) -> np.ndarray:
+    def normals(self) -> npt.NDArray[np.float64]:
         """float64 (N', 3) unit normals oriented to +z."""
         return self._core.normals
 
     @property
-    def slope(self) -> np.ndarray:
+    def slope(self) -> npt.NDArray[np.float64]:
         """float64 (N',) [rad] tilt of each point's normal from +z."""
         return self._core.slope
 
     @property
-    def point_level(self) -> np.ndarray:
+    def point_level(self) -> npt.NDArray[np.int32]:
         """int32 (N',) index of each point's grid level."""
         return self._core.point_level
 
     @property
-    def free_points(self) -> np.ndarray:
+    def free_points(self) -> npt.NDArray[np.float64]:
         """float64 (F, 3) [m] the FREE points (a copy)."""
-        return self.points[self.labels == FREE]
+        return self._points_labelled(FREE)
 
     @property
-    def obstacle_points(self) -> np.ndarray:
+    def obstacle_points(self) -> npt.NDArray[np.float64]:
         """float64 (O, 3) [m] the OBSTACLE points (a copy)."""
-        return self.points[self.labels == OBSTACLE]
+        return self._points_labelled(OBSTACLE)
+
+    def _points_labelled(self, label: int) -> npt.NDArray[np.float64]:
+        mask: npt.NDArray[np.bool_] = self.labels == label
+        return self.points[mask]
 
     # ------------------------------------------------------------------ map-wide
     @property
-    def ground_plane(self) -> np.ndarray | None:
+    def ground_plane(self) -> npt.NDArray[np.float64] | None:
         """float64 (4,) RANSAC plane (a, b, c, d), ``a x + b y + c z + d = 0``, unit upward normal; None if none."""
         return self._core.ground_plane if self._core.ground_plane_found else None
 
     @property
-    def centroid(self) -> np.ndarray:
+    def centroid(self) -> npt.NDArray[np.float64]:
         """float64 (3,) [m] internal recentring offset."""
         return self._core.centroid
 

@@ -105,8 +105,8 @@ def plot_map(
     hi = pts[:, :2].max(axis=0) if len(pts) else np.ones(2)
     if ax is None:
         aspect = float((hi[1] - lo[1] + 1e-9) / (hi[0] - lo[0] + 1e-9))
-        size = (max(4.5, 9.0 / aspect + 2.0), 9.0) if aspect > 1 else (10.0, max(4.0, 8.0 * aspect + 1.5))
-        fig = Figure(figsize=size, layout="constrained")
+        figsize = (max(4.5, 9.0 / aspect + 2.0), 9.0) if aspect > 1 else (10.0, max(4.0, 8.0 * aspect + 1.5))
+        fig = Figure(figsize=figsize, layout="constrained")
         FigureCanvasAgg(fig)
         ax = fig.add_subplot()
     else:

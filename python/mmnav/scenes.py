@@ -38,6 +38,7 @@ from types import MappingProxyType
 from typing import Any, Callable, Mapping
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ._spatial import nearest_neighbor
 from .robot import RobotProfile
@@ -75,12 +76,12 @@ class Box:
         """(M,) bool: points (M, >=2) whose x, y lie in the footprint grown by ``margin`` [m]."""
         local = self._to_local_xy(xy)
         half = 0.5 * np.asarray(self.size[:2]) + margin
-        return np.all(np.abs(local) <= half, axis=1)
+        return np.asarray(np.all(np.abs(local) <= half, axis=1), dtype=bool)
 
     def footprint_distance(self, xy: np.ndarray) -> np.ndarray:
         """(M,) [m] distance in the xy plane from points to the footprint (0 inside)."""
         q = np.abs(self._to_local_xy(xy)) - 0.5 * np.asarray(self.size[:2])
-        return np.linalg.norm(np.maximum(q, 0.0), axis=1)
+        return np.asarray(np.linalg.norm(np.maximum(q, 0.0), axis=1), dtype=np.float64)
 
     def _to_local_xy(self, xy: np.ndarray) -> np.ndarray:
         d = np.asarray(xy, dtype=np.float64)[:, :2] - np.asarray(self.center[:2])
@@ -117,7 +118,8 @@ class Scene:
         boxes: the obstacle objects (boxes, walls, pillars).
         params: the parameters that shaped the scene, e.g. ``slope_deg``, ``door_width``.
         start, goal: float64 (3,) [m] suggested start and goal positions on
-            free ground (``None`` where the scene has no task).
+            free ground (``None`` where the scene has no task; a
+            :class:`TaskScene` always has both).
     """
 
     name: str
@@ -152,6 +154,18 @@ class Scene:
         return dist
 
 
+class TaskScene(Scene):
+    """A :class:`Scene` with a task: ``start`` and ``goal`` are always set
+    (float64 (3,) [m]), e.g. the result of :func:`doorway`."""
+
+    start: np.ndarray
+    goal: np.ndarray
+
+    def __post_init__(self) -> None:
+        if self.start is None or self.goal is None:
+            raise ValueError("a TaskScene needs both a start and a goal")
+
+
 # ---------------------------------------------------------------- sampling helpers
 
 
@@ -182,21 +196,21 @@ class _Builder:
         if n is None:
             n = self.count(float(np.linalg.norm(np.cross(u, v))))
         st = self.rng.random((n, 2))
-        return np.asarray(origin) + st[:, :1] * np.asarray(u) + st[:, 1:] * np.asarray(v)
+        return np.asarray(np.asarray(origin) + st[:, :1] * np.asarray(u) + st[:, 1:] * np.asarray(v), dtype=np.float64)
 
     def face(self, origin: Any, u: Any, v: Any, part: Part, truth: np.ndarray | bool) -> None:
         """Samples the parallelogram origin + s u + t v (3-vectors [m]) as ``part``."""
         self.add(self.rect(np.asarray(origin, dtype=np.float64), np.asarray(u, dtype=np.float64),
                            np.asarray(v, dtype=np.float64)), part, truth)
 
-    def triangle(self, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    def triangle(self, a: ArrayLike, b: ArrayLike, c: ArrayLike) -> np.ndarray:
         """Uniform points on triangle abc."""
-        a, b, c = (np.asarray(p, dtype=np.float64) for p in (a, b, c))
-        n = self.count(0.5 * float(np.linalg.norm(np.cross(b - a, c - a))))
+        pa, pb, pc = (np.asarray(p, dtype=np.float64) for p in (a, b, c))
+        n = self.count(0.5 * float(np.linalg.norm(np.cross(pb - pa, pc - pa))))
         st = self.rng.random((n, 2))
         flip = st.sum(axis=1) > 1.0
         st[flip] = 1.0 - st[flip]
-        return a + st[:, :1] * (b - a) + st[:, 1:] * (c - a)
+        return np.asarray(pa + st[:, :1] * (pb - pa) + st[:, 1:] * (pc - pa), dtype=np.float64)
 
     def box(self, box: Box, ground: Callable[[np.ndarray], np.ndarray] | None = None) -> None:
         """Samples the box's sides and top; ``ground`` (xy -> z) drops points below it."""
@@ -217,7 +231,7 @@ class _Builder:
 
     def boxes_on_floor(self, x: tuple[float, float], y: tuple[float, float], boxes: list[Box]) -> None:
         """The floor rectangle x by y [m] with the boxes' footprints cut out, then the boxes."""
-        self.floor(x, y, [lambda p, bx=bx: bx.footprint_contains(p) for bx in boxes])
+        self.floor(x, y, [bx.footprint_contains for bx in boxes])
         for bx in boxes:
             self.box(bx)
 
@@ -225,6 +239,14 @@ class _Builder:
         return np.asarray(face_height) > self.robot.max_step
 
     def finish(self, name: str, noise_std: float, outlier_fraction: float, **kwargs: Any) -> Scene:
+        return Scene(**self._fields(name, noise_std, outlier_fraction, kwargs))
+
+    def finish_task(self, name: str, noise_std: float, outlier_fraction: float, start: np.ndarray,
+                    goal: np.ndarray, **kwargs: Any) -> TaskScene:
+        return TaskScene(start=start, goal=goal, **self._fields(name, noise_std, outlier_fraction, kwargs))
+
+    def _fields(self, name: str, noise_std: float, outlier_fraction: float, kwargs: dict[str, Any]) -> dict[str, Any]:
+        """The Scene fields: the sampled surfaces with noise and outliers, the params and ``kwargs``."""
         if not (noise_std >= 0 and math.isfinite(noise_std)):
             raise ValueError(f"noise_std must be >= 0 [m], got {noise_std}")
         if not (0.0 <= outlier_fraction <= 0.5):
@@ -245,8 +267,8 @@ class _Builder:
         params = dict(kwargs.pop("params", {}))
         params.update(noise_std=noise_std, outlier_fraction=outlier_fraction, density=self.density,
                       robot=self.robot.name)
-        return Scene(name=name, points=np.ascontiguousarray(pts), truth_obstacle=truth, part=part,
-                     params=params, **kwargs)
+        return dict(name=name, points=np.ascontiguousarray(pts), truth_obstacle=truth, part=part,
+                    params=params, **kwargs)
 
 
 def _robot(robot: RobotProfile | None) -> RobotProfile:
@@ -311,7 +333,7 @@ def ramp(
     noise_std: float = 0.0,
     outlier_fraction: float = 0.0,
     robot: RobotProfile | None = None,
-) -> Scene:
+) -> TaskScene:
     """A solid ramp rising along +x at ``slope_deg`` [deg] over a horizontal
     ``run`` [m], ``width`` [m] wide (|y| <= width/2), then a flat platform of
     length ``platform`` [m]; on a 14 m x 9 m floor.  The ramp starts at x = 0.
@@ -336,7 +358,7 @@ def ramp(
         b.add(tri, Part.SIDE, b.vertical_face_truth(tri[:, 0] * t))
         b.face([run, y, 0], [platform, 0, 0], [0, 0, h], Part.SIDE, b.vertical_face_truth(h))
     b.face([x_end, -w2, 0], [0, width, 0], [0, 0, h], Part.SIDE, b.vertical_face_truth(h))
-    return b.finish("ramp", noise_std, outlier_fraction,
+    return b.finish_task("ramp", noise_std, outlier_fraction,
                     params={"slope_deg": slope_deg, "run": run, "width": width, "platform": platform, "height": h},
                     start=np.array([-2.0, 0.0, 0.0]), goal=np.array([run + 0.5 * platform, 0.0, h]))
 
@@ -353,7 +375,7 @@ def stairs(
     noise_std: float = 0.0,
     outlier_fraction: float = 0.0,
     robot: RobotProfile | None = None,
-) -> Scene:
+) -> TaskScene:
     """A solid flight of ``n_steps`` steps of ``rise`` [m] and ``tread`` [m]
     depth climbing along +x from x = 0 (|y| <= width/2), the last step being a
     ``platform`` [m] long landing; on a 12 m x 8 m floor.  Risers and side
@@ -379,7 +401,7 @@ def stairs(
         for y in (-w2, w2):
             b.face([x0, y, 0], [length, 0, 0], [0, 0, z], Part.SIDE, b.vertical_face_truth(z))
     b.face([x_end, -w2, 0], [0, width, 0], [0, 0, top], Part.SIDE, b.vertical_face_truth(top))
-    return b.finish("stairs", noise_std, outlier_fraction,
+    return b.finish_task("stairs", noise_std, outlier_fraction,
                     params={"rise": rise, "n_steps": n_steps, "tread": tread, "width": width, "platform": platform},
                     start=np.array([-2.0, 0.0, 0.0]), goal=np.array([x_end - 0.5 * platform, 0.0, top]))
 
@@ -396,7 +418,7 @@ def doorway(
     noise_std: float = 0.0,
     outlier_fraction: float = 0.0,
     robot: RobotProfile | None = None,
-) -> Scene:
+) -> TaskScene:
     """The paper's quadruped scenario: a wall across the floor with one
     doorway, then an open area with scattered obstacles.
 
@@ -427,7 +449,7 @@ def doorway(
                              [door_exit, goal_area])
     boxes = walls + obstacles
     b.boxes_on_floor((-4.0, 10.0), (y0, y1), boxes)
-    return b.finish("doorway", noise_std, outlier_fraction, boxes=tuple(boxes),
+    return b.finish_task("doorway", noise_std, outlier_fraction, boxes=tuple(boxes),
                     params={"door_width": door_width, "door_offset": door_offset, "wall_x": (0.0, t),
                             "wall_height": wall_height, "n_obstacles": len(obstacles)},
                     start=np.array([-2.5, door_offset, 0.0]), goal=np.array([8.0, 0.0, 0.0]))
@@ -445,7 +467,7 @@ def bridge(
     noise_std: float = 0.0,
     outlier_fraction: float = 0.0,
     robot: RobotProfile | None = None,
-) -> Scene:
+) -> TaskScene:
     """A bridge over a passage: two solid ramps along x climb to a deck of
     top height ``deck_height`` [m] that spans the passage |x| <= passage_width/2;
     the passage runs along y under the deck, whose underside is at
@@ -478,7 +500,7 @@ def bridge(
                b.vertical_face_truth(clearance))
     b.face([-p2, -w2, deck_height], [passage_width, 0, 0], [0, deck_width, 0], Part.DECK, False)
     b.face([-p2, -w2, clearance], [passage_width, 0, 0], [0, deck_width, 0], Part.CEILING, True)
-    return b.finish("bridge", noise_std, outlier_fraction,
+    return b.finish_task("bridge", noise_std, outlier_fraction,
                     params={"deck_height": deck_height, "deck_thickness": deck_thickness, "deck_width": deck_width,
                             "passage_width": passage_width, "ramp_slope_deg": ramp_slope_deg, "clearance": clearance},
                     start=np.array([0.0, -3.0, 0.0]), goal=np.array([0.0, 0.0, deck_height]))
@@ -589,7 +611,7 @@ def terrain(
     return scene
 
 
-def default_scene(seed: int = 0) -> Scene:
+def default_scene(seed: int = 0) -> TaskScene:
     """The demo's scene: :func:`doorway` with 1 cm z noise and 0.05 % outliers."""
     return doorway(seed=seed, noise_std=0.01, outlier_fraction=0.0005)
 

@@ -529,7 +529,7 @@ def _check_ros(v: int) -> None:
 
 
 # --------------------------------------------------------------------------- rollout
-def _path_z_xy(ref: ReferencePath, x: float, y: float, st: list, window: float, snap: float = 0.0) -> float:
+def _path_z_xy(ref: ReferencePath, x: float, y: float, st: list[float], window: float, snap: float = 0.0) -> float:
     """Path z under (x, y) [m]: monotone horizontal projection on the path, z interpolated.
 
     ``st`` = [segment, arc length] of the previous call; only segments that
@@ -540,7 +540,7 @@ def _path_z_xy(ref: ReferencePath, x: float, y: float, st: list, window: float, 
     n = ref._nseg
     if n == 0:
         return ref._pz[0]
-    j = st[0]
+    j = int(st[0])
     s0 = st[1]
     px, py, pz, S, H = ref._px, ref._py, ref._pz, ref._s, ref._hlen
     ux, uy, uz, L = ref._ux, ref._uy, ref._uz, ref._len
@@ -569,7 +569,7 @@ def _path_z_xy(ref: ReferencePath, x: float, y: float, st: list, window: float, 
                 btau = tau
         j += 1
     if best == math.inf:  # only vertical segments ahead in the window: the top of that run
-        k = st[0]
+        k = int(st[0])
         while k < n and H[k] <= 1e-9:
             k += 1
         return pz[k]
@@ -654,8 +654,8 @@ def rollout(path_or_plan: PathLike, robot: RobotProfile, *, config: Optional[Con
     z_flat = ref._pz[0]
 
     compute = ctrl._compute
-    log = []
-    models = []
+    log: list[tuple[float, ...]] = []
+    models: list[str] = []
     append = log.append
     mappend = models.append
     t = 0.0
