@@ -73,6 +73,22 @@ constexpr std::uint32_t kNone = 0xFFFFFFFFu;
 // ~3 % slower for astar in bench_planner, within run-to-run noise).
 static_assert(sizeof(TraversabilityGraph::SearchRecord) == 128, "a search record is 128 bytes");
 constexpr int kSlots = 9;  // 8 edge headings + "start heading"
+constexpr int kGoalClasses = 17;  // 8 lattice directions, 8 sectors between them, "at the goal"
+
+/// Direction class of the cell offset (dx, dy) from a vertex to the goal:
+/// 2d when it lies along lattice direction d (slot heading d*pi/4), 2d+1
+/// when it lies strictly between directions d and d+1, 16 for (0, 0).
+int goal_class(int dx, int dy) {
+  if (dx == 0 && dy == 0) return 16;
+  const int ax = std::abs(dx), ay = std::abs(dy);
+  if (dy == 0) return dx > 0 ? 0 : 8;
+  if (dx == 0) return dy > 0 ? 4 : 12;
+  if (ax == ay) return dx > 0 ? (dy > 0 ? 2 : 14) : (dy > 0 ? 6 : 10);
+  if (dx > 0 && dy > 0) return ax > ay ? 1 : 3;
+  if (dx < 0 && dy > 0) return ay > ax ? 5 : 7;
+  if (dx < 0) return ax > ay ? 9 : 11;
+  return ay > ax ? 13 : 15;
+}
 
 
 /// Is the in-place rotation from slot a to slot b free, given `arcs` (bit j:
@@ -295,6 +311,9 @@ struct Query {
   std::array<double, kSlots> h_head{};    // heuristic heading term per slot
   std::array<double, kSlots> terminal{};  // goal terminal cost per arrival slot (inf = not a goal)
   std::array<double, kSlots> final_turn{};  // [rad] signed in-place goal turn per arrival slot
+  /// [rad] least turning of any lattice path from a state of slot k to the
+  /// goal, by the goal's direction class (goal_class); see fill_turn_bounds.
+  std::array<std::array<double, kSlots>, kGoalClasses> turn_lb{};
   Eigen::Vector3d pg;
   const double* hot = nullptr;   // graph.search_data: 8 doubles per vertex
   const std::uint8_t* arcs = nullptr;  // graph.arc_mask: free in-place rotation arcs per vertex
@@ -359,6 +378,39 @@ struct Query {
     return b < 8 ? start_turn_ok[b] != 0 : true;
   }
 };
+
+/// Query::turn_lb, a lower bound on the turning [rad] of every ground
+/// lattice path from a state (v, k) to the goal t, by the class of t's
+/// offset from v.  The path's edge headings h_1..h_m must have t - v in
+/// their cone, and it turns (shorter way round) from k through them, so
+/// its turning is at least the length of a connected arc holding k and
+/// every h_i.  Along lattice direction d the arc must reach d (or span more
+/// than d's neighbours): angdist(k, d).  Strictly inside the 45 deg sector
+/// [a, b] the cone needs an arc of headings covering [a, b], or one of at
+/// least pi: min(dist(k, [a, b]) + pi/4, pi).  Slot 8 without a start
+/// heading turns for free onto its first edge.  With w_psi times it, the
+/// heuristic stays admissible (docs/planner.md).
+void fill_turn_bounds(Query& q) {
+  const double quarter = detail::kPi / 4;
+  for (int c = 0; c < kGoalClasses; ++c)
+    for (int k = 0; k < kSlots; ++k) {
+      const bool defined = k < 8 || q.has_start_heading;
+      double lb = 0.0;
+      if (c < 16) {
+        const double a = (c / 2) * quarter;
+        const double from_a = wrap_angle(q.slot_angle(k) - a);
+        if (c % 2 == 0) {
+          lb = defined ? std::abs(from_a) : 0.0;
+        } else {
+          const double off = (from_a >= 0.0 && from_a <= quarter)
+                                 ? 0.0
+                                 : std::min(std::abs(from_a), std::abs(wrap_angle(q.slot_angle(k) - a - quarter)));
+          lb = std::min((defined ? off : 0.0) + quarter, detail::kPi);
+        }
+      }
+      q.turn_lb[static_cast<std::size_t>(c)][static_cast<std::size_t>(k)] = lb;
+    }
+}
 
 /// When the nearest vertices of start and goal lie in different connected
 /// components, snaps instead to the closest pair (least summed distance) that
@@ -534,6 +586,8 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
       if (!defined) q.final_turn[k] = 0.0;
     }
   }
+
+  fill_turn_bounds(q);
 
   Workspace& ws = tls_states;
   VertexWorkspace& wv = tls_vertices;
@@ -756,7 +810,7 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
       //    the start, and C0 <= that + d(v));
       // each at least w_dist*dg.  Admissible, not always consistent: the
       // search is label-correcting anyway.
-      auto h = [&](int v, int k, double dg, double ds) {
+      auto h = [&](int v, int k, double dg, double ds, int cls) {
         double hd = w_dist * dg;
         const double gv = wv.g(v);
         if (backward) {
@@ -765,7 +819,9 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
         } else if (two_phase && gv < kInf) {
           hd = std::max(hd, C0 - gv);
         }
-        return eps * (hd + q.w_h * q.h_head[k]);
+        const double turning = std::max(w_psi * q.turn_lb[static_cast<std::size_t>(cls)][static_cast<std::size_t>(k)],
+                                        q.w_h * q.h_head[k]);
+        return eps * (hd + turning);
       };
       auto relax = [&](std::uint32_t st, double gnew, std::uint32_t par, double f) {
         SNode& nd = ws.node[st];
@@ -778,7 +834,8 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
         }
       };
       const std::uint32_t s0 = static_cast<std::uint32_t>(q.s) * kSlots + 8;
-      relax(s0, 0.0, kNone, q.eps > 0 ? h(q.s, 8, q.dist_h(q.s), 0.0) : 0.0);
+      const int start_class = q.rec ? goal_class(q.gx - sx, q.gy - sy) : 16;
+      relax(s0, 0.0, kNone, q.eps > 0 ? h(q.s, 8, q.dist_h(q.s), 0.0, start_class) : 0.0);
       if (q.s == q.t && q.terminal[8] < kInf) relax(GOAL, q.terminal[8], s0, q.terminal[8]);
       const std::uint8_t* masks = q.arcs;  // 0xFF: every in-place turn is free
       auto search = [&](auto fast_tag) {
@@ -814,7 +871,8 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
               double f = gnew;
               if (eps > 0) {
                 const int cx = r.ix + detail::kDx8[d], cy = r.iy + detail::kDy8[d];
-                f += h(n, kn, q.octile_cells(cx, cy, q.gx, q.gy), q.octile_cells(cx, cy, sx, sy));
+                f += h(n, kn, q.octile_cells(cx, cy, q.gx, q.gy), q.octile_cells(cx, cy, sx, sy),
+                       goal_class(q.gx - cx, q.gy - cy));
               }
               relax(sn, gnew, cur, f);
               __builtin_prefetch(&q.rec[n]);
@@ -838,7 +896,7 @@ PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, cons
                   pn[3] + w_dist * len + w_psi * turn_k[kn] + w_t * (tv + beta * (q.ux[d] * wx + q.uy[d] * wy));
               const double gnew = gc + step;
               if (!(gnew < ws.node[sn].g)) continue;
-              relax(sn, gnew, cur, eps > 0 ? gnew + h(n, kn, q.dist_h(n), q.dist_to(n, p_start)) : gnew);
+              relax(sn, gnew, cur, eps > 0 ? gnew + h(n, kn, q.dist_h(n), q.dist_to(n, p_start), 16) : gnew);
               if (n == q.t && q.terminal[kn] < kInf) relax(GOAL, gnew + q.terminal[kn], sn, gnew + q.terminal[kn]);
             }
           }
