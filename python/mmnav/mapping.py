@@ -279,24 +279,55 @@ class TraversabilityMap:
         """[s] sum of the stage timings."""
         return float(sum(t for _, t in self._core.timings))
 
-    num_input = property(lambda self: int(self._core.num_input), doc="points given to build_map")
-    num_nonfinite_dropped = property(lambda self: int(self._core.num_nonfinite_dropped), doc="NaN/Inf rows dropped")
-    num_height_filtered = property(lambda self: int(self._core.num_height_filtered), doc="points cut by the height filter")
-    num_after_downsample = property(lambda self: int(self._core.num_after_downsample), doc="points after the voxel grid")
-    num_outliers_dropped = property(lambda self: int(self._core.num_outliers_dropped), doc="isolated points dropped")
-    num_tops_filled = property(
-        lambda self: int(self._core.num_tops_filled), doc="undersampled levels whose top was raised to their neighbours'"
-    )
-    num_noise_reclassified = property(
-        lambda self: int(self._core.num_noise_reclassified), doc="obstacle points made free (tiny clusters)"
-    )
-    num_small_regions_blocked = property(
-        lambda self: int(self._core.num_small_regions_blocked), doc="free levels made obstacles (small regions)"
-    )
-    num_wall_foot_freed = property(
-        lambda self: int(self._core.num_wall_foot_freed), doc="floor points at the foot of a wall made free"
-    )
-    downsample_method = property(lambda self: str(self._core.downsample_method), doc="'pcl', 'hashed' or 'none'")
+    @property
+    def num_input(self) -> int:
+        """Points given to build_map."""
+        return int(self._core.num_input)
+
+    @property
+    def num_nonfinite_dropped(self) -> int:
+        """NaN/Inf rows dropped."""
+        return int(self._core.num_nonfinite_dropped)
+
+    @property
+    def num_height_filtered(self) -> int:
+        """Points cut by the height filter."""
+        return int(self._core.num_height_filtered)
+
+    @property
+    def num_after_downsample(self) -> int:
+        """Points after the voxel grid."""
+        return int(self._core.num_after_downsample)
+
+    @property
+    def num_outliers_dropped(self) -> int:
+        """Isolated points dropped."""
+        return int(self._core.num_outliers_dropped)
+
+    @property
+    def num_tops_filled(self) -> int:
+        """Undersampled levels whose top was raised to their neighbours'."""
+        return int(self._core.num_tops_filled)
+
+    @property
+    def num_noise_reclassified(self) -> int:
+        """Obstacle points made free (tiny clusters)."""
+        return int(self._core.num_noise_reclassified)
+
+    @property
+    def num_small_regions_blocked(self) -> int:
+        """Free levels made obstacles (small regions)."""
+        return int(self._core.num_small_regions_blocked)
+
+    @property
+    def num_wall_foot_freed(self) -> int:
+        """Floor points at the foot of a wall made free."""
+        return int(self._core.num_wall_foot_freed)
+
+    @property
+    def downsample_method(self) -> str:
+        """'pcl', 'hashed' or 'none'."""
+        return str(self._core.downsample_method)
 
     def layer(self, name: str, level: Literal["top", "bottom"] = "top") -> np.ndarray:
         """A grid layer as a float64 (ny, nx) image, row iy / column ix, NaN for empty cells.

@@ -149,7 +149,7 @@ def run_experiments(seeds: Iterable[int], scenes: Sequence[str] = GROUND_SCENES,
     return rows
 
 
-def _median(values: list[float]) -> float:
+def _median(values: list[float | None]) -> float:
     v = [x for x in values if x is not None and np.isfinite(x)]
     return float(np.median(v)) if v else math.nan
 

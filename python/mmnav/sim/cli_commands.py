@@ -13,7 +13,7 @@ import sys
 import time
 from typing import Any
 
-QUICK_LIDAR = {"num_azimuth": 360, "num_ground_beams": 64, "num_upper_beams": 24}
+QUICK_LIDAR: dict[str, Any] = {"num_azimuth": 360, "num_ground_beams": 64, "num_upper_beams": 24}
 
 
 def _robot(name: str) -> Any:
@@ -56,8 +56,8 @@ def _simulate(scene: str, robot: Any, planner: str, controller: str, seed: int, 
         try:  # the map picture of paper Fig. 2 style, from the map stage's plotting
             from ..plotting import save_map_png
         except ImportError:
-            save_map_png = None
-        if save_map_png is not None:
+            pass
+        else:
             written.append(str(save_map_png(result.tmap, os.path.join(out, "map.png"), color="slope",
                                             robot=_robot(robot),
                                             title=f"{scene} (seed {seed}): map from the simulated LiDAR")))

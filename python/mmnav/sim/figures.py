@@ -14,7 +14,7 @@ them all as PNG.  Axes in metres, seconds and degrees.
 from __future__ import annotations
 
 import os
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -30,7 +30,7 @@ def _plt() -> Any:
     return plt
 
 
-def _segments_by_model(xy: np.ndarray, models: np.ndarray):  # noqa: ANN202
+def _segments_by_model(xy: np.ndarray, models: np.ndarray) -> list[tuple[str, np.ndarray]]:
     """Consecutive runs of the same model as (model, points) pairs."""
     out = []
     start = 0
@@ -199,7 +199,7 @@ def save_figures(result: Any, outdir: str | os.PathLike[str], prefix: str = "") 
     plt = _plt()
     os.makedirs(outdir, exist_ok=True)
     out = []
-    figs = [("topdown", plot_topdown)]
+    figs: list[tuple[str, Callable[[Any], Any]]] = [("topdown", plot_topdown)]
     if result.log is not None and len(result.log.t):
         figs += [("position", plot_position), ("orientation", plot_orientation)]
         if result.scene == "drone" or (result.scene_obj is not None and result.scene_obj.robot == "x3"):

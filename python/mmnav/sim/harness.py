@@ -34,6 +34,7 @@ from ..robot import as_robot
 from . import lidar as lidar_mod
 from . import robots as robots_mod
 from . import scenes as scenes_mod
+from .scenes import MjData, MjModel
 
 PLANNERS = ("heading_astar", "astar")
 CONTROLLERS = ("multi", "unicycle", "omni")
@@ -126,7 +127,7 @@ class SimResult:
     scene_obj: Any = None
     goal_heading_error: float = math.nan  # [rad] final |yaw - goal heading| (nan without a goal heading)
     real_time_factor_cpu: float = math.nan  # sim_time / CPU time of the closed loop (robust to a busy machine)
-    extra: dict = field(default_factory=dict)
+    extra: dict[str, Any] = field(default_factory=dict)
 
     def metrics(self) -> dict[str, Any]:
         """Flat dict of the scalar metrics (for CSV rows and reports)."""
@@ -150,7 +151,8 @@ class _ContactMonitor:
     """Contacts and clearance between the robot's collision geoms and the
     scene's obstacle geoms, from MuJoCo's collision and distance queries."""
 
-    def __init__(self, scene: scenes_mod.Scene, model, data, robot: robots_mod.SimRobot, margin: float) -> None:  # noqa: ANN001
+    def __init__(self, scene: scenes_mod.Scene, model: MjModel, data: MjData, robot: robots_mod.SimRobot,
+                 margin: float) -> None:
         import mujoco
 
         self.mujoco = mujoco

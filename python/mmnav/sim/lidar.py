@@ -18,6 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .scenes import MjData, MjModel, Scene
+
 
 @dataclass
 class LidarConfig:
@@ -93,8 +95,8 @@ class Scan:
     time_s: float
 
 
-def scan(model, poses: np.ndarray, config: LidarConfig | None = None, *, seed: int = 0,  # noqa: ANN001
-         data=None, exclude_body: int = -1) -> Scan:  # noqa: ANN001
+def scan(model: MjModel, poses: np.ndarray, config: LidarConfig | None = None, *, seed: int = 0,
+         data: MjData | None = None, exclude_body: int = -1) -> Scan:
     """Cast the LiDAR from each pose (K,3) [m] and return the noisy hits.
 
     ``model`` is a ``mujoco.MjModel`` (usually the scene without a robot);
@@ -136,7 +138,7 @@ def scan(model, poses: np.ndarray, config: LidarConfig | None = None, *, seed: i
                 time_s=time.perf_counter() - t0)
 
 
-def scan_scene(scene, config: LidarConfig | None = None, *, seed: int = 0) -> Scan:  # noqa: ANN001
+def scan_scene(scene: Scene, config: LidarConfig | None = None, *, seed: int = 0) -> Scan:
     """Survey ``scene`` (a :class:`mmnav.sim.scenes.Scene`) from its sensor poses.
 
     The rays see only the compiled scene (no robot in it).  The range limit

@@ -35,13 +35,13 @@ import numpy as np
 
 from ..evaluation import evaluate_path
 from ..ompl import OMPL_ALGORITHMS, OmplConfig, plan_ompl
-from ..planning import PlannerConfig, build_graph, plan
+from ..planning import Algorithm, PlannerConfig, build_graph, plan
 
 SIM_SCENES = ("doorway", "terrain", "multilevel", "drone")
 ISPRS_SAMPLES = ("samp11", "samp12")
 FULL_BUDGETS = (0.1, 1.0, 5.0)
 QUICK_BUDGETS = (0.1, 1.0)
-GRAPH_PLANNERS = ("heading_astar", "astar")
+GRAPH_PLANNERS: tuple[Algorithm, ...] = ("heading_astar", "astar")
 WITHIN = 0.05  # headline: cost within 5 % of heading_astar's
 
 
@@ -123,19 +123,19 @@ def run_case(case: Case, seeds: Sequence[int], budgets: Sequence[float], planner
              repeats: int = 5, progress: Callable[[str], None] | None = None,
              ompl_range: float = 0.0) -> list[dict[str, Any]]:
     """Every planner on one case; one row per (planner, seed, budget)."""
+    if repeats < 1:
+        raise ValueError(f"repeats must be >= 1, got {repeats}")
     cfg = PlannerConfig()
     rows: list[dict[str, Any]] = []
     ref_cost = math.nan
-    for name in [p for p in planners if p in GRAPH_PLANNERS]:
-        times, r = [], None
-        for _ in range(repeats):
-            r = plan(case.graph, case.start, case.goal, start_heading=case.start_heading,
-                     goal_heading=case.goal_heading, algorithm=name, config=cfg)
-            times.append(r.time_s)
+    for algorithm in [g for p in planners for g in GRAPH_PLANNERS if g == p]:  # in the order of `planners`
+        runs = [plan(case.graph, case.start, case.goal, start_heading=case.start_heading,
+                     goal_heading=case.goal_heading, algorithm=algorithm, config=cfg) for _ in range(repeats)]
+        r, times = runs[-1], [x.time_s for x in runs]
         m = _metrics(case.graph, r, cfg, case.goal_heading)
-        if name == "heading_astar":
+        if algorithm == "heading_astar":
             ref_cost = m["cost"]
-        rows.append({"scene": case.name, "planner": name, "seed": "", "budget_s": "", "status": r.status,
+        rows.append({"scene": case.name, "planner": algorithm, "seed": "", "budget_s": "", "status": r.status,
                      "time_s": statistics.median(times), "time_to_first_s": statistics.median(times), **m})
     for name in [p for p in planners if p in OMPL_ALGORITHMS]:
         for b in budgets:
@@ -343,7 +343,7 @@ def run_from_args(args: Any) -> int:
             print(f"[planners] {name}: skipped (no --data-dir given)", flush=True)
             continue
         try:
-            case = sim_case(name) if name in SIM_SCENES else isprs_case(name, data_dir)
+            case = sim_case(name) if name in SIM_SCENES else isprs_case(name, str(data_dir))
         except Exception as exc:  # report and go on: one scene failing must not hide the others
             print(f"[planners] {name}: skipped ({type(exc).__name__}: {exc})", flush=True)
             continue

@@ -24,8 +24,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+from .scenes import MjData, MjModel
+
+if TYPE_CHECKING:
+    from ..robot import RobotProfile
+    from .scenes import Scene
 
 GRAVITY = 9.81  # [m/s^2]
 
@@ -85,8 +92,8 @@ class SimRobot:
     physics_dt = 0.002  # [s]
 
     def __init__(self) -> None:
-        self.model = None
-        self.data = None
+        self.model: MjModel = None  # set by attach()
+        self.data: MjData = None
         self.body_id = -1
         self.geom_ids: np.ndarray = np.zeros(0, dtype=np.int32)
         self.command = np.zeros(4)  # body frame: vx, vy, vz [m/s], yaw rate [rad/s]
@@ -95,7 +102,7 @@ class SimRobot:
     def xml(self, position: np.ndarray, yaw: float) -> tuple[str, str]:  # pragma: no cover - abstract
         raise NotImplementedError
 
-    def attach(self, model, data) -> None:  # noqa: ANN001
+    def attach(self, model: MjModel, data: MjData) -> None:
         import mujoco
 
         self.model, self.data = model, data
@@ -188,7 +195,7 @@ class QuadrupedProxy(SimRobot):
 
     name = "quadruped"
 
-    def __init__(self, profile, config: QuadrupedConfig | None = None) -> None:  # noqa: ANN001
+    def __init__(self, profile: RobotProfile, config: QuadrupedConfig | None = None) -> None:
         super().__init__()
         self.profile = profile
         self.cfg = config or QuadrupedConfig()
@@ -282,13 +289,13 @@ class QuadrupedProxy(SimRobot):
             if self._swing_t >= c.swing_time:
                 self._swing_leg = -1
         if moving and self._swing_leg < 0:
-            k = self._riser_foot()
-            if k is not None:
-                self._swing_leg, self._swing_t = k, 0.0
-                self._last_swing[k] = float(d.time)
+            foot = self._riser_foot()
+            if foot is not None:
+                self._swing_leg, self._swing_t = foot, 0.0
+                self._last_swing[foot] = float(d.time)
                 self.stumbles += 1
                 if c.gait == "crawl":  # re-phase the crawl so this leg is the swing leg
-                    self._gait_phase = (0.25 * k + 0.01) % 1.0
+                    self._gait_phase = (0.25 * foot + 0.01) % 1.0
         if self._swing_leg >= 0:
             k = self._swing_leg
             tau = self._swing_t / c.swing_time
@@ -331,7 +338,7 @@ class QuadrupedProxy(SimRobot):
         # the jammed foot that swung longest ago goes first, so no foot is starved
         return min(jammed, key=lambda k: self._last_swing[k])
 
-    def attach(self, model, data) -> None:  # noqa: ANN001
+    def attach(self, model: MjModel, data: MjData) -> None:
         import mujoco
 
         super().attach(model, data)
@@ -389,7 +396,7 @@ class Quadrotor(SimRobot):
     name = "quadrotor"
     ROTORS = (("FL", 1, 1, +1), ("FR", 1, -1, -1), ("RL", -1, 1, -1), ("RR", -1, -1, +1))
 
-    def __init__(self, profile, config: QuadrotorConfig | None = None) -> None:  # noqa: ANN001
+    def __init__(self, profile: RobotProfile, config: QuadrotorConfig | None = None) -> None:
         super().__init__()
         self.profile = profile
         self.cfg = config or QuadrotorConfig()
@@ -432,7 +439,7 @@ class Quadrotor(SimRobot):
                for n, _, _, s in self.ROTORS]
         return body, "<actuator>\n" + "\n".join(act) + "\n</actuator>"
 
-    def attach(self, model, data) -> None:  # noqa: ANN001
+    def attach(self, model: MjModel, data: MjData) -> None:
         super().attach(model, data)
         self.mass = float(model.body_subtreemass[self.body_id])
         self.inertia = model.body_inertia[self.body_id].copy()  # principal, body frame (geoms are symmetric)
@@ -465,7 +472,7 @@ class Quadrotor(SimRobot):
         self._acc_des = acc
         # yaw set-point integrates the yaw-rate command, kept within 0.5 rad of the yaw
         self._yaw_des = float(yaw + np.clip(wrap_angle(self._yaw_des + wz * dt - yaw), -0.5, 0.5))
-        self._yaw_rate_des = wz
+        self._yaw_rate_des = float(wz)
 
     def _attitude_loop(self) -> None:
         """Inner geometric attitude loop on SO(3) (physics rate)."""
@@ -505,13 +512,14 @@ class Quadrotor(SimRobot):
         return energy
 
 
-def make_robot(profile) -> SimRobot:  # noqa: ANN001
+def make_robot(profile: RobotProfile) -> SimRobot:
     """The simulation model for a profile: a quadrotor for an aerial profile,
     the quadruped proxy otherwise."""
     return Quadrotor(profile) if profile.aerial else QuadrupedProxy(profile)
 
 
-def build_world(scene, robot: SimRobot, position: np.ndarray | None = None, yaw: float | None = None):  # noqa: ANN001, ANN201
+def build_world(scene: Scene, robot: SimRobot, position: np.ndarray | None = None,
+                yaw: float | None = None) -> tuple[MjModel, MjData]:
     """Compile ``scene`` with ``robot`` placed at ``position`` [m] (default the
     scene's start) and ``yaw`` [rad]; returns (model, data) with the robot attached."""
     import mujoco

@@ -45,7 +45,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Sequence
+from typing import Any, Collection, Sequence
 
 import numpy as np
 
@@ -53,6 +53,10 @@ import numpy as np
 #: ``ground`` geoms (floor, ramps, stairs, decks, height field) may be walked on.
 OBSTACLE = "obstacle"
 GROUND = "ground"
+
+#: ``mujoco.MjModel`` and ``mujoco.MjData``: mujoco ships no type information, so they type-check as ``Any``.
+MjModel = Any
+MjData = Any
 
 SCENE_NAMES = ("doorway", "terrain", "multilevel", "drone", "corridor", "slalom", "bay", "stairs")
 
@@ -70,7 +74,7 @@ def _rot_yaw_pitch(yaw: float, pitch: float) -> np.ndarray:
     cp, sp = math.cos(pitch), math.sin(pitch)
     rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
     ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
-    return rz @ ry
+    return np.asarray(rz @ ry, dtype=np.float64)
 
 
 @dataclass(frozen=True)
@@ -99,7 +103,7 @@ class Box:
         q = np.abs(local) - np.asarray(self.half_size)
         outside = np.linalg.norm(np.maximum(q, 0.0), axis=1)
         inside = np.minimum(np.max(q, axis=1), 0.0)
-        return outside + inside
+        return np.asarray(outside + inside, dtype=np.float64)
 
     def mjcf(self) -> str:
         q = _quat_yaw_pitch(self.yaw, self.pitch)
@@ -167,7 +171,7 @@ class Scene:
     robot: str = "artaban"  # built-in profile this scene is meant for
     description: str = ""
     lidar_max_range: float = 12.0  # [m]
-    extra: dict = field(default_factory=dict)
+    extra: dict[str, Any] = field(default_factory=dict)
 
     # ------------------------------------------------------------------ truth
     @property
@@ -228,7 +232,7 @@ class Scene:
 {robot_assets}
 </mujoco>"""
 
-    def load_heightfield(self, model) -> None:  # noqa: ANN001 (mujoco.MjModel)
+    def load_heightfield(self, model: MjModel) -> None:
         """Copy the height-field samples into a compiled model (MuJoCo stores
         them normalised to [0, 1] of the hfield's size[2])."""
         if self.heightfield is None:
@@ -240,7 +244,7 @@ class Scene:
         nrow, ncol = self.heightfield.heights.shape
         model.hfield_data[adr:adr + nrow * ncol] = (self.heightfield.heights / self.heightfield.max_height).ravel()
 
-    def compile(self, robot_xml: str = "", robot_assets: str = "", timestep: float = 0.002):  # noqa: ANN201
+    def compile(self, robot_xml: str = "", robot_assets: str = "", timestep: float = 0.002) -> MjModel:
         """Compile to a ``mujoco.MjModel`` (height field filled in)."""
         import mujoco
 
@@ -299,7 +303,7 @@ def _scatter(rng: np.random.Generator, n: int, xr: tuple[float, float], yr: tupl
     return pts
 
 
-def _grid_poses(xs: Sequence[float], ys: Sequence[float], z: float) -> np.ndarray:
+def _grid_poses(xs: Collection[float], ys: Collection[float], z: float) -> np.ndarray:
     return np.array([[x, y, z] for x in xs for y in ys], dtype=np.float64)
 
 
@@ -491,7 +495,7 @@ def _mirrored_wall(name: str, x0: float, y0: float, x1: float, y1: float, side: 
     return _wall(name, x0, side * y0, x1, side * y1, height, thickness=WALL_T)
 
 
-def _floor_of(xmin: float, xmax: float, ymin: float, ymax: float) -> dict:
+def _floor_of(xmin: float, xmax: float, ymin: float, ymax: float) -> dict[str, Any]:
     """Scene keyword arguments of a floor plane covering the rectangle with 0.5 m to spare [m]."""
     return {"floor_half_extent": (0.5 * (xmax - xmin) + 0.5, 0.5 * (ymax - ymin) + 0.5),
             "floor_center": (0.5 * (xmin + xmax), 0.5 * (ymin + ymax))}
