@@ -12,9 +12,10 @@ from . import _core, scenes
 from .io import load_cloud, save_cloud
 from .mapping import FREE, OBSTACLE, TraversabilityConfig, TraversabilityMap, build_map
 from .robot import OMNI, UNICYCLE, RobotProfile
-from .controller import Command, ControllerConfig, MultiModelPurePursuit, ReferencePath, RobotState
+from .controller import Command, ControllerConfig, ControllerModel, MultiModelPurePursuit, ReferencePath, RobotState
 from .trajectory import TerrainSurface, Trajectory, rollout
-from .planning import GraphConfig, PlannerConfig, PlanResult, TraversabilityGraph, build_graph, heightmap_to_map, plan
+from .planning import (Algorithm, GoalHeadingMode, GraphConfig, PlannerConfig, PlanResult, TraversabilityGraph,
+                       build_graph, heightmap_to_map, plan)
 from .evaluation import PathCost, evaluate_path
 from .ompl import OmplConfig, plan_ompl
 
@@ -22,7 +23,7 @@ __version__ = "0.1.0"
 
 __all__ = ["OMNI", "UNICYCLE", "RobotProfile", "_core", "__version__", "load_cloud", "save_cloud", "scenes",
            "FREE", "OBSTACLE", "TraversabilityConfig", "TraversabilityMap", "build_map",
-           "Command", "ControllerConfig", "MultiModelPurePursuit", "ReferencePath", "RobotState", "TerrainSurface",
-           "Trajectory", "rollout",
-           "GraphConfig", "PlannerConfig", "PlanResult", "TraversabilityGraph", "build_graph", "heightmap_to_map",
-           "plan", "PathCost", "evaluate_path", "OmplConfig", "plan_ompl"]
+           "Command", "ControllerConfig", "ControllerModel", "MultiModelPurePursuit", "ReferencePath", "RobotState",
+           "TerrainSurface", "Trajectory", "rollout",
+           "Algorithm", "GoalHeadingMode", "GraphConfig", "PlannerConfig", "PlanResult", "TraversabilityGraph",
+           "build_graph", "heightmap_to_map", "plan", "PathCost", "evaluate_path", "OmplConfig", "plan_ompl"]
