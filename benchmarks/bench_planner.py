@@ -29,7 +29,11 @@ Measured in one run, with ``time.perf_counter`` (medians over repeats):
 * memory: graph bytes per vertex; search scratch bytes per state (V x 9 states).
 
 Writes ``benchmarks/results/planner.csv`` and ``planner.md``.
-Run: ``python benchmarks/bench_planner.py [--repeats N] [--queries Q] [--boxes B]``.
+``--world open``: a flat floor (3 mm height noise) with 150 boxes of 1.2 m
+and corner-to-corner diagonal queries of 100-135 m (issue 11); writes
+``planner_open.csv`` / ``planner_open.md``.
+
+Run: ``python benchmarks/bench_planner.py [--world hills|open] [--repeats N] [--queries Q] [--boxes B]``.
 """
 
 from __future__ import annotations
@@ -73,6 +77,45 @@ def make_world(n_boxes: int, seed: int = 0):
     return z, np.vstack(layers)
 
 
+def make_open_world(n_boxes: int, seed: int = 0):
+    """Open floor: flat ground with 3 mm of height noise and ``n_boxes`` boxes of 1.2 m x 1.2 m x 1 m."""
+    rng = np.random.default_rng(seed)
+    z = rng.normal(0.0, 0.003, (N, N))
+    edge = np.arange(-0.6, 0.6 + 1e-9, 0.05)
+    pts = []
+    for cx, cy in rng.uniform(3, 97, (n_boxes, 2)):
+        pts += [(cx + e, cy + side) for e in edge for side in (-0.6, 0.6)]
+        pts += [(cx + side, cy + e) for e in edge for side in (-0.6, 0.6)]
+    xy = np.array(pts)
+    return z, np.vstack([np.column_stack([xy, np.full(len(xy), h)]) for h in np.arange(0.0, 1.01, 0.1)])
+
+
+def query_pairs(g, n: int, world: str) -> list:
+    """n connected start/goal pairs: ~100 m apart (hills), or corner-to-corner diagonals of 100-135 m (open)."""
+    rng = np.random.default_rng(1)
+    pairs = []
+    while len(pairs) < n:
+        if world == "open":
+            s = rng.uniform(2, 12, 2)
+            goal = rng.uniform(80, 98, 2)
+            if rng.uniform() < 0.5:
+                s[1], goal[1] = 100 - s[1], 100 - goal[1]
+        else:
+            s = rng.uniform(2, 30, 2)
+            a = rng.uniform(0.2, 1.35)
+            goal = s + 100.0 * np.array([math.cos(a), math.sin(a)])
+            if not (1 < goal[0] < 99 and 1 < goal[1] < 99):
+                continue
+        vs, _ = g.nearest_vertex([s[0], s[1], 0.0], 5.0)
+        vg, _ = g.nearest_vertex([goal[0], goal[1], 0.0], 5.0)
+        if vs < 0 or vg < 0:
+            continue
+        # Keep only connected pairs (an unreachable goal floods the whole map).
+        if mmnav.plan(g, g.positions[vs], g.positions[vg], algorithm="astar").found:
+            pairs.append((g.positions[vs].copy(), g.positions[vg].copy()))
+    return pairs
+
+
 CPU: dict[int, float] = {}
 
 
@@ -95,11 +138,15 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--queries", type=int, default=5)
-    ap.add_argument("--boxes", type=int, default=300)
+    ap.add_argument("--boxes", type=int, default=None, help="box count (default 300 hills, 150 open)")
+    ap.add_argument("--world", choices=("hills", "open"), default="hills",
+                    help="hills: the issue-3 world; open: a flat floor with 1.2 m boxes and diagonal queries")
     ap.add_argument("--out", default=os.path.join(os.path.dirname(__file__), "results"))
     args = ap.parse_args()
 
-    z, obstacles = make_world(args.boxes)
+    if args.boxes is None:
+        args.boxes = 150 if args.world == "open" else 300
+    z, obstacles = make_open_world(args.boxes) if args.world == "open" else make_world(args.boxes)
     tmap = mmnav.heightmap_to_map(z, resolution=RES, obstacle_points=obstacles)
     robot = mmnav.RobotProfile.builtin("artaban")
     builds, cpus = [], []
@@ -112,21 +159,7 @@ def main() -> None:
     V = g.num_vertices
     print(f"graph: {g}  obstacle points {len(obstacles)}  build median {t_build * 1e3:.1f} ms")
 
-    rng = np.random.default_rng(1)
-    pairs = []
-    while len(pairs) < args.queries:
-        s = rng.uniform(2, 30, 2)
-        a = rng.uniform(0.2, 1.35)
-        goal = s + 100.0 * np.array([math.cos(a), math.sin(a)])
-        if not (1 < goal[0] < 99 and 1 < goal[1] < 99):
-            continue
-        vs, _ = g.nearest_vertex([s[0], s[1], 0.0], 5.0)
-        vg, _ = g.nearest_vertex([goal[0], goal[1], 0.0], 5.0)
-        if vs < 0 or vg < 0:
-            continue
-        # Keep only connected pairs (an unreachable goal floods the whole map).
-        if mmnav.plan(g, g.positions[vs], g.positions[vg], algorithm="astar").found:
-            pairs.append((g.positions[vs].copy(), g.positions[vg].copy()))
+    pairs = query_pairs(g, args.queries, args.world)
 
     cfg = mmnav.PlannerConfig(time_limit=60.0)
     rows = []
@@ -176,19 +209,20 @@ def main() -> None:
     bytes_state = scratch / (9 * V)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan
     os.makedirs(args.out, exist_ok=True)
-    with open(os.path.join(args.out, "planner.csv"), "w", newline="") as fh:
+    stem = "planner" if args.world == "hills" else "planner_open"
+    with open(os.path.join(args.out, f"{stem}.csv"), "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
     cpu = platform.processor() or platform.machine()
     lines = [
-        "# Planner benchmark (issue 3)",
+        "# Planner benchmark (issue 3)" if args.world == "hills" else "# Planner benchmark: open floor (issue 11)",
         "",
-        f"1000 x 1000 grid at 0.1 m, {V} vertices, {g.num_edges} directed edges, {len(obstacles)} obstacle points "
-        f"({args.boxes} boxes); robot artaban; {len(pairs)} connected queries of ~100 m; medians over "
+        f"World `{args.world}`: 1000 x 1000 grid at 0.1 m, {V} vertices, {g.num_edges} directed edges, {len(obstacles)} obstacle points "
+        f"({args.boxes} boxes); robot artaban; {len(pairs)} connected queries of {min(np.linalg.norm(t - s) for s, t in pairs):.0f}-{max(np.linalg.norm(t - s) for s, t in pairs):.0f} m; medians over "
         f"{args.repeats} repeats (dijkstra: 1); {os.cpu_count()} CPUs ({cpu}), one thread per query; load average "
         f"{load:.1f} at the end (a shared machine: wall times include waiting for a core, CPU times are what "
-        f"the work cost). `python benchmarks/bench_planner.py`.",
+        f"the work cost). `python benchmarks/bench_planner.py --world {args.world}`.",
         "",
         "| measure | wall (median) | CPU (median) | target |",
         "|---|---|---|---|",
@@ -224,7 +258,7 @@ def main() -> None:
         lines.append(f"| {r['algorithm']} | {r['query']} | {r['distance_m']:.1f} | {r['median_s'] * 1e3:.1f} | "
                      f"{r['cpu_s'] * 1e3:.1f} | {r['status']} | {r['cost']:.2f} | {r['expansions']} | "
                      f"{r['turning_rad']:.2f} |")
-    with open(os.path.join(args.out, "planner.md"), "w") as fh:
+    with open(os.path.join(args.out, f"{stem}.md"), "w") as fh:
         fh.write("\n".join(lines) + "\n")
     print("\n".join(lines[:20]))
 
