@@ -77,7 +77,11 @@ def _add_robot_option(p: argparse.ArgumentParser) -> None:
 
 
 def _add_map(p: argparse.ArgumentParser) -> None:
-    p.add_argument("cloud", help="point cloud file: .pcd, .ply, .npy, .xyz, .txt or .csv; x y z in metres")
+    p.add_argument("cloud", help="point cloud: .pcd, .ply, .npy, .xyz, .txt, .csv, .las, .laz, or a ROS bag "
+                   "(.bag, .mcap, a ROS 2 bag folder); x y z in metres")
+    p.add_argument("--topic", default=None, help="bag topic of sensor_msgs/PointCloud2 (default: the only one)")
+    p.add_argument("--index", type=int, default=None,
+                   help="bag: take only this message of the topic (default: merge all, which must share one frame)")
     p.add_argument("-o", "--output", default="map.png", help="PNG to write (default: map.png)")
     _add_robot_option(p)
     p.add_argument(
@@ -98,7 +102,7 @@ def _run_map(args: argparse.Namespace) -> int:
 
     robot = _robot_from_arg(args.robot)
     chosen = settings.from_args(args, MAP_SECTIONS)
-    points = load_cloud(args.cloud)
+    points = load_cloud(args.cloud, **{k: v for k, v in (("topic", args.topic), ("index", args.index)) if v is not None})
     m = build_map(points, robot, chosen.map_config(points, robot))
     out = Path(args.output)
     save_map_png(m, out, color=args.color, robot=robot, dpi=args.dpi,

@@ -100,3 +100,17 @@ def test_unknown_command_is_a_usage_error() -> None:
     with pytest.raises(SystemExit) as exc:
         cli.main(["fly"])
     assert exc.value.code == 2
+
+
+def test_map_command_on_a_ros_bag_topic(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip("rosbags")
+    from test_io_rosbag import ROS2, _pointcloud2, _write_bag
+
+    pts = scenes.default_scene(seed=1).points
+    bag = _write_bag(tmp_path, "mcap_file", {"/points": ("sensor_msgs/msg/PointCloud2", [_pointcloud2(ROS2, pts)]),
+                                             "/far": ("sensor_msgs/msg/PointCloud2", [_pointcloud2(ROS2, pts[:5])])})
+    out = tmp_path / "m.png"
+    assert cli.main(["map", str(bag), "--topic", "/points", "-o", str(out)]) == 0
+    assert f"{len(pts)} points" in capsys.readouterr().out and out.stat().st_size > 0
+    assert cli.main(["map", str(bag), "-o", str(out)]) == 2  # two cloud topics: --topic is needed
+    assert "/far" in capsys.readouterr().err
