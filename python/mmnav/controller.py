@@ -125,6 +125,17 @@ class ControllerConfig(ConfigMixin):
     def __post_init__(self) -> None:
         self.validate()
 
+    @classmethod
+    def paper(cls, **overrides: Any) -> ControllerConfig:
+        """The paper-faithful preset (Sec. 2.3): Eq. 18 exactly at every step
+        (``hysteresis = 0``, no dwell time), a fixed lookahead L_d
+        (``lookahead_min = None``), and the omnidirectional model of Eqs.
+        11-13, which commands no yaw (``yaw_policy = "hold"``).  Gains,
+        thresholds and bounds keep their defaults; ``overrides`` set fields
+        by name (e.g. ``model="omni"`` for a single-model baseline)."""
+        preset: dict[str, Any] = dict(hysteresis=0.0, min_dwell_time=0.0, lookahead_min=None, yaw_policy="hold")
+        return cls.from_dict({**preset, **overrides}, source="ControllerConfig.paper")
+
     def validate(self, robot: Optional[RobotProfile] = None) -> None:
         """Check every field; with ``robot``, also that a forced model is one it has."""
 

@@ -447,3 +447,44 @@ def test_wrap_angle_range():
         w = wrap_angle(a)
         assert -math.pi < w <= math.pi
         assert math.isclose(math.cos(w), math.cos(a), abs_tol=1e-12)
+
+
+def _advance(state: RobotState, c: Command, dt: float) -> RobotState:
+    """One planar kinematic step of the body-frame command (Eqs. 8-13 on flat ground)."""
+    cy, sy = math.cos(state.yaw), math.sin(state.yaw)
+    p = np.asarray(state.position, dtype=float) + dt * np.array([c.vx * cy - c.vy * sy, c.vx * sy + c.vy * cy, 0.0])
+    return RobotState(position=p, yaw=wrap_angle(state.yaw + dt * c.yaw_rate))
+
+
+def test_paper_preset_is_eq18_at_every_step_with_fixed_lookahead_and_no_omni_yaw() -> None:
+    """ControllerConfig.paper(): each step's model is Eq. 18 of that step's
+    own heading error and vertical displacement; in omni mode the yaw rate is
+    0 (Eqs. 11-13 command none); the lookahead stays L_d next to obstacles."""
+    cfg = ControllerConfig.paper()
+    assert (cfg.hysteresis, cfg.min_dwell_time, cfg.lookahead_min, cfg.yaw_policy) == (0.0, 0.0, None, "hold")
+    assert ControllerConfig.paper(model="omni").model == "omni"
+    with pytest.raises(ValueError, match="controller.hysteresis"):
+        ControllerConfig.paper(hysteresis=2.0)
+    tight = np.where(np.hypot(_L_PATH[:, 0] - 4.0, _L_PATH[:, 1]) < 1.5, 0.3, np.inf)
+    near = _drive(cfg, ReferencePath(_L_PATH, clearance=tight))
+    assert [c.vx for c in near] == [c.vx for c in _drive(cfg, ReferencePath(_L_PATH))]  # L_d ignores clearance
+    shrunk = _drive(dataclasses.replace(cfg, lookahead_min=0.4), ReferencePath(_L_PATH, clearance=tight))
+    assert [c.vx for c in shrunk] != [c.vx for c in near]  # (the default shrinks it there)
+    for c in near:
+        eq18 = "unicycle" if abs(c.delta_psi) < cfg.delta_psi and abs(c.z_disp) < cfg.delta_z else "omni"
+        assert c.model == eq18
+        if c.model == "omni" and not c.goal_phase:
+            assert c.yaw_rate == 0.0
+    assert {c.model for c in near} == {"unicycle", "omni"} and near[-1].goal_reached
+
+
+def _drive(cfg: ControllerConfig, ref: ReferencePath, dt: float = 0.02) -> list[Command]:
+    ctrl = MultiModelPurePursuit(ARTABAN, cfg)
+    state = RobotState(position=_L_PATH[0].copy(), yaw=0.0)
+    out: list[Command] = []
+    for _ in range(3000):
+        out.append(ctrl.step(state, ref))
+        if out[-1].goal_reached:
+            break
+        state = _advance(state, out[-1], dt)
+    return out
