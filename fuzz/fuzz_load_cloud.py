@@ -3,7 +3,9 @@
 The .npy and text (.xyz/.txt/.csv) loaders are Python (mmnav.io on top of
 numpy), so they are fuzzed here with coverage of ``mmnav.io`` and numpy's
 ``.npy`` format parser; .pcd and .ply go through the same entry point into
-the C++ readers (whose own coverage-guided target is fuzz_cloud_io.cpp).
+the C++ readers (whose own coverage-guided target is fuzz_cloud_io.cpp);
+.las/.laz (laspy, lazrs) and .bag/.mcap (rosbags) go through mmnav.io's
+header checks into those libraries.
 
 The first input byte picks the extension, the rest is the file's content.
 Contract: ``load_cloud`` returns a C-contiguous float64 (N, 3) array or
@@ -28,7 +30,7 @@ with atheris.instrument_imports(include=["mmnav.io", "numpy.lib.format", "numpy.
     import mmnav
     import mmnav.io
 
-EXTENSIONS = (".npy", ".xyz", ".txt", ".csv", ".pcd", ".ply")
+EXTENSIONS = (".npy", ".xyz", ".txt", ".csv", ".pcd", ".ply", ".las", ".laz", ".bag", ".mcap")
 _DIR = tempfile.mkdtemp(prefix="mmnav_atheris_")
 _PATHS = [os.path.join(_DIR, "input" + ext) for ext in EXTENSIONS]
 

@@ -10,6 +10,9 @@ every header and body check and mutate from there:
 * ``corpus/ply/``: ascii and binary little endian (mmnav.save_cloud), a big
   endian file, and one with extra elements/properties.
 * ``corpus/npy/``, ``corpus/xyz/``: the Python loaders (atheris target).
+* ``corpus/las/``: LAS and LAZ (laspy, lazrs) at UTM offsets;
+  ``corpus/bag/``: a ROS 1 ``.bag`` and a ``.mcap`` file holding one
+  PointCloud2 each (rosbags); also atheris.
 
 Usage: ``python fuzz/make_seeds.py``.
 """
@@ -36,7 +39,7 @@ def _pcd_header(fields: str, size: str, type_: str, count: str, width: int, heig
 
 
 def main() -> None:
-    for sub in ("pcd", "ply", "npy", "xyz"):
+    for sub in ("pcd", "ply", "npy", "xyz", "las", "bag"):
         (ROOT / sub).mkdir(parents=True, exist_ok=True)
     for enc in ("ascii", "binary", "binary_compressed"):
         for prec in ("float32", "float64"):
@@ -82,6 +85,59 @@ def main() -> None:
     mmnav.save_cloud(ROOT / "xyz" / "plain.xyz", PTS)
     mmnav.save_cloud(ROOT / "xyz" / "header.csv", PTS)
     (ROOT / "xyz" / "comments.txt").write_text("# x y z intensity\n1 2 3 0.5\n\n4,5,6 # trailing\n")
+    _las_seeds(ROOT / "las")
+    _bag_seeds(ROOT / "bag")
+
+
+def _las_seeds(folder: Path) -> None:
+    import laspy
+
+    for fmt, name in ((0, "f0.las"), (1, "f1.laz"), (6, "f6.las")):
+        header = laspy.LasHeader(point_format=fmt, version="1.4" if fmt >= 6 else "1.2")
+        header.scales = [0.001, 0.001, 0.001]
+        header.offsets = [500000.0, 5000000.0, 100.0]
+        las = laspy.LasData(header)
+        las.x, las.y, las.z = PTS[:, 0] + 500000.0, PTS[:, 1] + 5000000.0, PTS[:, 2] + 100.0
+        las.write(folder / name)
+
+
+def _bag_seeds(folder: Path) -> None:
+    import shutil
+    import tempfile
+
+    from rosbags.rosbag1 import Writer as Writer1
+    from rosbags.rosbag2 import StoragePlugin, Writer as Writer2
+    from rosbags.typesys import Stores, get_typestore
+
+    for store_name, path in ((Stores.ROS1_NOETIC, folder / "cloud.bag"), (Stores.ROS2_HUMBLE, folder / "cloud.mcap")):
+        store = get_typestore(store_name)
+        msg = _pointcloud2(store)
+        if path.suffix == ".bag":
+            path.unlink(missing_ok=True)
+            with Writer1(path) as w:
+                conn = w.add_connection("/points", msg.__msgtype__, typestore=store)
+                w.write(conn, 1, store.serialize_ros1(msg, msg.__msgtype__))
+            continue
+        tmp = Path(tempfile.mkdtemp()) / "b"
+        with Writer2(tmp, version=8, storage_plugin=StoragePlugin.MCAP) as w:
+            conn = w.add_connection("/points", msg.__msgtype__, typestore=store)
+            w.write(conn, 1, store.serialize_cdr(msg, msg.__msgtype__))
+        shutil.move(str(tmp / "b.mcap"), path)
+        shutil.rmtree(tmp.parent)
+
+
+def _pointcloud2(store: object) -> object:
+    """PTS as a float32 PointCloud2 (x, y, z, 4 bytes of padding) in frame 'lidar'."""
+    t = store.types  # type: ignore[attr-defined]
+    header = {"stamp": t["builtin_interfaces/msg/Time"](sec=1, nanosec=0), "frame_id": "lidar"}
+    if any(n == "seq" for n, _ in store.fielddefs["std_msgs/msg/Header"][1]):  # type: ignore[attr-defined]
+        header = {"seq": 0, **header}
+    data = np.zeros((len(PTS), 4), dtype="<f4")
+    data[:, :3] = PTS
+    fields = [t["sensor_msgs/msg/PointField"](name=n, offset=4 * i, datatype=7, count=1) for i, n in enumerate("xyz")]
+    return t["sensor_msgs/msg/PointCloud2"](
+        header=t["std_msgs/msg/Header"](**header), height=1, width=len(PTS), fields=fields, is_bigendian=False,
+        point_step=16, row_step=16 * len(PTS), data=data.view(np.uint8).reshape(-1), is_dense=True)
 
 
 if __name__ == "__main__":

@@ -81,7 +81,7 @@ done
 mkdir -p "$OUT/work/py"
 "$VENV/bin/python" - "$ROOT/fuzz/corpus" "$OUT/work/py" <<'PY'
 import pathlib, sys
-order = [".npy", ".xyz", ".txt", ".csv", ".pcd", ".ply"]
+order = [".npy", ".xyz", ".txt", ".csv", ".pcd", ".ply", ".las", ".laz", ".bag", ".mcap"]
 src, dst = pathlib.Path(sys.argv[1]), pathlib.Path(sys.argv[2])
 for f in sorted(src.glob("*/*")):
     (dst / (f.parent.name + "_" + f.name)).write_bytes(bytes([order.index(f.suffix.lower())]) + f.read_bytes())
