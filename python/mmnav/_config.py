@@ -87,20 +87,26 @@ def check_field_types(obj: Any, prefix: str) -> None:
                 setattr(obj, f.name, float(v))
 
 
+_FIELD_KINDS: dict[type, dict[str, str]] = {}
+
+
 def field_kinds(cls: type) -> dict[str, str]:
     """Field name -> ``"str"``, ``"bool"``, ``"int"``, ``"float"`` or ``""`` (other) of dataclass ``cls``.
 
     A ``Literal`` of strings (a mode name) counts as ``"str"``; its allowed
-    values are checked by the config's ``validate()``.
+    values are checked by the config's ``validate()``.  Read once per class.
     """
+    if cls in _FIELD_KINDS:
+        return _FIELD_KINDS[cls]
     hints = typing.get_type_hints(cls)
-    out = {}
+    out: dict[str, str] = {}
     for f in dataclasses.fields(cls):
         hint = hints.get(f.name)
         if typing.get_origin(hint) is typing.Literal and all(isinstance(a, str) for a in typing.get_args(hint)):
             out[f.name] = "str"
         else:
             out[f.name] = hint.__name__ if hint in (str, bool, int, float) else ""
+    _FIELD_KINDS[cls] = out
     return out
 
 

@@ -102,7 +102,7 @@ def _run_map(args: argparse.Namespace) -> int:
 
     robot = _robot_from_arg(args.robot)
     chosen = settings.from_args(args, MAP_SECTIONS)
-    points = load_cloud(args.cloud, **{k: v for k, v in (("topic", args.topic), ("index", args.index)) if v is not None})
+    points = load_cloud(args.cloud, topic=args.topic, index=args.index)
     m = build_map(points, robot, chosen.map_config(points, robot))
     out = Path(args.output)
     save_map_png(m, out, color=args.color, robot=robot, dpi=args.dpi,

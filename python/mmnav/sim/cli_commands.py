@@ -116,7 +116,7 @@ def _plan_on_cloud(args: argparse.Namespace, bar: Any) -> tuple[Any, Any, Any, A
     robot = _robot(args.robot)
     chosen = settings.from_args(args)
     bar(0.0, "load")
-    cloud = mmnav.load_cloud(args.cloud, **_bag_options(args))
+    cloud = mmnav.load_cloud(args.cloud, topic=args.topic, index=args.index)
     bar(0.1, "map")
     tmap = mmnav.build_map(cloud, robot, chosen.map_config(cloud, robot))
     bar(0.5, "graph")
@@ -128,11 +128,6 @@ def _plan_on_cloud(args: argparse.Namespace, bar: Any) -> tuple[Any, Any, Any, A
                       start_heading=args.start_heading, goal_heading=args.goal_heading, algorithm=args.planner,
                       config=config)
     return robot, chosen, tmap, graph, plan
-
-
-def _bag_options(args: argparse.Namespace) -> dict[str, Any]:
-    """``load_cloud``'s bag options, passed only when given (other formats refuse them)."""
-    return {k: v for k, v in (("topic", args.topic), ("index", args.index)) if v is not None}
 
 
 def _plan_figure(args: argparse.Namespace, robot: Any, tmap: Any, plan: Any, traj: Any, fig_path: str,
