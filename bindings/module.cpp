@@ -22,5 +22,5 @@ PYBIND11_MODULE(_core, m) {
   bind_graph(m);
   bind_planner(m);
   bind_path_cost(m);
-  bind_ompl_planner(m);  // after bind_planner: extends PlanResult
+  bind_ompl_planner(m);  // after bind_planner: returns its PlanResult
 }

@@ -1,5 +1,5 @@
 // Bindings of cpp/include/mmnav/ompl_planner.hpp.  plan_ompl releases the
-// GIL.  Must run after bind_planner (it adds PlanResult.time_to_first_solution).
+// GIL.  Must run after bind_planner (it returns the PlanResult registered there).
 #include "interrupt.hpp"
 #include "mmnav/ompl_planner.hpp"
 
@@ -9,7 +9,6 @@
 
 namespace py = pybind11;
 using mmnav::OmplConfig;
-using mmnav::PlanResult;
 
 void bind_ompl_planner(py::module_& m) {
   py::class_<OmplConfig>(m, "OmplConfig",
@@ -27,11 +26,6 @@ void bind_ompl_planner(py::module_& m) {
       .def_readwrite("stop_at_first_solution", &OmplConfig::stop_at_first_solution,
                      "stop anytime planners at their first solution")
       .def("validate", &OmplConfig::validate, "Raises ValueError naming the bad field, its bound and value.");
-
-  // PlanResult is registered by bind_planner; add the OMPL timing field.
-  auto result = py::reinterpret_borrow<py::class_<PlanResult>>(m.attr("PlanResult"));
-  result.def_readonly("time_to_first_solution", &PlanResult::time_to_first_solution,
-                      "[s] query start to the first solution (OMPL planners); NaN for the graph searches");
 
   m.def(
       "plan_ompl",

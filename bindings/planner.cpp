@@ -1,6 +1,8 @@
-// Bindings of cpp/include/mmnav/heading_astar.hpp.  The search releases the
-// GIL; concurrent plans on one graph from several Python threads are safe.
-#include "mmnav/heading_astar.hpp"
+// Bindings of cpp/include/mmnav/plan_types.hpp (PlannerConfig, PlanResult)
+// and plan.hpp (plan).  The search releases the GIL; concurrent plans on one
+// graph from several Python threads are safe.
+#include "mmnav/plan.hpp"
+#include "mmnav/plan_types.hpp"
 
 #include "interrupt.hpp"
 
@@ -47,6 +49,8 @@ void bind_planner(py::module_& m) {
       .def_readonly("goal_turn", &PlanResult::goal_turn, "[rad] signed in-place turn at the goal ('hard' mode)")
       .def_readonly("expansions", &PlanResult::expansions)
       .def_readonly("time_s", &PlanResult::time_s, "[s] query wall time")
+      .def_readonly("time_to_first_solution", &PlanResult::time_to_first_solution,
+                    "[s] query start to the first solution (OMPL planners); NaN for the graph searches")
       .def_readonly("start_vertex", &PlanResult::start_vertex)
       .def_readonly("goal_vertex", &PlanResult::goal_vertex)
       .def_readonly("start_distance", &PlanResult::start_distance, "[m] start to its snapped (or nearest) vertex")

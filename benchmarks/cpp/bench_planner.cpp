@@ -3,7 +3,7 @@
 // script benchmarks/bench_planner.py times the same work against pyastar2d
 // in one run and writes benchmarks/results/planner.{csv,md}.
 #include "mmnav/graph.hpp"
-#include "mmnav/heading_astar.hpp"
+#include "mmnav/plan.hpp"
 
 #include <benchmark/benchmark.h>
 

@@ -404,12 +404,6 @@ void OmplConfig::validate() const {
   require_finite("ompl.goal_tolerance", goal_tolerance, "m");
 }
 
-std::vector<std::string> ompl_algorithms() {
-  return {"ompl:rrtstar", "ompl:bitstar", "ompl:prmstar", "ompl:rrtconnect"};
-}
-
-bool is_ompl_algorithm(const std::string& a) { return a.rfind("ompl:", 0) == 0; }
-
 std::string ompl_state_space(const TraversabilityGraph& G, const OmplConfig& cfg) {
   cfg.validate();
   const bool aerial = G.kind == GraphKind::Aerial;

@@ -2,7 +2,7 @@
 // checks, latching, and exception safety; plan(), build_map() and
 // build_graph() honour it.
 #include "mmnav/cancel.hpp"
-#include "mmnav/heading_astar.hpp"
+#include "mmnav/plan.hpp"
 #include "mmnav/ompl_planner.hpp"
 
 #include <gtest/gtest.h>

@@ -3,7 +3,7 @@
 // here, not FCL), Dubins paths respect the turning radius, budgets hold,
 // evaluate_path() reproduces heading_astar's cost, and bad input throws.
 #include "mmnav/graph.hpp"
-#include "mmnav/heading_astar.hpp"
+#include "mmnav/plan.hpp"
 #include "mmnav/ompl_planner.hpp"
 #include "mmnav/path_cost.hpp"
 #include "support.hpp"

@@ -3,7 +3,7 @@
 // properties, goal-heading modes, the doorway scenario, statuses and threads.
 #include "mmnav/footprint.hpp"
 #include "mmnav/graph.hpp"
-#include "mmnav/heading_astar.hpp"
+#include "mmnav/plan.hpp"
 #include "mmnav/path_cost.hpp"
 #include "support.hpp"
 

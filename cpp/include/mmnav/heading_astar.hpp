@@ -50,110 +50,43 @@
 //   "dijkstra":      the same state space and costs with h = 0; the
 //                    optimality reference.
 // All three run the same label-correcting loop over a bucketed queue
-// (planner.cpp BucketQueue; docs/planner.md "The search loop"): exactly
-// optimal at eps = 1.
+// (heading_astar.cpp BucketQueue; docs/planner.md "The search loop"):
+// exactly optimal at eps = 1.
 //   "astar":         A* over vertices only (no heading state, so it cannot
 //                    weigh turns); C_base + C_slope per step.  Its result's
 //                    cost is still the full Eq. 6 cost of the path it found,
 //                    so the costs of the algorithms are comparable.
 //
-// Thread safety: plan() only reads the graph; any number of plans may run
+// plan() (plan.hpp) dispatches these names to plan_graph().
+//
+// Thread safety: plan_graph() only reads the graph; any number of plans may run
 // concurrently on one graph.  Each thread keeps its own scratch buffers
 // (thread_local), allocated on its first query and reused afterwards.
 #pragma once
 
 #include "mmnav/cancel.hpp"
 #include "mmnav/graph.hpp"
+#include "mmnav/plan_types.hpp"
 
 #include <Eigen/Core>
 
-#include <limits>
 #include <optional>
 #include <string>
-#include <vector>
 
 namespace mmnav {
 
-/// Search parameters.  validate() names the field, the bound and the value.
-struct PlannerConfig {
-  double heading_weight = 0.1;       ///< w_psi of Eq. 4 [cost/rad]
-  double terrain_weight = 0.5;       ///< w_slope of Eq. 5 [cost per step at sin(theta) = 1]
-  double uphill_bias = 0.5;          ///< beta in [0, 1]: uphill costs (1+beta)/(1-beta) times downhill
-  double goal_heading_weight = 0.1;  ///< w_psi^goal of Eq. 7 [cost/rad]
-  std::string goal_heading_mode = "soft";  ///< "soft", "hard" or "ignore"
-  double goal_heading_tolerance = 0.2;     ///< [rad] "hard" mode tolerance
-  /// "hard" mode: an omnidirectional robot may turn in place at the goal.
-  bool goal_turn_in_place = true;
-  std::string distance_heuristic = "grid";  ///< "grid" (octile) or "euclidean" (Eq. 7 as printed)
-  double heuristic_inflation = 1.0;  ///< eps >= 1; 1 = admissible (optimal)
-  double snap_tolerance = 0.5;       ///< [m] start/goal snap to a vertex within this 3D distance
-  long long max_expansions = 200000000;  ///< stop with status Limit after this many expansions
-  double time_limit = 10.0;          ///< [s] stop with status Limit after this wall time
-
-  void validate() const;
-};
-
-enum class PlanStatus {
-  Found = 0,
-  NoPath = 1,        ///< the search space was exhausted
-  StartInvalid = 2,  ///< no valid vertex within snap_tolerance of the start (or start heading collides)
-  GoalInvalid = 3,   ///< no valid vertex within snap_tolerance of the goal (or goal heading collides)
-  /// max_expansions or time_limit reached before the answer was proven.  If
-  /// the search had reached the goal by then, `path` (and the cost fields)
-  /// hold the best path found so far: collision-free and exactly costed, but
-  /// not proven optimal.  Otherwise `path` is empty.  found() is false either way.
-  Limit = 4,
-};
-
-/// "found", "no_path", "start_invalid", "goal_invalid", "limit".
-const char* to_string(PlanStatus status);
-
-struct PlanResult {
-  PlanStatus status = PlanStatus::NoPath;
-  std::string algorithm;
-  std::string message;          ///< human-readable outcome; names the invalid endpoint and its distance
-  Points3 path;                 ///< (K,3) [m] vertex positions, start to goal
-  Eigen::VectorXd headings;     ///< (K,) [rad] heading at each vertex (arrival; start: start heading or first edge's; last: after any in-place goal turn)
-  Eigen::VectorXi vertices;     ///< (K,) vertex indices
-  double cost = 0.0;            ///< total Eq. 6 cost (+ goal terminal cost) = base + heading + slope
-  double cost_base = 0.0;       ///< sum of C_base
-  double cost_heading = 0.0;    ///< sum of C_head, incl. the goal turn / soft goal term
-  double cost_slope = 0.0;      ///< sum of C_slope
-  double goal_turn = 0.0;       ///< [rad] signed in-place turn at the goal ("hard" mode), 0 otherwise
-  long long expansions = 0;     ///< states popped and expanded
-  double time_s = 0.0;          ///< [s] wall time of the query (snapping included)
-  /// [s] time from the query's start to the first solution (OMPL planners,
-  /// see ompl_planner.hpp); NaN for the graph searches, whose first solution is
-  /// their answer (time_s).
-  double time_to_first_solution = std::numeric_limits<double>::quiet_NaN();
-  int start_vertex = -1, goal_vertex = -1;
-  double start_distance = 0.0;  ///< [m] start point to its snapped vertex (or to the nearest vertex when invalid)
-  double goal_distance = 0.0;   ///< [m] same for the goal
-  std::size_t scratch_bytes = 0;  ///< bytes of per-state search buffers used by this query
-
-  bool found() const { return status == PlanStatus::Found; }
-  explicit operator bool() const { return found(); }
-};
-
-/// Plans from `start` to `goal` ((3,) [m], world frame).  `start_heading` /
-/// `goal_heading` [rad] are optional.  `algorithm` is "heading_astar",
-/// "astar" or "dijkstra".  Expected outcomes (no path, an endpoint off the
-/// graph, limits) are statuses; misuse (NaN/Inf coordinates or headings, an
-/// unknown algorithm, an invalid config) throws std::invalid_argument.
-/// `cancel` (optional, cancel.hpp) is polled every ~1000 expansions (at most
-/// every 2 ms) on the calling thread; when it says stop, plan() throws
-/// mmnav::Cancelled.  The OMPL planners poll it through OMPL's termination
-/// condition (ompl_planner.hpp).
-PlanResult plan(const TraversabilityGraph& graph, const Eigen::Vector3d& start, const Eigen::Vector3d& goal,
-                std::optional<double> start_heading = std::nullopt,
-                std::optional<double> goal_heading = std::nullopt,
-                const std::string& algorithm = "heading_astar", const PlannerConfig& config = {},
-                const CancelCheck& cancel = {});
-
-/// Algorithm names plan() accepts.
-std::vector<std::string> planner_algorithms();
-
-/// Normalises an angle [rad] to (-pi, pi].
-double wrap_angle(double a);
+/// Plans on the graph with "heading_astar", "astar" or "dijkstra" from
+/// `start` to `goal` ((3,) [m], world frame).  `start_heading` /
+/// `goal_heading` [rad] are optional.  Expected outcomes (no path, an
+/// endpoint off the graph, limits) are statuses; misuse (NaN/Inf coordinates
+/// or headings, an algorithm other than these three, an invalid config)
+/// throws std::invalid_argument.  `cancel` (optional, cancel.hpp) is polled
+/// every ~1000 expansions (at most every 2 ms) on the calling thread; when it
+/// says stop, plan_graph() throws mmnav::Cancelled.
+PlanResult plan_graph(const TraversabilityGraph& graph, const Eigen::Vector3d& start, const Eigen::Vector3d& goal,
+                      std::optional<double> start_heading = std::nullopt,
+                      std::optional<double> goal_heading = std::nullopt,
+                      const std::string& algorithm = "heading_astar", const PlannerConfig& config = {},
+                      const CancelCheck& cancel = {});
 
 }  // namespace mmnav

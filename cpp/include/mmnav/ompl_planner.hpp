@@ -46,7 +46,7 @@
 
 #include "mmnav/graph.hpp"
 #include "mmnav/cancel.hpp"
-#include "mmnav/heading_astar.hpp"
+#include "mmnav/plan_types.hpp"
 
 #include <cstdint>
 #include <optional>
@@ -74,12 +74,6 @@ struct OmplConfig {
   void validate() const;
 };
 
-/// Names accepted by plan_ompl(): "ompl:rrtstar", "ompl:bitstar",
-/// "ompl:prmstar", "ompl:rrtconnect".
-std::vector<std::string> ompl_algorithms();
-/// True for a name that starts with "ompl:" (known or not).
-bool is_ompl_algorithm(const std::string& algorithm);
-
 /// The state space "auto" resolves to for `graph` (see above), or the
 /// explicit choice checked against the graph kind.  Throws
 /// std::invalid_argument naming the choices.
@@ -90,15 +84,16 @@ std::string ompl_state_space(const TraversabilityGraph& graph, const OmplConfig&
 /// none gives a finite positive radius.
 double ompl_turning_radius(const RobotProfile& robot, const OmplConfig& config);
 
-/// Plans with an OMPL planner.  Same contract as plan(): expected outcomes
-/// are statuses (StartInvalid, GoalInvalid, NoPath, Limit = no solution in
-/// the budget); misuse (unknown algorithm, bad budget, non-finite input, a
-/// radius that cannot be derived) throws std::invalid_argument.  `planner`
-/// supplies the cost weights, the snap tolerance and the goal-heading mode;
-/// the result's cost fields are evaluate_path()'s.  `cancel` (cancel.hpp) is
-/// polled on the calling thread through OMPL's termination condition, every
-/// few milliseconds while the planner runs; when it says stop, the planner
-/// is ended and plan_ompl() throws mmnav::Cancelled.
+/// Plans with an OMPL planner (one of ompl_algorithms(), plan_types.hpp).
+/// Same contract as plan() (plan.hpp): expected outcomes are statuses
+/// (StartInvalid, GoalInvalid, NoPath, Limit = no solution in the budget);
+/// misuse (unknown algorithm, bad budget, non-finite input, a radius that
+/// cannot be derived) throws std::invalid_argument.  `planner` supplies the
+/// cost weights, the snap tolerance and the goal-heading mode; the result's
+/// cost fields are evaluate_path()'s.  `cancel` (cancel.hpp) is polled on
+/// the calling thread through OMPL's termination condition, every few
+/// milliseconds while the planner runs; when it says stop, the planner is
+/// ended and plan_ompl() throws mmnav::Cancelled.
 PlanResult plan_ompl(const TraversabilityGraph& graph, const Eigen::Vector3d& start, const Eigen::Vector3d& goal,
                      std::optional<double> start_heading, std::optional<double> goal_heading,
                      const std::string& algorithm, const OmplConfig& config = {},

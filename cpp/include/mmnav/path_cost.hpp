@@ -39,7 +39,7 @@
 #pragma once
 
 #include "mmnav/graph.hpp"
-#include "mmnav/heading_astar.hpp"
+#include "mmnav/plan_types.hpp"
 
 #include <Eigen/Core>
 

@@ -1,10 +1,10 @@
 // Heading-aware A*, its Dijkstra reference and the vertex-only A* baseline
-// (paper Algorithm 1, Eqs. 4-7).  See heading_astar.hpp for the cost model.
+// (paper Algorithm 1, Eqs. 4-7): plan_graph().  See heading_astar.hpp for the
+// cost model.
 #include "mmnav/heading_astar.hpp"
 
 #include "graph_detail.hpp"
 #include "mmnav/footprint.hpp"
-#include "mmnav/ompl_planner.hpp"
 #include "mmnav/validation.hpp"
 
 #include <algorithm>
@@ -20,51 +20,6 @@ namespace mmnav {
 
 using detail::kInf;
 using detail::kPi;
-
-double wrap_angle(double a) {
-  if (!std::isfinite(a)) return a;
-  double r = std::fmod(a + kPi, 2.0 * kPi);  // (-2pi, 2pi)
-  if (r < 0) r += 2.0 * kPi;                 // [0, 2pi)
-  r -= kPi;                                  // [-pi, pi)
-  return r == -kPi ? kPi : r;
-}
-
-const char* to_string(PlanStatus s) {
-  switch (s) {
-    case PlanStatus::Found: return "found";
-    case PlanStatus::NoPath: return "no_path";
-    case PlanStatus::StartInvalid: return "start_invalid";
-    case PlanStatus::GoalInvalid: return "goal_invalid";
-    case PlanStatus::Limit: return "limit";
-  }
-  return "unknown";
-}
-
-std::vector<std::string> planner_algorithms() {
-  std::vector<std::string> names = {"heading_astar", "astar", "dijkstra"};
-  for (const auto& n : ompl_algorithms()) names.push_back(n);  // ompl_planner.hpp
-  return names;
-}
-
-void PlannerConfig::validate() const {
-  using namespace validation;
-  require_non_negative("planner.heading_weight", heading_weight, "cost/rad");
-  require_non_negative("planner.terrain_weight", terrain_weight, "-");
-  require_in_range("planner.uphill_bias", uphill_bias, 0.0, 1.0, "-");
-  require_non_negative("planner.goal_heading_weight", goal_heading_weight, "cost/rad");
-  if (goal_heading_mode != "soft" && goal_heading_mode != "hard" && goal_heading_mode != "ignore")
-    fail("planner.goal_heading_mode must be one of 'soft', 'hard', 'ignore', got '" + goal_heading_mode + "'");
-  require_in_range("planner.goal_heading_tolerance", goal_heading_tolerance, 0.0, kPi, "rad");
-  if (distance_heuristic != "grid" && distance_heuristic != "euclidean")
-    fail("planner.distance_heuristic must be 'grid' or 'euclidean', got '" + distance_heuristic + "'");
-  require_finite("planner.heuristic_inflation", heuristic_inflation, "-");
-  if (!(heuristic_inflation >= 1.0))
-    fail("planner.heuristic_inflation must be >= 1 [-], got " + std::to_string(heuristic_inflation));
-  require_non_negative("planner.snap_tolerance", snap_tolerance, "m");
-  require_finite("planner.snap_tolerance", snap_tolerance, "m");
-  require_at_least("planner.max_expansions", max_expansions, 1);
-  require_positive("planner.time_limit", time_limit, "s");
-}
 
 namespace {
 
@@ -445,19 +400,13 @@ void reconnect_endpoints(const TraversabilityGraph& G, const Eigen::Vector3d& st
 
 }  // namespace
 
-PlanResult plan(const TraversabilityGraph& G, const Eigen::Vector3d& start, const Eigen::Vector3d& goal,
-                std::optional<double> start_heading, std::optional<double> goal_heading,
-                const std::string& algorithm, const PlannerConfig& cfg, const CancelCheck& cancel) {
+PlanResult plan_graph(const TraversabilityGraph& G, const Eigen::Vector3d& start, const Eigen::Vector3d& goal,
+                      std::optional<double> start_heading, std::optional<double> goal_heading,
+                      const std::string& algorithm, const PlannerConfig& cfg, const CancelCheck& cancel) {
   const auto t0 = std::chrono::steady_clock::now();
   CancelToken cancel_token(cancel);  // polled in over_limit(); throws Cancelled
   auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
   cfg.validate();
-  // OMPL comparison planners (ompl_planner.hpp): budget = cfg.time_limit.
-  if (is_ompl_algorithm(algorithm)) {
-    OmplConfig ompl;
-    ompl.budget = cfg.time_limit;
-    return plan_ompl(G, start, goal, start_heading, goal_heading, algorithm, ompl, cfg, cancel);
-  }
   const bool heading_search = algorithm == "heading_astar" || algorithm == "dijkstra";
   if (!heading_search && algorithm != "astar")
     validation::fail("algorithm must be one of 'heading_astar', 'astar', 'dijkstra', got '" + algorithm + "'");

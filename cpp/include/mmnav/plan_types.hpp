@@ -1,0 +1,95 @@
+// Types every planner shares: the query parameters (PlannerConfig), the
+// result (PlanResult, PlanStatus) and the algorithm names.  The graph
+// searches (heading_astar.hpp), the OMPL planners (ompl_planner.hpp) and the
+// dispatcher (plan.hpp) include this header; none of them includes another
+// planner's header.
+#pragma once
+
+#include "mmnav/types.hpp"
+
+#include <Eigen/Core>
+
+#include <cstddef>
+#include <limits>
+#include <string>
+#include <vector>
+
+namespace mmnav {
+
+/// Search parameters.  validate() names the field, the bound and the value.
+struct PlannerConfig {
+  double heading_weight = 0.1;       ///< w_psi of Eq. 4 [cost/rad]
+  double terrain_weight = 0.5;       ///< w_slope of Eq. 5 [cost per step at sin(theta) = 1]
+  double uphill_bias = 0.5;          ///< beta in [0, 1]: uphill costs (1+beta)/(1-beta) times downhill
+  double goal_heading_weight = 0.1;  ///< w_psi^goal of Eq. 7 [cost/rad]
+  std::string goal_heading_mode = "soft";  ///< "soft", "hard" or "ignore"
+  double goal_heading_tolerance = 0.2;     ///< [rad] "hard" mode tolerance
+  /// "hard" mode: an omnidirectional robot may turn in place at the goal.
+  bool goal_turn_in_place = true;
+  std::string distance_heuristic = "grid";  ///< "grid" (octile) or "euclidean" (Eq. 7 as printed)
+  double heuristic_inflation = 1.0;  ///< eps >= 1; 1 = admissible (optimal)
+  double snap_tolerance = 0.5;       ///< [m] start/goal snap to a vertex within this 3D distance
+  long long max_expansions = 200000000;  ///< stop with status Limit after this many expansions
+  double time_limit = 10.0;          ///< [s] stop with status Limit after this wall time
+
+  /// Throws std::invalid_argument naming the first bad field, its bound and value.
+  void validate() const;
+};
+
+enum class PlanStatus {
+  Found = 0,
+  NoPath = 1,        ///< the search space was exhausted
+  StartInvalid = 2,  ///< no valid vertex within snap_tolerance of the start (or start heading collides)
+  GoalInvalid = 3,   ///< no valid vertex within snap_tolerance of the goal (or goal heading collides)
+  /// max_expansions or time_limit reached before the answer was proven.  If
+  /// the search had reached the goal by then, `path` (and the cost fields)
+  /// hold the best path found so far: collision-free and exactly costed, but
+  /// not proven optimal.  Otherwise `path` is empty.  found() is false either way.
+  Limit = 4,
+};
+
+/// "found", "no_path", "start_invalid", "goal_invalid", "limit".
+const char* to_string(PlanStatus status);
+
+struct PlanResult {
+  PlanStatus status = PlanStatus::NoPath;
+  std::string algorithm;
+  std::string message;          ///< human-readable outcome; names the invalid endpoint and its distance
+  Points3 path;                 ///< (K,3) [m] vertex positions, start to goal
+  Eigen::VectorXd headings;     ///< (K,) [rad] heading at each vertex (arrival; start: start heading or first edge's; last: after any in-place goal turn)
+  Eigen::VectorXi vertices;     ///< (K,) vertex indices
+  double cost = 0.0;            ///< total Eq. 6 cost (+ goal terminal cost) = base + heading + slope
+  double cost_base = 0.0;       ///< sum of C_base
+  double cost_heading = 0.0;    ///< sum of C_head, incl. the goal turn / soft goal term
+  double cost_slope = 0.0;      ///< sum of C_slope
+  double goal_turn = 0.0;       ///< [rad] signed in-place turn at the goal ("hard" mode), 0 otherwise
+  long long expansions = 0;     ///< states popped and expanded
+  double time_s = 0.0;          ///< [s] wall time of the query (snapping included)
+  /// [s] time from the query's start to the first solution (OMPL planners,
+  /// see ompl_planner.hpp); NaN for the graph searches, whose first solution is
+  /// their answer (time_s).
+  double time_to_first_solution = std::numeric_limits<double>::quiet_NaN();
+  int start_vertex = -1, goal_vertex = -1;
+  double start_distance = 0.0;  ///< [m] start point to its snapped vertex (or to the nearest vertex when invalid)
+  double goal_distance = 0.0;   ///< [m] same for the goal
+  std::size_t scratch_bytes = 0;  ///< bytes of per-state search buffers used by this query
+
+  bool found() const { return status == PlanStatus::Found; }
+  explicit operator bool() const { return found(); }
+};
+
+/// Algorithm names plan() (plan.hpp) accepts: the graph searches
+/// "heading_astar", "astar", "dijkstra", then ompl_algorithms().
+std::vector<std::string> planner_algorithms();
+
+/// Names accepted by plan_ompl() (ompl_planner.hpp): "ompl:rrtstar",
+/// "ompl:bitstar", "ompl:prmstar", "ompl:rrtconnect".
+std::vector<std::string> ompl_algorithms();
+
+/// True for a name that starts with "ompl:" (known or not).
+bool is_ompl_algorithm(const std::string& algorithm);
+
+/// Normalises an angle [rad] to (-pi, pi].
+double wrap_angle(double a);
+
+}  // namespace mmnav
