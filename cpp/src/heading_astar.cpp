@@ -398,50 +398,174 @@ void reconnect_endpoints(const TraversabilityGraph& G, const Eigen::Vector3d& st
   res.goal_distance = (G.positions.row(res.goal_vertex).transpose() - goal).norm();
 }
 
-}  // namespace
+/// One plan_graph() query: the per-query tables (Query), the open lists and
+/// the searches over them, and the result.  run() goes through the stages in
+/// order: snap the endpoints, build the tables, search, reconstruct the path
+/// and evaluate its Eq. 6 cost.  All three algorithms are label-correcting
+/// A* over the BucketQueue: a state is expanded whenever it is popped with
+/// its current g (so again if its g improved after an expansion), an entry
+/// whose f cannot beat the best solution so far is dropped, and the search
+/// stops once every entry left has f above that cost
+/// (BucketQueue::all_above).  With an admissible heuristic the result is then
+/// optimal whatever the order inside a coarse key (eps > 1: at most eps times
+/// it); with a consistent heuristic (the vertex searches' distance bounds)
+/// every state s with g*(s) + h(s) < best also ends with g(s) = g*(s).  A
+/// search that hits max_expansions or time_limit before that proof reports
+/// Limit, with the best path found so far when it has one.
+class Search {
+ public:
+  Search(const TraversabilityGraph& graph, const PlannerConfig& config, const std::string& algorithm,
+         const CancelCheck& cancel)
+      : G(graph), cfg(config), algorithm_(algorithm), cancel_token_(cancel), q(graph, config) {}
 
-PlanResult plan_graph(const TraversabilityGraph& G, const Eigen::Vector3d& start, const Eigen::Vector3d& goal,
-                      std::optional<double> start_heading, std::optional<double> goal_heading,
-                      const std::string& algorithm, const PlannerConfig& cfg, const CancelCheck& cancel) {
-  const auto t0 = std::chrono::steady_clock::now();
-  CancelToken cancel_token(cancel);  // polled in over_limit(); throws Cancelled
-  auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
-  cfg.validate();
-  const bool heading_search = algorithm == "heading_astar" || algorithm == "dijkstra";
-  if (!heading_search && algorithm != "astar")
-    validation::fail("algorithm must be one of 'heading_astar', 'astar', 'dijkstra', got '" + algorithm + "'");
-  detail::validate_query(start, goal, start_heading, goal_heading);
+  PlanResult run(const Eigen::Vector3d& start, const Eigen::Vector3d& goal, std::optional<double> start_heading,
+                 std::optional<double> goal_heading);
 
+ private:
+  using Record = TraversabilityGraph::SearchRecord;
+
+  // Stages of run().
+  bool snap_endpoints(const Eigen::Vector3d& start, const Eigen::Vector3d& goal);
+  void set_query(std::optional<double> start_heading, std::optional<double> goal_heading);
+  void bind_search_data();
+  void fill_direction_tables();
+  bool start_heading_collides();
+  void fill_turn_costs();
+  void fill_goal_terms();
+  void conclude(PlanStatus status, std::string message);  // sets the outcome and time_s
+  PlanResult finish(PlanStatus status, std::string message);  // conclude(), then the result
+  PlanResult no_path_result();
+  PlanResult path_result();
+
+  bool over_limit();
+
+  // Vertex-only A* (astar; heading_astar's phase 1).
+  void relax_vertex(std::uint32_t v, double gnew, std::uint32_t parent, double f, int target, double& best);
+  template <bool kFast> bool vertex_astar(double eps);
+  bool run_vertex_astar(double eps) { return q.rec ? vertex_astar<true>(eps) : vertex_astar<false>(eps); }
+  void expand_vertex_record(std::uint32_t cur, double gc, double ew, double& best);
+  void expand_vertex_generic(std::uint32_t cur, double gc, double ew, double& best);
+  bool backward_vertex_astar();
+  void expand_backward_record(std::uint32_t cur, double gc, double& best);
+  void expand_backward_generic(std::uint32_t cur, double gc, double& best);
+  double h_start(int v) const { return q.w_dist * q.dist_to(v, p_start_); }
+
+  // Heading-state A* (heading_astar phase 2, dijkstra).
+  bool run_phase1();
+  double eq7_heuristic(int v, int k, double dg, double ds, int cls) const;
+  void relax_state(std::uint32_t st, double gnew, std::uint32_t parent, double f, double& best);
+  void test_goal(int n, int kn, double gnew, std::uint32_t sn, double& best);
+  template <bool kFast> void state_astar(double& best);
+  void expand_state_record(std::uint32_t cur, double gc, double& best);
+  void expand_state_generic(std::uint32_t cur, double gc, double& best);
+
+  /// The parts of a step from a vertex with record r that do not depend on
+  /// the direction: g plus Eq. 5's w_t sin(theta), and Eq. 5's uphill vector
+  /// times w_t * beta.
+  struct StepFrom {
+    double base, bx, by;
+  };
+  StepFrom step_from(const Record& r, double gc) const {
+    return {gc + q.w_terrain * r.sin_slope, q.w_terrain * q.beta * r.uphill_x, q.w_terrain * q.beta * r.uphill_y};
+  }
+  /// Eq. 5's part along lattice direction d: w_t beta cos(phi) sin(theta).
+  double eq5_uphill(const StepFrom& s, int d) const { return q.ux[d] * s.bx + q.uy[d] * s.by; }
+  /// Eq. 4: w_psi |wrap(psi(kn) - psi(k))|.
+  double eq4_turn(int k, int kn) const { return q.w_psi * q.turn[k][kn]; }
+
+  // Path reconstruction.
+  void trace_states();
+  bool trace_vertices();
+  void eq6_breakdown();
+
+  const TraversabilityGraph& G;
+  const PlannerConfig& cfg;
+  const std::string& algorithm_;
+  const std::chrono::steady_clock::time_point t0_ = std::chrono::steady_clock::now();
+  CancelToken cancel_token_;  // polled in over_limit(); throws Cancelled
+  Query q;
   PlanResult res;
-  res.algorithm = algorithm;
+  Workspace& ws = tls_states;
+  VertexWorkspace& wv = tls_vertices;
+  std::vector<double> local_hot_;  // graphs edited without finalize()
+  std::vector<std::uint8_t> local_arcs_;
+  Eigen::Vector3d p_start_ = Eigen::Vector3d::Zero();
+  int sx_ = 0, sy_ = 0;  // start cell (fast path)
+  long long expansions_ = 0;
+  bool limit_hit_ = false;
+  std::string limit_msg_;
+  bool two_phase_ = false, backward_ = false;
+  double C0_ = 0.0;  // phase 1: the optimal cost without heading terms
+  std::uint32_t goal_state_ = 0;  // the virtual goal state, V * kSlots
+  std::vector<std::pair<int, int>> states_;  // the path as (vertex, slot), start first
+  int goal_slot_ = -1;
+};
+
+double elapsed_since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+void Search::conclude(PlanStatus status, std::string message) {
+  res.status = status;
+  res.message = std::move(message);
+  res.time_s = elapsed_since(t0_);
+}
+
+PlanResult Search::finish(PlanStatus status, std::string message) {
+  conclude(status, std::move(message));
+  return std::move(res);
+}
+
+PlanResult Search::run(const Eigen::Vector3d& start, const Eigen::Vector3d& goal,
+                       std::optional<double> start_heading, std::optional<double> goal_heading) {
+  res.algorithm = algorithm_;
   const int V = G.num_vertices();
   if (static_cast<double>(V) * kSlots + 1 >= 4.0e9) validation::fail("graph too large for 32-bit search states");
+  if (!snap_endpoints(start, goal)) return std::move(res);
+  reconnect_endpoints(G, start, goal, res);
+  set_query(start_heading, goal_heading);
+  bind_search_data();
+  fill_direction_tables();
+  if (start_heading_collides()) return std::move(res);
+  fill_turn_costs();
+  fill_goal_terms();
+  fill_turn_bounds(q);
+  WorkspaceGuard<Workspace> guard_states{ws};
+  WorkspaceGuard<VertexWorkspace> guard_vertices{wv};
+  p_start_ = G.positions.row(q.s).transpose();
+  sx_ = q.rec ? q.rec[q.s].ix : 0;
+  sy_ = q.rec ? q.rec[q.s].iy : 0;
+  if (algorithm_ == "astar") {
+    if (!trace_vertices()) return std::move(res);
+  } else {
+    trace_states();
+  }
+  if (states_.empty()) return no_path_result();
+  return path_result();
+}
 
-  // Snap the endpoints.
-  auto snap_message = [&](const char* which, const Eigen::Vector3d& p, double d) {
-    return detail::snap_failure_message(which, p, d, V, cfg.snap_tolerance);
-  };
+/// Snaps start and goal to their nearest vertices; false (res finished)
+/// when one has none within snap_tolerance.
+bool Search::snap_endpoints(const Eigen::Vector3d& start, const Eigen::Vector3d& goal) {
+  const int V = G.num_vertices();
   double ds = kInf, dg = kInf;
   res.start_vertex = G.nearest_vertex(start, cfg.snap_tolerance, &ds);
   res.start_distance = ds;
   if (res.start_vertex < 0) {
-    res.status = PlanStatus::StartInvalid;
-    res.message = snap_message("start", start, ds);
-    res.time_s = elapsed();
-    return res;
+    conclude(PlanStatus::StartInvalid, detail::snap_failure_message("start", start, ds, V, cfg.snap_tolerance));
+    return false;
   }
   res.goal_vertex = G.nearest_vertex(goal, cfg.snap_tolerance, &dg);
   res.goal_distance = dg;
   if (res.goal_vertex < 0) {
-    res.status = PlanStatus::GoalInvalid;
-    res.message = snap_message("goal", goal, dg);
-    res.time_s = elapsed();
-    return res;
+    conclude(PlanStatus::GoalInvalid, detail::snap_failure_message("goal", goal, dg, V, cfg.snap_tolerance));
+    return false;
   }
+  return true;
+}
 
-  reconnect_endpoints(G, start, goal, res);
-
-  Query q(G, cfg);
+/// The endpoints, the headings and the weights of Eqs. 4-7.
+void Search::set_query(std::optional<double> start_heading, std::optional<double> goal_heading) {
   q.s = res.start_vertex;
   q.t = res.goal_vertex;
   q.pg = G.positions.row(q.t).transpose();
@@ -455,32 +579,39 @@ PlanResult plan_graph(const TraversabilityGraph& G, const Eigen::Vector3d& start
   q.w_psi = cfg.heading_weight;
   q.w_terrain = cfg.terrain_weight;
   q.beta = cfg.uphill_bias;
-  q.eps = algorithm == "dijkstra" ? 0.0 : cfg.heuristic_inflation;
-  q.w_h = algorithm == "astar" ? 0.0 : std::min(cfg.goal_heading_weight, cfg.heading_weight);
+  q.eps = algorithm_ == "dijkstra" ? 0.0 : cfg.heuristic_inflation;
+  q.w_h = algorithm_ == "astar" ? 0.0 : std::min(cfg.goal_heading_weight, cfg.heading_weight);
   q.grid_h = cfg.distance_heuristic == "grid";
-  std::vector<double> local_hot;  // graphs edited without finalize()
-  std::vector<std::uint8_t> local_arcs;
-  if (G.search_data.size() == static_cast<std::size_t>(V) * 8 && G.arc_mask.size() == static_cast<std::size_t>(V)) {
+}
+
+/// Points the query at the graph's search data (derived here for a graph
+/// edited without finalize()), and at the ground lattice's records (the
+/// fast path: the "grid" heuristic from cell indices, the step's
+/// c(n) + w_dist * l from the expanded vertex's own record).
+void Search::bind_search_data() {
+  const auto V = static_cast<std::size_t>(G.num_vertices());
+  if (G.search_data.size() == V * 8 && G.arc_mask.size() == V) {
     q.hot = G.search_data.data();
     q.arcs = G.arc_mask.data();
   } else {
     TraversabilityGraph copy = G;
     copy.finalize();
-    local_hot = std::move(copy.search_data);
-    local_arcs = std::move(copy.arc_mask);
-    q.hot = local_hot.data();
-    q.arcs = local_arcs.data();
+    local_hot_ = std::move(copy.search_data);
+    local_arcs_ = std::move(copy.arc_mask);
+    q.hot = local_hot_.data();
+    q.arcs = local_arcs_.data();
   }
-  // Ground lattice fast path (graph.hpp SearchRecord): the "grid" heuristic
-  // from cell indices, the step's c(n) + w_dist * l from the expanded
-  // vertex's own record.
-  if (q.grid_h && G.search_records.size() == static_cast<std::size_t>(V) &&
-      G.search_in.size() == static_cast<std::size_t>(V) * 4 && V > 0) {
+  if (q.grid_h && G.search_records.size() == V && G.search_in.size() == V * 4 && V > 0) {
     q.rec = G.search_records.data();
     q.res = G.resolution;
     q.gx = q.rec[q.t].ix;
     q.gy = q.rec[q.t].iy;
   }
+}
+
+/// Per lattice direction: its opposite, its heading slot and its unit xy
+/// vector.
+void Search::fill_direction_tables() {
   for (int d = 0; d < q.D; ++d)
     for (int e = 0; e < q.D; ++e)
       if (G.direction(e) == -G.direction(d)) q.opp[d] = e;
@@ -491,18 +622,22 @@ PlanResult plan_graph(const TraversabilityGraph& G, const Eigen::Vector3d& start
     q.ux[d] = n > 0 ? o.x() / n : 0.0;
     q.uy[d] = n > 0 ? o.y() / n : 0.0;
   }
+}
 
-  if (q.has_start_heading && !G.footprint_free(q.s, q.start_heading)) {
-    res.status = PlanStatus::StartInvalid;
-    std::ostringstream o;
-    o << "start heading " << q.start_heading << " rad puts the robot's footprint into an obstacle at vertex " << q.s
-      << " (clearance " << G.clearance[q.s] << " m)";
-    res.message = o.str();
-    res.time_s = elapsed();
-    return res;
-  }
+/// True (res finished as StartInvalid) when a given start heading puts the
+/// footprint into an obstacle.
+bool Search::start_heading_collides() {
+  if (!q.has_start_heading || G.footprint_free(q.s, q.start_heading)) return false;
+  std::ostringstream o;
+  o << "start heading " << q.start_heading << " rad puts the robot's footprint into an obstacle at vertex " << q.s
+    << " (clearance " << G.clearance[q.s] << " m)";
+  conclude(PlanStatus::StartInvalid, o.str());
+  return true;
+}
 
-  // Per-slot tables.
+/// Eq. 4's |turn| [rad] per slot pair, and which in-place turns from the
+/// start heading to a slot keep the footprint free.
+void Search::fill_turn_costs() {
   for (int a = 0; a < kSlots; ++a)
     for (int b = 0; b < kSlots; ++b) {
       const bool a_def = a < 8 || q.has_start_heading;
@@ -510,8 +645,15 @@ PlanResult plan_graph(const TraversabilityGraph& G, const Eigen::Vector3d& start
     }
   for (int b = 0; b < 8; ++b)
     q.start_turn_ok[b] = G.rotation_free(q.s, q.start_heading, detail::slot_heading(b));
-  const bool can_turn_at_goal = q.hard && cfg.goal_turn_in_place && G.robot.omnidirectional &&
-                                G.footprint_free(q.t, q.goal_heading);
+}
+
+/// The goal heading mode per arrival slot: the terminal cost ("soft": the
+/// w_goal term; "hard": 0 within the tolerance, an in-place turn where the
+/// robot may turn, else not a goal), the signed goal turn and Eq. 7's
+/// heading term.
+void Search::fill_goal_terms() {
+  const bool can_turn_at_goal =
+      q.hard && cfg.goal_turn_in_place && G.robot.omnidirectional && G.footprint_free(q.t, q.goal_heading);
   for (int k = 0; k < kSlots; ++k) {
     const bool defined = k < 8 || q.has_start_heading;
     const double dpsi = defined ? std::abs(wrap_angle(q.slot_angle(k) - q.goal_heading)) : 0.0;
@@ -535,410 +677,397 @@ PlanResult plan_graph(const TraversabilityGraph& G, const Eigen::Vector3d& start
       if (!defined) q.final_turn[k] = 0.0;
     }
   }
+}
 
-  fill_turn_bounds(q);
+/// max_expansions, time_limit (every 4096 expansions) and cancellation
+/// (every 1024; throws Cancelled, the workspace guards reset the buffers).
+bool Search::over_limit() {
+  if ((expansions_ & 1023) == 0) cancel_token_.throw_if_cancelled();
+  if (expansions_ >= cfg.max_expansions) {
+    limit_msg_ = "stopped after max_expansions = " + std::to_string(cfg.max_expansions) + " expansions";
+    return true;
+  }
+  if ((expansions_ & 4095) == 0 && elapsed_since(t0_) > cfg.time_limit) {
+    std::ostringstream o;
+    o << "stopped at time_limit = " << cfg.time_limit << " s after " << expansions_ << " expansions";
+    limit_msg_ = o.str();
+    return true;
+  }
+  return false;
+}
 
-  Workspace& ws = tls_states;
-  VertexWorkspace& wv = tls_vertices;
-  WorkspaceGuard<Workspace> guard_states{ws};
-  WorkspaceGuard<VertexWorkspace> guard_vertices{wv};
-  const int D = q.D;
-  long long expansions = 0;
-  bool limit_hit = false;
-  std::string limit_msg;
-  auto over_limit = [&]() {
-    if ((expansions & 1023) == 0) cancel_token.throw_if_cancelled();  // no OpenMP here; the guards reset ws/wv
-    if (expansions >= cfg.max_expansions) {
-      limit_msg = "stopped after max_expansions = " + std::to_string(cfg.max_expansions) + " expansions";
-      return true;
+/// The vertex searches' relaxation: g and parent set, entry pushed; `best`
+/// tracks the g of `target`.
+void Search::relax_vertex(std::uint32_t v, double gnew, std::uint32_t parent, double f, int target, double& best) {
+  wv.set(v, gnew, parent);
+  if (static_cast<int>(v) == target) best = gnew;
+  wv.heap.push({f, static_cast<float>(gnew), v});
+}
+
+/// A* over vertices only, step cost C_base + C_slope, distance heuristic
+/// times eps.  Returns whether the goal vertex was reached; wv holds g and
+/// parents.
+template <bool kFast>
+bool Search::vertex_astar(double eps) {
+  wv.ensure(static_cast<std::size_t>(G.num_vertices()));
+  const double ew = eps * q.w_dist;
+  double best = kInf;  // g of the goal vertex
+  relax_vertex(static_cast<std::uint32_t>(q.s), 0.0, kNone, ew * q.dist_h(q.s), q.t, best);
+  while (!wv.heap.empty()) {
+    if (best < kInf && wv.heap.all_above(best)) break;
+    const HeapEntry top = wv.heap.pop();
+    if (!(top.f < best)) continue;  // cannot lead to a better goal
+    const double gc = wv.g(top.s);
+    if (static_cast<float>(gc) != top.g) continue;  // stale: g improved since the push
+    if (over_limit()) {
+      limit_hit_ = true;
+      return false;
     }
-    if ((expansions & 4095) == 0 && elapsed() > cfg.time_limit) {
-      std::ostringstream o;
-      o << "stopped at time_limit = " << cfg.time_limit << " s after " << expansions << " expansions";
-      limit_msg = o.str();
-      return true;
+    ++expansions_;
+    if constexpr (kFast) expand_vertex_record(top.s, gc, ew, best);
+    else expand_vertex_generic(top.s, gc, ew, best);
+  }
+  return best < kInf;
+}
+
+/// Successors of a vertex from its own 128-byte record; a neighbour costs
+/// only its 16-byte search node.
+void Search::expand_vertex_record(std::uint32_t cur, double gc, double ew, double& best) {
+  const Record& r = q.rec[cur];
+  const StepFrom from = step_from(r, gc);
+  for (int d = 0; d < 8; ++d) {
+    const int n = r.neighbors[d];
+    if (n < 0) continue;
+    const double gnew = from.base + r.step[d] + eq5_uphill(from, d);
+    if (!(gnew < wv.g(n))) continue;
+    const double hn = ew * q.octile_cells(r.ix + detail::kDx8[d], r.iy + detail::kDy8[d], q.gx, q.gy);
+    relax_vertex(static_cast<std::uint32_t>(n), gnew, cur, gnew + hn, q.t, best);
+    // A pushed vertex is often expanded soon: start loading its record.
+    __builtin_prefetch(&q.rec[n]);
+    __builtin_prefetch(reinterpret_cast<const char*>(&q.rec[n]) + 64);
+  }
+}
+
+/// Successors of a vertex from search_data (aerial, euclidean, edited graphs).
+void Search::expand_vertex_generic(std::uint32_t cur, double gc, double ew, double& best) {
+  const double* pv = q.hot + static_cast<std::size_t>(cur) * 8;
+  const double tv = pv[4], wx = pv[5], wy = pv[6];
+  const std::int32_t* nb = &G.neighbors[static_cast<std::size_t>(cur) * q.D];
+  for (int d = 0; d < q.D; ++d) {
+    const int n = nb[d];
+    if (n < 0) continue;
+    const double* pn = q.hot + static_cast<std::size_t>(n) * 8;
+    const double dx = pn[0] - pv[0], dy = pn[1] - pv[1], dz = pn[2] - pv[2];
+    const double gnew = gc + pn[3] + q.w_dist * std::sqrt(dx * dx + dy * dy + dz * dz) +
+                        q.w_terrain * (tv + q.beta * (q.ux[d] * wx + q.uy[d] * wy));
+    if (!(gnew < wv.g(n))) continue;
+    relax_vertex(static_cast<std::uint32_t>(n), gnew, cur, gnew + ew * q.dist_h(n), q.t, best);
+  }
+}
+
+/// Backward A* over vertices from the goal towards the start (needs
+/// symmetric edges to enumerate in-edges), heuristic h_b(v) = w_dist *
+/// D(v, start).  At the end wv.g(v) = d(v), the exact vertex-graph
+/// cost-to-go, for every v with d(v) + h_b(v) < C0 = wv.g(start), and every
+/// other v has d(v) + h_b(v) >= C0.  Returns whether the start was reached.
+bool Search::backward_vertex_astar() {
+  wv.ensure(static_cast<std::size_t>(G.num_vertices()));
+  double best = kInf;  // g of the start vertex
+  relax_vertex(static_cast<std::uint32_t>(q.t), 0.0, kNone, h_start(q.t), q.s, best);
+  while (!wv.heap.empty()) {
+    if (best < kInf && wv.heap.all_above(best)) break;
+    const HeapEntry top = wv.heap.pop();
+    if (!(top.f < best)) continue;
+    const double gc = wv.g(top.s);
+    if (static_cast<float>(gc) != top.g) continue;
+    if (over_limit()) {
+      limit_hit_ = true;
+      return false;
     }
+    ++expansions_;
+    if (q.rec) expand_backward_record(top.s, gc, best);
+    else expand_backward_generic(top.s, gc, best);
+  }
+  return best < kInf;
+}
+
+/// In-neighbours u of v on the ground lattice: the edge u -> v is as long as
+/// v -> u, whose c(u) + w_dist * l is v's own record's step[e]; u's 32 bytes
+/// of search_in give c(u) and the slope at u.  h from the cell indices.
+void Search::expand_backward_record(std::uint32_t cur, double gc, double& best) {
+  const double* in = G.search_in.data();
+  const double cv = in[static_cast<std::size_t>(cur) * 4];
+  const Record& r = q.rec[cur];
+  for (int e = 0; e < 8; ++e) {
+    const int u = r.neighbors[e];
+    if (u < 0) continue;
+    const int d = q.opp[e];
+    const double* pu = in + static_cast<std::size_t>(u) * 4;  // c, sin, w_x, w_y
+    const double gnew =
+        gc + (r.step[e] - pu[0] + cv) + q.w_terrain * (pu[1] + q.beta * (q.ux[d] * pu[2] + q.uy[d] * pu[3]));
+    if (!(gnew < wv.g(u))) continue;
+    const double hu = q.w_dist * q.octile_cells(r.ix + detail::kDx8[e], r.iy + detail::kDy8[e], sx_, sy_);
+    relax_vertex(static_cast<std::uint32_t>(u), gnew, cur, gnew + hu, q.s, best);
+    __builtin_prefetch(&q.rec[u]);
+    __builtin_prefetch(reinterpret_cast<const char*>(&q.rec[u]) + 64);
+  }
+}
+
+/// In-neighbours u of v from search_data.  C_slope is evaluated at the
+/// edge's source u, so u's record is read anyway; it also gives the edge
+/// length (one cache line per u).
+void Search::expand_backward_generic(std::uint32_t cur, double gc, double& best) {
+  const double* pv = q.hot + static_cast<std::size_t>(cur) * 8;
+  const double cv = pv[3];
+  const std::int32_t* nb = &G.neighbors[static_cast<std::size_t>(cur) * q.D];
+  for (int e = 0; e < q.D; ++e) {
+    const int u = nb[e];  // edge u -> v runs in direction d = opp[e]
+    if (u < 0) continue;
+    const int d = q.opp[e];
+    const double* pu = q.hot + static_cast<std::size_t>(u) * 8;
+    const double dx = pv[0] - pu[0], dy = pv[1] - pu[1], dz = pv[2] - pu[2];
+    const double gnew = gc + cv + q.w_dist * std::sqrt(dx * dx + dy * dy + dz * dz) +
+                        q.w_terrain * (pu[4] + q.beta * (q.ux[d] * pu[5] + q.uy[d] * pu[6]));
+    if (!(gnew < wv.g(u))) continue;
+    relax_vertex(static_cast<std::uint32_t>(u), gnew, cur, gnew + h_start(u), q.s, best);
+    // A pushed vertex is often expanded soon: start loading its adjacency.
+    __builtin_prefetch(&G.neighbors[static_cast<std::size_t>(u) * q.D]);
+  }
+}
+
+/// heading_astar, phase 1: a vertex-only search gives C0, the optimal cost
+/// without heading terms.  Every heading-state path costs at least its
+/// vertex path (turn costs are >= 0 and blocked turns only remove moves), so
+/// vertex-graph costs bound the heading search's cost-to-go from below, much
+/// more tightly than the distance alone where obstacle penalties make the
+/// path cost exceed it (the bound of real-time adaptive A*).  Returns false
+/// when the vertex graph has no path (then neither has the heading graph).
+bool Search::run_phase1() {
+  two_phase_ = algorithm_ == "heading_astar";
+  backward_ = two_phase_ && G.symmetric_edges;
+  if (backward_) {
+    if (!backward_vertex_astar()) return false;
+    C0_ = wv.g(q.s);
+  } else if (two_phase_) {
+    if (!run_vertex_astar(1.0)) return false;
+    C0_ = wv.g(q.t);
+  }
+  return true;
+}
+
+/// Eq. 7 with the phase-1 bound: the distance part (dg, ds: lower bounds D
+/// of the path length [m] from v to the goal and to the start) is at least
+/// w_dist*dg and
+///  backward: d(v) where d(v) + w_dist*ds < C0 (exact there), else
+///    C0 - w_dist*ds (then d(v) + w_dist*ds >= C0);
+///  forward: C0 - g0(v) for a reached v (g0(v) >= its true cost from the
+///    start, and C0 <= that + d(v));
+/// the heading part is the larger of the least turning to the goal
+/// (fill_turn_bounds) and the goal-heading term.  Admissible, not always
+/// consistent: the search is label-correcting anyway.
+double Search::eq7_heuristic(int v, int k, double dg, double ds, int cls) const {
+  double hd = q.w_dist * dg;
+  const double gv = wv.g(v);
+  if (backward_) {
+    const double hb = q.w_dist * ds;
+    hd = std::max(hd, gv + hb < C0_ ? gv : C0_ - hb);
+  } else if (two_phase_ && gv < kInf) {
+    hd = std::max(hd, C0_ - gv);
+  }
+  const double turning = std::max(q.w_psi * q.turn_lb[static_cast<std::size_t>(cls)][static_cast<std::size_t>(k)],
+                                  q.w_h * q.h_head[k]);
+  return q.eps * (hd + turning);
+}
+
+/// The state search's relaxation; `best` tracks the virtual goal state's g.
+void Search::relax_state(std::uint32_t st, double gnew, std::uint32_t parent, double f, double& best) {
+  SNode& nd = ws.node[st];
+  if (gnew < nd.g) {
+    if (nd.g == kInf) ws.touched.push_back(st);
+    nd.g = gnew;
+    nd.parent = parent;
+    if (st == goal_state_) best = gnew;
+    ws.heap.push({f, static_cast<float>(gnew), st});
+  }
+}
+
+/// Goal test: arriving at the goal vertex in slot kn reaches the virtual goal
+/// state at the slot's terminal cost, unless the goal heading mode refuses
+/// the slot (terminal cost +inf).
+void Search::test_goal(int n, int kn, double gnew, std::uint32_t sn, double& best) {
+  if (n == q.t && q.terminal[kn] < kInf) relax_state(goal_state_, gnew + q.terminal[kn], sn, gnew + q.terminal[kn], best);
+}
+
+/// The label-correcting A* over (vertex, heading slot) states.
+template <bool kFast>
+void Search::state_astar(double& best) {
+  while (!ws.heap.empty()) {
+    if (best < kInf && ws.heap.all_above(best)) break;
+    const HeapEntry top = ws.heap.pop();
+    if (!(top.f < best)) continue;  // also the goal state itself
+    const double gc = ws.node[top.s].g;
+    if (static_cast<float>(gc) != top.g) continue;  // stale: g improved since the push
+    if (over_limit()) {
+      limit_hit_ = true;
+      break;
+    }
+    ++expansions_;
+    if constexpr (kFast) expand_state_record(top.s, gc, best);
+    else expand_state_generic(top.s, gc, best);
+  }
+}
+
+/// Successors of state (v, k) from v's own record only (graph.hpp
+/// SearchRecord): the Eq. 6 step along each edge whose in-place turn from k
+/// is free; h from the cell indices.
+void Search::expand_state_record(std::uint32_t cur, double gc, double& best) {
+  const int v = static_cast<int>(cur / kSlots), k = static_cast<int>(cur % kSlots);
+  const std::uint8_t mv = q.arcs[v];  // 0xFF: every in-place turn is free
+  const Record& r = q.rec[v];
+  const StepFrom from = step_from(r, gc);
+  for (int d = 0; d < 8; ++d) {
+    const int n = r.neighbors[d];
+    if (n < 0) continue;
+    const int kn = q.slot[d];
+    if (mv != 0xFF && !q.turn_allowed(v, k, kn)) continue;
+    const std::uint32_t sn = static_cast<std::uint32_t>(n) * kSlots + kn;
+    const double gnew = from.base + r.step[d] + eq4_turn(k, kn) + eq5_uphill(from, d);  // Eq. 6
+    if (!(gnew < ws.node[sn].g)) continue;
+    double f = gnew;
+    if (q.eps > 0) {
+      const int cx = r.ix + detail::kDx8[d], cy = r.iy + detail::kDy8[d];
+      f += eq7_heuristic(n, kn, q.octile_cells(cx, cy, q.gx, q.gy), q.octile_cells(cx, cy, sx_, sy_),
+                         goal_class(q.gx - cx, q.gy - cy));
+    }
+    relax_state(sn, gnew, cur, f, best);
+    __builtin_prefetch(&q.rec[n]);
+    __builtin_prefetch(reinterpret_cast<const char*>(&q.rec[n]) + 64);
+    test_goal(n, kn, gnew, sn, best);
+  }
+}
+
+/// Successors of state (v, k) from search_data; vertical moves keep k.
+void Search::expand_state_generic(std::uint32_t cur, double gc, double& best) {
+  const int v = static_cast<int>(cur / kSlots), k = static_cast<int>(cur % kSlots);
+  const std::uint8_t mv = q.arcs[v];
+  const double* pv = q.hot + static_cast<std::size_t>(v) * 8;
+  const double tv = pv[4], wx = pv[5], wy = pv[6];
+  const std::int32_t* nb = &G.neighbors[static_cast<std::size_t>(v) * q.D];
+  for (int d = 0; d < q.D; ++d) {
+    const int n = nb[d];
+    if (n < 0) continue;
+    const int kn = q.slot[d] >= 0 ? q.slot[d] : k;
+    if (mv != 0xFF && !q.turn_allowed(v, k, kn)) continue;
+    const std::uint32_t sn = static_cast<std::uint32_t>(n) * kSlots + kn;
+    const double* pn = q.hot + static_cast<std::size_t>(n) * 8;
+    const double dx = pn[0] - pv[0], dy = pn[1] - pv[1], dz = pn[2] - pv[2];
+    const double len = std::sqrt(dx * dx + dy * dy + dz * dz);
+    const double step = pn[3] + q.w_dist * len + eq4_turn(k, kn) +
+                        q.w_terrain * (tv + q.beta * (q.ux[d] * wx + q.uy[d] * wy));  // Eq. 6
+    const double gnew = gc + step;
+    if (!(gnew < ws.node[sn].g)) continue;
+    relax_state(sn, gnew, cur, q.eps > 0 ? gnew + eq7_heuristic(n, kn, q.dist_h(n), q.dist_to(n, p_start_), 16) : gnew,
+                best);
+    test_goal(n, kn, gnew, sn, best);
+  }
+}
+
+/// heading_astar and dijkstra: phase 1, then the state search from the start
+/// state (slot 8); on success states_ holds the path to the best goal
+/// arrival (with a limit: the best one so far).
+void Search::trace_states() {
+  const bool vertex_path = run_phase1();
+  const std::size_t S = static_cast<std::size_t>(G.num_vertices()) * kSlots;
+  goal_state_ = static_cast<std::uint32_t>(S);
+  double best = kInf;  // cost of the best goal arrival (the goal state's g)
+  if (vertex_path && !limit_hit_) {
+    ws.ensure(S + 1);
+    const std::uint32_t s0 = static_cast<std::uint32_t>(q.s) * kSlots + 8;
+    const int start_class = q.rec ? goal_class(q.gx - sx_, q.gy - sy_) : 16;
+    relax_state(s0, 0.0, kNone, q.eps > 0 ? eq7_heuristic(q.s, 8, q.dist_h(q.s), 0.0, start_class) : 0.0, best);
+    if (q.s == q.t && q.terminal[8] < kInf) relax_state(goal_state_, q.terminal[8], s0, q.terminal[8], best);
+    if (q.rec) state_astar<true>(best);
+    else state_astar<false>(best);
+  }
+  res.expansions = expansions_;
+  res.scratch_bytes = ws.bytes() + wv.bytes();
+  if (!(best < kInf)) return;
+  std::uint32_t st = ws.node[goal_state_].parent;
+  goal_slot_ = static_cast<int>(st % kSlots);
+  for (; st != kNone; st = ws.node[st].parent)
+    states_.emplace_back(static_cast<int>(st / kSlots), static_cast<int>(st % kSlots));
+  std::reverse(states_.begin(), states_.end());
+}
+
+/// astar: the vertex search, then the heading slot of each incoming edge
+/// along its path into states_.  False (res finished) when the path ends
+/// outside a hard goal heading's tolerance and cannot turn in place there.
+bool Search::trace_vertices() {
+  // On a limit, wv still holds the best path to the goal found so far.
+  const bool done = run_vertex_astar(cfg.heuristic_inflation) || (limit_hit_ && wv.g(q.t) < kInf);
+  res.expansions = expansions_;
+  res.scratch_bytes = wv.bytes();
+  if (!done) return true;
+  std::vector<int> vs;
+  for (std::uint32_t st = static_cast<std::uint32_t>(q.t); st != kNone; st = wv.node[st].parent)
+    vs.push_back(static_cast<int>(st));
+  std::reverse(vs.begin(), vs.end());
+  states_.emplace_back(vs[0], 8);
+  for (std::size_t i = 1; i < vs.size(); ++i) {
+    int kn = states_.back().second;
+    for (int d = 0; d < q.D; ++d)
+      if (G.neighbors[static_cast<std::size_t>(vs[i - 1]) * q.D + d] == vs[i]) {
+        if (q.slot[d] >= 0) kn = q.slot[d];
+        break;
+      }
+    states_.emplace_back(vs[i], kn);
+  }
+  goal_slot_ = states_.back().second;
+  if (q.terminal[goal_slot_] < kInf) return true;
+  if (limit_hit_) {  // the incumbent is no answer
+    conclude(PlanStatus::Limit, limit_msg_);
     return false;
-  };
-  const double* hot = q.hot;
-  const double* in = q.rec ? G.search_in.data() : nullptr;
-  const double w_dist = q.w_dist, w_psi = q.w_psi, w_t = q.w_terrain, beta = q.beta;
-
-  // All three searches are label-correcting A* over the BucketQueue: a state
-  // is expanded whenever it is popped with its current g (so again if its g
-  // improved after an expansion), an entry whose f cannot beat the best
-  // solution so far, `best`, is dropped, and the search stops once every
-  // entry left has f > best (BucketQueue::all_above).  With an admissible
-  // heuristic `best` is then the optimal cost whatever the order inside a
-  // coarse key (with eps > 1: at most eps times it, as weighted A*).  With a
-  // consistent heuristic (the vertex searches' distance bounds), also every
-  // state s with g*(s) + h(s) < best ends with g(s) = g*(s): along its
-  // optimal path every state has g* + h below best, so each one's entry at
-  // its exact g was expanded.  A search that hits max_expansions or
-  // time_limit before that proof reports Limit; when it has reached the goal
-  // by then, it also returns the best path found so far (its cost evaluated
-  // exactly, but not proven optimal).
-
-  // The vertex searches' relaxation (g and parent set, entry pushed); `best`
-  // tracks the g of `target`.
-  const auto vertex_relax = [&](int target, double& best) {
-    return [&wv, target, &best](std::uint32_t v, double gnew, std::uint32_t par, double f) {
-      wv.set(v, gnew, par);
-      if (static_cast<int>(v) == target) best = gnew;
-      wv.heap.push({f, static_cast<float>(gnew), v});
-    };
-  };
-
-  // A* over vertices only, step cost C_base + C_slope, distance heuristic
-  // times eps.  Returns whether the goal vertex was reached; wv holds g and
-  // parents.
-  auto vertex_astar = [&](double eps, auto fast_tag) {
-    constexpr bool fast = decltype(fast_tag)::value;
-    wv.ensure(static_cast<std::size_t>(V));
-    const double ew = eps * w_dist;
-    double best = kInf;  // g of the goal vertex
-    const auto relax = vertex_relax(q.t, best);
-    relax(static_cast<std::uint32_t>(q.s), 0.0, kNone, ew * q.dist_h(q.s));
-    while (!wv.heap.empty()) {
-      if (best < kInf && wv.heap.all_above(best)) break;
-      const HeapEntry top = wv.heap.pop();
-      if (!(top.f < best)) continue;  // cannot lead to a better goal
-      const std::uint32_t cur = top.s;
-      const double gc = wv.g(cur);
-      if (static_cast<float>(gc) != top.g) continue;  // stale: g improved since the push
-      if (over_limit()) {
-        limit_hit = true;
-        return false;
-      }
-      ++expansions;
-      const int v = static_cast<int>(cur);
-      if constexpr (fast) {
-        // Everything comes from v's own 128-byte record; a neighbour costs
-        // only its 16-byte search node.
-        const TraversabilityGraph::SearchRecord& r = q.rec[v];
-        const double base = gc + w_t * r.sin_slope;
-        const double bx = w_t * beta * r.uphill_x, by = w_t * beta * r.uphill_y;
-        for (int d = 0; d < 8; ++d) {
-          const int n = r.neighbors[d];
-          if (n < 0) continue;
-          const double gnew = base + r.step[d] + (q.ux[d] * bx + q.uy[d] * by);
-          if (!(gnew < wv.g(n))) continue;
-          const double hn = ew * q.octile_cells(r.ix + detail::kDx8[d], r.iy + detail::kDy8[d], q.gx, q.gy);
-          relax(static_cast<std::uint32_t>(n), gnew, cur, gnew + hn);
-          // A pushed vertex is often expanded soon: start loading its record.
-          __builtin_prefetch(&q.rec[n]);
-          __builtin_prefetch(reinterpret_cast<const char*>(&q.rec[n]) + 64);
-        }
-      } else {
-        const double* pv = hot + static_cast<std::size_t>(v) * 8;
-        const double tv = pv[4], wx = pv[5], wy = pv[6];
-        const std::int32_t* nb = &G.neighbors[static_cast<std::size_t>(v) * D];
-        for (int d = 0; d < D; ++d) {
-          const int n = nb[d];
-          if (n < 0) continue;
-          const double* pn = hot + static_cast<std::size_t>(n) * 8;
-          const double dx = pn[0] - pv[0], dy = pn[1] - pv[1], dz = pn[2] - pv[2];
-          const double gnew = gc + pn[3] + w_dist * std::sqrt(dx * dx + dy * dy + dz * dz) +
-                              w_t * (tv + beta * (q.ux[d] * wx + q.uy[d] * wy));
-          if (!(gnew < wv.g(n))) continue;
-          relax(static_cast<std::uint32_t>(n), gnew, cur, gnew + ew * q.dist_h(n));
-        }
-      }
-    }
-    return best < kInf;
-  };
-  auto run_vertex_astar = [&](double eps) {
-    return q.rec ? vertex_astar(eps, std::true_type{}) : vertex_astar(eps, std::false_type{});
-  };
-
-  // Backward A* over vertices from the goal towards the start (needs
-  // symmetric edges to enumerate in-edges), heuristic h_b(v) = w_dist *
-  // D(v, start).  At the end wv.g(v) = d(v), the exact vertex-graph
-  // cost-to-go, for every v with d(v) + h_b(v) < C0 = wv.g(start) (see
-  // above), and every other v has d(v) + h_b(v) >= C0.  Returns whether the
-  // start was reached.
-  const Eigen::Vector3d p_start = G.positions.row(q.s).transpose();
-  const int sx = q.rec ? q.rec[q.s].ix : 0, sy = q.rec ? q.rec[q.s].iy : 0;
-  auto h_start = [&](int v) { return w_dist * q.dist_to(v, p_start); };
-  auto backward_vertex_astar = [&]() {
-    wv.ensure(static_cast<std::size_t>(V));
-    double best = kInf;  // g of the start vertex
-    const auto relax = vertex_relax(q.s, best);
-    relax(static_cast<std::uint32_t>(q.t), 0.0, kNone, h_start(q.t));
-    while (!wv.heap.empty()) {
-      if (best < kInf && wv.heap.all_above(best)) break;
-      const HeapEntry top = wv.heap.pop();
-      if (!(top.f < best)) continue;
-      const std::uint32_t cur = top.s;
-      const double gc = wv.g(cur);
-      if (static_cast<float>(gc) != top.g) continue;
-      if (over_limit()) {
-        limit_hit = true;
-        return false;
-      }
-      ++expansions;
-      const int v = static_cast<int>(cur);
-      if (q.rec) {
-        const double cv = in[static_cast<std::size_t>(v) * 4];
-        // Ground lattice: the edge u -> v is as long as v -> u, whose
-        // c(u) + w_dist * l is v's own record's step[e]; u's 32 bytes of
-        // search_in give c(u) and the slope at u.  h from the cell indices.
-        const TraversabilityGraph::SearchRecord& r = q.rec[v];
-        for (int e = 0; e < 8; ++e) {
-          const int u = r.neighbors[e];
-          if (u < 0) continue;
-          const int d = q.opp[e];
-          const double* pu = in + static_cast<std::size_t>(u) * 4;  // c, sin, w_x, w_y
-          const double gnew =
-              gc + (r.step[e] - pu[0] + cv) + w_t * (pu[1] + beta * (q.ux[d] * pu[2] + q.uy[d] * pu[3]));
-          if (!(gnew < wv.g(u))) continue;
-          const double hu = w_dist * q.octile_cells(r.ix + detail::kDx8[e], r.iy + detail::kDy8[e], sx, sy);
-          relax(static_cast<std::uint32_t>(u), gnew, cur, gnew + hu);
-          __builtin_prefetch(&q.rec[u]);
-          __builtin_prefetch(reinterpret_cast<const char*>(&q.rec[u]) + 64);
-        }
-        continue;
-      }
-      const double* pv = hot + static_cast<std::size_t>(v) * 8;
-      const double cv = pv[3];
-      const std::int32_t* nb = &G.neighbors[static_cast<std::size_t>(v) * D];
-      for (int e = 0; e < D; ++e) {
-        const int u = nb[e];  // edge u -> v runs in direction d = opp[e]
-        if (u < 0) continue;
-        const int d = q.opp[e];
-        // C_slope is evaluated at the edge's source u, so u's record is read
-        // anyway; it also gives the edge length (one cache line per u).
-        const double* pu = hot + static_cast<std::size_t>(u) * 8;
-        const double dx = pv[0] - pu[0], dy = pv[1] - pu[1], dz = pv[2] - pu[2];
-        const double gnew = gc + cv + w_dist * std::sqrt(dx * dx + dy * dy + dz * dz) +
-                            w_t * (pu[4] + beta * (q.ux[d] * pu[5] + q.uy[d] * pu[6]));
-        if (!(gnew < wv.g(u))) continue;
-        relax(static_cast<std::uint32_t>(u), gnew, cur, gnew + h_start(u));
-        // A pushed vertex is often expanded soon: start loading its adjacency.
-        __builtin_prefetch(&G.neighbors[static_cast<std::size_t>(u) * D]);
-      }
-    }
-    return best < kInf;
-  };
-
-  // Reconstructed path as (vertex, slot) pairs, start first.
-  std::vector<std::pair<int, int>> states;
-  int goal_slot = -1;
-
-  if (heading_search) {
-    // heading_astar, phase 1: a vertex-only search gives C0, the optimal
-    // cost without heading terms.  Every heading-state path costs at least
-    // its vertex path (turn costs are >= 0 and blocked turns only remove
-    // moves), so vertex-graph costs bound the heading search's cost-to-go
-    // from below, much more tightly than the distance alone where obstacle
-    // penalties make the path cost exceed it (the bound used by real-time
-    // adaptive A*).  If the vertex graph has no path, neither has the
-    // heading graph.
-    bool vertex_path = true;
-    double C0 = 0.0;
-    const bool two_phase = algorithm == "heading_astar";
-    const bool backward = two_phase && G.symmetric_edges;
-    if (backward) {
-      vertex_path = backward_vertex_astar();
-      if (vertex_path) C0 = wv.g(q.s);
-    } else if (two_phase) {
-      vertex_path = run_vertex_astar(1.0);
-      if (vertex_path) C0 = wv.g(q.t);
-    }
-    const std::size_t S = static_cast<std::size_t>(V) * kSlots;
-    const std::uint32_t GOAL = static_cast<std::uint32_t>(S);
-    double best = kInf;  // cost of the best goal arrival (GOAL's g)
-    if (vertex_path && !limit_hit) {
-      ws.ensure(S + 1);
-      const double eps = q.eps;
-      // Distance part of h, from the vertex phase (dg, ds: lower bounds D
-      // of the path length [m] from v to the goal and to the start):
-      //  backward: d(v) where d(v) + w_dist*ds < C0 (exact there), else
-      //    C0 - w_dist*ds (then d(v) + w_dist*ds >= C0);
-      //  forward: C0 - g0(v) for a reached v (g0(v) >= its true cost from
-      //    the start, and C0 <= that + d(v));
-      // each at least w_dist*dg.  Admissible, not always consistent: the
-      // search is label-correcting anyway.
-      auto h = [&](int v, int k, double dg, double ds, int cls) {
-        double hd = w_dist * dg;
-        const double gv = wv.g(v);
-        if (backward) {
-          const double hb = w_dist * ds;
-          hd = std::max(hd, gv + hb < C0 ? gv : C0 - hb);
-        } else if (two_phase && gv < kInf) {
-          hd = std::max(hd, C0 - gv);
-        }
-        const double turning = std::max(w_psi * q.turn_lb[static_cast<std::size_t>(cls)][static_cast<std::size_t>(k)],
-                                        q.w_h * q.h_head[k]);
-        return eps * (hd + turning);
-      };
-      auto relax = [&](std::uint32_t st, double gnew, std::uint32_t par, double f) {
-        SNode& nd = ws.node[st];
-        if (gnew < nd.g) {
-          if (nd.g == kInf) ws.touched.push_back(st);
-          nd.g = gnew;
-          nd.parent = par;
-          if (st == GOAL) best = gnew;
-          ws.heap.push({f, static_cast<float>(gnew), st});
-        }
-      };
-      const std::uint32_t s0 = static_cast<std::uint32_t>(q.s) * kSlots + 8;
-      const int start_class = q.rec ? goal_class(q.gx - sx, q.gy - sy) : 16;
-      relax(s0, 0.0, kNone, q.eps > 0 ? h(q.s, 8, q.dist_h(q.s), 0.0, start_class) : 0.0);
-      if (q.s == q.t && q.terminal[8] < kInf) relax(GOAL, q.terminal[8], s0, q.terminal[8]);
-      const std::uint8_t* masks = q.arcs;  // 0xFF: every in-place turn is free
-      auto search = [&](auto fast_tag) {
-        constexpr bool fast = decltype(fast_tag)::value;
-        while (!ws.heap.empty()) {
-          if (best < kInf && ws.heap.all_above(best)) break;
-          const HeapEntry top = ws.heap.pop();
-          if (!(top.f < best)) continue;  // also GOAL itself
-          const std::uint32_t cur = top.s;
-          const double gc = ws.node[cur].g;
-          if (static_cast<float>(gc) != top.g) continue;  // stale: g improved since the push
-          if (over_limit()) {
-            limit_hit = true;
-            break;
-          }
-          ++expansions;
-          const int v = static_cast<int>(cur / kSlots), k = static_cast<int>(cur % kSlots);
-          const std::uint8_t mv = masks[v];
-          const double* turn_k = q.turn[k].data();
-          if constexpr (fast) {
-            // v's own record only (graph.hpp SearchRecord); h from cells.
-            const TraversabilityGraph::SearchRecord& r = q.rec[v];
-            const double base = gc + w_t * r.sin_slope;
-            const double bx = w_t * beta * r.uphill_x, by = w_t * beta * r.uphill_y;
-            for (int d = 0; d < 8; ++d) {
-              const int n = r.neighbors[d];
-              if (n < 0) continue;
-              const int kn = q.slot[d];
-              if (mv != 0xFF && !q.turn_allowed(v, k, kn)) continue;
-              const std::uint32_t sn = static_cast<std::uint32_t>(n) * kSlots + kn;
-              const double gnew = base + r.step[d] + w_psi * turn_k[kn] + (q.ux[d] * bx + q.uy[d] * by);
-              if (!(gnew < ws.node[sn].g)) continue;
-              double f = gnew;
-              if (eps > 0) {
-                const int cx = r.ix + detail::kDx8[d], cy = r.iy + detail::kDy8[d];
-                f += h(n, kn, q.octile_cells(cx, cy, q.gx, q.gy), q.octile_cells(cx, cy, sx, sy),
-                       goal_class(q.gx - cx, q.gy - cy));
-              }
-              relax(sn, gnew, cur, f);
-              __builtin_prefetch(&q.rec[n]);
-              __builtin_prefetch(reinterpret_cast<const char*>(&q.rec[n]) + 64);
-              if (n == q.t && q.terminal[kn] < kInf) relax(GOAL, gnew + q.terminal[kn], sn, gnew + q.terminal[kn]);
-            }
-          } else {
-            const double* pv = hot + static_cast<std::size_t>(v) * 8;
-            const double tv = pv[4], wx = pv[5], wy = pv[6];
-            const std::int32_t* nb = &G.neighbors[static_cast<std::size_t>(v) * D];
-            for (int d = 0; d < D; ++d) {
-              const int n = nb[d];
-              if (n < 0) continue;
-              const int kn = q.slot[d] >= 0 ? q.slot[d] : k;
-              if (mv != 0xFF && !q.turn_allowed(v, k, kn)) continue;
-              const std::uint32_t sn = static_cast<std::uint32_t>(n) * kSlots + kn;
-              const double* pn = hot + static_cast<std::size_t>(n) * 8;
-              const double dx = pn[0] - pv[0], dy = pn[1] - pv[1], dz = pn[2] - pv[2];
-              const double len = std::sqrt(dx * dx + dy * dy + dz * dz);
-              const double step =
-                  pn[3] + w_dist * len + w_psi * turn_k[kn] + w_t * (tv + beta * (q.ux[d] * wx + q.uy[d] * wy));
-              const double gnew = gc + step;
-              if (!(gnew < ws.node[sn].g)) continue;
-              relax(sn, gnew, cur, eps > 0 ? gnew + h(n, kn, q.dist_h(n), q.dist_to(n, p_start), 16) : gnew);
-              if (n == q.t && q.terminal[kn] < kInf) relax(GOAL, gnew + q.terminal[kn], sn, gnew + q.terminal[kn]);
-            }
-          }
-        }
-      };
-      if (q.rec) search(std::true_type{});
-      else search(std::false_type{});
-    }
-    const bool done = best < kInf;  // with limit_hit: the best goal arrival so far
-    res.expansions = expansions;
-    res.scratch_bytes = ws.bytes() + wv.bytes();
-    if (done) {
-      std::uint32_t st = ws.node[GOAL].parent;
-      goal_slot = static_cast<int>(st % kSlots);
-      while (st != kNone) {
-        states.emplace_back(static_cast<int>(st / kSlots), static_cast<int>(st % kSlots));
-        st = ws.node[st].parent;
-      }
-      std::reverse(states.begin(), states.end());
-    }
-  } else {  // vertex-only A*
-    // On a limit, wv still holds the best path to the goal found so far.
-    const bool done = run_vertex_astar(cfg.heuristic_inflation) || (limit_hit && wv.g(q.t) < kInf);
-    res.expansions = expansions;
-    res.scratch_bytes = wv.bytes();
-    if (done) {
-      std::vector<int> vs;
-      for (std::uint32_t st = static_cast<std::uint32_t>(q.t); st != kNone; st = wv.node[st].parent)
-        vs.push_back(static_cast<int>(st));
-      std::reverse(vs.begin(), vs.end());
-      // Heading slots along the path: the slot of each incoming edge.
-      states.emplace_back(vs[0], 8);
-      for (std::size_t i = 1; i < vs.size(); ++i) {
-        int kn = states.back().second;
-        for (int d = 0; d < D; ++d)
-          if (G.neighbors[static_cast<std::size_t>(vs[i - 1]) * D + d] == vs[i]) {
-            if (q.slot[d] >= 0) kn = q.slot[d];
-            break;
-          }
-        states.emplace_back(vs[i], kn);
-      }
-      goal_slot = states.back().second;
-      if (q.terminal[goal_slot] == kInf && limit_hit) {  // the incumbent is no answer
-        res.status = PlanStatus::Limit;
-        res.message = limit_msg;
-        res.time_s = elapsed();
-        return res;
-      }
-      if (q.terminal[goal_slot] == kInf) {
-        res.status = PlanStatus::NoPath;
-        std::ostringstream o;
-        o << "astar reached the goal with heading " << q.slot_angle(goal_slot)
-          << " rad, outside the hard goal heading tolerance, and cannot turn in place there; "
-             "astar has no heading state, use heading_astar";
-        res.message = o.str();
-        res.time_s = elapsed();
-        return res;
-      }
-    }
   }
+  std::ostringstream o;
+  o << "astar reached the goal with heading " << q.slot_angle(goal_slot_)
+    << " rad, outside the hard goal heading tolerance, and cannot turn in place there; "
+       "astar has no heading state, use heading_astar";
+  conclude(PlanStatus::NoPath, o.str());
+  return false;
+}
 
-  if (states.empty()) {
-    res.status = limit_hit ? PlanStatus::Limit : PlanStatus::NoPath;
-    res.message = limit_hit ? limit_msg
-                            : "no path: the search exhausted every state reachable from the start vertex " +
-                                  std::to_string(q.s) + " without reaching the goal vertex " + std::to_string(q.t);
-    res.time_s = elapsed();
-    return res;
-  }
+PlanResult Search::no_path_result() {
+  if (limit_hit_) return finish(PlanStatus::Limit, limit_msg_);
+  return finish(PlanStatus::NoPath, "no path: the search exhausted every state reachable from the start vertex " +
+                                        std::to_string(q.s) + " without reaching the goal vertex " +
+                                        std::to_string(q.t));
+}
 
-  // Path, headings and the Eq. 6 cost breakdown, evaluated the same way for
-  // every algorithm.
-  const std::size_t K = states.size();
+/// Path, headings and the Eq. 6 cost breakdown of states_, evaluated the
+/// same way for every algorithm: C_base = c(v) + w_dist l, C_head (Eq. 4)
+/// plus the goal's terminal cost, C_slope (Eq. 5).
+void Search::eq6_breakdown() {
+  const std::size_t K = states_.size();
   res.path.resize(static_cast<Eigen::Index>(K), 3);
   res.headings.resize(static_cast<Eigen::Index>(K));
   res.vertices.resize(static_cast<Eigen::Index>(K));
   double fallback = q.has_start_heading ? q.start_heading : (q.has_goal_heading ? q.goal_heading : 0.0);
   if (!q.has_start_heading)
-    for (const auto& st : states)
+    for (const auto& st : states_)
       if (st.second < 8) {
         fallback = detail::slot_heading(st.second);
         break;
       }
   for (std::size_t i = 0; i < K; ++i) {
-    const int v = states[i].first, k = states[i].second;
+    const int v = states_[i].first, k = states_[i].second;
     res.path.row(static_cast<Eigen::Index>(i)) = G.positions.row(v);
     res.vertices[static_cast<Eigen::Index>(i)] = v;
     res.headings[static_cast<Eigen::Index>(i)] = k < 8 ? detail::slot_heading(k) : fallback;
     if (i == 0) continue;
-    const int u = states[i - 1].first, ku = states[i - 1].second;
+    const int u = states_[i - 1].first, ku = states_[i - 1].second;
     int dir = -1;
-    for (int d = 0; d < D; ++d)
-      if (G.neighbors[static_cast<std::size_t>(u) * D + d] == v) {
+    for (int d = 0; d < q.D; ++d)
+      if (G.neighbors[static_cast<std::size_t>(u) * q.D + d] == v) {
         dir = d;
         break;
       }
@@ -946,23 +1075,40 @@ PlanResult plan_graph(const TraversabilityGraph& G, const Eigen::Vector3d& start
     res.cost_heading += q.w_psi * q.turn[ku][k];
     res.cost_slope += q.terrain(u, dir);
   }
-  res.cost_heading += q.terminal[goal_slot];
-  res.goal_turn = q.final_turn[goal_slot];
-  if (res.goal_turn != 0.0) res.headings[static_cast<Eigen::Index>(K - 1)] = q.goal_heading;
-  else if (q.hard && goal_slot == 8 && !q.has_start_heading) res.headings[static_cast<Eigen::Index>(K - 1)] = q.goal_heading;
+}
+
+/// The result for the path in states_: its costs, the goal turn and the
+/// last heading, Found (or Limit: the best path so far, not proven optimal).
+PlanResult Search::path_result() {
+  eq6_breakdown();
+  const auto last = static_cast<Eigen::Index>(states_.size() - 1);
+  res.cost_heading += q.terminal[goal_slot_];
+  res.goal_turn = q.final_turn[goal_slot_];
+  if (res.goal_turn != 0.0) res.headings[last] = q.goal_heading;
+  else if (q.hard && goal_slot_ == 8 && !q.has_start_heading) res.headings[last] = q.goal_heading;
   res.cost = res.cost_base + res.cost_heading + res.cost_slope;
   std::ostringstream o;
-  if (limit_hit) {
-    res.status = PlanStatus::Limit;
-    o << limit_msg << "; the path returned (" << K << " vertices, cost " << res.cost
+  if (limit_hit_) {
+    o << limit_msg_ << "; the path returned (" << states_.size() << " vertices, cost " << res.cost
       << ") is the best found so far, not proven optimal";
-  } else {
-    res.status = PlanStatus::Found;
-    o << "found a path of " << K << " vertices, cost " << res.cost << ", after " << expansions << " expansions";
+    return finish(PlanStatus::Limit, o.str());
   }
-  res.message = o.str();
-  res.time_s = elapsed();
-  return res;
+  o << "found a path of " << states_.size() << " vertices, cost " << res.cost << ", after " << expansions_
+    << " expansions";
+  return finish(PlanStatus::Found, o.str());
+}
+
+}  // namespace
+
+PlanResult plan_graph(const TraversabilityGraph& G, const Eigen::Vector3d& start, const Eigen::Vector3d& goal,
+                      std::optional<double> start_heading, std::optional<double> goal_heading,
+                      const std::string& algorithm, const PlannerConfig& cfg, const CancelCheck& cancel) {
+  Search search(G, cfg, algorithm, cancel);
+  cfg.validate();
+  if (algorithm != "heading_astar" && algorithm != "dijkstra" && algorithm != "astar")
+    validation::fail("algorithm must be one of 'heading_astar', 'astar', 'dijkstra', got '" + algorithm + "'");
+  detail::validate_query(start, goal, start_heading, goal_heading);
+  return search.run(start, goal, start_heading, goal_heading);
 }
 
 }  // namespace mmnav
