@@ -432,48 +432,148 @@ double ompl_turning_radius(const RobotProfile& r, const OmplConfig& cfg) {
                    "robot.max_speed and robot.max_yaw_rate");
 }
 
-PlanResult plan_ompl(const TraversabilityGraph& G, const Eigen::Vector3d& start, const Eigen::Vector3d& goal,
-                     std::optional<double> start_heading, std::optional<double> goal_heading,
-                     const std::string& algorithm, const OmplConfig& cfg, const PlannerConfig& pcfg,
-                     const CancelCheck& cancel) {
+namespace {
+
+/// One plan_ompl() query, in three stages: setup (endpoints, start yaw,
+/// state space, problem and planner), solve (under the budget, the first
+/// solution timed) and resample (the solution lifted onto the surface at
+/// about one waypoint per resolution, then scored by evaluate_path()).
+/// ctx is declared before the OMPL objects that refer to it, so it outlives
+/// them.
+class OmplQuery {
+ public:
+  OmplQuery(const TraversabilityGraph& graph, const OmplConfig& config, const PlannerConfig& planner,
+            const std::string& algorithm)
+      : G(graph), cfg(config), pcfg(planner), algorithm_(algorithm), ctx(graph, planner) {}
+
+  void check_request(const Eigen::Vector3d& start, const Eigen::Vector3d& goal, std::optional<double> start_heading,
+                     std::optional<double> goal_heading);
+  PlanResult run(const Eigen::Vector3d& start, const Eigen::Vector3d& goal, std::optional<double> start_heading,
+                 std::optional<double> goal_heading, const CancelCheck& cancel);
+
+ private:
   using clock = std::chrono::steady_clock;
-  const auto t0 = clock::now();
-  auto elapsed = [&] { return std::chrono::duration<double>(clock::now() - t0).count(); };
+
+  // Setup.
+  bool snap_endpoints(const Eigen::Vector3d& start, const Eigen::Vector3d& goal);
+  void setup_context();
+  bool choose_start_yaw(std::optional<double> start_heading);
+  void setup_space();
+  bool setup_problem(std::optional<double> goal_heading);
+  bool goal_footprint_free();
+  void setup_planner();
+  // Solve.
+  ob::PlannerStatus solve(const CancelCheck& cancel);
+  ob::PlannerStatus solve_prm(const ob::PlannerTerminationCondition& cancel_ptc, bool cancellable);
+  bool stop(bool yes);
+  void note_first();
+  bool exact_solution(const ob::PlannerStatus& st);
+  // Resample and score.
+  void resample();
+  void aerial_headings();
+  PlanResult score(std::optional<double> goal_heading);
+
+  double elapsed() const { return std::chrono::duration<double>(clock::now() - t0_).count(); }
+  void conclude(PlanStatus status, const std::string& message);
+  PlanResult finish(PlanStatus status, const std::string& message);
+
+  const TraversabilityGraph& G;
+  const OmplConfig& cfg;
+  const PlannerConfig& pcfg;
+  const std::string& algorithm_;
+  const clock::time_point t0_ = clock::now();
+  PlanResult res;
+  std::string space_name_;
+  double radius_ = 0.0;
+  Ctx ctx;
+  bool aerial_ = false;
+  Eigen::Vector3d ps_ = Eigen::Vector3d::Zero(), pg_ = Eigen::Vector3d::Zero();
+  double start_yaw_ = 0.0;
+  std::optional<double> goal_yaw_;
+  std::atomic<double> first_time_{kNaN};
+  std::atomic<bool> have_first_{false};
+  ob::StateSpacePtr space_;
+  ob::SpaceInformationPtr si_;
+  ob::ProblemDefinitionPtr pdef_;
+  ob::PlannerPtr planner_;
+  PolledPRMstar* prm_ = nullptr;
+  std::shared_ptr<Goal> goal_region_;
+  clock::time_point deadline_;
+  bool out_of_time_ = false;
+  double solve_end_ = 0.0;
+  Points3 P_;
+  Eigen::VectorXd H_;
+};
+
+void OmplQuery::conclude(PlanStatus status, const std::string& message) {
+  res.status = status;
+  res.message = message;
+  res.time_s = elapsed();
+}
+
+PlanResult OmplQuery::finish(PlanStatus status, const std::string& message) {
+  conclude(status, message);
+  return std::move(res);
+}
+
+/// Throws std::invalid_argument for an unknown algorithm, a bad config, a
+/// state space that does not fit the graph, an underivable turning radius or
+/// non-finite input.
+void OmplQuery::check_request(const Eigen::Vector3d& start, const Eigen::Vector3d& goal,
+                              std::optional<double> start_heading, std::optional<double> goal_heading) {
   const auto names = ompl_algorithms();
-  if (std::find(names.begin(), names.end(), algorithm) == names.end())
-    validation::fail("algorithm must be one of " + quoted_list(planner_algorithms()) + ", got '" + algorithm + "'");
+  if (std::find(names.begin(), names.end(), algorithm_) == names.end())
+    validation::fail("algorithm must be one of " + quoted_list(planner_algorithms()) + ", got '" + algorithm_ + "'");
   cfg.validate();
   pcfg.validate();
-  const std::string space_name = ompl_state_space(G, cfg);
-  const double radius = (space_name == "dubins" || space_name == "reeds_shepp") ? ompl_turning_radius(G.robot, cfg)
-                                                                                 : 0.0;
+  space_name_ = ompl_state_space(G, cfg);
+  radius_ = (space_name_ == "dubins" || space_name_ == "reeds_shepp") ? ompl_turning_radius(G.robot, cfg) : 0.0;
   detail::validate_query(start, goal, start_heading, goal_heading);
   init_ompl_once(cfg.seed);
+}
 
-  PlanResult res;
-  res.algorithm = algorithm;
+PlanResult OmplQuery::run(const Eigen::Vector3d& start, const Eigen::Vector3d& goal,
+                          std::optional<double> start_heading, std::optional<double> goal_heading,
+                          const CancelCheck& cancel) {
+  res.algorithm = algorithm_;
+  if (!snap_endpoints(start, goal)) return std::move(res);
+  setup_context();
+  if (!choose_start_yaw(start_heading)) return std::move(res);
+  setup_space();
+  if (!setup_problem(goal_heading)) return std::move(res);
+  setup_planner();
+  const ob::PlannerStatus st = solve(cancel);
+  if (!exact_solution(st)) return std::move(res);
+  resample();
+  return score(goal_heading);
+}
+
+/// Snaps start and goal to their nearest vertices; false (res finished)
+/// when one has none within snap_tolerance.
+bool OmplQuery::snap_endpoints(const Eigen::Vector3d& start, const Eigen::Vector3d& goal) {
   const int V = G.num_vertices();
-  auto finish = [&](PlanStatus st, const std::string& msg) {
-    res.status = st;
-    res.message = msg;
-    res.time_s = elapsed();
-    return res;
-  };
-  auto snap_message = [&](const char* which, const Eigen::Vector3d& p, double d) {
-    return detail::snap_failure_message(which, p, d, V, pcfg.snap_tolerance);
-  };
   double ds = kInf, dg = kInf;
   res.start_vertex = G.nearest_vertex(start, pcfg.snap_tolerance, &ds);
   res.start_distance = ds;
-  if (res.start_vertex < 0) return finish(PlanStatus::StartInvalid, snap_message("start", start, ds));
+  if (res.start_vertex < 0) {
+    conclude(PlanStatus::StartInvalid, detail::snap_failure_message("start", start, ds, V, pcfg.snap_tolerance));
+    return false;
+  }
   res.goal_vertex = G.nearest_vertex(goal, pcfg.snap_tolerance, &dg);
   res.goal_distance = dg;
-  if (res.goal_vertex < 0) return finish(PlanStatus::GoalInvalid, snap_message("goal", goal, dg));
+  if (res.goal_vertex < 0) {
+    conclude(PlanStatus::GoalInvalid, detail::snap_failure_message("goal", goal, dg, V, pcfg.snap_tolerance));
+    return false;
+  }
+  return true;
+}
 
-  const bool aerial = G.kind == GraphKind::Aerial;
-  Ctx ctx(G, pcfg);
-  ctx.aerial = aerial;
-  ctx.has_yaw = !aerial;
+/// The validity context: the state bounds (the lattice box), the motion
+/// check step and the surface tolerance.
+void OmplQuery::setup_context() {
+  aerial_ = G.kind == GraphKind::Aerial;
+  ctx.aerial = aerial_;
+  ctx.has_yaw = !aerial_;
   ctx.res = G.resolution;
   ctx.ztol = surface_z_tolerance(G);
   ctx.check_step = 0.25 * G.resolution;
@@ -483,50 +583,48 @@ PlanResult plan_ompl(const TraversabilityGraph& G, const Eigen::Vector3d& start,
   ctx.hi[1] = G.y0 + G.ny * G.resolution;
   ctx.lo[2] = G.z0;
   ctx.hi[2] = G.z0 + std::max(1, G.nz) * G.resolution;
-  const Eigen::Vector3d ps = G.positions.row(res.start_vertex).transpose();
-  const Eigen::Vector3d pg = G.positions.row(res.goal_vertex).transpose();
-  const double tol = cfg.goal_tolerance >= 0 ? cfg.goal_tolerance : 0.5 * G.resolution;
-  const bool hard = goal_heading && pcfg.goal_heading_mode == "hard";
-  std::optional<double> goal_yaw;
-  if (goal_heading && pcfg.goal_heading_mode != "ignore") goal_yaw = wrap_angle(*goal_heading);
+  ps_ = G.positions.row(res.start_vertex).transpose();
+  pg_ = G.positions.row(res.goal_vertex).transpose();
+}
 
-  // Start yaw: the given one, else towards the goal, else the free 45 deg
-  // slot closest to that.
-  double start_yaw = 0.0;
-  if (!aerial) {
-    if (start_heading) {
-      start_yaw = wrap_angle(*start_heading);
-      if (!footprint_free_at(G, res.start_vertex, ps.x(), ps.y(), start_yaw)) {
-        std::ostringstream o;
-        o << "start heading " << start_yaw << " rad puts the robot's footprint into an obstacle at vertex "
-          << res.start_vertex;
-        return finish(PlanStatus::StartInvalid, o.str());
+/// Start yaw: the given one, else towards the goal, else the free 45 deg
+/// slot closest to that.  False (res finished) when the footprint collides.
+bool OmplQuery::choose_start_yaw(std::optional<double> start_heading) {
+  if (aerial_) return true;
+  if (start_heading) {
+    start_yaw_ = wrap_angle(*start_heading);
+    if (footprint_free_at(G, res.start_vertex, ps_.x(), ps_.y(), start_yaw_)) return true;
+    std::ostringstream o;
+    o << "start heading " << start_yaw_ << " rad puts the robot's footprint into an obstacle at vertex "
+      << res.start_vertex;
+    conclude(PlanStatus::StartInvalid, o.str());
+    return false;
+  }
+  const double want = std::atan2(pg_.y() - ps_.y(), pg_.x() - ps_.x());
+  bool ok = footprint_free_at(G, res.start_vertex, ps_.x(), ps_.y(), want);
+  start_yaw_ = want;
+  if (!ok) {
+    double best = kInf;
+    for (int k = 0; k < 8; ++k) {
+      const double h = detail::slot_heading(k);
+      const double d = std::abs(wrap_angle(h - want));
+      if (d < best && footprint_free_at(G, res.start_vertex, ps_.x(), ps_.y(), h)) {
+        best = d;
+        start_yaw_ = h;
+        ok = true;
       }
-    } else {
-      const double want = std::atan2(pg.y() - ps.y(), pg.x() - ps.x());
-      bool ok = footprint_free_at(G, res.start_vertex, ps.x(), ps.y(), want);
-      start_yaw = want;
-      if (!ok) {
-        double best = kInf;
-        for (int k = 0; k < 8; ++k) {
-          const double h = detail::slot_heading(k);
-          const double d = std::abs(wrap_angle(h - want));
-          if (d < best && footprint_free_at(G, res.start_vertex, ps.x(), ps.y(), h)) {
-            best = d;
-            start_yaw = h;
-            ok = true;
-          }
-        }
-      }
-      if (!ok)
-        return finish(PlanStatus::StartInvalid, "the robot's footprint collides at the start vertex " +
-                                                    std::to_string(res.start_vertex) + " at every heading tried");
     }
   }
+  if (!ok)
+    conclude(PlanStatus::StartInvalid, "the robot's footprint collides at the start vertex " +
+                                           std::to_string(res.start_vertex) + " at every heading tried");
+  return ok;
+}
 
-  // State space.
-  ob::StateSpacePtr space;
-  if (aerial) {
+/// The state space (xyz, SE2, Dubins or Reeds-Shepp) over the lattice box,
+/// its seeded samplers and the space information with the validity checker.
+void OmplQuery::setup_space() {
+  if (aerial_) {
     auto s = std::make_shared<ob::RealVectorStateSpace>(3);
     ob::RealVectorBounds b(3);
     for (int k = 0; k < 3; ++k) {
@@ -534,15 +632,15 @@ PlanResult plan_ompl(const TraversabilityGraph& G, const Eigen::Vector3d& start,
       b.setHigh(k, ctx.hi[k]);
     }
     s->setBounds(b);
-    space = s;
+    space_ = s;
   } else {
     std::shared_ptr<ob::SE2StateSpace> s;
-    if (space_name == "dubins")
+    if (space_name_ == "dubins")
       // Asymmetric: OMPL's symmetric Dubins distance interpolates the shorter
       // of a->b and b->a, the latter driven in reverse; forward-only needs false.
-      s = std::make_shared<ob::DubinsStateSpace>(radius, false);
-    else if (space_name == "reeds_shepp")
-      s = std::make_shared<ob::ReedsSheppStateSpace>(radius);
+      s = std::make_shared<ob::DubinsStateSpace>(radius_, false);
+    else if (space_name_ == "reeds_shepp")
+      s = std::make_shared<ob::ReedsSheppStateSpace>(radius_);
     else
       s = std::make_shared<ob::SE2StateSpace>();
     ob::RealVectorBounds b(2);
@@ -551,220 +649,274 @@ PlanResult plan_ompl(const TraversabilityGraph& G, const Eigen::Vector3d& start,
     b.setLow(1, ctx.lo[1]);
     b.setHigh(1, ctx.hi[1]);
     s->setBounds(b);
-    space = s;
+    space_ = s;
   }
   auto sampler_count = std::make_shared<std::atomic<std::uint32_t>>(0);
   const std::uint32_t seed = cfg.seed;
-  space->setStateSamplerAllocator([&ctx, seed, sampler_count](const ob::StateSpace* sp) -> ob::StateSamplerPtr {
-    return std::make_shared<SeededSampler>(sp, ctx, mix(seed, 100 + sampler_count->fetch_add(1)));
+  const Ctx& c = ctx;
+  space_->setStateSamplerAllocator([&c, seed, sampler_count](const ob::StateSpace* sp) -> ob::StateSamplerPtr {
+    return std::make_shared<SeededSampler>(sp, c, mix(seed, 100 + sampler_count->fetch_add(1)));
   });
-  auto si = std::make_shared<ob::SpaceInformation>(space);
-  si->setStateValidityChecker(std::make_shared<Validity>(si, ctx));
-  si->setStateValidityCheckingResolution(std::min(0.5, ctx.check_step / space->getMaximumExtent()));
-  si->setup();
+  si_ = std::make_shared<ob::SpaceInformation>(space_);
+  si_->setStateValidityChecker(std::make_shared<Validity>(si_, ctx));
+  si_->setStateValidityCheckingResolution(std::min(0.5, ctx.check_step / space_->getMaximumExtent()));
+  si_->setup();
+}
 
-  auto pdef = std::make_shared<ob::ProblemDefinition>(si);
-  ob::ScopedState<> s0(space), g0(space);
-  if (aerial) {
-    for (int k = 0; k < 3; ++k) {
-      s0->as<ob::RealVectorStateSpace::StateType>()->values[k] = ps[k];
-      g0->as<ob::RealVectorStateSpace::StateType>()->values[k] = pg[k];
-    }
+/// The problem: start state, goal region, objective and the first-solution
+/// callback.  False (res finished) for an invalid start or goal.
+bool OmplQuery::setup_problem(std::optional<double> goal_heading) {
+  pdef_ = std::make_shared<ob::ProblemDefinition>(si_);
+  ob::ScopedState<> s0(space_);
+  if (aerial_) {
+    for (int k = 0; k < 3; ++k) s0->as<ob::RealVectorStateSpace::StateType>()->values[k] = ps_[k];
   } else {
     auto* a = s0->as<ob::SE2StateSpace::StateType>();
-    a->setXY(ps.x(), ps.y());
-    a->setYaw(so2(start_yaw));
+    a->setXY(ps_.x(), ps_.y());
+    a->setYaw(so2(start_yaw_));
   }
-  pdef->addStartState(s0);
-  if (!ctx.valid(s0.get()))
-    return finish(PlanStatus::StartInvalid, "the start state is not valid for the OMPL state space (footprint or "
-                                            "bounds) at vertex " + std::to_string(res.start_vertex));
-  auto goal_region = std::make_shared<Goal>(si, ctx, pg.x(), pg.y(), pg.z(), goal_yaw, hard, tol);
-  pdef->setGoal(goal_region);
-  if (!aerial && (!goal_region->has_free_yaw() || (hard && ctx.free_vertex_under(pg.x(), pg.y(), *goal_yaw) < 0))) {
-    std::ostringstream o;
-    if (hard)
-      o << "goal heading " << *goal_yaw << " rad puts the robot's footprint into an obstacle at vertex "
-        << res.goal_vertex;
-    else
-      o << "the robot's footprint collides at the goal vertex " << res.goal_vertex << " at every 45 deg heading";
-    return finish(PlanStatus::GoalInvalid, o.str());
+  pdef_->addStartState(s0);
+  if (!ctx.valid(s0.get())) {
+    conclude(PlanStatus::StartInvalid, "the start state is not valid for the OMPL state space (footprint or "
+                                       "bounds) at vertex " + std::to_string(res.start_vertex));
+    return false;
   }
+  const bool hard = goal_heading && pcfg.goal_heading_mode == "hard";
+  if (goal_heading && pcfg.goal_heading_mode != "ignore") goal_yaw_ = wrap_angle(*goal_heading);
+  const double tol = cfg.goal_tolerance >= 0 ? cfg.goal_tolerance : 0.5 * G.resolution;
+  goal_region_ = std::make_shared<Goal>(si_, ctx, pg_.x(), pg_.y(), pg_.z(), goal_yaw_, hard, tol);
+  pdef_->setGoal(goal_region_);
+  if (!goal_footprint_free()) return false;
   if (cfg.objective == "mmnav")
-    pdef->setOptimizationObjective(std::make_shared<EqSixObjective>(si, ctx, pg.x(), pg.y(), pg.z()));
+    pdef_->setOptimizationObjective(std::make_shared<EqSixObjective>(si_, ctx, pg_.x(), pg_.y(), pg_.z()));
   else
-    pdef->setOptimizationObjective(std::make_shared<ob::PathLengthOptimizationObjective>(si));
+    pdef_->setOptimizationObjective(std::make_shared<ob::PathLengthOptimizationObjective>(si_));
+  pdef_->setIntermediateSolutionCallback(
+      [this](const ob::Planner*, const std::vector<const ob::State*>&, const ob::Cost) { note_first(); });
+  return true;
+}
 
-  std::atomic<double> first_time{kNaN};
-  std::atomic<bool> have_first{false};
-  auto note_first = [&] {
-    bool expected = false;
-    if (have_first.compare_exchange_strong(expected, true)) first_time.store(elapsed());
-  };
-  pdef->setIntermediateSolutionCallback(
-      [&](const ob::Planner*, const std::vector<const ob::State*>&, const ob::Cost) { note_first(); });
+/// False (res finished as GoalInvalid) when a ground goal has no free yaw,
+/// or a hard goal heading collides.
+bool OmplQuery::goal_footprint_free() {
+  if (aerial_) return true;
+  const bool hard = goal_yaw_ && pcfg.goal_heading_mode == "hard";
+  if (goal_region_->has_free_yaw() && !(hard && ctx.free_vertex_under(pg_.x(), pg_.y(), *goal_yaw_) < 0)) return true;
+  std::ostringstream o;
+  if (hard)
+    o << "goal heading " << *goal_yaw_ << " rad puts the robot's footprint into an obstacle at vertex "
+      << res.goal_vertex;
+  else
+    o << "the robot's footprint collides at the goal vertex " << res.goal_vertex << " at every 45 deg heading";
+  conclude(PlanStatus::GoalInvalid, o.str());
+  return false;
+}
 
-  ob::PlannerPtr planner;
-  PolledPRMstar* prm = nullptr;
-  if (algorithm == "ompl:rrtstar") {
-    auto p = std::make_shared<SeededRRTstar>(si, mix(seed, 2));
+/// The OMPL planner for algorithm_, its generator seeded from cfg.seed
+/// (BIT*: OMPL's process-wide seed only).
+void OmplQuery::setup_planner() {
+  const std::uint32_t seed = cfg.seed;
+  if (algorithm_ == "ompl:rrtstar") {
+    auto p = std::make_shared<SeededRRTstar>(si_, mix(seed, 2));
     p->setGoalBias(cfg.goal_bias);
     if (cfg.range > 0) p->setRange(cfg.range);
-    planner = p;
-  } else if (algorithm == "ompl:rrtconnect") {
-    auto p = std::make_shared<SeededRRTConnect>(si, mix(seed, 3));
+    planner_ = p;
+  } else if (algorithm_ == "ompl:rrtconnect") {
+    auto p = std::make_shared<SeededRRTConnect>(si_, mix(seed, 3));
     if (cfg.range > 0) p->setRange(cfg.range);
-    planner = p;
-  } else if (algorithm == "ompl:prmstar") {
-    auto p = std::make_shared<PolledPRMstar>(si, mix(seed, 4));
-    prm = p.get();
-    planner = p;
+    planner_ = p;
+  } else if (algorithm_ == "ompl:prmstar") {
+    auto p = std::make_shared<PolledPRMstar>(si_, mix(seed, 4));
+    prm_ = p.get();
+    planner_ = p;
   } else {
-    planner = std::make_shared<og::BITstar>(si);
+    planner_ = std::make_shared<og::BITstar>(si_);
   }
-  planner->setProblemDefinition(pdef);
-  planner->setup();
+  planner_->setProblemDefinition(pdef_);
+  planner_->setup();
+}
 
-  const auto deadline = t0 + std::chrono::duration_cast<clock::duration>(std::chrono::duration<double>(cfg.budget));
+void OmplQuery::note_first() {
+  bool expected = false;
+  if (have_first_.compare_exchange_strong(expected, true)) first_time_.store(elapsed());
+}
+
+/// Every condition that ends the search also latches ctx.stopped, so the
+/// validity checker refuses the rest of the iteration in flight.
+bool OmplQuery::stop(bool yes) {
+  if (yes) ctx.stopped.store(true, std::memory_order_relaxed);
+  return yes;
+}
+
+/// Runs the planner until the deadline (t0 + budget), the first solution
+/// (stop_at_first_solution) or cancellation.  OMPL evaluates the
+/// termination condition in the planner's loop, on the calling thread for
+/// every planner here (PRM*'s solve() polls it while its roadmap thread
+/// grows the graph; that thread sees the latched result), so the token runs
+/// the check on its owner, rate-limited.  Throws Cancelled.
+ob::PlannerStatus OmplQuery::solve(const CancelCheck& cancel) {
+  deadline_ = t0_ + std::chrono::duration_cast<clock::duration>(std::chrono::duration<double>(cfg.budget));
   const bool stop_first = cfg.stop_at_first_solution;
-  // Cancellation: OMPL evaluates the termination condition in the planner's
-  // loop, on the calling thread for every planner here (PRM*'s solve() polls
-  // it while its roadmap thread grows the graph; that thread sees the latched
-  // result), so the token runs the check on its owner, rate-limited.
   CancelToken cancel_token(cancel);
-  // Every condition that ends the search also latches ctx.stopped, so the
-  // validity checker refuses the rest of the iteration in flight.
-  auto stop = [&](bool yes) {
-    if (yes) ctx.stopped.store(true, std::memory_order_relaxed);
-    return yes;
-  };
   const ob::PlannerTerminationCondition cancel_ptc([&] { return stop(cancel_token.cancelled()); });
-  ctx.deadline = deadline;
+  ctx.deadline = deadline_;
   ob::PlannerStatus st;
-  if (prm) {
-    // Polled every 1 ms in a thread of its own (PlannerTerminationCondition
-    // with a period): records when the roadmap first connects start and goal.
-    ob::PlannerTerminationCondition ptc(
-        [&] {
-          if (clock::now() >= deadline) return stop(true);
-          if (!have_first.load() && prm->roadmap_connects()) note_first();
-          return stop(stop_first && have_first.load());
-        },
-        0.001);
-    st = planner->solve(cancel_token.active() ? ob::plannerOrTerminationCondition(ptc, cancel_ptc) : ptc);
+  if (prm_) {
+    st = solve_prm(cancel_ptc, cancel_token.active());
   } else {
     ob::PlannerTerminationCondition ptc([&] {
-      return stop(clock::now() >= deadline || (stop_first && have_first.load()) || cancel_token.cancelled());
+      return stop(clock::now() >= deadline_ || (stop_first && have_first_.load()) || cancel_token.cancelled());
     });
-    st = planner->solve(ptc);
+    st = planner_->solve(ptc);
   }
   // Past the deadline the validity checker refuses every state, so OMPL may
   // report the start (checked valid above) or the goal samples as invalid:
   // that is the budget running out, not a bad endpoint.
-  const bool out_of_time = ctx.expired();
+  out_of_time_ = ctx.expired();
   ctx.deadline = clock::time_point::max();
   ctx.stopped.store(false, std::memory_order_relaxed);
   if (cancel_token.cancelled()) throw Cancelled();
-  const double solve_end = elapsed();
+  solve_end_ = elapsed();
   res.expansions = ctx.checks.load();
+  return st;
+}
 
+/// PRM*: the termination condition is polled every 1 ms in a thread of its
+/// own (PlannerTerminationCondition with a period) and records when the
+/// roadmap first connects start and goal.
+ob::PlannerStatus OmplQuery::solve_prm(const ob::PlannerTerminationCondition& cancel_ptc, bool cancellable) {
+  const bool stop_first = cfg.stop_at_first_solution;
+  ob::PlannerTerminationCondition ptc(
+      [&] {
+        if (clock::now() >= deadline_) return stop(true);
+        if (!have_first_.load() && prm_->roadmap_connects()) note_first();
+        return stop(stop_first && have_first_.load());
+      },
+      0.001);
+  return planner_->solve(cancellable ? ob::plannerOrTerminationCondition(ptc, cancel_ptc) : ptc);
+}
+
+/// Maps OMPL's outcome to a status; false (res finished) for anything but an
+/// exact solution.  Sets time_to_first_solution.
+bool OmplQuery::exact_solution(const ob::PlannerStatus& st) {
   auto code = static_cast<ob::PlannerStatus::StatusType>(st);
   std::string ompl_said = st.asString();
-  if (out_of_time && (code == ob::PlannerStatus::INVALID_START || code == ob::PlannerStatus::INVALID_GOAL)) {
+  if (out_of_time_ && (code == ob::PlannerStatus::INVALID_START || code == ob::PlannerStatus::INVALID_GOAL)) {
     code = ob::PlannerStatus::TIMEOUT;
     ompl_said += " after the deadline, when every state is refused";
   }
-  if (code != ob::PlannerStatus::EXACT_SOLUTION) {
-    switch (code) {
-      case ob::PlannerStatus::INVALID_START:
-        return finish(PlanStatus::StartInvalid, std::string("OMPL: ") + st.asString());
-      case ob::PlannerStatus::INVALID_GOAL:
-      case ob::PlannerStatus::UNRECOGNIZED_GOAL_TYPE:
-        return finish(PlanStatus::GoalInvalid, std::string("OMPL: ") + st.asString());
-      case ob::PlannerStatus::TIMEOUT:
-      case ob::PlannerStatus::APPROXIMATE_SOLUTION:
-        return finish(PlanStatus::Limit, "no exact solution within the budget of " + num(cfg.budget) + " s (" +
-                                             algorithm + ": " + ompl_said + "; solve ended after " +
-                                             num(solve_end) + " s)");
-      default:
-        return finish(PlanStatus::NoPath, algorithm + ": " + st.asString());
-    }
+  switch (code) {
+    case ob::PlannerStatus::EXACT_SOLUTION: break;
+    case ob::PlannerStatus::INVALID_START:
+      conclude(PlanStatus::StartInvalid, std::string("OMPL: ") + st.asString());
+      return false;
+    case ob::PlannerStatus::INVALID_GOAL:
+    case ob::PlannerStatus::UNRECOGNIZED_GOAL_TYPE:
+      conclude(PlanStatus::GoalInvalid, std::string("OMPL: ") + st.asString());
+      return false;
+    case ob::PlannerStatus::TIMEOUT:
+    case ob::PlannerStatus::APPROXIMATE_SOLUTION:
+      conclude(PlanStatus::Limit, "no exact solution within the budget of " + num(cfg.budget) + " s (" + algorithm_ +
+                                      ": " + ompl_said + "; solve ended after " + num(solve_end_) + " s)");
+      return false;
+    default:
+      conclude(PlanStatus::NoPath, algorithm_ + ": " + st.asString());
+      return false;
   }
-  if (!have_first.load()) {
-    // RRT-Connect (and any planner that skips the callback): its first
-    // solution is the one it returns.
-    first_time.store(solve_end);
-  }
-  res.time_to_first_solution = first_time.load();
+  // RRT-Connect (and any planner that skips the callback): its first
+  // solution is the one it returns.
+  if (!have_first_.load()) first_time_.store(solve_end_);
+  res.time_to_first_solution = first_time_.load();
+  return true;
+}
 
-  // Resample the solution to ~one waypoint per resolution and lift it onto
-  // the surface.
-  auto sol = pdef->getSolutionPath();
-  og::PathGeometric path(*sol->as<og::PathGeometric>());
+/// The solution interpolated to ~one waypoint per resolution; a ground
+/// waypoint's z from the surface, keeping the level of the previous one.
+void OmplQuery::resample() {
+  og::PathGeometric path(*pdef_->getSolutionPath()->as<og::PathGeometric>());
   const double L = path.length();
   const auto count = static_cast<unsigned>(std::max(2.0, std::ceil(L / G.resolution) + 1));
   path.interpolate(count);
   const std::size_t K = path.getStateCount();
-  Points3 P(static_cast<Eigen::Index>(K), 3);
-  Eigen::VectorXd H(static_cast<Eigen::Index>(K));
-  double zprev = ps.z();
+  P_.resize(static_cast<Eigen::Index>(K), 3);
+  H_.resize(static_cast<Eigen::Index>(K));
+  double zprev = ps_.z();
   for (std::size_t i = 0; i < K; ++i) {
     double x, y, z, yaw;
     ctx.pose(path.getState(i), x, y, z, yaw);
-    if (!aerial) {
+    if (!aerial_) {
       int v = surface_vertex(G, x, y, zprev, ctx.ztol);
       if (v < 0) v = surface_vertex(G, x, y, std::nullopt, 0.0);
       z = v >= 0 ? G.positions(v, 2) : zprev;
       zprev = z;
     }
     const auto r = static_cast<Eigen::Index>(i);
-    P(r, 0) = x;
-    P(r, 1) = y;
-    P(r, 2) = z;
-    H[r] = wrap_angle(yaw);
+    P_(r, 0) = x;
+    P_(r, 1) = y;
+    P_(r, 2) = z;
+    H_[r] = wrap_angle(yaw);
   }
-  if (aerial) {  // heading = xy direction of travel; vertical moves keep it
-    double h = 0.0;
-    bool have = false;
-    for (Eigen::Index i = 1; i < P.rows(); ++i) {
-      const double dx = P(i, 0) - P(i - 1, 0), dy = P(i, 1) - P(i - 1, 1);
-      if (std::hypot(dx, dy) > 1e-9) {
-        h = std::atan2(dy, dx);
-        if (!have) {
-          for (Eigen::Index j = 0; j < i; ++j) H[j] = h;
-          have = true;
-        }
+  if (aerial_) aerial_headings();
+}
+
+/// Aerial paths: heading = xy direction of travel; vertical moves keep it.
+void OmplQuery::aerial_headings() {
+  double h = 0.0;
+  bool have = false;
+  for (Eigen::Index i = 1; i < P_.rows(); ++i) {
+    const double dx = P_(i, 0) - P_(i - 1, 0), dy = P_(i, 1) - P_(i - 1, 1);
+    if (std::hypot(dx, dy) > 1e-9) {
+      h = std::atan2(dy, dx);
+      if (!have) {
+        for (Eigen::Index j = 0; j < i; ++j) H_[j] = h;
+        have = true;
       }
-      H[i] = h;
     }
-    if (!have) H.setConstant(goal_yaw.value_or(0.0));
+    H_[i] = h;
   }
-  if (!aerial && std::abs(P(P.rows() - 1, 2) - pg.z()) > ctx.ztol) {
+  if (!have) H_.setConstant(goal_yaw_.value_or(0.0));
+}
+
+/// The resampled path's result: NoPath when it ends on another level than
+/// the goal or fails evaluate_path()'s dense check, else Found with
+/// evaluate_path()'s costs.
+PlanResult OmplQuery::score(std::optional<double> goal_heading) {
+  if (!aerial_ && std::abs(P_(P_.rows() - 1, 2) - pg_.z()) > ctx.ztol) {
     // A 2D (x, y, yaw) state space cannot tell levels apart: the path reached
     // the goal's xy on another level (e.g. under a bridge deck).
     std::ostringstream o;
-    o << algorithm << " reached the goal's xy on another level (z " << P(P.rows() - 1, 2) << " m, goal vertex z "
-      << pg.z() << " m): the 2D state space does not represent levels; not reported as found";
+    o << algorithm_ << " reached the goal's xy on another level (z " << P_(P_.rows() - 1, 2)
+      << " m, goal vertex z " << pg_.z() << " m): the 2D state space does not represent levels; not reported as found";
     return finish(PlanStatus::NoPath, o.str());
   }
-  const PathCost pc = evaluate_path(G, P, H, pcfg, goal_heading);
-  if (!pc.collision_free) {
-    return finish(PlanStatus::NoPath, algorithm + " returned a path that fails mmnav's dense check (" + pc.message +
+  const PathCost pc = evaluate_path(G, P_, H_, pcfg, goal_heading);
+  if (!pc.collision_free)
+    return finish(PlanStatus::NoPath, algorithm_ + " returned a path that fails mmnav's dense check (" + pc.message +
                                           "); it is not reported as found");
-  }
-  res.path = P;
-  res.headings = H;
+  res.path = P_;
+  res.headings = H_;
   res.vertices = pc.vertices;
   res.cost = pc.total;
   res.cost_base = pc.base_cost;
   res.cost_heading = pc.heading_cost;
   res.cost_slope = pc.slope_cost;
   std::ostringstream o;
-  o << algorithm << " (" << space_name;
-  if (radius > 0) o << ", turning radius " << radius << " m";
-  o << ") found a path of " << K << " waypoints, cost " << pc.total << ", first solution after "
-    << res.time_to_first_solution << " s, solve ended after " << solve_end << " s";
+  o << algorithm_ << " (" << space_name_;
+  if (radius_ > 0) o << ", turning radius " << radius_ << " m";
+  o << ") found a path of " << P_.rows() << " waypoints, cost " << pc.total << ", first solution after "
+    << res.time_to_first_solution << " s, solve ended after " << solve_end_ << " s";
   return finish(PlanStatus::Found, o.str());
+}
+
+}  // namespace
+
+PlanResult plan_ompl(const TraversabilityGraph& G, const Eigen::Vector3d& start, const Eigen::Vector3d& goal,
+                     std::optional<double> start_heading, std::optional<double> goal_heading,
+                     const std::string& algorithm, const OmplConfig& cfg, const PlannerConfig& pcfg,
+                     const CancelCheck& cancel) {
+  OmplQuery query(G, cfg, pcfg, algorithm);
+  query.check_request(start, goal, start_heading, goal_heading);
+  return query.run(start, goal, start_heading, goal_heading, cancel);
 }
 
 }  // namespace mmnav
