@@ -165,6 +165,34 @@ bool FootprintChecker::collides_fast(double x, double y, double z_lo, double z_h
   });
 }
 
+std::uint32_t FootprintChecker::colliding_headings(double x, double y, double z_lo, double z_hi,
+                                                   const double* headings, int n) const {
+  const Impl& m = *impl_;
+  const double hl = 0.5 * m.length, hw = 0.5 * m.width;
+  const double zc = 0.5 * (z_lo + z_hi), hz = 0.5 * std::max(z_hi - z_lo, 1e-9);
+  const double reach = std::hypot(hl, hw) + m.margin;
+  const double m2 = m.margin * m.margin;
+  double c[32], s[32];
+  for (int k = 0; k < n; ++k) {
+    c[k] = std::cos(headings[k]);
+    s[k] = std::sin(headings[k]);
+  }
+  const std::uint32_t all = n >= 32 ? ~0u : (1u << n) - 1u;
+  std::uint32_t hit = 0;
+  m.any_in_square(x, y, reach, [&](int i) {
+    const double ez = std::max(std::abs(m.pz[i] - zc) - hz, 0.0);
+    if (ez > m.margin) return false;
+    const double dx = m.px[i] - x, dy = m.py[i] - y;
+    for (int k = 0; k < n; ++k) {
+      const double bx = c[k] * dx + s[k] * dy, by = -s[k] * dx + c[k] * dy;
+      const double ex = std::max(std::abs(bx) - hl, 0.0), ey = std::max(std::abs(by) - hw, 0.0);
+      if (ex * ex + ey * ey + ez * ez <= m2) hit |= 1u << k;
+    }
+    return hit == all;
+  });
+  return hit;
+}
+
 namespace {
 
 constexpr double kPiF = 3.14159265358979323846;
@@ -202,6 +230,35 @@ bool FootprintChecker::sweep_collides(double x, double y, double z_lo, double z_
     const double phi = std::atan2(dy, dx);
     return meets_inside_angles(phi - lo - span, phi - lo, amin, amax);
   });
+}
+
+std::uint32_t FootprintChecker::colliding_sweeps(double x, double y, double z_lo, double z_hi, const double* from,
+                                                 int n, double delta) const {
+  const Impl& m = *impl_;
+  const double hl = 0.5 * m.length + m.margin, hw = 0.5 * m.width + m.margin;
+  const double reach = std::hypot(hl, hw);
+  const double span = std::abs(delta);
+  double lo[32];
+  for (int k = 0; k < n; ++k) lo[k] = delta >= 0 ? from[k] : from[k] + delta;
+  const std::uint32_t all = n >= 32 ? ~0u : (1u << n) - 1u;
+  std::uint32_t hit = 0;
+  m.any_in_square(x, y, reach, [&](int i) {
+    if (m.pz[i] < z_lo - m.margin || m.pz[i] > z_hi + m.margin) return false;
+    const double dx = m.px[i] - x, dy = m.py[i] - y, rho = std::hypot(dx, dy);
+    if (rho > reach) return false;
+    if (rho <= std::min(hl, hw)) {
+      hit = all;
+      return true;
+    }
+    const double amin = hl >= rho ? 0.0 : std::acos(hl / rho);
+    const double amax = hw >= rho ? 0.5 * kPiF : std::asin(hw / rho);
+    if (amin > amax) return false;
+    const double phi = std::atan2(dy, dx);
+    for (int k = 0; k < n; ++k)
+      if (!((hit >> k) & 1u) && meets_inside_angles(phi - lo[k] - span, phi - lo[k], amin, amax)) hit |= 1u << k;
+    return hit == all;
+  });
+  return hit;
 }
 
 double FootprintChecker::nearest_xy(double x, double y, double z_lo, double z_hi, double radius) const {

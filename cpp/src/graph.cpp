@@ -420,12 +420,17 @@ std::vector<std::uint8_t> rotation_arcs(const TraversabilityGraph& g) {
     const std::uint8_t m = g.heading_mask[static_cast<std::size_t>(v)];
     if (g.clearance[v] > g.robot.circumscribed_radius()) continue;  // nothing within reach at any heading
     const double x = g.positions(v, 0), y = g.positions(v, 1), z = g.positions(v, 2);
+    int arc_slot[4], n = 0;
+    double from[4];
+    for (int k = 0; k < 4; ++k)
+      if (((m >> k) & 1u) && ((m >> (k + 1)) & 1u)) {  // both ends valid
+        arc_slot[n] = k;
+        from[n++] = detail::slot_heading(k);
+      }
+    const std::uint32_t hit = n ? g.footprint->colliding_sweeps(x, y, z + lo, z + hi, from, n, 0.25 * detail::kPi) : 0;
     std::uint8_t a = 0;
-    for (int k = 0; k < 4; ++k) {
-      const bool ends = ((m >> k) & 1u) && ((m >> (k + 1)) & 1u);
-      if (ends && !g.footprint->sweep_collides(x, y, z + lo, z + hi, detail::slot_heading(k), 0.25 * detail::kPi))
-        a = static_cast<std::uint8_t>(a | (1u << k) | (1u << (k + 4)));
-    }
+    for (int i = 0; i < n; ++i)
+      if (!((hit >> i) & 1u)) a = static_cast<std::uint8_t>(a | (1u << arc_slot[i]) | (1u << (arc_slot[i] + 4)));
     arcs[static_cast<std::size_t>(v)] = a;
   }
   return arcs;

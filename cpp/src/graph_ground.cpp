@@ -183,6 +183,7 @@ TraversabilityGraph build_ground_graph(const TraversabilityMap& map, const Robot
   std::vector<double> clear(static_cast<std::size_t>(L), kInf);
   std::vector<std::uint8_t> mask(static_cast<std::size_t>(L), 0);
   const double half_diag = res * std::sqrt(0.5);
+  const double slot_headings[4] = {slot_heading(0), slot_heading(1), slot_heading(2), slot_heading(3)};
 #pragma omp parallel for schedule(dynamic, 256) num_threads(nthreads)
   for (int l = 0; l < L; ++l) {
     if (cancel.cancelled_at(l) || !cand[l]) continue;
@@ -206,9 +207,9 @@ TraversabilityGraph build_ground_graph(const TraversabilityMap& map, const Robot
     } else if (cl > r_out) {
       m = 0xFF;
     } else {
+      const std::uint32_t hit = checker.colliding_headings(x, y, z + lo, z + hi, slot_headings, 4);
       for (int k = 0; k < 4; ++k)
-        if (!checker.collides_fast(x, y, z + lo, z + hi, slot_heading(k)))
-          m = static_cast<std::uint8_t>(m | (1u << k) | (1u << (k + 4)));
+        if (!((hit >> k) & 1u)) m = static_cast<std::uint8_t>(m | (1u << k) | (1u << (k + 4)));
     }
     if (m != 0 && z - static_cast<double>(low_win[static_cast<std::size_t>(c)]) > robot.max_step)
       m &= support_mask(ix, iy, x, y, z);

@@ -22,6 +22,7 @@
 
 #include "mmnav/types.hpp"
 
+#include <cstdint>
 #include <memory>
 #include <vector>
 
@@ -53,6 +54,17 @@ class FootprintChecker {
   /// margin the box is grown by it along both axes, which contains every
   /// sphere contact, so the answer errs only towards "collides".
   bool sweep_collides(double x, double y, double z_lo, double z_hi, double from, double delta) const;
+
+  /// collides_fast() at each of `n` (<= 32) headings [rad] in one pass over
+  /// the points: bit i of the result is set <=> the box at headings[i]
+  /// collides.  Answers exactly as n separate calls.
+  std::uint32_t colliding_headings(double x, double y, double z_lo, double z_hi, const double* headings,
+                                   int n) const;
+  /// sweep_collides() of `n` (<= 32) rotations, from[i] through the same
+  /// signed `delta` [rad], in one pass over the points: bit i of the result
+  /// is set <=> rotation i collides.  Answers exactly as n separate calls.
+  std::uint32_t colliding_sweeps(double x, double y, double z_lo, double z_hi, const double* from, int n,
+                                 double delta) const;
 
   /// Smallest xy distance [m] from (x, y) to an obstacle point whose z lies
   /// in [z_lo - margin, z_hi + margin], searching up to `radius` [m]; +inf if
