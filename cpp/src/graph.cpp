@@ -436,38 +436,36 @@ std::vector<std::uint8_t> rotation_arcs(const TraversabilityGraph& g) {
   return arcs;
 }
 
-}  // namespace
-
-void TraversabilityGraph::finalize(bool rebuild_footprint) {
-  if (rebuild_footprint || (kind == GraphKind::Ground && !footprint)) footprint.reset();
-  if (kind == GraphKind::Ground && !footprint)
-    footprint = std::make_shared<const FootprintChecker>(obstacles, robot.length, robot.width, config.obstacle_margin,
-                                                         resolution > 0 ? resolution : 0.1);
-  const int V = num_vertices();
-  std::vector<int> opp(static_cast<std::size_t>(num_dirs), -1);
-  for (int d = 0; d < num_dirs; ++d)
-    for (int e = 0; e < num_dirs; ++e)
-      if (direction(e) == -direction(d)) opp[d] = e;
-  component = connected_components(*this);
-  arc_mask = rotation_arcs(*this);
-  symmetric_edges = true;
-  for (int v = 0; v < V && symmetric_edges; ++v)
-    for (int d = 0; d < num_dirs; ++d) {
-      const int n = neighbors[static_cast<std::size_t>(v) * num_dirs + d];
-      if (n >= 0 && neighbors[static_cast<std::size_t>(n) * num_dirs + opp[d]] != v) {
-        symmetric_edges = false;
-        break;
-      }
+/// Has every edge u -> v (direction d) its reverse v -> u?
+bool edges_symmetric(const TraversabilityGraph& g) {
+  const int V = g.num_vertices(), D = g.num_dirs;
+  std::vector<int> opp(static_cast<std::size_t>(D), -1);
+  for (int d = 0; d < D; ++d)
+    for (int e = 0; e < D; ++e)
+      if (g.direction(e) == -g.direction(d)) opp[d] = e;
+  bool symmetric = true;
+#pragma omp parallel for schedule(static) reduction(&& : symmetric)
+  for (int v = 0; v < V; ++v)
+    for (int d = 0; d < D; ++d) {
+      const int n = g.neighbors[static_cast<std::size_t>(v) * D + d];
+      if (n >= 0 && g.neighbors[static_cast<std::size_t>(n) * D + opp[d]] != v) symmetric = false;
     }
-  search_data.assign(static_cast<std::size_t>(V) * 8, 0.0);
+  return symmetric;
+}
+
+/// search_data (graph.hpp) of every vertex.
+std::vector<double> vertex_search_data(const TraversabilityGraph& g) {
+  const int V = g.num_vertices();
+  std::vector<double> data(static_cast<std::size_t>(V) * 8, 0.0);
+#pragma omp parallel for schedule(static)
   for (int v = 0; v < V; ++v) {
-    double* h = &search_data[static_cast<std::size_t>(v) * 8];
-    h[0] = positions(v, 0);
-    h[1] = positions(v, 1);
-    h[2] = positions(v, 2);
-    h[3] = cost[v];
-    const double nx = normals(v, 0), ny = normals(v, 1), nxy = std::sqrt(nx * nx + ny * ny);
-    const double s = std::sin(slope[v]);
+    double* h = &data[static_cast<std::size_t>(v) * 8];
+    h[0] = g.positions(v, 0);
+    h[1] = g.positions(v, 1);
+    h[2] = g.positions(v, 2);
+    h[3] = g.cost[v];
+    const double nx = g.normals(v, 0), ny = g.normals(v, 1), nxy = std::sqrt(nx * nx + ny * ny);
+    const double s = std::sin(g.slope[v]);
     h[4] = s;
     // The normal leans downhill, so the uphill unit direction is -n_xy/|n_xy|.
     if (nxy > 1e-12 && s != 0.0) {
@@ -475,51 +473,88 @@ void TraversabilityGraph::finalize(bool rebuild_footprint) {
       h[6] = -s * ny / nxy;
     }
   }
+  return data;
+}
+
+/// Is g a ground graph on its 8-neighbour lattice with every vertex at its
+/// cell centre (the planner then derives the heuristic from cell indices)?
+bool on_cell_centres(const TraversabilityGraph& g) {
+  const int V = g.num_vertices();
+  if (!(g.kind == GraphKind::Ground && g.num_dirs == 8 && g.resolution > 0 && g.nx > 0 && g.ny > 0 &&
+        g.vertex_cell.size() == V && g.neighbors.size() == static_cast<std::size_t>(V) * 8))
+    return false;
+  bool centred = true;
+#pragma omp parallel for schedule(static) reduction(&& : centred)
+  for (int v = 0; v < V; ++v) {
+    const int c = g.vertex_cell[v];
+    if (c < 0 || c >= g.nx * g.ny) {
+      centred = false;
+      continue;
+    }
+    const double cx = g.x0 + (c % g.nx + 0.5) * g.resolution, cy = g.y0 + (c / g.nx + 0.5) * g.resolution;
+    if (!(std::abs(g.positions(v, 0) - cx) <= 1e-9 * g.resolution &&
+          std::abs(g.positions(v, 1) - cy) <= 1e-9 * g.resolution))
+      centred = false;
+  }
+  return centred;
+}
+
+/// search_records (graph.hpp) of a graph on cell centres; empty when an edge
+/// leaves the 8-neighbourhood (no fast path then).
+std::vector<TraversabilityGraph::SearchRecord> vertex_search_records(const TraversabilityGraph& g) {
+  const int V = g.num_vertices(), nx = g.nx;
+  std::vector<TraversabilityGraph::SearchRecord> records(static_cast<std::size_t>(V));
+  bool lattice = true;
+#pragma omp parallel for schedule(static) reduction(&& : lattice)
+  for (int v = 0; v < V; ++v) {
+    TraversabilityGraph::SearchRecord& r = records[static_cast<std::size_t>(v)];
+    const double* h = &g.search_data[static_cast<std::size_t>(v) * 8];
+    r.sin_slope = h[4];
+    r.uphill_x = h[5];
+    r.uphill_y = h[6];
+    r.ix = g.vertex_cell[v] % nx;
+    r.iy = g.vertex_cell[v] / nx;
+    for (int d = 0; d < 8; ++d) {
+      const int n = g.neighbors[static_cast<std::size_t>(v) * 8 + d];
+      r.neighbors[d] = n;
+      r.step[d] = std::numeric_limits<double>::infinity();
+      if (n < 0 || n >= V) continue;
+      if (g.vertex_cell[n] != g.vertex_cell[v] + detail::kDx8[d] + detail::kDy8[d] * nx) lattice = false;
+      const double dx = g.positions(n, 0) - g.positions(v, 0), dy = g.positions(n, 1) - g.positions(v, 1),
+                   dz = g.positions(n, 2) - g.positions(v, 2);
+      r.step[d] = g.cost[n] + g.config.distance_weight * std::sqrt(dx * dx + dy * dy + dz * dz);
+    }
+  }
+  if (!lattice) records.clear();
+  return records;
+}
+
+/// search_in (graph.hpp): entries 3..6 of each vertex's search_data.
+std::vector<double> vertex_search_in(const TraversabilityGraph& g) {
+  const std::size_t V = static_cast<std::size_t>(g.num_vertices());
+  std::vector<double> in(V * 4);
+#pragma omp parallel for schedule(static)
+  for (std::size_t v = 0; v < V; ++v)
+    for (int k = 0; k < 4; ++k) in[v * 4 + k] = g.search_data[v * 8 + 3 + k];
+  return in;
+}
+
+}  // namespace
+
+void TraversabilityGraph::finalize(bool rebuild_footprint) {
+  if (rebuild_footprint || (kind == GraphKind::Ground && !footprint)) footprint.reset();
+  if (kind == GraphKind::Ground && !footprint)
+    footprint = std::make_shared<const FootprintChecker>(obstacles, robot.length, robot.width, config.obstacle_margin,
+                                                         resolution > 0 ? resolution : 0.1);
+  component = connected_components(*this);
+  arc_mask = rotation_arcs(*this);
+  symmetric_edges = edges_symmetric(*this);
+  search_data = vertex_search_data(*this);
   // The planner's ground fast path: one record per vertex (see graph.hpp).
-  // Only for lattice positions: the planner derives the heuristic from the
-  // cell indices, so every vertex must sit at its cell centre.
   search_records.clear();
   search_in.clear();
-  bool lattice = kind == GraphKind::Ground && num_dirs == 8 && resolution > 0 && nx > 0 && ny > 0 &&
-                 vertex_cell.size() == V && neighbors.size() == static_cast<std::size_t>(V) * 8;
-  for (int v = 0; v < V && lattice; ++v) {
-    const int c = vertex_cell[v];
-    if (c < 0 || c >= nx * ny) {
-      lattice = false;
-      break;
-    }
-    const double cx = x0 + (c % nx + 0.5) * resolution, cy = y0 + (c / nx + 0.5) * resolution;
-    if (!(std::abs(positions(v, 0) - cx) <= 1e-9 * resolution && std::abs(positions(v, 1) - cy) <= 1e-9 * resolution))
-      lattice = false;
-  }
-  if (lattice) {
-    search_records.resize(static_cast<std::size_t>(V));
-    for (int v = 0; v < V; ++v) {
-      SearchRecord& r = search_records[static_cast<std::size_t>(v)];
-      const double* h = &search_data[static_cast<std::size_t>(v) * 8];
-      r.sin_slope = h[4];
-      r.uphill_x = h[5];
-      r.uphill_y = h[6];
-      r.ix = vertex_cell[v] % nx;
-      r.iy = vertex_cell[v] / nx;
-      for (int d = 0; d < 8; ++d) {
-        const int n = neighbors[static_cast<std::size_t>(v) * 8 + d];
-        r.neighbors[d] = n;
-        r.step[d] = std::numeric_limits<double>::infinity();
-        if (n < 0 || n >= V) continue;
-        if (vertex_cell[n] != vertex_cell[v] + detail::kDx8[d] + detail::kDy8[d] * nx) lattice = false;
-        const double dx = positions(n, 0) - positions(v, 0), dy = positions(n, 1) - positions(v, 1),
-                     dz = positions(n, 2) - positions(v, 2);
-        r.step[d] = cost[n] + config.distance_weight * std::sqrt(dx * dx + dy * dy + dz * dz);
-      }
-    }
-    if (!lattice) search_records.clear();  // an edge leaves the 8-neighbourhood: no fast path
-  }
-  if (lattice) {
-    search_in.resize(static_cast<std::size_t>(V) * 4);
-    for (std::size_t v = 0; v < static_cast<std::size_t>(V); ++v)
-      for (int k = 0; k < 4; ++k) search_in[v * 4 + k] = search_data[v * 8 + 3 + k];
-  }
+  if (on_cell_centres(*this)) search_records = vertex_search_records(*this);
+  if (!search_records.empty()) search_in = vertex_search_in(*this);
 }
 
 TraversabilityMap heightmap_to_map(const Eigen::MatrixXd& elevation,

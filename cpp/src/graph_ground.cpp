@@ -230,6 +230,7 @@ TraversabilityGraph build_ground_graph(const TraversabilityMap& map, const Robot
   g.clearance.resize(V);
   g.vertex_cell.resize(V);
   g.heading_mask.assign(static_cast<std::size_t>(V), 0);
+#pragma omp parallel for schedule(static) num_threads(nthreads)
   for (int l = 0; l < L; ++l) {
     const int v = vertex_of[l];
     if (v < 0) continue;
