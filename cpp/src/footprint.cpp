@@ -26,12 +26,48 @@ struct FootprintChecker::Impl {
   int nbx = 0, nby = 0;
   std::vector<int> start;  // (nbx*nby + 1) CSR offsets
   std::vector<double> px, py, pz;  // points sorted by bucket
+  // Columns: each bucket's points grouped by equal (x, y), so nearest_xy
+  // measures a column once and reads its z values only when it is closer.
+  std::vector<int> col_start;       // (nbx*nby + 1) CSR offsets into col_x, col_y
+  std::vector<double> col_x, col_y;
+  std::vector<int> col_z_start;     // (columns + 1) CSR offsets into col_z
+  std::vector<double> col_z;
+
+  void build_columns();
+  // Has column c a point with z in [zl, zh]?
+  bool column_meets(int c, double zl, double zh) const {
+    for (int i = col_z_start[c]; i < col_z_start[c + 1]; ++i)
+      if (!(col_z[i] < zl || col_z[i] > zh)) return true;
+    return false;
+  }
 
   int bucket_of(double v, double o, int n) const {
     const double f = std::floor((v - o) / bucket);
     if (f < 0) return -1;
     if (f >= n) return n;
     return static_cast<int>(f);
+  }
+
+  // Smallest max(|z - zc| - hz, 0) over column c's points.
+  double column_z_excess(int c, double zc, double hz) const {
+    double e = kInf;
+    for (int i = col_z_start[c]; i < col_z_start[c + 1]; ++i) e = std::min(e, std::max(std::abs(col_z[i] - zc) - hz, 0.0));
+    return e;
+  }
+
+  // Calls fn(c) for each column whose bucket intersects the xy square of
+  // half-size r around (x, y); stops early when fn returns true.
+  template <class Fn>
+  bool any_column_in_square(double x, double y, double r, Fn&& fn) const {
+    if (nbx == 0) return false;
+    const int ix0 = std::max(0, static_cast<int>(std::floor((x - r - bx0) / bucket)));
+    const int ix1 = std::min(nbx - 1, static_cast<int>(std::floor((x + r - bx0) / bucket)));
+    const int iy0 = std::max(0, static_cast<int>(std::floor((y - r - by0) / bucket)));
+    const int iy1 = std::min(nby - 1, static_cast<int>(std::floor((y + r - by0) / bucket)));
+    for (int iy = iy0; iy <= iy1; ++iy)
+      for (int c = col_start[iy * nbx + ix0]; c < col_start[iy * nbx + ix1 + 1]; ++c)
+        if (fn(c)) return true;
+    return false;
   }
 
   // Calls fn(i) for each point index whose bucket intersects the xy square of
@@ -54,6 +90,33 @@ struct FootprintChecker::Impl {
     return false;
   }
 };
+
+void FootprintChecker::Impl::build_columns() {
+  const std::size_t nb = start.size() - 1;
+  col_start.assign(nb + 1, 0);
+  col_x.clear();
+  col_y.clear();
+  col_z.clear();
+  col_z_start.assign(1, 0);
+  std::vector<int> order;
+  for (std::size_t b = 0; b < nb; ++b) {
+    order.resize(static_cast<std::size_t>(start[b + 1] - start[b]));
+    std::iota(order.begin(), order.end(), start[b]);
+    std::stable_sort(order.begin(), order.end(),
+                     [&](int i, int j) { return px[i] < px[j] || (px[i] == px[j] && py[i] < py[j]); });
+    for (std::size_t k = 0; k < order.size(); ++k) {
+      const int i = order[k];
+      if (k == 0 || px[i] != col_x.back() || py[i] != col_y.back()) {
+        col_x.push_back(px[i]);
+        col_y.push_back(py[i]);
+        col_z_start.push_back(col_z_start.back());
+      }
+      col_z.push_back(pz[i]);
+      ++col_z_start.back();
+    }
+    col_start[b + 1] = static_cast<int>(col_x.size());
+  }
+}
 
 FootprintChecker::FootprintChecker(const Points3& points, double length, double width, double margin,
                                    double bucket_size)
@@ -82,6 +145,7 @@ FootprintChecker::FootprintChecker(const Points3& points, double length, double 
   }
   if (keep.empty()) {
     m.start.assign(1, 0);
+    m.build_columns();
     return;
   }
   m.bx0 = xmin;
@@ -112,6 +176,7 @@ FootprintChecker::FootprintChecker(const Points3& points, double length, double 
     m.py[slot] = points(keep[j], 1);
     m.pz[slot] = points(keep[j], 2);
   }
+  m.build_columns();
 }
 
 FootprintChecker::~FootprintChecker() = default;
@@ -172,22 +237,29 @@ std::uint32_t FootprintChecker::colliding_headings(double x, double y, double z_
   const double zc = 0.5 * (z_lo + z_hi), hz = 0.5 * std::max(z_hi - z_lo, 1e-9);
   const double reach = std::hypot(hl, hw) + m.margin;
   const double m2 = m.margin * m.margin;
-  double c[32], s[32];
+  double c[32], s[32], exy[32];
   for (int k = 0; k < n; ++k) {
     c[k] = std::cos(headings[k]);
     s[k] = std::sin(headings[k]);
   }
   const std::uint32_t all = n >= 32 ? ~0u : (1u << n) - 1u;
   std::uint32_t hit = 0;
-  m.any_in_square(x, y, reach, [&](int i) {
-    const double ez = std::max(std::abs(m.pz[i] - zc) - hz, 0.0);
-    if (ez > m.margin) return false;
-    const double dx = m.px[i] - x, dy = m.py[i] - y;
+  // A column's points share dx, dy, so the box distance of its point with
+  // the smallest z excess decides for all of them.
+  m.any_column_in_square(x, y, reach, [&](int col) {
+    const double dx = m.col_x[col] - x, dy = m.col_y[col] - y;
+    bool near = false;
     for (int k = 0; k < n; ++k) {
       const double bx = c[k] * dx + s[k] * dy, by = -s[k] * dx + c[k] * dy;
       const double ex = std::max(std::abs(bx) - hl, 0.0), ey = std::max(std::abs(by) - hw, 0.0);
-      if (ex * ex + ey * ey + ez * ez <= m2) hit |= 1u << k;
+      exy[k] = ex * ex + ey * ey;
+      near = near || exy[k] <= m2;
     }
+    if (!near) return false;
+    const double ez = m.column_z_excess(col, zc, hz);
+    if (ez > m.margin) return false;
+    for (int k = 0; k < n; ++k)
+      if (exy[k] + ez * ez <= m2) hit |= 1u << k;
     return hit == all;
   });
   return hit;
@@ -242,9 +314,9 @@ std::uint32_t FootprintChecker::colliding_sweeps(double x, double y, double z_lo
   for (int k = 0; k < n; ++k) lo[k] = delta >= 0 ? from[k] : from[k] + delta;
   const std::uint32_t all = n >= 32 ? ~0u : (1u << n) - 1u;
   std::uint32_t hit = 0;
-  m.any_in_square(x, y, reach, [&](int i) {
-    if (m.pz[i] < z_lo - m.margin || m.pz[i] > z_hi + m.margin) return false;
-    const double dx = m.px[i] - x, dy = m.py[i] - y, rho = std::hypot(dx, dy);
+  m.any_column_in_square(x, y, reach, [&](int col) {
+    if (!m.column_meets(col, z_lo - m.margin, z_hi + m.margin)) return false;
+    const double dx = m.col_x[col] - x, dy = m.col_y[col] - y, rho = std::hypot(dx, dy);
     if (rho > reach) return false;
     if (rho <= std::min(hl, hw)) {
       hit = all;
@@ -276,11 +348,10 @@ double FootprintChecker::nearest_xy(double x, double y, double z_lo, double z_hi
   auto scan = [&](long ix, long iy) {
     if (ix < 0 || iy < 0 || ix >= m.nbx || iy >= m.nby) return;
     const int b = static_cast<int>(iy) * m.nbx + static_cast<int>(ix);
-    for (int i = m.start[b]; i < m.start[b + 1]; ++i) {
-      if (m.pz[i] < zl || m.pz[i] > zh) continue;
-      const double dx = m.px[i] - x, dy = m.py[i] - y;
+    for (int c = m.col_start[b]; c < m.col_start[b + 1]; ++c) {
+      const double dx = m.col_x[c] - x, dy = m.col_y[c] - y;
       const double d2 = dx * dx + dy * dy;
-      if (d2 <= best2) {
+      if (d2 <= best2 && m.column_meets(c, zl, zh)) {
         best2 = d2;
         found = true;
       }
