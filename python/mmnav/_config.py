@@ -110,6 +110,16 @@ def field_kinds(cls: type) -> dict[str, str]:
     return out
 
 
+def finite_number(name: str, value: Any) -> float:
+    """``value`` as a float; ``ValueError`` naming ``name`` unless it is a finite real number (not a bool)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise ValueError(f"{name} must be a number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ValueError(f"{name} must be finite, got {v}")
+    return v
+
+
 def coerce_config(config: Any, cls: type[T], what: str = "config") -> T:
     """``cls()`` for None, ``config`` itself when it is a ``cls``; else ``ValueError``."""
     if config is None:

@@ -1,21 +1,25 @@
 """Multi-model pure pursuit controller (paper Sec. 2.3, Eqs. 14-22).
 
 The controller follows a path (K, 3) in the world frame (REP-103 ENU: x
-forward, y left, z up).  At each call it
+forward, y left, z up).  Each call of ``MultiModelPurePursuit.step`` (or
+``command_fields`` on floats) runs one method per stage:
 
-1. projects the robot onto the path, searching forward from the previous
-   projection only (monotone progress, bounded window);
-2. takes the lookahead point at arc length L_d past the projection,
-   interpolated between path points;
-3. expresses the error in the robot frame, e_R = R_RW^T (p_l - p_r), with the
-   full ZYX (roll, pitch, yaw) rotation (Eq. 14), and derives d, Δψ and
-   z_disp (Eqs. 15-17);
-4. selects the unicycle model when |Δψ| < δ_ψ and |z_disp| < δ_z, the
-   omnidirectional model otherwise (Eq. 18), restricted to the models the
-   robot profile has;
-5. applies the omnidirectional law u = S e_R (Eqs. 19-20) or the unicycle
-   law u = k_v d cos Δψ, ω = k_ω Δψ (Eqs. 21-22), saturated;
-6. stops at the goal and turns to the goal heading.
+1. ``_project_forward``: projects the robot onto the path, searching forward
+   from the previous projection only (monotone progress, bounded window;
+   ``_project_on_whole_path`` on the first call on a path);
+2. ``_lookahead_point``: the lookahead point p_l at arc length L past the
+   projection, interpolated between path points (L = L_d, shorter near
+   obstacles; moved on where the path folds back);
+3. ``_robot_frame_error``: the error in the robot frame,
+   e_R = R_RW^T (p_l - p_r), with the full ZYX (roll, pitch, yaw) rotation
+   (Eq. 14), and d, Δψ and z_disp (Eqs. 15-17);
+4. ``_goal_latch`` and ``_goal_phase``: stops at the goal and turns to the
+   goal heading;
+5. ``_choose_model``: the unicycle model when |Δψ| < δ_ψ and |z_disp| < δ_z,
+   the omnidirectional model otherwise (Eq. 18), restricted to the models
+   the robot profile has;
+6. ``_omnidirectional_law`` (u = S e_R, Eqs. 19-20) or ``_unicycle_law``
+   (u = k_v d cos Δψ, ω = k_ω Δψ, Eqs. 21-22), saturated.
 
 Design notes and the reasons for each default are in ``docs/controller.md``.
 The class keeps per-path progress, so one instance follows one robot; it is
@@ -28,12 +32,13 @@ from __future__ import annotations
 
 import math
 import sys
+from math import atan2, cos, sin, sqrt
 from dataclasses import dataclass, field
 from typing import Any, Literal, Optional, Union
 
 import numpy as np
 
-from ._config import ConfigMixin, coerce_config
+from ._config import ConfigMixin, coerce_config, finite_number
 from .robot import OMNI, UNICYCLE, RobotProfile
 
 MULTI = "multi"
@@ -53,15 +58,6 @@ def wrap_angle(a: float) -> float:
     """Wrap an angle [rad] into (-π, π]."""
     w = math.remainder(a, _TWO_PI)
     return math.pi if w == -math.pi else w
-
-
-def _number(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-        raise ValueError(f"controller.{name} must be a number, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v):
-        raise ValueError(f"controller.{name} must be finite, got {v}")
-    return v
 
 
 # --------------------------------------------------------------------------- config
@@ -140,12 +136,12 @@ class ControllerConfig(ConfigMixin):
         """Check every field; with ``robot``, also that a forced model is one it has."""
 
         def positive(name: str, unit: str) -> None:
-            v = _number(name, getattr(self, name))
+            v = finite_number(f"controller.{name}", getattr(self, name))
             if not v > 0.0:
                 raise ValueError(f"controller.{name} must be > 0 [{unit}], got {v}")
 
         positive("lookahead_distance", "m")
-        d_psi = _number("delta_psi", self.delta_psi)
+        d_psi = finite_number("controller.delta_psi", self.delta_psi)
         if not 0.0 < d_psi <= math.pi:
             raise ValueError(f"controller.delta_psi must be in (0, pi] [rad], got {d_psi}")
         positive("delta_z", "m")
@@ -159,10 +155,10 @@ class ControllerConfig(ConfigMixin):
         positive("epsilon", "m")
         positive("goal_tolerance", "m")
         positive("goal_heading_tolerance", "rad")
-        h = _number("hysteresis", self.hysteresis)
+        h = finite_number("controller.hysteresis", self.hysteresis)
         if not 0.0 <= h < 1.0:
             raise ValueError(f"controller.hysteresis must be in [0, 1) [-], got {h}")
-        dwell = _number("min_dwell_time", self.min_dwell_time)
+        dwell = finite_number("controller.min_dwell_time", self.min_dwell_time)
         if not dwell >= 0.0:
             raise ValueError(f"controller.min_dwell_time must be >= 0 [s], got {dwell}")
         if self.yaw_policy not in YAW_POLICIES:
@@ -218,8 +214,10 @@ class RobotState:
             setattr(self, name, a)
 
 
-#: The fields of a :class:`Command` as the control law returns them (lookahead and error as 3-tuples).
-_CommandFields = tuple[str, float, float, float, float, tuple[float, float, float], tuple[float, float, float],
+#: The fields of a :class:`Command` in order, as :meth:`MultiModelPurePursuit.command_fields` returns
+#: them: model, vx, vy, vz [m/s], yaw_rate [rad/s], lookahead [m] and error [m] as 3-tuples, d [m],
+#: delta_psi [rad], z_disp [m], progress [m], goal_phase, goal_reached.
+CommandFields = tuple[str, float, float, float, float, tuple[float, float, float], tuple[float, float, float],
                        float, float, float, float, bool, bool]
 
 
@@ -279,29 +277,27 @@ PathLike = Union["ReferencePath", np.ndarray, Any]
 class ReferencePath:
     """A path prepared for tracking: points, cumulative arc length, headings.
 
-    ``points`` float64 (K, 3) [m] world frame, K >= 2, finite.  ``headings``
-    optional float64 (K,) [rad].  ``goal_heading`` [rad] or None: explicit,
-    else the last entry of ``headings`` when given (a plan that ends with an
-    in-place turn carries the goal heading there), else no final turn.
-    Consecutive duplicate points are merged for the geometry.
+    ``points`` float64 (K, 3) [m] world frame (REP-103 ENU), K >= 2, finite.
+    ``headings`` optional float64 (K,) [rad].  ``goal_heading`` [rad] or None:
+    explicit, else the last entry of ``headings`` when given (a plan that ends
+    with an in-place turn carries the goal heading there), else no final
+    turn.  ``clearance`` optional float64 (K,) [m], obstacle clearance at each
+    point (NaN = unknown).
+
+    Consecutive duplicate points (closer than 1 nm) are merged for the
+    geometry: the ``merged_*`` and ``segment_*`` attributes describe the K'
+    merged points and the K' - 1 segments between them, as tuples of floats
+    for per-step loops.  Every attribute is read-only (assigning one raises
+    ``AttributeError``; the arrays are not writeable).
     """
 
-    __slots__ = ("points", "headings", "goal_heading", "arc_length", "length",
-                 "_px", "_py", "_pz", "_s", "_len", "_ux", "_uy", "_uz", "_tan", "_nseg", "_flat_z",
-                 "_hlen", "clearance", "_clr")
-    # merged geometry as plain floats for the per-step loops: point coordinates, arc length at each
-    # point, per-segment length, unit direction and horizontal length
-    _px: list[float]
-    _py: list[float]
-    _pz: list[float]
-    _s: list[float]
-    _len: list[float]
-    _ux: list[float]
-    _uy: list[float]
-    _uz: list[float]
-    _hlen: list[float]
-    _tan: list[Optional[float]]
-    _clr: Optional[list[float]]
+    __slots__ = ("_points", "_headings", "_goal_heading", "_clearance", "_arc_length", "_length",
+                 "_merged_x", "_merged_y", "_merged_z", "_merged_arc_length", "_merged_clearance",
+                 "_segment_count", "_segment_length", "_segment_horizontal_length", "_segment_heading",
+                 "_direction_x", "_direction_y", "_direction_z", "_constant_z", "_segments")
+    _merged_clearance: Optional[tuple[float, ...]]
+    #: per segment (arc length at its start, start x, y, z, unit direction x, y, z, length), for the projection
+    _segments: tuple[tuple[float, float, float, float, float, float, float, float], ...]
 
     def __init__(self, points: Any, headings: Any = None, goal_heading: Optional[float] = None,
                  clearance: Any = None) -> None:
@@ -320,6 +316,7 @@ class ReferencePath:
                 raise ValueError(f"path headings must have shape ({p.shape[0]},), got {h.shape}")
             if not np.isfinite(h).all():
                 raise ValueError("path headings must be finite, got NaN or Inf")
+            h.setflags(write=False)
         c = None
         if clearance is not None:
             c = np.array(clearance, dtype=np.float64, copy=True).reshape(-1)
@@ -327,46 +324,151 @@ class ReferencePath:
                 raise ValueError(f"path clearance must have shape ({p.shape[0]},), got {c.shape}")
             if (c < 0).any():
                 raise ValueError(f"path clearance must be >= 0 [m] (NaN = unknown), got {float(c[c < 0][0])}")
+            c.setflags(write=False)
         if goal_heading is None and h is not None:
             goal_heading = float(h[-1])
         if goal_heading is not None:
-            goal_heading = _number_field("path.goal_heading", goal_heading)
-            goal_heading = wrap_angle(goal_heading)
+            goal_heading = wrap_angle(finite_number("path.goal_heading", goal_heading))
         p.setflags(write=False)
-        self.points = p
-        self.headings = h
-        self.goal_heading = goal_heading
-        self.clearance = c  # (K,) [m] obstacle clearance at each point, or None; NaN = unknown
+        self._points = p
+        self._headings = h
+        self._goal_heading = goal_heading
+        self._clearance = c
+        self._merge_geometry(p, c)
 
-        # geometry without zero-length segments
+    def _merge_geometry(self, p: np.ndarray, clearance: Optional[np.ndarray]) -> None:
+        """The merged points, their arc length and clearance, and the segments between them."""
         step = np.linalg.norm(np.diff(p, axis=0), axis=1)
         keep = np.concatenate(([True], step > 1e-9))
         q = p[keep]
         seg = np.diff(q, axis=0)
         seg_len = np.linalg.norm(seg, axis=1)
         s = np.concatenate(([0.0], np.cumsum(seg_len)))
-        self.arc_length = s  # [m] (K',) cumulative arc length of the merged points
-        self.length = float(s[-1])  # [m] total arc length
-        self._px, self._py, self._pz = (q[:, 0].tolist(), q[:, 1].tolist(), q[:, 2].tolist())
-        self._s = s.tolist()
-        self._len = seg_len.tolist()
-        self._nseg = len(seg_len)
-        if self._nseg:
+        s.setflags(write=False)
+        self._arc_length = s
+        self._length = float(s[-1])
+        self._merged_x, self._merged_y, self._merged_z = (tuple(q[:, i].tolist()) for i in range(3))
+        self._merged_arc_length = tuple(s.tolist())
+        self._segment_length = tuple(seg_len.tolist())
+        self._segment_count = len(seg_len)
+        if self._segment_count:
             u = seg / seg_len[:, None]
             hl = np.hypot(seg[:, 0], seg[:, 1])
         else:
             u = np.zeros((0, 3))
             hl = np.zeros(0)
-        self._ux, self._uy, self._uz = u[:, 0].tolist(), u[:, 1].tolist(), u[:, 2].tolist()
-        self._hlen = hl.tolist()  # [m] horizontal length of each segment
-        # [rad] direction of travel of each segment; None for vertical segments
-        self._tan = [math.atan2(sy, sx) if hh > 1e-9 else None
-                     for sx, sy, hh in zip(seg[:, 0].tolist(), seg[:, 1].tolist(), hl.tolist())]
-        self._flat_z = bool(np.ptp(q[:, 2]) == 0.0)
-        # [m] clearance of each merged point (the smallest of the points merged into it; NaN -> inf)
-        self._clr = (np.minimum.reduceat(np.nan_to_num(c, nan=np.inf), np.flatnonzero(keep)).tolist()
-                     if c is not None else None)
+        self._direction_x, self._direction_y, self._direction_z = (tuple(u[:, i].tolist()) for i in range(3))
+        self._segment_horizontal_length = tuple(hl.tolist())
+        self._segment_heading = tuple(math.atan2(sy, sx) if hh > 1e-9 else None
+                                      for sx, sy, hh in zip(seg[:, 0].tolist(), seg[:, 1].tolist(), hl.tolist()))
+        self._constant_z = bool(np.ptp(q[:, 2]) == 0.0)
+        self._segments = tuple(zip(self._merged_arc_length, self._merged_x, self._merged_y, self._merged_z,
+                                   self._direction_x, self._direction_y, self._direction_z, self._segment_length))
+        self._merged_clearance = (
+            tuple(np.minimum.reduceat(np.nan_to_num(clearance, nan=np.inf), np.flatnonzero(keep)).tolist())
+            if clearance is not None else None)
 
+    # ------------------------------------------------------------------ as given
+    @property
+    def points(self) -> np.ndarray:
+        """[m] float64 (K, 3), the path as given (world frame), not writeable."""
+        return self._points
+
+    @property
+    def headings(self) -> Optional[np.ndarray]:
+        """[rad] float64 (K,) planned heading at each point, not writeable; or None."""
+        return self._headings
+
+    @property
+    def goal_heading(self) -> Optional[float]:
+        """[rad] heading to turn to at the goal, in (-π, π]; or None (no final turn)."""
+        return self._goal_heading
+
+    @property
+    def clearance(self) -> Optional[np.ndarray]:
+        """[m] float64 (K,) obstacle clearance at each point (NaN = unknown), not writeable; or None."""
+        return self._clearance
+
+    # ------------------------------------------------------------------ merged points
+    @property
+    def arc_length(self) -> np.ndarray:
+        """[m] float64 (K',) cumulative arc length at each merged point (0 first), not writeable."""
+        return self._arc_length
+
+    @property
+    def length(self) -> float:
+        """[m] total arc length."""
+        return self._length
+
+    @property
+    def merged_x(self) -> tuple[float, ...]:
+        """[m] x of each of the K' merged points (world frame)."""
+        return self._merged_x
+
+    @property
+    def merged_y(self) -> tuple[float, ...]:
+        """[m] y of each merged point (world frame)."""
+        return self._merged_y
+
+    @property
+    def merged_z(self) -> tuple[float, ...]:
+        """[m] z of each merged point (world frame, up)."""
+        return self._merged_z
+
+    @property
+    def merged_arc_length(self) -> tuple[float, ...]:
+        """[m] cumulative arc length at each merged point: :attr:`arc_length` as floats."""
+        return self._merged_arc_length
+
+    @property
+    def merged_clearance(self) -> Optional[tuple[float, ...]]:
+        """[m] clearance of each merged point (the smallest of the points merged into it; NaN -> inf),
+        or None when the path carries no clearance."""
+        return self._merged_clearance
+
+    @property
+    def constant_z(self) -> bool:
+        """True when every point has the same z."""
+        return self._constant_z
+
+    # ------------------------------------------------------------------ segments
+    @property
+    def segment_count(self) -> int:
+        """K' - 1, the number of segments between merged points (0 when all points coincide)."""
+        return self._segment_count
+
+    @property
+    def segment_length(self) -> tuple[float, ...]:
+        """[m] 3D length of each segment (> 1 nm)."""
+        return self._segment_length
+
+    @property
+    def segment_horizontal_length(self) -> tuple[float, ...]:
+        """[m] length of each segment projected on the x-y plane."""
+        return self._segment_horizontal_length
+
+    @property
+    def segment_heading(self) -> tuple[Optional[float], ...]:
+        """[rad] direction of travel of each segment in the x-y plane, atan2(dy, dx) in (-π, π];
+        None for a vertical segment (horizontal length <= 1 nm)."""
+        return self._segment_heading
+
+    @property
+    def direction_x(self) -> tuple[float, ...]:
+        """x component of each segment's unit direction (world frame)."""
+        return self._direction_x
+
+    @property
+    def direction_y(self) -> tuple[float, ...]:
+        """y component of each segment's unit direction (world frame)."""
+        return self._direction_y
+
+    @property
+    def direction_z(self) -> tuple[float, ...]:
+        """z component of each segment's unit direction (world frame)."""
+        return self._direction_z
+
+    # ------------------------------------------------------------------ construction, queries
     @classmethod
     def from_any(cls, path: PathLike, headings: Any = None, goal_heading: Optional[float] = None) -> ReferencePath:
         """Accept a ``ReferencePath``, an array (K, 3), or a plan-like object with ``.path``.
@@ -398,24 +500,14 @@ class ReferencePath:
         return cls(path, headings, goal_heading)
 
     def point_at(self, s: float) -> tuple[float, float, float, int]:
-        """World point at arc length ``s`` [m] (clamped to the path) and its segment index."""
-        if self._nseg == 0:
-            return self._px[0], self._py[0], self._pz[0], 0
-        if s <= 0.0:
-            return self._px[0], self._py[0], self._pz[0], 0
-        j = min(int(np.searchsorted(self.arc_length, s, side="right")) - 1, self._nseg - 1)
-        tau = min(s - self._s[j], self._len[j])
-        return (self._px[j] + tau * self._ux[j], self._py[j] + tau * self._uy[j],
-                self._pz[j] + tau * self._uz[j], j)
-
-
-def _number_field(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-        raise ValueError(f"{name} must be a number, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v):
-        raise ValueError(f"{name} must be finite, got {v}")
-    return v
+        """World point [m] at arc length ``s`` [m] (clamped to the path) and its segment index."""
+        x, y, z = self._merged_x, self._merged_y, self._merged_z
+        if self._segment_count == 0 or s <= 0.0:
+            return x[0], y[0], z[0], 0
+        j = min(int(np.searchsorted(self._arc_length, s, side="right")) - 1, self._segment_count - 1)
+        tau = min(s - self._merged_arc_length[j], self._segment_length[j])
+        return (x[j] + tau * self._direction_x[j], y[j] + tau * self._direction_y[j],
+                z[j] + tau * self._direction_z[j], j)
 
 
 def _parse_state(state: Any) -> tuple[float, float, float, float, float, float, float]:
@@ -431,7 +523,7 @@ def _parse_state(state: Any) -> tuple[float, float, float, float, float, float, 
     vals = []
     for name in ("roll", "pitch", "yaw", "t"):
         v = getattr(state, name, 0.0)
-        vals.append(_number_field(f"state.{name}", v) if not isinstance(v, float) else v)
+        vals.append(finite_number(f"state.{name}", v) if not isinstance(v, float) else v)
     x, y, z = p.tolist()
     return x, y, z, vals[0], vals[1], vals[2], vals[3]
 
@@ -448,13 +540,20 @@ class MultiModelPurePursuit:
     ``config.model = "unicycle"`` or ``"omni"`` the same class is the
     single-model baseline.
 
-    Call :meth:`step` once per control cycle.  Progress along the path is
-    kept between calls and never goes back.  Passing the same object again
-    costs nothing; an equal copy (same points, headings, goal heading; found
-    by comparing them) keeps the progress; a different path starts over on
-    it (projection searched over the whole new path).  :meth:`reset` forgets
+    Call :meth:`step` once per control cycle (or :meth:`command_fields` on
+    floats, after :meth:`set_path`).  Progress along the path is kept
+    between calls and never goes back.  Passing the same object again costs
+    nothing; an equal copy (same points, headings, goal heading; found by
+    comparing them) keeps the progress; a different path starts over on it
+    (projection searched over the whole new path).  :meth:`reset` forgets
     the progress.  The path is read when first seen: modifying the same
     array in place afterwards is not noticed (pass a new one).
+
+    One cycle is one method per stage (``docs/controller.md``): the
+    projection, :meth:`_lookahead_point`, :meth:`_robot_frame_error` (Eqs.
+    14-17), the goal phase, :meth:`_choose_model` (Eq. 18), and
+    :meth:`_omnidirectional_law` (Eqs. 19-20) or :meth:`_unicycle_law`
+    (Eqs. 21-22).
     """
 
     def __init__(self, robot: RobotProfile, config: Optional[ControllerConfig] = None) -> None:
@@ -464,64 +563,97 @@ class MultiModelPurePursuit:
         self.config = coerce_config(config, ControllerConfig)
         self.config.validate(robot)
         c = self.config
-        self._ld = float(c.lookahead_distance)
-        self._dpsi = float(c.delta_psi)
-        self._dz = float(c.delta_z)
-        self._kv = float(c.k_v)
-        self._kw = float(c.k_omega)
-        self._umax_uni = float(c.u_max_uni if c.u_max_uni is not None else robot.max_speed)
-        self._umax_omni = float(c.u_max_omni if c.u_max_omni is not None else robot.max_speed)
-        self._wmax = float(c.omega_max if c.omega_max is not None else robot.max_yaw_rate)
-        self._eps = float(c.epsilon)
-        self._gtol = float(c.goal_tolerance)
-        self._ghtol = float(c.goal_heading_tolerance)
-        self._hyst = float(c.hysteresis)
-        self._dwell = float(c.min_dwell_time)
-        self._hold = c.yaw_policy == "hold"
-        self._window = float(c.search_window if c.search_window is not None else c.lookahead_distance)
-        self._rmin = float(robot.min_turning_radius) if robot.unicycle else 0.0
+        self._lookahead_distance = float(c.lookahead_distance)
+        self._delta_psi = float(c.delta_psi)
+        self._delta_z = float(c.delta_z)
+        self._k_v = float(c.k_v)
+        self._k_omega = float(c.k_omega)
+        self._u_max_uni = float(c.u_max_uni if c.u_max_uni is not None else robot.max_speed)
+        self._u_max_omni = float(c.u_max_omni if c.u_max_omni is not None else robot.max_speed)
+        self._omega_max = float(c.omega_max if c.omega_max is not None else robot.max_yaw_rate)
+        self._epsilon = float(c.epsilon)
+        self._goal_tolerance = float(c.goal_tolerance)
+        self._goal_heading_tolerance = float(c.goal_heading_tolerance)
+        self._hysteresis = float(c.hysteresis)
+        self._min_dwell_time = float(c.min_dwell_time)
+        self._hold_yaw = c.yaw_policy == "hold"
+        self._search_window = float(c.search_window if c.search_window is not None else c.lookahead_distance)
+        self._min_turning_radius = float(robot.min_turning_radius) if robot.unicycle else 0.0
         self._aerial = bool(robot.aerial)
-        # (capped at L_d: a short L_d is never lengthened)
-        self._lmin = min(float(c.lookahead_min), self._ld) if c.lookahead_min is not None else None
-        self._lramp = float(c.lookahead_clearance)
-        self._r_out = float(robot.circumscribed_radius)
-        if c.model == MULTI:
-            models = robot.models
-        else:
-            models = (c.model,)
+        self._lookahead_min = (min(float(c.lookahead_min), self._lookahead_distance)
+                               if c.lookahead_min is not None else None)
+        self._lookahead_clearance = float(c.lookahead_clearance)
+        self._circumscribed_radius = float(robot.circumscribed_radius)
+        models = robot.models if c.model == MULTI else (c.model,)
         self.models: tuple[str, ...] = tuple(models)  # models this controller may command
-        self._can_uni = UNICYCLE in models
+        self._can_unicycle = UNICYCLE in models
         self._can_omni = OMNI in models
         self._path_key: Any = None
-        self._ref: Optional[ReferencePath] = None
+        self._path: Optional[ReferencePath] = None
         self.reset()
 
     # ------------------------------------------------------------------ public
     def reset(self) -> None:
         """Forget progress, the current model and the goal latch (keeps the path)."""
-        self._seg = 0
-        self._s = 0.0
-        self._started = False
+        self._segment = 0
+        self._progress = 0.0
+        self._projected = False
         self._model: Optional[str] = None
-        self._since = -math.inf
-        self._last_t = -math.inf
+        self._model_since = -math.inf
+        self._last_time = -math.inf
         self._at_goal = False
 
     @property
     def path(self) -> Optional[ReferencePath]:
         """The prepared path being followed (None before the first step)."""
-        return self._ref
+        return self._path
 
     @property
     def progress(self) -> float:
         """[m] arc length of the latest projection on the path."""
-        return self._s
+        return self._progress
+
+    @property
+    def segment(self) -> int:
+        """Index of the path segment (between merged points) that holds the latest projection."""
+        return self._segment
+
+    @property
+    def u_max_uni(self) -> float:
+        """[m/s] unicycle speed bound u_max^uni (config, else the robot's ``max_speed``)."""
+        return self._u_max_uni
+
+    @property
+    def u_max_omni(self) -> float:
+        """[m/s] omnidirectional speed bound u_max^omni of Eq. 20 (config, else ``max_speed``)."""
+        return self._u_max_omni
+
+    @property
+    def omega_max(self) -> float:
+        """[rad/s] yaw-rate bound (config, else the robot's ``max_yaw_rate``)."""
+        return self._omega_max
+
+    @property
+    def speed_bound(self) -> float:
+        """[m/s] the lowest speed bound among the models this controller may command."""
+        return min(self._u_max_uni if self._can_unicycle else math.inf,
+                   self._u_max_omni if self._can_omni else math.inf)
+
+    @property
+    def search_window(self) -> float:
+        """[m] forward arc-length window of the projection search."""
+        return self._search_window
+
+    @property
+    def goal_tolerance(self) -> float:
+        """[m] distance to the last path point within which the robot stops."""
+        return self._goal_tolerance
 
     def set_path(self, path: PathLike, headings: Any = None, goal_heading: Optional[float] = None) -> ReferencePath:
         """Prepare ``path`` (see :meth:`ReferencePath.from_any`) and start over on it."""
         ref = ReferencePath.from_any(path, headings, goal_heading)
         self._path_key = path
-        self._ref = ref
+        self._path = ref
         self.reset()
         return ref
 
@@ -543,14 +675,60 @@ class MultiModelPurePursuit:
             roll, pitch, yaw, t = float(state.roll), float(state.pitch), float(state.yaw), float(state.t)
         except (AttributeError, TypeError, ValueError):
             x, y, z, roll, pitch, yaw, t = _parse_state(state)
-        r = self._compute(x, y, z, roll, pitch, yaw, t)
-        return Command(r[0], r[1], r[2], r[3], r[4], np.array(r[5]), np.array(r[6]), r[7], r[8], r[9],
-                       r[10], r[11], r[12])
+        model, vx, vy, vz, yaw_rate, lookahead, error, d, delta_psi, z_disp, progress, goal_phase, reached = \
+            self.command_fields(x, y, z, roll, pitch, yaw, t)
+        return Command(model, vx, vy, vz, yaw_rate, np.array(lookahead), np.array(error), d, delta_psi, z_disp,
+                       progress, goal_phase, reached)
 
-    # ------------------------------------------------------------------ internals
+    def check_state(self, x: float, y: float, z: float, roll: float, pitch: float, yaw: float, t: float) -> None:
+        """Raise ``ValueError`` naming the first non-finite value of a pose [m, rad] and time [s]."""
+        for name, v in (("position[0]", x), ("position[1]", y), ("position[2]", z), ("roll", roll),
+                        ("pitch", pitch), ("yaw", yaw), ("t", t)):
+            if not math.isfinite(v):
+                raise ValueError(f"state.{name} must be finite, got {v}")
+
+    def command_fields(self, x: float, y: float, z: float, roll: float, pitch: float, yaw: float,
+                       t: float) -> CommandFields:
+        """One control cycle on floats, on the path of the last :meth:`set_path` or :meth:`step`.
+
+        ``x, y, z`` [m] world position, ``roll, pitch, yaw`` [rad] ZYX Euler
+        angles of R_RW, ``t`` [s] time stamp.  Returns the fields of
+        :class:`Command` in order, with the lookahead and the error as
+        3-tuples (no numpy per call: the fast path of closed-loop loops such
+        as :func:`mmnav.rollout`).  Raises ``ValueError`` as :meth:`step`.
+        """
+        if (x + y + z + roll + pitch + yaw + t) * 0.0 != 0.0:  # NaN or inf when any of them is
+            self.check_state(x, y, z, roll, pitch, yaw, t)
+        path = self._path
+        if path is None:
+            raise ValueError("path: no path set; pass one to step() or set_path()")
+        if self._min_dwell_time > 0.0:
+            self._check_time(t)
+        if self._projected:
+            self._project_forward(path, x, y, z)
+        else:
+            self._project_on_whole_path(path, x, y, z)
+            self._projected = True
+        segment, lx, ly, lz, at_end = self._lookahead_point(path, x, y, z)
+        ex, ey, ez, d, delta_psi, z_disp = self._robot_frame_error(lx - x, ly - y, lz - z, roll, pitch, yaw)
+        at_goal = self._at_goal = at_end and self._goal_latch(path, x, y, z)
+        if at_goal:
+            model, yaw_rate, reached = self._goal_phase(path, yaw)
+            return (model, 0.0, 0.0, 0.0, yaw_rate, (lx, ly, lz), (ex, ey, ez), d, delta_psi, z_disp,
+                    self._progress, True, reached)
+        model = self._choose_model(path, delta_psi, z_disp, t)
+        if model == UNICYCLE:
+            v, yaw_rate = self._unicycle_law(d, delta_psi)
+            return (model, v, 0.0, 0.0, yaw_rate, (lx, ly, lz), (ex, ey, ez), d, delta_psi, z_disp,
+                    self._progress, False, False)
+        vx, vy, vz, yaw_rate = self._omnidirectional_law(path, segment, ex, ey, ez, yaw)
+        return (model, vx, vy, vz, yaw_rate, (lx, ly, lz), (ex, ey, ez), d, delta_psi, z_disp,
+                self._progress, False, False)
+
+    # ------------------------------------------------------------------ path bookkeeping
     def _same_path(self, path: PathLike) -> bool:
         """True when ``path`` holds the same points, headings, goal heading and clearance as the current path."""
-        ref = self._ref
+        ref = self._path
         if ref is None:
             return False
         cl = None
@@ -584,59 +762,50 @@ class MultiModelPurePursuit:
         gh = None if gh is None else wrap_angle(float(gh))
         return gh == ref.goal_heading
 
-    def _check_state(self, x: float, y: float, z: float, roll: float, pitch: float, yaw: float, t: float) -> None:
-        for name, v in (("position[0]", x), ("position[1]", y), ("position[2]", z), ("roll", roll),
-                        ("pitch", pitch), ("yaw", yaw), ("t", t)):
-            if not math.isfinite(v):
-                raise ValueError(f"state.{name} must be finite, got {v}")
+    def _check_time(self, t: float) -> None:
+        """With a dwell time: ``t`` [s] must not go backwards; remember it."""
+        if t < self._last_time:
+            raise ValueError(f"state.t must not go backwards when min_dwell_time > 0, got {t} after {self._last_time}")
+        self._last_time = t
 
-    def _project_global(self, x: float, y: float, z: float) -> None:
+    # ------------------------------------------------------------------ 1. projection
+    def _project_on_whole_path(self, path: ReferencePath, x: float, y: float, z: float) -> None:
         """First projection on a new path: nearest point over the whole path (earliest on ties)."""
-        ref = self._ref
-        assert ref is not None
-        if ref._nseg == 0:
-            self._seg, self._s = 0, 0.0
+        if path._segment_count == 0:
+            self._segment, self._progress = 0, 0.0
             return
-        px = np.asarray(ref._px)
-        py = np.asarray(ref._py)
-        pz = np.asarray(ref._pz)
+        px = np.asarray(path._merged_x)
+        py = np.asarray(path._merged_y)
+        pz = np.asarray(path._merged_z)
         a = np.stack([px[:-1], py[:-1], pz[:-1]], axis=1)
-        u = np.stack([ref._ux, ref._uy, ref._uz], axis=1)
-        ln = np.asarray(ref._len)
+        u = np.stack([path._direction_x, path._direction_y, path._direction_z], axis=1)
+        ln = np.asarray(path._segment_length)
         rel = np.array([x, y, z]) - a
         tau = np.clip((rel * u).sum(axis=1), 0.0, ln)
         dist2 = ((rel - tau[:, None] * u) ** 2).sum(axis=1)
         j = int(np.argmin(dist2))
-        self._seg = j
-        self._s = ref._s[j] + float(tau[j])
+        self._segment = j
+        self._progress = path._merged_arc_length[j] + float(tau[j])
 
-    def _project(self, x: float, y: float, z: float) -> None:
-        """Monotone projection: nearest point on segments within the forward window."""
-        ref = self._ref
-        n = ref._nseg  # type: ignore[union-attr]
+    def _project_forward(self, path: ReferencePath, x: float, y: float, z: float) -> None:
+        """Monotone projection: nearest point on the segments within the forward search window."""
+        n = path._segment_count
         if n == 0:
             return
-        px, py, pz, S, L = ref._px, ref._py, ref._pz, ref._s, ref._len  # type: ignore[union-attr]
-        ux, uy, uz = ref._ux, ref._uy, ref._uz  # type: ignore[union-attr]
-        j = self._seg
-        s0 = self._s
-        s_lim = s0 + self._window
+        segments = path._segments
+        j = self._segment
+        s0 = self._progress
+        s_lim = s0 + self._search_window
         best = math.inf
         bj = j
         bs = s0
         while j < n:
-            sj = S[j]
+            sj, ax, ay, az, ex, ey, ez, lj = segments[j]
             if sj > s_lim:
                 break
-            ax = px[j]
-            ay = py[j]
-            az = pz[j]
             dx = x - ax
             dy = y - ay
             dz = z - az
-            ex = ux[j]
-            ey = uy[j]
-            ez = uz[j]
             tau = dx * ex + dy * ey + dz * ez
             lo = s0 - sj
             if lo < 0.0:
@@ -644,7 +813,6 @@ class MultiModelPurePursuit:
             if tau < lo:
                 tau = lo
             hi = s_lim - sj
-            lj = L[j]
             if hi > lj:
                 hi = lj
             if tau > hi:
@@ -658,22 +826,94 @@ class MultiModelPurePursuit:
                 bj = j
                 bs = sj + tau
             j += 1
-        self._seg = bj
+        self._segment = bj
         if bs > s0:
-            self._s = bs
+            self._progress = bs
 
-    def _walk_lookahead(self, j: int, tau: float, x: float, y: float, z: float,
-                        r2: float) -> tuple[int, float, float, float, float, bool]:
-        """From (segment j, offset tau [m]) walk on to the first path point >= sqrt(r2) = L / 2 from the robot.
+    # ------------------------------------------------------------------ 2. lookahead point
+    def _lookahead_point(self, path: ReferencePath, x: float, y: float,
+                         z: float) -> tuple[int, float, float, float, bool]:
+        """The lookahead point p_l [m] (world) at arc length L past the projection.
+
+        Returns (segment holding p_l, x, y, z, at_end); at_end when p_l is
+        clamped to the last point.  L is L_d, or shorter near obstacles
+        (:meth:`_lookahead_distance_near_obstacles`); where p_l lands closer
+        than L / 2 to the robot, :meth:`_unfold_lookahead` moves it on.
+        """
+        n = path._segment_count
+        progress = self._progress
+        distance = self._lookahead_distance
+        if self._lookahead_min is not None and path._merged_clearance is not None and n:
+            distance = self._lookahead_distance_near_obstacles(path, progress)
+        s_l = progress + distance
+        if n == 0 or s_l >= path._length:
+            return n - 1 if n else 0, path._merged_x[-1], path._merged_y[-1], path._merged_z[-1], True
+        S = path._merged_arc_length
+        j = self._segment
+        while S[j + 1] < s_l:
+            j += 1
+        sj, ax, ay, az, ux, uy, uz, _ = path._segments[j]
+        tau = s_l - sj
+        lx = ax + tau * ux
+        ly = ay + tau * uy
+        lz = az + tau * uz
+        dx = lx - x
+        dy = ly - y
+        dz = lz - z if self._aerial else 0.0
+        if dx * dx + dy * dy + dz * dz < 0.25 * distance * distance:
+            return self._unfold_lookahead(path, j, tau, x, y, z, distance)
+        return j, lx, ly, lz, False
+
+    def _lookahead_distance_near_obstacles(self, path: ReferencePath, progress: float) -> float:
+        """[m] L: from L_d down to ``lookahead_min`` as the smallest clearance over [s, s + L_d] of
+        path falls from r + ``lookahead_clearance`` to the circumscribed radius r."""
+        clearance = path._merged_clearance
+        assert clearance is not None
+        S = path._merged_arc_length
+        n = path._segment_count
+        distance = self._lookahead_distance
+        c = clearance[self._segment]
+        j = self._segment + 1
+        while j <= n:
+            if clearance[j] < c:
+                c = clearance[j]
+            if S[j] > progress + distance:
+                break
+            j += 1
+        f = (c - self._circumscribed_radius) / self._lookahead_clearance
+        if f < 1.0:
+            shortest = self._lookahead_min
+            assert shortest is not None
+            distance = shortest + (distance - shortest) * (f if f > 0.0 else 0.0)
+        return distance
+
+    def _unfold_lookahead(self, path: ReferencePath, j: int, tau: float, x: float, y: float, z: float,
+                          distance: float) -> tuple[int, float, float, float, bool]:
+        """Where the path folds back within L (``distance`` [m]), the lookahead walks on to the first
+        path point at least L / 2 from the robot, or to the goal, and the progress rises to L
+        before it.  Returns what :meth:`_lookahead_point` returns."""
+        j, tau, lx, ly, lz, at_end = self._first_point_beyond(path, j, tau, x, y, z, 0.25 * distance * distance)
+        S = path._merged_arc_length
+        s_floor = (S[j] + tau if not at_end else path._length) - distance
+        if s_floor > self._progress:
+            k = self._segment
+            n = path._segment_count
+            while k + 1 < n and S[k + 1] <= s_floor:
+                k += 1
+            self._segment = k
+            self._progress = s_floor
+        return j, lx, ly, lz, at_end
+
+    def _first_point_beyond(self, path: ReferencePath, j: int, tau: float, x: float, y: float, z: float,
+                            r2: float) -> tuple[int, float, float, float, float, bool]:
+        """From (segment j, offset tau [m]) walk on to the first path point >= sqrt(r2) [m] from the robot.
 
         Returns (segment, offset, x, y, z, at_end); at_end when there is none (then the goal).
         Distances are horizontal for a ground robot, 3D for an aerial one.
         """
-        ref = self._ref
-        assert ref is not None
-        n = ref._nseg
-        px, py, pz, L = ref._px, ref._py, ref._pz, ref._len
-        ux, uy, uz = ref._ux, ref._uy, ref._uz
+        n = path._segment_count
+        px, py, pz, L = path._merged_x, path._merged_y, path._merged_z, path._segment_length
+        ux, uy, uz = path._direction_x, path._direction_y, path._direction_z
         wz = 1.0 if self._aerial else 0.0
         while j < n:
             ax = px[j] - x
@@ -693,210 +933,142 @@ class MultiModelPurePursuit:
             if a > 1e-12:
                 b = ax * ex + ay * ey + az * ez
                 c = ax * ax + ay * ay + az * az - r2
-                t_out = (-b + math.sqrt(max(b * b - a * c, 0.0))) / a
+                t_out = (-b + sqrt(max(b * b - a * c, 0.0))) / a
                 if t_out <= L[j]:
                     return j, t_out, px[j] + t_out * ex, py[j] + t_out * ey, pz[j] + t_out * uz[j], False
             j += 1
             tau = 0.0
         return n - 1, L[n - 1], px[-1], py[-1], pz[-1], True
 
-    def _compute(self, x: float, y: float, z: float, roll: float, pitch: float, yaw: float,
-                 t: float) -> _CommandFields:
-        """The control law on floats; returns the fields of :class:`Command` as a tuple."""
-        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z) and math.isfinite(roll)
-                and math.isfinite(pitch) and math.isfinite(yaw) and math.isfinite(t)):
-            self._check_state(x, y, z, roll, pitch, yaw, t)
-        ref = self._ref
-        if ref is None:
-            raise ValueError("path: no path set; pass one to step() or set_path()")
-        if self._dwell > 0.0:
-            if t < self._last_t:
-                raise ValueError(f"state.t must not go backwards when min_dwell_time > 0, got {t} after {self._last_t}")
-            self._last_t = t
+    # ------------------------------------------------------------------ 3. error, Eqs. 14-17
+    def _robot_frame_error(self, dx: float, dy: float, dz: float, roll: float, pitch: float,
+                           yaw: float) -> tuple[float, float, float, float, float, float]:
+        """Eq. 14: e_R = R_RW^T (p_l - p_r) [m] from the world offset (dx, dy, dz) = p_l - p_r [m],
+        with R_RW = Rz(yaw) Ry(pitch) Rx(roll) [rad]; and Eqs. 15-17: d = ||(e_x, e_y)|| [m],
+        Δψ = atan2(e_y, e_x) [rad], z_disp = e_z [m].  Returns (e_x, e_y, e_z, d, Δψ, z_disp)."""
+        cr = cos(roll)
+        sr = sin(roll)
+        cp = cos(pitch)
+        sp = sin(pitch)
+        cy = cos(yaw)
+        sy = sin(yaw)
+        ex = cy * cp * dx + sy * cp * dy + -sp * dz
+        ey = (cy * sp * sr - sy * cr) * dx + (sy * sp * sr + cy * cr) * dy + cp * sr * dz
+        ez = (cy * sp * cr + sy * sr) * dx + (sy * sp * cr - cy * sr) * dy + cp * cr * dz
+        return ex, ey, ez, sqrt(ex * ex + ey * ey), atan2(ey, ex), ez
 
-        # 1. projection (monotone) ------------------------------------------------
-        if not self._started:
-            self._project_global(x, y, z)
-            self._started = True
+    # ------------------------------------------------------------------ 4. goal phase
+    def _goal_latch(self, path: ReferencePath, x: float, y: float, z: float) -> bool:
+        """With the lookahead clamped to the goal: latch within ``goal_tolerance`` of the last point,
+        release beyond twice that.  Distance in 3D for an aerial robot; horizontal for a ground
+        robot, and only on the goal's level (|dz| < δ_z)."""
+        gx = path._merged_x[-1] - x
+        gy = path._merged_y[-1] - y
+        gz = path._merged_z[-1] - z
+        if self._aerial:
+            distance = sqrt(gx * gx + gy * gy + gz * gz)
         else:
-            self._project(x, y, z)
-        s_p = self._s
-        n = ref._nseg
-        total = ref.length
-
-        # 2. lookahead point at arc length L past the projection ------------------
-        ld = self._ld
-        if self._lmin is not None and ref._clr is not None and n:
-            # L shrinks towards lookahead_min where the path's clearance over [s_p, s_p + L_d] is small
-            clr = ref._clr
-            S = ref._s
-            c = clr[self._seg]
-            j = self._seg + 1
-            while j <= n:
-                if clr[j] < c:
-                    c = clr[j]
-                if S[j] > s_p + ld:
-                    break
-                j += 1
-            f = (c - self._r_out) / self._lramp
-            if f < 1.0:
-                ld = self._lmin + (ld - self._lmin) * (f if f > 0.0 else 0.0)
-        min_look2 = 0.25 * ld * ld  # [m^2] closest the lookahead point may be to the robot
-        s_l = s_p + ld
-        if n == 0 or s_l >= total:
-            at_end = True
-            jl = n - 1 if n else 0
-            lx = ref._px[-1]
-            ly = ref._py[-1]
-            lz = ref._pz[-1]
-        else:
-            at_end = False
-            S = ref._s
-            jl = self._seg
-            while S[jl + 1] < s_l:
-                jl += 1
-            tau = s_l - S[jl]
-            lx = ref._px[jl] + tau * ref._ux[jl]
-            ly = ref._py[jl] + tau * ref._uy[jl]
-            lz = ref._pz[jl] + tau * ref._uz[jl]
-            # Where the path folds back within L_d (an acute corner, a reversal) the point at arc
-            # length L_d can sit on the robot, leaving nothing to steer by.  Then the lookahead
-            # walks on along the path to the first point at least L_d / 2 away (horizontally for
-            # a ground robot, in 3D for an aerial one), or to the goal, and the progress is
-            # raised to L_d before it.  Progress stays monotone, so this cannot oscillate.
-            ddx = lx - x
-            ddy = ly - y
-            ddz = lz - z if self._aerial else 0.0
-            if ddx * ddx + ddy * ddy + ddz * ddz < min_look2:
-                jl, tl, lx, ly, lz, at_end = self._walk_lookahead(jl, tau, x, y, z, min_look2)
-                s_floor = (S[jl] + tl if not at_end else total) - ld
-                if s_floor > s_p:
-                    j = self._seg
-                    while j + 1 < n and S[j + 1] <= s_floor:
-                        j += 1
-                    self._seg = j
-                    self._s = s_p = s_floor
-
-        # 3. error in the robot frame, e_R = R_RW^T (p_l - p_r), R = Rz(yaw) Ry(pitch) Rx(roll)
-        cr = math.cos(roll)
-        sr = math.sin(roll)
-        cp = math.cos(pitch)
-        sp = math.sin(pitch)
-        cy = math.cos(yaw)
-        sy = math.sin(yaw)
-        r00 = cy * cp
-        r10 = sy * cp
-        r20 = -sp
-        r01 = cy * sp * sr - sy * cr
-        r11 = sy * sp * sr + cy * cr
-        r21 = cp * sr
-        r02 = cy * sp * cr + sy * sr
-        r12 = sy * sp * cr - cy * sr
-        r22 = cp * cr
-        dx = lx - x
-        dy = ly - y
-        dz = lz - z
-        ex = r00 * dx + r10 * dy + r20 * dz
-        ey = r01 * dx + r11 * dy + r21 * dz
-        ez = r02 * dx + r12 * dy + r22 * dz
-        d = math.sqrt(ex * ex + ey * ey)  # Eq. 15
-        dpsi = math.atan2(ey, ex)  # Eq. 16
-        zdisp = ez  # Eq. 17
-        wmax = self._wmax
-
-        # 4. goal: stop within tolerance of the last point, then turn to the goal heading.
-        # An aerial robot measures the distance in 3D; a ground robot, whose z the terrain sets,
-        # horizontally, and only on the goal's level (|dz| < δ_z).
-        if at_end:
-            gx = ref._px[-1] - x
-            gy = ref._py[-1] - y
-            gz = ref._pz[-1] - z
-            if self._aerial:
-                gdist = math.sqrt(gx * gx + gy * gy + gz * gz)
-            else:
-                gdist = math.sqrt(gx * gx + gy * gy) if abs(gz) < self._dz else math.inf
-            if self._at_goal:
-                if gdist > 2.0 * self._gtol:
-                    self._at_goal = False
-            elif gdist < self._gtol:
-                self._at_goal = True
-        else:
-            self._at_goal = False
-        model = self._model
+            distance = sqrt(gx * gx + gy * gy) if abs(gz) < self._delta_z else math.inf
         if self._at_goal:
-            if model is None:
-                model = UNICYCLE if self._can_uni else OMNI
-                self._model = model
-            w = 0.0
-            done = True
-            gh = ref.goal_heading
-            if gh is not None and (self._can_omni or self._rmin == 0.0):
-                herr = wrap_angle(gh - yaw)
-                if abs(herr) >= self._ghtol:
-                    done = False
-                    w = self._kw * herr
-                    if w > wmax:
-                        w = wmax
-                    elif w < -wmax:
-                        w = -wmax
-            return (model, 0.0, 0.0, 0.0, w, (lx, ly, lz), (ex, ey, ez), d, dpsi, zdisp, s_p, True, done)
+            return not distance > 2.0 * self._goal_tolerance
+        return distance < self._goal_tolerance
 
-        # 5. model selection, Eq. 18, restricted to the available models ---------
-        if self._can_uni and self._can_omni:
-            if model == OMNI and self._hyst > 0.0:
-                k = 1.0 - self._hyst
-                uni = abs(dpsi) < self._dpsi * k and abs(zdisp) < self._dz * k
+    def _goal_phase(self, path: ReferencePath, yaw: float) -> tuple[str, float, bool]:
+        """Stopped at the goal: (model, yaw rate [rad/s], goal reached), turning in place to the goal
+        heading at ω = sat(k_ω wrap(ψ_goal - ψ)) where the robot can turn on the spot."""
+        model = self._model
+        if model is None:
+            model = UNICYCLE if self._can_unicycle else OMNI
+            self._model = model
+        yaw_rate = 0.0
+        reached = True
+        goal_heading = path._goal_heading
+        if goal_heading is not None and (self._can_omni or self._min_turning_radius == 0.0):
+            heading_error = wrap_angle(goal_heading - yaw)
+            if abs(heading_error) >= self._goal_heading_tolerance:
+                reached = False
+                yaw_rate = self._k_omega * heading_error
+                if yaw_rate > self._omega_max:
+                    yaw_rate = self._omega_max
+                elif yaw_rate < -self._omega_max:
+                    yaw_rate = -self._omega_max
+        return model, yaw_rate, reached
+
+    # ------------------------------------------------------------------ 5. model choice, Eq. 18
+    def _choose_model(self, path: ReferencePath, delta_psi: float, z_disp: float, t: float) -> str:
+        """Eq. 18: the unicycle model when |Δψ| < δ_ψ [rad] and |z_disp| < δ_z [m], else the
+        omnidirectional one, restricted to the models this controller may command.
+
+        Leaving omni needs (1 - hysteresis) times both thresholds; a switch
+        within ``min_dwell_time`` [s] of the last one (by ``t`` [s]) is
+        deferred.  ``path`` and the progress (``self._progress`` [m],
+        ``self._segment``) are where the robot is, for rules that look at the
+        path ahead.  Stores and returns the model.
+        """
+        model = self._model
+        if self._can_unicycle and self._can_omni:
+            if model == OMNI and self._hysteresis > 0.0:
+                k = 1.0 - self._hysteresis
+                unicycle = abs(delta_psi) < self._delta_psi * k and abs(z_disp) < self._delta_z * k
             else:
-                uni = abs(dpsi) < self._dpsi and abs(zdisp) < self._dz
-            want = UNICYCLE if uni else OMNI
-            if want != model:
-                if model is not None and t - self._since < self._dwell:
-                    want = model
+                unicycle = abs(delta_psi) < self._delta_psi and abs(z_disp) < self._delta_z
+            wanted = UNICYCLE if unicycle else OMNI
+            if wanted != model:
+                if model is not None and t - self._model_since < self._min_dwell_time:
+                    wanted = model
                 else:
-                    self._since = t
-            model = want
-        elif self._can_uni:
+                    self._model_since = t
+            model = wanted
+        elif self._can_unicycle:
             model = UNICYCLE
         else:
             model = OMNI
         self._model = model
+        return model
 
-        # 6. control laws ---------------------------------------------------------
-        if model == UNICYCLE:  # Eqs. 21-22
-            u = self._kv * d * math.cos(dpsi)
-            um = self._umax_uni
-            if u > um:
-                u = um
-            elif u < -um:
-                u = -um
-            w = self._kw * dpsi
-            lim = wmax
-            if self._rmin > 0.0:
-                lim = min(wmax, abs(u) / self._rmin)
-            if w > lim:
-                w = lim
-            elif w < -lim:
-                w = -lim
-            return (model, u, 0.0, 0.0, w, (lx, ly, lz), (ex, ey, ez), d, dpsi, zdisp, s_p, False, False)
-
-        # omnidirectional, Eqs. 19-20
-        D = math.sqrt(ex * ex + ey * ey + ez * ez)
-        if D < self._eps:
+    # ------------------------------------------------------------------ 6. control laws
+    def _omnidirectional_law(self, path: ReferencePath, segment: int, ex: float, ey: float, ez: float,
+                             yaw: float) -> tuple[float, float, float, float]:
+        """Eqs. 19-20: body velocity u = S e_R [m/s], S = min(u_max^omni / D, 1), D = ||e_R||, zero when
+        D < ε; and the yaw policy's rate [rad/s]: "tangent" turns to the heading of ``segment`` (the
+        lookahead's) at k_ω, saturated; "hold" (or a vertical segment) gives 0.
+        Returns (vx, vy, vz, yaw rate)."""
+        norm = sqrt(ex * ex + ey * ey + ez * ez)
+        if norm < self._epsilon:
             vx = vy = vz = 0.0
         else:
-            S_ = self._umax_omni / D
-            if S_ > 1.0:
-                S_ = 1.0
-            vx = S_ * ex
-            vy = S_ * ey
-            vz = S_ * ez
-        w = 0.0
-        if not self._hold:
-            tan = ref._tan[jl] if n else None
-            if tan is not None:
-                w = self._kw * wrap_angle(tan - yaw)
-                if w > wmax:
-                    w = wmax
-                elif w < -wmax:
-                    w = -wmax
-        return (model, vx, vy, vz, w, (lx, ly, lz), (ex, ey, ez), d, dpsi, zdisp, s_p, False, False)
+            scale = self._u_max_omni / norm
+            if scale > 1.0:
+                scale = 1.0
+            vx = scale * ex
+            vy = scale * ey
+            vz = scale * ez
+        yaw_rate = 0.0
+        if not self._hold_yaw:
+            tangent = path._segment_heading[segment] if path._segment_count else None
+            if tangent is not None:
+                yaw_rate = self._k_omega * wrap_angle(tangent - yaw)
+                if yaw_rate > self._omega_max:
+                    yaw_rate = self._omega_max
+                elif yaw_rate < -self._omega_max:
+                    yaw_rate = -self._omega_max
+        return vx, vy, vz, yaw_rate
+
+    def _unicycle_law(self, d: float, delta_psi: float) -> tuple[float, float]:
+        """Eqs. 21-22: u = sat(k_v d cos Δψ, ±u_max^uni) [m/s], ω = sat(k_ω Δψ, ±ω_max) [rad/s], and
+        |ω| <= |u| / r_min for a robot with a minimum turning radius.  Returns (u, ω)."""
+        v = self._k_v * d * cos(delta_psi)
+        bound = self._u_max_uni
+        if v > bound:
+            v = bound
+        elif v < -bound:
+            v = -bound
+        yaw_rate = self._k_omega * delta_psi
+        limit = self._omega_max
+        if self._min_turning_radius > 0.0:
+            limit = min(limit, abs(v) / self._min_turning_radius)
+        if yaw_rate > limit:
+            yaw_rate = limit
+        elif yaw_rate < -limit:
+            yaw_rate = -limit
+        return v, yaw_rate

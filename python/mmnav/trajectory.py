@@ -27,15 +27,8 @@ from typing import Any, Optional
 
 import numpy as np
 
-from .controller import (
-    ControllerConfig,
-    MultiModelPurePursuit,
-    PathLike,
-    ReferencePath,
-    RobotState,
-    _number_field,
-    wrap_angle,
-)
+from ._config import finite_number
+from .controller import ControllerConfig, MultiModelPurePursuit, PathLike, ReferencePath, RobotState, wrap_angle
 from .robot import RobotProfile
 
 #: Quad-SDK phase label for a walking (non-leaping) plan segment (global_body_planner ``Phase``).
@@ -75,7 +68,7 @@ class TerrainSurface:
             ext = np.ptp(p[:, :2], axis=0)
             area = max(float(ext[0] * ext[1]), 1e-6)
             cell_size = max(math.sqrt(area / p.shape[0]), 1e-3)
-        cell = _number_field("terrain.cell_size", cell_size)
+        cell = finite_number("terrain.cell_size", cell_size)
         if cell <= 0:
             raise ValueError(f"terrain.cell_size must be > 0 [m], got {cell}")
         self.cell = cell
@@ -388,7 +381,7 @@ class Trajectory:
         bag format version 8).  Raises ``ValueError`` if ``path`` exists or
         its directory does not.
         """
-        stamp = _number_field("stamp", stamp)
+        stamp = finite_number("stamp", stamp)
         if stamp < 0:
             raise ValueError(f"stamp must be >= 0 [s], got {stamp}")
         p = os.fspath(path)
@@ -424,7 +417,7 @@ class Trajectory:
         (N,), ``linear`` (N, 3) [m/s] and ``angular`` (N, 3) [rad/s], both in
         the world frame, by central differences of the resampled poses.
         """
-        dt = _number_field("dt", dt)
+        dt = finite_number("dt", dt)
         if dt <= 0:
             raise ValueError(f"dt must be > 0 [s], got {dt}")
         n = int(math.floor(self.duration / dt + 1e-9)) + 1
@@ -458,8 +451,8 @@ class Trajectory:
         kinematics only).  See ``docs/trajectory_formats.md``.
         """
         _check_ros(ros_version)
-        body_height = _number_field("body_height", body_height)
-        mass = _number_field("mass", mass)
+        body_height = finite_number("body_height", body_height)
+        mass = finite_number("mass", mass)
         if mass < 0:
             raise ValueError(f"mass must be >= 0 [kg], got {mass}")
         r = self.resample(dt)
@@ -529,62 +522,73 @@ def _check_ros(v: int) -> None:
 
 
 # --------------------------------------------------------------------------- rollout
-def _path_z_xy(ref: ReferencePath, x: float, y: float, st: list[float], window: float, snap: float = 0.0) -> float:
-    """Path z under (x, y) [m]: monotone horizontal projection on the path, z interpolated.
+class _PathHeight:
+    """Path z under (x, y) [m]: a horizontal projection on the path, forward from a given
+    projection, and z interpolated on the segment found.
 
-    ``st`` = [segment, arc length] of the previous call; only segments that
-    start within ``window`` [m] of arc length ahead are searched.  Vertical
-    segments (a step in z) have no horizontal extent and are skipped, so z
-    changes where the robot comes within ``snap`` [m] of the step.
+    Vertical segments (a step in z) have no horizontal extent and are
+    skipped, so z changes where the robot comes within ``snap`` [m]
+    (horizontally) of the step.
     """
-    n = ref._nseg
-    if n == 0:
-        return ref._pz[0]
-    j = int(st[0])
-    s0 = st[1]
-    px, py, pz, S, H = ref._px, ref._py, ref._pz, ref._s, ref._hlen
-    ux, uy, uz, L = ref._ux, ref._uy, ref._uz, ref._len
-    best = math.inf
-    bj, btau = j, s0 - S[j]
-    s_lim = s0 + window
-    while j < n and S[j] <= s_lim:
-        hj = H[j]
-        if hj > 1e-9:
-            lj = L[j]
-            k2 = (lj / hj) ** 2  # horizontal run -> 3D arc length, squared with the projection
-            tau = ((x - px[j]) * ux[j] + (y - py[j]) * uy[j]) * k2
-            lo = s0 - S[j]
-            if lo < 0.0:
-                lo = 0.0
-            if tau < lo:
-                tau = lo
-            elif tau > lj:
-                tau = lj
-            qx = px[j] + tau * ux[j] - x
-            qy = py[j] + tau * uy[j] - y
-            dd = qx * qx + qy * qy
-            if dd < best:
-                best = dd
-                bj = j
-                btau = tau
-        j += 1
-    if best == math.inf:  # only vertical segments ahead in the window: the top of that run
-        k = int(st[0])
-        while k < n and H[k] <= 1e-9:
+
+    __slots__ = ("_x", "_y", "_z", "_arc_length", "_length", "_horizontal_length", "_direction_x", "_direction_y",
+                 "_direction_z", "_count")
+
+    def __init__(self, ref: ReferencePath) -> None:
+        self._x, self._y, self._z = ref.merged_x, ref.merged_y, ref.merged_z
+        self._arc_length = ref.merged_arc_length
+        self._length = ref.segment_length
+        self._horizontal_length = ref.segment_horizontal_length
+        self._direction_x, self._direction_y, self._direction_z = ref.direction_x, ref.direction_y, ref.direction_z
+        self._count = ref.segment_count
+
+    def z_under(self, x: float, y: float, segment: int, progress: float, window: float, snap: float) -> float:
+        """[m] path z under (x, y), searching from (``segment``, arc length ``progress`` [m]) over the
+        segments that start within ``window`` [m] of arc length ahead."""
+        n = self._count
+        if n == 0:
+            return self._z[0]
+        j = segment
+        px, py, pz, S, H = self._x, self._y, self._z, self._arc_length, self._horizontal_length
+        ux, uy, uz, L = self._direction_x, self._direction_y, self._direction_z, self._length
+        best = math.inf
+        bj, btau = j, progress - S[j]
+        s_lim = progress + window
+        while j < n and S[j] <= s_lim:
+            hj = H[j]
+            if hj > 1e-9:
+                lj = L[j]
+                k2 = (lj / hj) ** 2  # horizontal run -> 3D arc length, squared with the projection
+                tau = ((x - px[j]) * ux[j] + (y - py[j]) * uy[j]) * k2
+                lo = progress - S[j]
+                if lo < 0.0:
+                    lo = 0.0
+                if tau < lo:
+                    tau = lo
+                elif tau > lj:
+                    tau = lj
+                qx = px[j] + tau * ux[j] - x
+                qy = py[j] + tau * uy[j] - y
+                dd = qx * qx + qy * qy
+                if dd < best:
+                    best = dd
+                    bj = j
+                    btau = tau
+            j += 1
+        if best == math.inf:  # only vertical segments ahead in the window: the top of that run
+            return pz[self._end_of_vertical_run(segment)]
+        if bj + 1 < n and H[bj + 1] <= 1e-9 and (L[bj] - btau) * H[bj] <= snap * L[bj]:
+            # within ``snap`` [m] (horizontal) of the end of a segment followed by a vertical step:
+            # the robot is at the step, so on top of it (else a step at the goal is never reached)
+            return pz[self._end_of_vertical_run(bj + 1)]
+        return pz[bj] + btau * uz[bj]
+
+    def _end_of_vertical_run(self, k: int) -> int:
+        """The first merged point at or after ``k`` that starts a non-vertical segment (or the last point)."""
+        H = self._horizontal_length
+        while k < self._count and H[k] <= 1e-9:
             k += 1
-        return pz[k]
-    st[0] = bj
-    s_new = S[bj] + btau
-    if s_new > st[1]:
-        st[1] = s_new
-    if bj + 1 < n and H[bj + 1] <= 1e-9 and (L[bj] - btau) * H[bj] <= snap * L[bj]:
-        # within ``snap`` [m] (horizontal) of the end of a segment followed by a vertical step:
-        # the robot is at the step, so on top of it (else a step at the goal is never reached)
-        k = bj + 1
-        while k < n and H[k] <= 1e-9:
-            k += 1
-        return pz[k]
-    return pz[bj] + btau * uz[bj]
+        return k
 
 
 #: Largest number of control steps one rollout may log (~11 h at 50 Hz; the log takes ~1.5 GB).
@@ -609,58 +613,94 @@ def rollout(path_or_plan: PathLike, robot: RobotProfile, *, config: Optional[Con
     ``.goal_heading_mode`` is ``"ignore"``), else the last planned heading
     (``docs/controller.md``, step 4).  Deterministic: same inputs, same trajectory.
     """
-    dt = _number_field("dt", dt)
+    dt = finite_number("dt", dt)
     if dt <= 0:
         raise ValueError(f"dt must be > 0 [s], got {dt}")
     ctrl = MultiModelPurePursuit(robot, config)
     ref = ReferencePath.from_any(path_or_plan, goal_heading=goal_heading)
     ctrl.set_path(ref)
-    umax = min(ctrl._umax_uni if ctrl._can_uni else math.inf, ctrl._umax_omni if ctrl._can_omni else math.inf)
+    max_time = _time_limit(max_time, ref.length, ctrl.speed_bound, dt)
+    surf = TerrainSurface.from_any(terrain) if terrain is not None and not robot.aerial else None
+    height = _PathHeight(ref)
+    pose = _initial_pose(ref, ctrl, bool(robot.aerial), surf, height, initial_state)
+    log, models, status = _close_loop(ctrl, ref, bool(robot.aerial), surf, height, pose, dt, max_time)
+    a = np.array(log, dtype=np.float64)
+    pos = a[:, 1:4]
+    wv = np.zeros_like(pos)
+    if pos.shape[0] > 1:
+        wv[:-1] = np.diff(pos, axis=0) / dt
+    return Trajectory(
+        t=a[:, 0].copy(), position=np.ascontiguousarray(pos), roll=a[:, 4].copy(), pitch=a[:, 5].copy(),
+        yaw=a[:, 6].copy(), body_velocity=np.ascontiguousarray(a[:, 7:10]), yaw_rate=a[:, 10].copy(),
+        world_velocity=wv, model=np.array(models, dtype="<U8"), error=np.ascontiguousarray(a[:, 11:14]),
+        d=a[:, 14].copy(), delta_psi=a[:, 15].copy(), z_disp=a[:, 16].copy(),
+        lookahead=np.ascontiguousarray(a[:, 17:20]), progress=a[:, 20].copy(), goal_phase=a[:, 21] > 0.5,
+        status=status, dt=dt, path_length=ref.length, robot_name=robot.name,
+        meta={"models": list(ctrl.models), "controller": _config_dict(ctrl.config),
+              "terrain": surf is not None, "goal_heading": ref.goal_heading},
+    )
+
+
+def _time_limit(max_time: Optional[float], length: float, speed_bound: float, dt: float) -> float:
+    """[s] ``max_time`` checked, by default 3 ``length`` [m] / ``speed_bound`` [m/s] + 30 s."""
     if max_time is None:
-        max_time = 3.0 * ref.length / umax + 30.0
-    max_time = _number_field("max_time", max_time)
+        max_time = 3.0 * length / speed_bound + 30.0
+    max_time = finite_number("max_time", max_time)
     if max_time <= 0:
         raise ValueError(f"max_time must be > 0 [s], got {max_time}")
     if max_time / dt > MAX_ROLLOUT_STEPS:  # the log would exhaust memory long before the loop ends
         raise ValueError(f"max_time / dt must be <= {MAX_ROLLOUT_STEPS} steps, got {max_time:g} s / {dt:g} s "
                          f"= {max_time / dt:.3g}; raise dt or lower max_time")
-    surf = TerrainSurface.from_any(terrain) if terrain is not None and not robot.aerial else None
+    return max_time
 
+
+def _initial_pose(ref: ReferencePath, ctrl: MultiModelPurePursuit, aerial: bool, surf: Optional[TerrainSurface],
+                  height: _PathHeight, initial_state: Optional[RobotState]) -> tuple[float, ...]:
+    """Start pose (x, y, z [m], roll, pitch, yaw [rad]): ``initial_state``, else the first path point
+    facing the first planned heading, else the first segment's direction.  A ground robot's z
+    (and, on terrain, roll and pitch) then comes from the terrain, else from the path."""
     if initial_state is not None:
         x, y, z = (float(v) for v in initial_state.position)
         roll, pitch, yaw = float(initial_state.roll), float(initial_state.pitch), float(initial_state.yaw)
-        ctrl._check_state(x, y, z, roll, pitch, yaw, 0.0)
+        ctrl.check_state(x, y, z, roll, pitch, yaw, 0.0)
     else:
-        x, y, z = ref._px[0], ref._py[0], ref._pz[0]
+        x, y, z = ref.merged_x[0], ref.merged_y[0], ref.merged_z[0]
         roll = pitch = 0.0
         if ref.headings is not None:
             yaw = float(ref.headings[0])
         else:
-            yaw = next((a for a in ref._tan if a is not None), 0.0)
+            yaw = next((a for a in ref.segment_heading if a is not None), 0.0)
     yaw = wrap_angle(yaw)
-    aerial = bool(robot.aerial)
-    zst = [0, 0.0]
-    zwin = ctrl._window + 5.0 * umax * dt  # [m] arc-length window of the z projection, past the controller's
-    zsnap = 0.5 * ctrl._gtol  # [m] a vertical step counts as reached this close (horizontally)
     if not aerial:
         if surf is not None:
             z, nx, ny, nz = surf.ground(x, y, z)
             roll, pitch = roll_pitch_from_normal(nx, ny, nz, yaw)
-        elif not ref._flat_z:
-            z = _path_z_xy(ref, x, y, zst, math.inf, 0.5 * ctrl._gtol)  # first call: the whole path
+        elif not ref.constant_z:
+            z = height.z_under(x, y, 0, 0.0, math.inf, 0.5 * ctrl.goal_tolerance)  # first call: the whole path
         else:
-            z = ref._pz[0]
-    flat = ref._flat_z
-    z_flat = ref._pz[0]
+            z = ref.merged_z[0]
+    return x, y, z, roll, pitch, yaw
 
-    compute = ctrl._compute
+
+def _close_loop(ctrl: MultiModelPurePursuit, ref: ReferencePath, aerial: bool, surf: Optional[TerrainSurface],
+                height: _PathHeight, pose: tuple[float, ...], dt: float,
+                max_time: float) -> tuple[list[tuple[float, ...]], list[str], str]:
+    """Step the controller and integrate p' = R_RW v_body, ψ' = ω (explicit Euler, ``dt`` [s]) until
+    the goal is reached or ``max_time`` [s].  Returns the logged rows (in :func:`rollout`'s column
+    order), the model of each row, and the status."""
+    x, y, z, roll, pitch, yaw = pose
+    flat = ref.constant_z
+    z_flat = ref.merged_z[0]
+    zwin = ctrl.search_window + 5.0 * ctrl.speed_bound * dt  # [m] window of the z projection, past the controller's
+    zsnap = 0.5 * ctrl.goal_tolerance  # [m] a vertical step counts as reached this close (horizontally)
+    compute = ctrl.command_fields
+    z_under = height.z_under
     log: list[tuple[float, ...]] = []
     models: list[str] = []
     append = log.append
     mappend = models.append
     t = 0.0
     k = 0
-    status = "timeout"
     cos = math.cos
     sin = math.sin
     pi = math.pi
@@ -676,10 +716,9 @@ def rollout(path_or_plan: PathLike, robot: RobotProfile, *, config: Optional[Con
                 la[0], la[1], la[2], r[10], r[11]))
         mappend(r[0])
         if r[12]:
-            status = "goal_reached"
-            break
+            return log, models, "goal_reached"
         if t >= max_time - 1e-12:
-            break
+            return log, models, "timeout"
         # p' = R_RW v_body, R = Rz(yaw) Ry(pitch) Rx(roll)
         cr = cos(roll)
         sr = sin(roll)
@@ -708,27 +747,9 @@ def rollout(path_or_plan: PathLike, robot: RobotProfile, *, config: Optional[Con
         elif flat:
             z = z_flat
         else:
-            zst[0] = ctrl._seg  # search from the controller's (monotone) projection
-            zst[1] = ctrl._s
-            z = _path_z_xy(ref, x, y, zst, zwin, zsnap)
+            z = z_under(x, y, ctrl.segment, r[10], zwin, zsnap)  # from the controller's (monotone) projection
         k += 1
         t = k * dt
-
-    a = np.array(log, dtype=np.float64)
-    pos = a[:, 1:4]
-    wv = np.zeros_like(pos)
-    if pos.shape[0] > 1:
-        wv[:-1] = np.diff(pos, axis=0) / dt
-    return Trajectory(
-        t=a[:, 0].copy(), position=np.ascontiguousarray(pos), roll=a[:, 4].copy(), pitch=a[:, 5].copy(),
-        yaw=a[:, 6].copy(), body_velocity=np.ascontiguousarray(a[:, 7:10]), yaw_rate=a[:, 10].copy(),
-        world_velocity=wv, model=np.array(models, dtype="<U8"), error=np.ascontiguousarray(a[:, 11:14]),
-        d=a[:, 14].copy(), delta_psi=a[:, 15].copy(), z_disp=a[:, 16].copy(),
-        lookahead=np.ascontiguousarray(a[:, 17:20]), progress=a[:, 20].copy(), goal_phase=a[:, 21] > 0.5,
-        status=status, dt=dt, path_length=ref.length, robot_name=robot.name,
-        meta={"models": list(ctrl.models), "controller": _config_dict(ctrl.config),
-              "terrain": surf is not None, "goal_heading": ref.goal_heading},
-    )
 
 
 def _config_dict(c: ControllerConfig) -> dict[str, Any]:

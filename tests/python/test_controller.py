@@ -295,6 +295,75 @@ def test_hysteresis_and_dwell_rules():
         d.step(RobotState(position=[0, 0, 0], t=0.2), LINE)
 
 
+# --------------------------------------------------------------------------- public read-only surface
+_READ_ONLY_PATH = ("points", "headings", "goal_heading", "clearance", "arc_length", "length", "merged_x", "merged_y",
+                   "merged_z", "merged_arc_length", "merged_clearance", "constant_z", "segment_count",
+                   "segment_length", "segment_horizontal_length", "segment_heading", "direction_x", "direction_y",
+                   "direction_z")
+
+
+def test_reference_path_surface_describes_the_merged_geometry() -> None:
+    """A duplicate point is merged (its clearance is the smaller one); a vertical segment has no heading."""
+    pts = np.array([[0.0, 0.0, 0.0], [3.0, 4.0, 0.0], [3.0, 4.0, 0.0], [3.0, 4.0, 2.0], [3.0, 0.0, 2.0]])
+    ref = ReferencePath(pts, headings=[0.0, 1.0, 1.0, 1.0, -1.5], clearance=[1.0, 0.7, 0.4, np.nan, 2.0])
+    assert ref.merged_x == (0.0, 3.0, 3.0, 3.0) and ref.merged_y == (0.0, 4.0, 4.0, 0.0)
+    assert ref.merged_z == (0.0, 0.0, 2.0, 2.0)
+    assert ref.segment_count == 3 and ref.segment_length == (5.0, 2.0, 4.0)
+    assert ref.merged_arc_length == (0.0, 5.0, 7.0, 11.0) == tuple(ref.arc_length.tolist()) and ref.length == 11.0
+    assert ref.segment_horizontal_length == (5.0, 0.0, 4.0)
+    assert (ref.direction_x, ref.direction_y, ref.direction_z) == ((0.6, 0.0, 0.0), (0.8, 0.0, -1.0), (0.0, 1.0, 0.0))
+    assert ref.segment_heading[0] == pytest.approx(math.atan2(4.0, 3.0)) and ref.segment_heading[1] is None
+    assert ref.segment_heading[2] == pytest.approx(-math.pi / 2)
+    assert ref.merged_clearance == (1.0, 0.4, math.inf, 2.0)  # min over the merged pair; NaN -> inf
+    assert not ref.constant_z and ReferencePath(LINE).constant_z and ReferencePath(LINE).merged_clearance is None
+    assert ref.goal_heading == -1.5
+
+
+def test_reference_path_surface_is_read_only() -> None:
+    ref = ReferencePath(LINE, headings=[0.0, 0.0], clearance=[1.0, 1.0])
+    for name in _READ_ONLY_PATH:
+        with pytest.raises(AttributeError):
+            setattr(ref, name, getattr(ref, name))
+    for name in ("points", "headings", "clearance", "arc_length"):
+        with pytest.raises(ValueError, match="read-only"):
+            getattr(ref, name)[0] = 0.0
+    for name in ("merged_x", "segment_length", "segment_heading", "merged_clearance"):
+        assert isinstance(getattr(ref, name), tuple)  # no item assignment either
+
+
+def test_controller_surface_for_closed_loop_callers() -> None:
+    """The bounds and the projection that rollout reads, and command_fields == step on floats."""
+    c = MultiModelPurePursuit(ARTABAN, ControllerConfig(u_max_uni=0.5, search_window=1.5, goal_tolerance=0.1))
+    assert (c.u_max_uni, c.u_max_omni, c.omega_max) == (0.5, ARTABAN.max_speed, ARTABAN.max_yaw_rate)
+    assert c.speed_bound == 0.5 and c.search_window == 1.5 and c.goal_tolerance == 0.1
+    assert MultiModelPurePursuit(ARTABAN, ControllerConfig(model="omni", u_max_uni=0.5)).speed_bound == 0.8
+    assert MultiModelPurePursuit(X3).speed_bound == X3.max_speed
+    for name in ("u_max_uni", "u_max_omni", "omega_max", "speed_bound", "search_window", "goal_tolerance",
+                 "segment", "progress", "path"):
+        with pytest.raises(AttributeError):
+            setattr(c, name, getattr(c, name))
+    with pytest.raises(ValueError, match=r"state.pitch must be finite, got nan"):
+        c.check_state(0.0, 0.0, 0.0, 0.0, math.nan, 0.0, 0.0)
+    c.check_state(1e308, 1e308, 0.0, 0.0, 0.0, 0.0, 0.0)
+    path = np.array([[0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [2.0, 2.0, 0.0], [4.0, 2.0, 0.0]])
+    twin = MultiModelPurePursuit(ARTABAN)
+    twin.set_path(path)
+    stepper = MultiModelPurePursuit(ARTABAN)
+    for k in range(40):
+        x, y, yaw = 0.1 * k, 0.02 * k, 0.03 * k
+        r = twin.command_fields(x, y, 0.0, 0.0, 0.0, yaw, 0.02 * k)
+        cmd = stepper.step(RobotState(position=[x, y, 0.0], yaw=yaw, t=0.02 * k), path)
+        assert r == (cmd.model, cmd.vx, cmd.vy, cmd.vz, cmd.yaw_rate, tuple(cmd.lookahead.tolist()),
+                     tuple(cmd.error.tolist()), cmd.d, cmd.delta_psi, cmd.z_disp, cmd.progress, cmd.goal_phase,
+                     cmd.goal_reached)
+        assert (twin.segment, twin.progress) == (stepper.segment, stepper.progress)
+    assert twin.segment == 1 and 2.0 < twin.progress < 4.0
+    with pytest.raises(ValueError, match="no path set"):
+        MultiModelPurePursuit(ARTABAN).command_fields(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    with pytest.raises(ValueError, match=r"state.position\[2\] must be finite"):
+        twin.command_fields(0.0, 0.0, math.inf, 0.0, 0.0, 0.0, 0.0)
+
+
 # --------------------------------------------------------------------------- bad input
 @pytest.mark.parametrize("field,value", [
     ("lookahead_distance", 0.0), ("lookahead_distance", -0.1), ("lookahead_distance", float("nan")),

@@ -511,3 +511,20 @@ def test_timeout_is_a_status():
     tr = rollout(line(10.0), ARTABAN, max_time=1.0)
     assert tr.status == "timeout" and not tr.reached
     assert tr.duration == pytest.approx(1.0)
+
+
+def test_trajectory_reads_no_private_name_of_another_module() -> None:
+    """trajectory.py uses the public surface of the controller and the path: no ``obj._name``
+    except on ``self``, and no underscore name imported from another module."""
+    import ast
+    from pathlib import Path
+
+    import mmnav.trajectory
+
+    tree = ast.parse(Path(mmnav.trajectory.__file__).read_text(encoding="utf-8"))
+    private = [f"line {n.lineno}: {ast.unparse(n)}" for n in ast.walk(tree)
+               if isinstance(n, ast.Attribute) and n.attr.startswith("_") and not n.attr.startswith("__")
+               and not (isinstance(n.value, ast.Name) and n.value.id == "self")]
+    private += [f"line {n.lineno}: import {a.name}" for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)
+                for a in n.names if a.name.startswith("_")]
+    assert private == []
