@@ -93,10 +93,20 @@ class ControllerConfig(ConfigMixin):
     that swings the body into the frame.  A shorter lookahead tracks tighter
     and, since Eqs. 19-22 scale speed with the lookahead distance, also
     slows the robot there.  ``lookahead_min = None`` keeps L_d everywhere.
+
+    Footprint guard (default **on**, ``footprint_guard``): on the stretches
+    of a path where Eq. 18's choice would bring the robot's oriented
+    footprint within ``guard_margin`` of an obstacle (the path's ``guard``
+    intervals, found by :func:`mmnav.switching.guard_intervals`; without
+    them, where the plan's clearance ahead is below the circumscribed radius
+    plus ``guard_margin``), the controller follows the planned polyline at
+    the planned headings in the omnidirectional model and brakes for the
+    turns in place; elsewhere Eq. 18 is the rule.  ``docs/controller.md``,
+    "Footprint guard", gives the law as equations.
     """
 
     lookahead_distance: float = 0.6  # [m] L_d, arc length from the projection to the lookahead point
-    delta_psi: float = 0.5  # [rad] δ_ψ, Eq. 18 heading-error threshold for the unicycle model
+    delta_psi: float = 0.8  # [rad] δ_ψ, Eq. 18 heading-error threshold for the unicycle model
     delta_z: float = 0.1  # [m] δ_z, Eq. 18 vertical-displacement threshold for the unicycle model
     k_v: float = 2.0  # [1/s] k_v, unicycle linear gain (Eq. 21)
     k_omega: float = 1.5  # [1/s] k_ω, yaw-rate gain (Eq. 22; also the omni "tangent" yaw policy)
@@ -117,6 +127,11 @@ class ControllerConfig(ConfigMixin):
     # Needs a path that carries clearance (a PlanResult does); None = L_d everywhere.
     lookahead_min: Optional[float] = 0.4
     lookahead_clearance: float = 0.25  # [m] width of that ramp in clearance
+    footprint_guard: bool = True  # follow the plan where Eq. 18 would bring the footprint near an obstacle
+    guard_margin: float = 0.05  # [m] m_g, footprint margin of the guard (and of its clearance rule)
+    guard_hysteresis: float = 0.05  # [m] h_g, the clearance rule leaves the guard above r + m_g + h_g
+    guard_deceleration: float = 1.0  # [m/s^2] a_g, braking of the guarded law for turns in place and the goal
+    guard_heading_tolerance: float = 0.4  # [rad] δ_g, the guarded law stops translating beyond this heading error
 
     def __post_init__(self) -> None:
         self.validate()
@@ -124,12 +139,13 @@ class ControllerConfig(ConfigMixin):
     @classmethod
     def paper(cls, **overrides: Any) -> ControllerConfig:
         """The paper-faithful preset (Sec. 2.3): Eq. 18 exactly at every step
-        (``hysteresis = 0``, no dwell time), a fixed lookahead L_d
+        (``hysteresis = 0``, no dwell time, no footprint guard), a fixed lookahead L_d
         (``lookahead_min = None``), and the omnidirectional model of Eqs.
         11-13, which commands no yaw (``yaw_policy = "hold"``).  Gains,
         thresholds and bounds keep their defaults; ``overrides`` set fields
         by name (e.g. ``model="omni"`` for a single-model baseline)."""
-        preset: dict[str, Any] = dict(hysteresis=0.0, min_dwell_time=0.0, lookahead_min=None, yaw_policy="hold")
+        preset: dict[str, Any] = dict(hysteresis=0.0, min_dwell_time=0.0, lookahead_min=None, yaw_policy="hold",
+                                      footprint_guard=False)
         return cls.from_dict({**preset, **overrides}, source="ControllerConfig.paper")
 
     def validate(self, robot: Optional[RobotProfile] = None) -> None:
@@ -152,6 +168,13 @@ class ControllerConfig(ConfigMixin):
             if getattr(self, name) is not None:
                 positive(name, unit)
         positive("lookahead_clearance", "m")
+        positive("guard_deceleration", "m/s^2")
+        positive("guard_heading_tolerance", "rad")
+        for name in ("guard_margin", "guard_hysteresis"):
+            if not finite_number(f"controller.{name}", getattr(self, name)) >= 0.0:
+                raise ValueError(f"controller.{name} must be >= 0 [m], got {getattr(self, name)}")
+        if not isinstance(self.footprint_guard, bool):
+            raise ValueError(f"controller.footprint_guard must be true or false, got {self.footprint_guard!r}")
         positive("epsilon", "m")
         positive("goal_tolerance", "m")
         positive("goal_heading_tolerance", "rad")
@@ -282,7 +305,10 @@ class ReferencePath:
     explicit, else the last entry of ``headings`` when given (a plan that ends
     with an in-place turn carries the goal heading there), else no final
     turn.  ``clearance`` optional float64 (K,) [m], obstacle clearance at each
-    point (NaN = unknown).
+    point (NaN = unknown).  ``guard`` optional intervals ((s0, s1), ...) [m]
+    of arc length (0 <= s0 <= s1, finite) on which the multi-model controller
+    follows the plan (the footprint guard, :mod:`mmnav.switching`); None
+    lets the controller fall back on the clearance.
 
     Consecutive duplicate points (closer than 1 nm) are merged for the
     geometry: the ``merged_*`` and ``segment_*`` attributes describe the K'
@@ -294,13 +320,14 @@ class ReferencePath:
     __slots__ = ("_points", "_headings", "_goal_heading", "_clearance", "_arc_length", "_length",
                  "_merged_x", "_merged_y", "_merged_z", "_merged_arc_length", "_merged_clearance",
                  "_segment_count", "_segment_length", "_segment_horizontal_length", "_segment_heading",
-                 "_direction_x", "_direction_y", "_direction_z", "_constant_z", "_segments")
+                 "_direction_x", "_direction_y", "_direction_z", "_constant_z", "_segments",
+                 "_guard", "_segment_plan_heading")
     _merged_clearance: Optional[tuple[float, ...]]
     #: per segment (arc length at its start, start x, y, z, unit direction x, y, z, length), for the projection
     _segments: tuple[tuple[float, float, float, float, float, float, float, float], ...]
 
     def __init__(self, points: Any, headings: Any = None, goal_heading: Optional[float] = None,
-                 clearance: Any = None) -> None:
+                 clearance: Any = None, guard: Any = None) -> None:
         p = np.array(points, dtype=np.float64, copy=True)
         if p.ndim != 2 or p.shape[1] != 3:
             raise ValueError(f"path must be a float64 array of shape (K, 3), got shape {p.shape}")
@@ -334,6 +361,7 @@ class ReferencePath:
         self._headings = h
         self._goal_heading = goal_heading
         self._clearance = c
+        self._guard = _guard_intervals(guard)
         self._merge_geometry(p, c)
 
     def _merge_geometry(self, p: np.ndarray, clearance: Optional[np.ndarray]) -> None:
@@ -367,6 +395,21 @@ class ReferencePath:
         self._merged_clearance = (
             tuple(np.minimum.reduceat(np.nan_to_num(clearance, nan=np.inf), np.flatnonzero(keep)).tolist())
             if clearance is not None else None)
+        self._segment_plan_heading = self._plan_headings(np.flatnonzero(keep))
+
+    def _plan_headings(self, kept: np.ndarray) -> tuple[float, ...]:
+        """[rad] per segment: the planned heading at its end (the arrival heading of the last point
+        merged into it), else the direction of travel of the last non-vertical segment so far."""
+        n = self._segment_count
+        if self._headings is not None:
+            ends = np.append(kept[1:] - 1, len(self._points) - 1)
+            return tuple(float(self._headings[ends[j + 1]]) for j in range(n))
+        out = []
+        last = 0.0
+        for tangent in self._segment_heading:
+            last = tangent if tangent is not None else last
+            out.append(last)
+        return tuple(out)
 
     # ------------------------------------------------------------------ as given
     @property
@@ -427,6 +470,17 @@ class ReferencePath:
         return self._merged_clearance
 
     @property
+    def guard(self) -> Optional[tuple[tuple[float, float], ...]]:
+        """[m] arc-length intervals ((s0, s1), ...) of the footprint guard, or None (see the class)."""
+        return self._guard
+
+    @property
+    def segment_plan_heading(self) -> tuple[float, ...]:
+        """[rad] planned heading of each segment: the arrival heading at its end when the path has
+        headings, else its direction of travel (a vertical segment keeps the previous one)."""
+        return self._segment_plan_heading
+
+    @property
     def constant_z(self) -> bool:
         """True when every point has the same z."""
         return self._constant_z
@@ -483,7 +537,8 @@ class ReferencePath:
             if headings is None and goal_heading is None:
                 return path
             return cls(path.points, headings if headings is not None else path.headings,
-                       goal_heading if goal_heading is not None else path.goal_heading, path.clearance)
+                       goal_heading if goal_heading is not None else path.goal_heading, path.clearance,
+                       path.guard)
         if hasattr(path, "path"):
             found = getattr(path, "found", True)
             if not found:
@@ -508,6 +563,22 @@ class ReferencePath:
         tau = min(s - self._merged_arc_length[j], self._segment_length[j])
         return (x[j] + tau * self._direction_x[j], y[j] + tau * self._direction_y[j],
                 z[j] + tau * self._direction_z[j], j)
+
+
+def _guard_intervals(guard: Any) -> Optional[tuple[tuple[float, float], ...]]:
+    """``guard`` as a tuple of (s0, s1) [m], 0 <= s0 <= s1, finite; ValueError naming the bad interval."""
+    if guard is None:
+        return None
+    out = []
+    for item in guard:
+        try:
+            a, b = (float(v) for v in item)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"path guard intervals must be pairs (s0, s1) [m], got {item!r}") from exc
+        if not (math.isfinite(a) and math.isfinite(b) and 0.0 <= a <= b):
+            raise ValueError(f"path guard interval must be finite with 0 <= s0 <= s1 [m], got ({a}, {b})")
+        out.append((a, b))
+    return tuple(out)
 
 
 def _parse_state(state: Any) -> tuple[float, float, float, float, float, float, float]:
@@ -584,10 +655,17 @@ class MultiModelPurePursuit:
                                if c.lookahead_min is not None else None)
         self._lookahead_clearance = float(c.lookahead_clearance)
         self._circumscribed_radius = float(robot.circumscribed_radius)
+        self._guard_enter = self._circumscribed_radius + float(c.guard_margin)
+        self._guard_leave = self._guard_enter + float(c.guard_hysteresis)
+        self._guard_deceleration = float(c.guard_deceleration)
+        self._guard_heading_tolerance = float(c.guard_heading_tolerance)
         models = robot.models if c.model == MULTI else (c.model,)
         self.models: tuple[str, ...] = tuple(models)  # models this controller may command
         self._can_unicycle = UNICYCLE in models
         self._can_omni = OMNI in models
+        self._footprint_guard = bool(c.footprint_guard) and self._can_unicycle and self._can_omni
+        self._guard_clearance: Optional[list[float]] = None
+        self._vertex_speed2: list[float] = []
         self._path_key: Any = None
         self._path: Optional[ReferencePath] = None
         self.reset()
@@ -602,6 +680,7 @@ class MultiModelPurePursuit:
         self._model_since = -math.inf
         self._last_time = -math.inf
         self._at_goal = False
+        self._guarded = False
 
     @property
     def path(self) -> Optional[ReferencePath]:
@@ -654,6 +733,7 @@ class MultiModelPurePursuit:
         ref = ReferencePath.from_any(path, headings, goal_heading)
         self._path_key = path
         self._path = ref
+        self._prepare_guard(ref)
         self.reset()
         return ref
 
@@ -716,6 +796,13 @@ class MultiModelPurePursuit:
             model, yaw_rate, reached = self._goal_phase(path, yaw)
             return (model, 0.0, 0.0, 0.0, yaw_rate, (lx, ly, lz), (ex, ey, ez), d, delta_psi, z_disp,
                     self._progress, True, reached)
+        if self._guard_clearance is not None and self._guard_active():
+            if self._model != OMNI:
+                self._model_since = t
+            self._model = OMNI
+            vx, vy, yaw_rate = self._guarded_law(path, x, y, yaw)
+            return (OMNI, vx, vy, 0.0, yaw_rate, (lx, ly, lz), (ex, ey, ez), d, delta_psi, z_disp,
+                    self._progress, False, False)
         model = self._choose_model(path, delta_psi, z_disp, t)
         if model == UNICYCLE:
             v, yaw_rate = self._unicycle_law(d, delta_psi)
@@ -733,6 +820,8 @@ class MultiModelPurePursuit:
             return False
         cl = None
         if isinstance(path, ReferencePath):
+            if path.guard != ref.guard:
+                return False
             pts, hd, gh, cl = path.points, path.headings, path.goal_heading, path.clearance
         elif hasattr(path, "path"):
             pts, hd, gh = path.path, getattr(path, "headings", None), _plan_goal_heading(path)
@@ -993,6 +1082,92 @@ class MultiModelPurePursuit:
                 elif yaw_rate < -self._omega_max:
                     yaw_rate = -self._omega_max
         return model, yaw_rate, reached
+
+    # ------------------------------------------------------------------ 5a. footprint guard
+    def _prepare_guard(self, path: ReferencePath) -> None:
+        """Per segment, the clearance the guard compares with its thresholds (0 / inf from the path's
+        guard intervals, else the plan's clearance rule), and the squared speed [m^2/s^2] allowed at
+        each merged point by its turn in place; both None / empty when the guard is off."""
+        self._guard_clearance = None
+        self._vertex_speed2 = []
+        n = path.segment_count
+        if not self._footprint_guard or n == 0 or (path.guard is None and path.merged_clearance is None):
+            return
+        S = path.merged_arc_length
+        if path.guard is not None:
+            self._guard_clearance = [0.0 if any(a < S[j + 1] and S[j] < b for a, b in path.guard) else math.inf
+                                     for j in range(n)]
+        else:
+            self._guard_clearance = self._clearance_ahead(path)
+        h = path.segment_plan_heading
+        self._vertex_speed2 = [0.0] + [(self._turn_factor(h[i] - h[i - 1]) * self._u_max_omni) ** 2
+                                       for i in range(1, n)]
+
+    def _clearance_ahead(self, path: ReferencePath) -> list[float]:
+        """[m] per segment j: the smallest merged-point clearance from s_j - r to s_{j+1} + L_d + r."""
+        S = np.asarray(path.merged_arc_length)
+        c = np.asarray(path.merged_clearance)
+        r = self._circumscribed_radius
+        lo = np.searchsorted(S, S[:-1] - r, side="left")
+        hi = np.searchsorted(S, S[1:] + self._lookahead_distance + r, side="right")
+        return [float(c[a:b].min()) for a, b in zip(lo.tolist(), hi.tolist())]
+
+    def _turn_factor(self, heading_error: float) -> float:
+        """κ = max(0, 1 - |wrap(e_ψ)| / δ_g): the share of the guarded speed allowed at a heading error [rad]."""
+        k = 1.0 - abs(wrap_angle(heading_error)) / self._guard_heading_tolerance
+        return k if k > 0.0 else 0.0
+
+    def _guard_active(self) -> bool:
+        """Whether the segment holding the projection is guarded (with the clearance rule's hysteresis)."""
+        assert self._guard_clearance is not None
+        clearance = self._guard_clearance[self._segment]
+        self._guarded = clearance < (self._guard_leave if self._guarded else self._guard_enter)
+        return self._guarded
+
+    def _guarded_law(self, path: ReferencePath, x: float, y: float, yaw: float) -> tuple[float, float, float]:
+        """The guarded law: v_W = sat(κ u_j t_j + k_v (q - p), u_max^omni) along the planned polyline,
+        ω = sat(k_ω e_ψ) to the planned heading ψ_j of segment j (the next one once the projection is
+        within 1 cm of the segment's end); body (vx, vy) [m/s] and ω [rad/s]."""
+        j = self._segment
+        tau = self._progress - path.merged_arc_length[j]
+        if tau > path.segment_length[j] - 0.01 and j + 1 < path.segment_count:
+            j += 1
+            tau = 0.0
+        qx = path.merged_x[j] + tau * path.direction_x[j]
+        qy = path.merged_y[j] + tau * path.direction_y[j]
+        horizontal = path.segment_horizontal_length[j]
+        tx = ty = 0.0
+        if horizontal > 1e-9:
+            tx = path.direction_x[j] * path.segment_length[j] / horizontal
+            ty = path.direction_y[j] * path.segment_length[j] / horizontal
+        heading_error = wrap_angle(path.segment_plan_heading[j] - yaw)
+        speed = self._turn_factor(heading_error) * self._guarded_speed(path, j)
+        vwx = speed * tx + self._k_v * (qx - x)
+        vwy = speed * ty + self._k_v * (qy - y)
+        norm = math.hypot(vwx, vwy)
+        if norm > self._u_max_omni:
+            vwx *= self._u_max_omni / norm
+            vwy *= self._u_max_omni / norm
+        yaw_rate = max(-self._omega_max, min(self._omega_max, self._k_omega * heading_error))
+        c, s = math.cos(yaw), math.sin(yaw)
+        return c * vwx + s * vwy, -s * vwx + c * vwy, yaw_rate
+
+    def _guarded_speed(self, path: ReferencePath, j: int) -> float:
+        """u_j [m/s]: u_max^omni, braking at a_g for the path's end and for every merged point ahead
+        within braking distance by the turn in place it needs; at least 0.05 m/s."""
+        S = path.merged_arc_length
+        s_p = self._progress
+        a2 = 2.0 * self._guard_deceleration
+        umax = self._u_max_omni
+        speed = min(umax, math.sqrt(a2 * max(path.length - s_p, 0.0)))
+        reach = s_p + umax * umax / a2
+        i = j + 1
+        while i < path.segment_count and S[i] <= reach:
+            allowed = math.sqrt(self._vertex_speed2[i] + a2 * max(S[i] - s_p, 0.0))
+            if allowed < speed:
+                speed = allowed
+            i += 1
+        return speed if speed > 0.05 else 0.05
 
     # ------------------------------------------------------------------ 5. model choice, Eq. 18
     def _choose_model(self, path: ReferencePath, delta_psi: float, z_disp: float, t: float) -> str:

@@ -25,7 +25,7 @@ import numpy as np
 import numpy.typing as npt
 
 from . import _core
-from ._config import ConfigMixin, check_field_types, coerce_config, core_default, to_core
+from ._config import ConfigMixin, check_field_types, coerce_config, core_default, from_core, to_core
 from ._plan_common import (STATUSES, GoalHeadingMode, PlannerConfig, PlanResult, Status, as_heading, as_point,
                            path_clearance, result_from_core, wrap_heading)
 from .ompl import OmplConfig, plan_ompl
@@ -158,6 +158,11 @@ class TraversabilityGraph:
     def resolution(self) -> float:
         """[m] lattice spacing."""
         return float(self._core.resolution)
+
+    @property
+    def config(self) -> GraphConfig:
+        """The :class:`GraphConfig` the graph was built with (a copy)."""
+        return from_core(self._core.config, GraphConfig)
 
     @property
     def robot(self) -> RobotProfile:

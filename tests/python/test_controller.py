@@ -279,7 +279,7 @@ def test_start_equal_to_goal_loop_is_not_reached_at_start():
 
 # --------------------------------------------------------------------------- chattering guard
 def test_hysteresis_and_dwell_rules():
-    c = MultiModelPurePursuit(ARTABAN, ControllerConfig(hysteresis=0.5, min_dwell_time=0.0))
+    c = MultiModelPurePursuit(ARTABAN, ControllerConfig(delta_psi=0.5, hysteresis=0.5, min_dwell_time=0.0))
     # start omni (large heading error), then a heading error between (1-h) δψ and δψ keeps omni
     assert c.step(RobotState(position=[0, 0, 0], yaw=1.0), LINE).model == "omni"
     assert c.step(RobotState(position=[0, 0, 0], yaw=0.4), LINE).model == "omni"
@@ -287,7 +287,7 @@ def test_hysteresis_and_dwell_rules():
     assert c.step(RobotState(position=[0, 0, 0], yaw=0.4), LINE).model == "unicycle"  # leaves only at δψ
     assert c.step(RobotState(position=[0, 0, 0], yaw=0.6), LINE).model == "omni"
 
-    d = MultiModelPurePursuit(ARTABAN, ControllerConfig(min_dwell_time=1.0))
+    d = MultiModelPurePursuit(ARTABAN, ControllerConfig(delta_psi=0.5, min_dwell_time=1.0))
     assert d.step(RobotState(position=[0, 0, 0], yaw=1.0, t=0.0), LINE).model == "omni"
     assert d.step(RobotState(position=[0, 0, 0], yaw=0.0, t=0.5), LINE).model == "omni"  # dwell holds
     assert d.step(RobotState(position=[0, 0, 0], yaw=0.0, t=1.1), LINE).model == "unicycle"

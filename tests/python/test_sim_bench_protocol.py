@@ -55,11 +55,13 @@ def fake_runs(monkeypatch: pytest.MonkeyPatch) -> list[list[int]]:
     """Replaces the closed loop by one fake row per configuration and seed; records the seed sets run."""
     calls: list[list[int]] = []
 
-    def run(seeds, scenes=bench.GROUND_SCENES, drone=True, config=None, progress=None):  # noqa: ANN001, ANN202
+    def run(seeds, scenes=bench.GROUND_SCENES, drone=True, config=None, progress=None,  # noqa: ANN001, ANN202
+            ablation=False):
         seeds = list(seeds)
         bench.check_scenes(scenes)
         calls.append(seeds)
-        return [_fake_row(sc, pl, ct, s) for sc, _, pl, ct in bench.configurations(scenes, drone) for s in seeds]
+        return [_fake_row(sc, pl, ct, s) for sc, _, pl, ct in bench.configurations(scenes, drone, ablation)
+                for s in seeds]
 
     monkeypatch.setattr(bench, "run_experiments", run)
     return calls
@@ -129,3 +131,46 @@ def test_bad_bench_and_sim_input_exits_2_with_one_line(argv: list[str], message:
     assert err.startswith(f"mmnav {argv[0]}: error: ") and err.count("\n") == 1, err
     assert message in err, err
     assert fake_runs == []
+
+
+def test_configurations_cover_the_report_pairs_and_the_ablation() -> None:
+    pairs = {(pl, ct) for _, _, pl, ct in bench.configurations(["bay"], drone=False)}
+    assert pairs == {("heading_astar", "multi"), ("heading_astar", "unicycle"), ("heading_astar", "omni"),
+                     ("astar", "multi")}
+    abl = {ct for _, _, pl, ct in bench.configurations(["bay"], drone=False, ablation=True)}
+    assert {f"multi:{name}" for name in bench.ablation_presets()} <= abl
+    presets = bench.ablation_presets()
+    assert presets["paper"].footprint_guard is False and presets["paper"].hysteresis == 0.0
+    assert presets["previous"].footprint_guard is False and presets["previous"].delta_psi == 0.5
+    assert presets["previous"].hysteresis > 0.0
+
+
+def test_comparison_table_pairs_seeds_where_both_succeeded() -> None:
+    rows = []
+    for seed, (tm, tu, to) in enumerate([(10.0, 9.0, 20.0), (12.0, None, 18.0), (11.0, 10.0, 19.0)]):
+        for ct, t in (("multi", tm), ("unicycle", tu), ("omni", to)):
+            rows.append({**_fake_row("bay", "heading_astar", ct, seed), "time_to_goal_s": t,
+                         "success": t is not None, "mode_switches": 1, "path_length_m": 4.0})
+    (cmp,) = bench.compare_models(rows)
+    assert cmp["multi_success"] == 1.0 and cmp["unicycle_success"] == pytest.approx(2 / 3)
+    assert cmp["faster_single"] == "unicycle"
+    assert cmp["time_ratio_vs_faster"] == pytest.approx(10.5 / 9.5)  # seeds 0 and 2 only
+    assert cmp["time_ratio_vs_omni"] == pytest.approx(11.0 / 19.0)
+    assert cmp["switches_per_2m"] == pytest.approx(0.5)
+
+
+def test_merge_tabulates_split_runs_as_one_table(tmp_path: Path, fake_runs: list,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    for scene in ("bay", "slalom"):
+        assert cli.main(["bench", "--report-seeds", "1000-1001", "--scenes", scene, "--no-drone", "--out",
+                         str(tmp_path / scene), "--no-progress"]) == 0
+    parts = [str(tmp_path / sc / "sim_experiments.csv") for sc in ("bay", "slalom")]
+    assert cli.main(["bench", "--merge", *parts, "--out", str(tmp_path / "all")]) == 0
+    text = (tmp_path / "all" / "sim_experiments.md").read_text()
+    assert text.startswith("# Simulation experiments (MuJoCo closed loop): report seeds")
+    assert "| bay | heading_astar | multi | 2 |" in text and "| slalom | astar | multi | 2 |" in text
+    merged = _read_csv(str(tmp_path / "all" / "sim_experiments.csv"))
+    assert len(merged) == sum(len(_read_csv(p)) for p in parts)
+    capsys.readouterr()
+    assert cli.main(["bench", "--merge", str(tmp_path / "missing.csv")]) == 2
+    assert "missing.csv" in capsys.readouterr().err

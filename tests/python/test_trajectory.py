@@ -215,9 +215,9 @@ def test_default_hysteresis_decisions_match_the_rule_recomputed():
 
 def test_hysteresis_reduces_switching():
     path = np.array([[0, 0, 0], [4, 0, 0], [4, 3, 0], [6, 3, 0], [6, 0, 0], [9, 0, 0]], float)
-    plain = rollout(path, ARTABAN, config=ControllerConfig(hysteresis=0.0))
-    default = rollout(path, ARTABAN, config=ControllerConfig())
-    guarded = rollout(path, ARTABAN, config=ControllerConfig(hysteresis=0.5, min_dwell_time=0.5))
+    plain = rollout(path, ARTABAN, config=ControllerConfig(delta_psi=0.5, hysteresis=0.0))
+    default = rollout(path, ARTABAN, config=ControllerConfig(delta_psi=0.5))
+    guarded = rollout(path, ARTABAN, config=ControllerConfig(delta_psi=0.5, hysteresis=0.5, min_dwell_time=0.5))
     assert plain.reached and default.reached and guarded.reached
     assert guarded.switches <= default.switches < plain.switches / 2  # pure Eq. 18 chatters at corners
     # dwell: no two switches closer than 0.5 s

@@ -92,28 +92,56 @@ def versions() -> dict[str, str]:
             "machine": f"{platform.machine()} {os.cpu_count()} cpu"}
 
 
-def configurations(scenes: Sequence[str] = GROUND_SCENES, drone: bool = True) -> list[tuple[str, str, str, str]]:
-    """(scene, robot, planner, controller) tuples of the experiment."""
+def ablation_presets() -> dict[str, Any]:
+    """The controller presets that the ablation runs besides the default
+    (heading_astar x multi): ``paper`` (:meth:`ControllerConfig.paper`,
+    Eq. 18 exactly) and ``previous`` (the default before the footprint
+    guard: no guard, δ_ψ = 0.5 rad; docs/controller.md).  Their rows carry
+    the controller label ``multi:<name>``."""
+    from ..controller import ControllerConfig
+
+    return {"paper": ControllerConfig.paper(), "previous": ControllerConfig(footprint_guard=False, delta_psi=0.5)}
+
+
+def configurations(scenes: Sequence[str] = GROUND_SCENES, drone: bool = True,
+                   ablation: bool = False) -> list[tuple[str, str, str, str]]:
+    """(scene, robot, planner, controller) tuples of the experiment: per
+    quadruped scene heading_astar x {multi, unicycle, omni} and astar x
+    multi; with ``ablation`` also heading_astar x ``multi:<preset>`` for each
+    of :func:`ablation_presets`."""
     out = []
     for sc in scenes:
-        for pl in harness.PLANNERS:
-            for ct in harness.CONTROLLERS:
-                out.append((sc, "artaban", pl, ct))
+        for ct in harness.CONTROLLERS:
+            out.append((sc, "artaban", "heading_astar", ct))
+        out.append((sc, "artaban", "astar", "multi"))
+        if ablation:
+            out.extend((sc, "artaban", "heading_astar", f"multi:{name}") for name in ablation_presets())
     if drone:
         for pl in harness.PLANNERS:
             out.append(("drone", "x3", pl, "multi"))
     return out
 
 
+def _run_config(config: harness.SimConfig | None, controller: str) -> tuple[str, harness.SimConfig | None]:
+    """(controller, SimConfig) of a configuration's controller label (``multi:<preset>`` sets the preset)."""
+    import dataclasses
+
+    name, _, preset = controller.partition(":")
+    if not preset:
+        return name, config
+    return name, dataclasses.replace(config or harness.SimConfig(), controller_config=ablation_presets()[preset])
+
+
 def run_experiments(seeds: Iterable[int], scenes: Sequence[str] = GROUND_SCENES, drone: bool = True,
                     config: harness.SimConfig | None = None,
-                    progress: Callable[[float, str], None] | None = None) -> list[dict[str, Any]]:
-    """Every configuration on every seed; one metrics dict per run."""
+                    progress: Callable[[float, str], None] | None = None,
+                    ablation: bool = False) -> list[dict[str, Any]]:
+    """Every configuration (:func:`configurations`) on every seed; one metrics dict per run."""
     seeds = list(seeds)
     if not seeds:
         raise ValueError("seeds must not be empty")
     check_scenes(scenes)
-    confs = configurations(scenes, drone)
+    confs = configurations(scenes, drone, ablation)
     total = len(confs) * len(seeds)
     rows: list[dict[str, Any]] = []
     done = 0
@@ -136,8 +164,9 @@ def run_experiments(seeds: Iterable[int], scenes: Sequence[str] = GROUND_SCENES,
                 if progress is not None:
                     progress(done / total, f"{sc}/{pl}/{ct}/s{seed}")
                 try:
-                    res = harness.run_prepared(prep, planner=pl, controller=ct, config=config, keep=False)
-                    row = res.metrics()
+                    name, run_config = _run_config(config, ct)
+                    res = harness.run_prepared(prep, planner=pl, controller=name, config=run_config, keep=False)
+                    row = {**res.metrics(), "controller": ct}
                 except Exception as exc:
                     row = {"scene": sc, "robot": rb, "planner": pl, "controller": ct, "seed": seed,
                            "status": f"error:{type(exc).__name__}: {exc}", "success": False}
@@ -180,6 +209,44 @@ def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             "real_time_factor": _median([r.get("real_time_factor") for r in rs if "real_time_factor" in r]),
         })
     return out
+
+
+def _paired_ratio(rows: list[dict[str, Any]], a: str, b: str) -> float:
+    """median time of controller ``a`` / median time of ``b``, over the seeds where both succeeded."""
+    ta = {r["seed"]: r["time_to_goal_s"] for r in rows if r["controller"] == a and r.get("success")}
+    tb = {r["seed"]: r["time_to_goal_s"] for r in rows if r["controller"] == b and r.get("success")}
+    both = sorted(set(ta) & set(tb))
+    if not both:
+        return math.nan
+    return _median([ta[k] for k in both]) / _median([tb[k] for k in both])
+
+
+def compare_models(rows: list[dict[str, Any]], planner: str = "heading_astar") -> list[dict[str, Any]]:
+    """Per scene, multi against the single models (issue targets of docs/simulation.md): success rates,
+    the faster single model (lower median time over its successes), multi's median time over it on the
+    seeds where both succeeded, and multi's mode switches per 2 m of planned path (median)."""
+    out = []
+    for sc in dict.fromkeys(r["scene"] for r in rows):
+        rs = [r for r in rows if r["scene"] == sc and r["planner"] == planner]
+        rate = {ct: _rate([r for r in rs if r["controller"] == ct]) for ct in ("multi", "unicycle", "omni")}
+        if any(math.isnan(v) for v in rate.values()):
+            continue
+        med = {ct: _median([r["time_to_goal_s"] for r in rs if r["controller"] == ct and r.get("success")])
+               for ct in ("unicycle", "omni")}
+        faster = min(med, key=lambda k: med[k] if not math.isnan(med[k]) else math.inf)
+        ok = [r for r in rs if r["controller"] == "multi" and r.get("success")]
+        out.append({"scene": sc, "multi_success": rate["multi"], "unicycle_success": rate["unicycle"],
+                    "omni_success": rate["omni"], "faster_single": faster,
+                    "time_ratio_vs_faster": _paired_ratio(rs, "multi", faster),
+                    "time_ratio_vs_unicycle": _paired_ratio(rs, "multi", "unicycle"),
+                    "time_ratio_vs_omni": _paired_ratio(rs, "multi", "omni"),
+                    "switches_per_2m": _median([2.0 * r["mode_switches"] / r["path_length_m"] for r in ok
+                                                if r.get("path_length_m")])})
+    return out
+
+
+def _rate(rows: list[dict[str, Any]]) -> float:
+    return sum(1 for r in rows if r.get("success")) / len(rows) if rows else math.nan
 
 
 def _cell(v: Any) -> str:
@@ -228,10 +295,55 @@ def write_results(rows: list[dict[str, Any]], outdir: str, stem: str = "sim_expe
         fh.write("\nSuccess = goal reached within the scene tolerance with no robot/obstacle contact. Times, "
                  "energy and RMSEs are medians over the successful runs; RMSEs are against the kinematic "
                  "reference rollout at equal time stamps.\n\n")
-        fh.write("| " + " | ".join(cols) + " |\n|" + "---|" * len(cols) + "\n")
-        for r in summary:
-            fh.write("| " + " | ".join(_cell(r[c]) for c in cols) + " |\n")
+        _write_table(fh, summary, cols)
+        comparison = compare_models(rows)
+        if comparison:
+            fh.write("\n## Multi against the single models (heading_astar)\n\nTime ratios: median time to goal "
+                     "of multi over that of the model named, on the seeds where both succeeded. Switches: "
+                     "multi's mode switches per 2 m of planned path, median over its successful runs.\n\n")
+            _write_table(fh, comparison, list(comparison[0]))
     return csv_path, md_path
+
+
+def _write_table(fh: Any, rows: list[dict[str, Any]], cols: list[str]) -> None:
+    fh.write("| " + " | ".join(cols) + " |\n|" + "---|" * len(cols) + "\n")
+    for r in rows:
+        fh.write("| " + " | ".join(_cell(r[c]) for c in cols) + " |\n")
+
+
+def read_rows(csv_paths: Sequence[str]) -> tuple[list[dict[str, Any]], str]:
+    """The run rows of CSVs written by :func:`write_results` (e.g. scenes run in separate processes),
+    numbers and flags parsed back, and their common seed-set label.  Raises ValueError naming a file
+    that is missing a column or mixes seed sets with the others."""
+    rows: list[dict[str, Any]] = []
+    labels: set[str] = set()
+    for path in csv_paths:
+        with open(path, newline="", encoding="utf-8") as fh:
+            reader = csv.DictReader(fh)
+            missing = {"scene", "planner", "controller", "seed", "success", "seed_set"} - set(reader.fieldnames or ())
+            if missing:
+                raise ValueError(f"{path}: not a sim_experiments CSV, missing column(s) {sorted(missing)}")
+            for raw in reader:
+                rows.append({k: _parse_cell(k, v) for k, v in raw.items()})
+                labels.add(raw["seed_set"])
+    if len(labels) > 1:
+        raise ValueError(f"{list(csv_paths)}: the files mix seed sets {sorted(labels)}; merge one set at a time")
+    return rows, labels.pop() if labels else UNSPLIT
+
+
+def _parse_cell(key: str, value: str) -> Any:
+    if value == "":
+        return None
+    if key == "success":
+        return value == "True"
+    if key == "seed":
+        return int(value)
+    if key in ("scene", "robot", "planner", "controller", "status", "seed_set"):
+        return value
+    try:
+        return float(value)
+    except ValueError:
+        return value
 
 
 def run_protocol(tune_seeds: Sequence[int], report_seeds: Sequence[int], outdir: str,
@@ -239,7 +351,7 @@ def run_protocol(tune_seeds: Sequence[int], report_seeds: Sequence[int], outdir:
     """Run the experiments on the tuning and on the report seeds (either may be
     empty, not both; they must be disjoint) and write ``<stem>_tuning.{csv,md}``
     (labelled :data:`TUNING`) and ``<stem>.{csv,md}`` (:data:`REPORT`).
-    ``kwargs``: ``scenes``, ``drone``, ``config``, ``progress`` of
+    ``kwargs``: ``scenes``, ``drone``, ``config``, ``progress``, ``ablation`` of
     :func:`run_experiments`, ``note`` of :func:`write_results`.
     Returns {"tuning": (csv, md), "report": (csv, md)} for the sets run."""
     check_disjoint(tune_seeds, report_seeds)

@@ -227,13 +227,15 @@ def cmd_bench(args: argparse.Namespace) -> int:
     from . import bench
     from .progress import ProgressBar
 
+    if args.merge:
+        return _bench_merge(args)
     bench.check_scenes(args.scenes)
     tune, report, unsplit = _bench_seed_sets(args)
     config = _bench_config(args)
     bar = ProgressBar(enabled=not args.no_progress)
     note = ("L_d = the controller's default" if config.lookahead_distance is None
             else f"L_d = {config.lookahead_distance} m")
-    kwargs = dict(scenes=args.scenes, drone=not args.no_drone, config=config, progress=bar)
+    kwargs = dict(scenes=args.scenes, drone=not args.no_drone, config=config, progress=bar, ablation=args.ablation)
     if unsplit:
         t0 = time.perf_counter()
         rows = bench.run_experiments(unsplit, **kwargs)
@@ -245,6 +247,23 @@ def cmd_bench(args: argparse.Namespace) -> int:
         with open(md_path, encoding="utf-8") as fh:
             print(fh.read())
         print(f"wrote {csv_path} and {md_path}")
+    return 0
+
+
+def _bench_merge(args: argparse.Namespace) -> int:
+    """``mmnav bench --merge A.csv B.csv``: one table from runs split across processes or machines."""
+    from . import bench
+
+    for path in args.merge:
+        if not os.path.isfile(path):
+            raise FileNotFoundError(f"--merge: no such file {path!r}")
+    rows, label = bench.read_rows(args.merge)
+    seeds = sorted({int(r["seed"]) for r in rows})
+    stem = args.stem + ("_tuning" if label == bench.TUNING else "")
+    csv_path, md_path = bench.write_results(rows, args.out, stem=stem, seeds=seeds, seed_set=label)
+    with open(md_path, encoding="utf-8") as fh:
+        print(fh.read())
+    print(f"wrote {csv_path} and {md_path}")
     return 0
 
 
@@ -324,6 +343,12 @@ def add_bench_arguments(p: argparse.ArgumentParser) -> None:
                    help="pure pursuit lookahead L_d [m] for every run (default and 0: the controller's own "
                         "default, 0.6 m)")
     p.add_argument("--stem", default="sim_experiments", help="output file stem (default sim_experiments)")
+    p.add_argument("--ablation", action="store_true",
+                   help="also run heading_astar x multi under the presets of mmnav.sim.bench.ablation_presets "
+                        "(paper: Eq. 18 exactly; no_guard: the default without the footprint guard)")
+    p.add_argument("--merge", nargs="+", default=None, metavar="CSV",
+                   help="instead of running: tabulate the rows of these <stem>.csv files (one seed set, e.g. "
+                        "scenes run in separate processes) into <out>/<stem>.{csv,md}")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--planners", action="store_true",
                    help="instead: the planner benchmark (heading_astar/astar vs OMPL under evaluate_path; "

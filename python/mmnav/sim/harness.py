@@ -28,7 +28,8 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from .. import ControllerConfig, MultiModelPurePursuit, ReferencePath, RobotState, build_graph, build_map, rollout
+from .. import (ControllerConfig, MultiModelPurePursuit, ReferencePath, RobotState, build_graph, build_map, rollout,
+               switching)
 from ..planning import plan as plan_query
 from ..robot import as_robot
 from . import lidar as lidar_mod
@@ -396,6 +397,14 @@ def run(scene: str | scenes_mod.Scene, robot: Any = None, *, planner: str = "hea
     return run_prepared(prep, planner=planner, controller=controller, config=config, progress=progress, keep=keep)
 
 
+def _guarded(plan: Any, profile: Any, graph: Any, ccfg: Any, cfg: SimConfig) -> Any:
+    """The path the multi-model controller follows: ``plan`` with its footprint-guard intervals
+    (:func:`mmnav.switching.guarded_path`) when the guard is on and the robot walks, else ``plan``."""
+    if not ccfg.footprint_guard or profile.aerial or len(profile.models) < 2:
+        return plan
+    return switching.guarded_path(plan, profile, graph, ccfg, dt=1.0 / cfg.control_rate, terrain=graph)
+
+
 def _check_choices(planner: str, controller: str) -> None:
     if planner not in PLANNERS:
         raise ValueError(f"planner must be one of {list(PLANNERS)}, got {planner!r}")
@@ -438,11 +447,14 @@ def run_prepared(prep: Prepared, *, planner: str = "heading_astar", controller: 
                          energy=0.0, min_clearance=math.nan, contact_time=0.0, stage_times=times, sim_time=0.0,
                          real_time_factor=math.nan, **base)
     report("reference", 0.35)
-    reference = rollout(plan, profile, config=_controller_config(cfg, controller), dt=1.0 / cfg.control_rate,
+    ccfg = _controller_config(cfg, controller)
+    follow = _guarded(plan, profile, graph, ccfg, cfg) if controller == "multi" else plan
+    t = tick("guard", t)
+    reference = rollout(follow, profile, config=ccfg, dt=1.0 / cfg.control_rate,
                                 terrain=None if profile.aerial else graph, goal_heading=sc.goal_heading)
     t = tick("reference", t)
     report("simulate", 0.4)
-    log, summary = closed_loop(sc, profile, plan, controller=controller, config=cfg,
+    log, summary = closed_loop(sc, profile, follow, controller=controller, config=cfg,
                                reference_duration=float(reference.t[-1]) if len(reference.t) else None,
                                progress=lambda f: report("simulate", 0.4 + 0.55 * f))
     t = tick("simulate", t)
