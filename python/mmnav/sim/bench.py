@@ -192,7 +192,7 @@ def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     for (sc, pl, ct), rs in keys.items():
         ok = [r for r in rs if r.get("success")]
         out.append({
-            "scene": sc, "planner": pl, "controller": ct, "runs": len(rs), "success_rate": len(ok) / len(rs),
+            "scene": sc, "planner": pl, "controller": ct, "runs": len(rs), "success_rate": _rate(rs),
             "seeds": " ".join(str(r["seed"]) for r in rs),
             "failures": "; ".join(sorted({str(r["status"]) for r in rs if not r.get("success")})),
             # medians over successful runs only (a failed run has no time to goal)
