@@ -44,13 +44,19 @@ class TerrainSurface:
 
     ``positions`` float64 (V, 3) [m] surface points (e.g. ``TraversabilityGraph.positions``),
     ``normals`` float64 (V, 3) surface normals (flipped to point up).  A query
-    takes the nearest vertex in 3D (a 2D grid hash over x, y holds every
-    level, so a bridge and the passage under it stay apart) and returns the
-    height of that vertex's tangent plane at (x, y) and its normal.
-    ``cell_size`` [m] of the hash; default sqrt(xy bounding-box area / V).
+    takes the nearest vertex in 3D to pick the level (a 2D grid hash over x, y
+    holds every level, so a bridge and the passage under it stay apart).  The
+    height and normal are then the tangent planes of the vertices within one
+    ``cell_size`` (horizontally) on that level, blended with the weight
+    (1 - d²/cell²)²: continuous in (x, y), exact on a plane.  A vertex is on
+    the level when its plane at (x, y) is within ``level_gap`` [m] of the
+    nearest vertex's.  ``cell_size`` [m]: the hash cell and blend radius;
+    default sqrt(xy bounding-box area / V) (:meth:`from_any` takes a graph's
+    ``resolution``).
     """
 
-    def __init__(self, positions: Any, normals: Any, cell_size: Optional[float] = None) -> None:
+    def __init__(self, positions: Any, normals: Any, cell_size: Optional[float] = None,
+                 level_gap: float = 0.25, blend_cells: int = 2) -> None:
         p = np.asarray(positions, dtype=np.float64)
         nrm = np.asarray(normals, dtype=np.float64)
         if p.ndim != 2 or p.shape[1] != 3 or p.shape[0] == 0:
@@ -71,7 +77,16 @@ class TerrainSurface:
         cell = finite_number("terrain.cell_size", cell_size)
         if cell <= 0:
             raise ValueError(f"terrain.cell_size must be > 0 [m], got {cell}")
+        gap = finite_number("terrain.level_gap", level_gap)
+        if gap <= 0:
+            raise ValueError(f"terrain.level_gap must be > 0 [m], got {gap}")
+        if isinstance(blend_cells, bool) or not isinstance(blend_cells, int) or not 1 <= blend_cells <= 4:
+            raise ValueError(f"terrain.blend_cells must be an integer in [1, 4], got {blend_cells!r}")
         self.cell = cell
+        self.level_gap = gap
+        self.blend_radius = blend_cells * cell
+        self._blend_ring = blend_cells
+        self._wide: dict[tuple[int, int], list[tuple[float, ...]]] = {}
         self._x0 = float(p[:, 0].min())
         self._y0 = float(p[:, 1].min())
         ij = np.floor((p[:, :2] - [self._x0, self._y0]) / cell).astype(np.int64)
@@ -98,7 +113,7 @@ class TerrainSurface:
             return terrain
         if not (hasattr(terrain, "positions") and hasattr(terrain, "normals")):
             raise ValueError(f"terrain must have .positions (V,3) and .normals (V,3), got {type(terrain).__name__}")
-        return cls(terrain.positions, terrain.normals)
+        return cls(terrain.positions, terrain.normals, cell_size=getattr(terrain, "resolution", None))
 
     def nearest(self, x: float, y: float, z: float) -> int:
         """Index of the vertex nearest (3D) to (x, y, z) [m]."""
@@ -134,6 +149,17 @@ class TerrainSurface:
         self._near[(ci, cj)] = out
         return out
 
+    def _wide_block(self, ci: int, cj: int) -> list[tuple[float, ...]]:
+        """(x, y, z, nx, ny, nz, 1 / max(nz, 1e-3)) of the vertices in the cells within the blend
+        ring around (ci, cj), cached per cell."""
+        m = self._blend_ring
+        b = self._buckets
+        px, py, pz, nx, ny, nz = self._px, self._py, self._pz, self._nx, self._ny, self._nz
+        out = [(px[k], py[k], pz[k], nx[k], ny[k], nz[k], 1.0 / max(nz[k], 1e-3))
+               for i in range(ci - m, ci + m + 1) for j in range(cj - m, cj + m + 1) for k in b.get((i, j), ())]
+        self._wide[(ci, cj)] = out
+        return out
+
     def _nearest_far(self, x: float, y: float, z: float, ci: int, cj: int, best: float, bk: int) -> int:
         """Ring search beyond the 3x3 block, then brute force."""
         c = self.cell
@@ -162,9 +188,44 @@ class TerrainSurface:
     def ground(self, x: float, y: float, z: float) -> tuple[float, float, float, float]:
         """(z_ground [m], nx, ny, nz) at (x, y); ``z`` [m] picks the level."""
         k = self.nearest(x, y, z)
-        nx, ny, nz = self._nx[k], self._ny[k], self._nz[k]
-        zg = self._pz[k] - (nx * (x - self._px[k]) + ny * (y - self._py[k])) / max(nz, 1e-3)
-        return zg, nx, ny, nz
+        return self._blend_planes(x, y, self._plane_height(k, x, y), k)
+
+    def _plane_height(self, k: int, x: float, y: float) -> float:
+        """[m] height at (x, y) of vertex ``k``'s tangent plane."""
+        return self._pz[k] - (self._nx[k] * (x - self._px[k]) + self._ny[k] * (y - self._py[k])) / max(self._nz[k], 1e-3)
+
+    def _blend_planes(self, x: float, y: float, z_level: float, k_level: int) -> tuple[float, float, float, float]:
+        """Tangent planes of the vertices within one cell of (x, y) whose height there is within
+        ``level_gap`` of ``z_level``, blended with (1 - d²/cell²)²; vertex ``k_level``'s plane if none."""
+        c = self.cell
+        ci = math.floor((x - self._x0) / c)
+        cj = math.floor((y - self._y0) / c)
+        cand = self._wide.get((ci, cj))
+        if cand is None:
+            cand = self._wide_block(ci, cj)
+        r2 = self.blend_radius * self.blend_radius
+        gap = self.level_gap
+        sw = sz = sx = sy = snz = 0.0
+        for vx, vy, vz, nx, ny, nz, inz in cand:
+            dx = x - vx
+            dy = y - vy
+            dd = dx * dx + dy * dy
+            if dd >= r2:
+                continue
+            h = vz - (nx * dx + ny * dy) * inz
+            if abs(h - z_level) > gap:
+                continue
+            w = 1.0 - dd / r2
+            w *= w
+            sw += w
+            sz += w * h
+            sx += w * nx
+            sy += w * ny
+            snz += w * nz
+        if sw <= 0.0:
+            return z_level, self._nx[k_level], self._ny[k_level], self._nz[k_level]
+        norm = math.sqrt(sx * sx + sy * sy + snz * snz)
+        return sz / sw, sx / norm, sy / norm, snz / norm
 
 
 def roll_pitch_from_normal(nx: float, ny: float, nz: float, yaw: float) -> tuple[float, float]:

@@ -342,6 +342,78 @@ def test_terrain_nearest_matches_brute_force():
         assert d2[k] == pytest.approx(d2.min(), abs=1e-12)
 
 
+def wavy_terrain(res=0.1, noise=0.0, seed=0):
+    """z = 0.3 sin(x) + 0.2 cos(0.7 y) on a ``res`` grid, vertex heights with N(0, noise) [m] added;
+    exact normals.  |grad z| <= hypot(0.3, 0.14)."""
+    gx, gy = np.meshgrid(np.arange(-1, 7, res), np.arange(-3, 3, res), indexing="ij")
+    x, y = gx.ravel(), gy.ravel()
+    z = 0.3 * np.sin(x) + 0.2 * np.cos(0.7 * y) + np.random.default_rng(seed).normal(0, noise, len(x))
+    n = np.column_stack([-0.3 * np.cos(x), 0.14 * np.sin(0.7 * y), np.ones(len(x))])
+    return TerrainSurface(np.column_stack([x, y, z]), n, cell_size=res)
+
+
+@pytest.mark.parametrize("blend_cells", [1, 2, 3])
+def test_terrain_height_and_normal_are_continuous(blend_cells):
+    """Walking 1 mm at a time, the ground height changes by no more than the slope allows and the
+    normal turns by no more than the curvature allows: no jumps where the nearest vertex changes."""
+    s = wavy_terrain()
+    s = TerrainSurface(s._p, np.column_stack([s._nx, s._ny, s._nz]), cell_size=0.1, blend_cells=blend_cells)
+    t = np.linspace(0, 1, 4001)
+    xs, ys = 0.3 + 5.0 * t, -1.9 + 3.1 * t  # 5.9 m, 1.5 mm steps
+    g = np.array([s.ground(x, y, 0.0) for x, y in zip(xs, ys)])
+    step = math.hypot(xs[1] - xs[0], ys[1] - ys[0])
+    assert np.abs(np.diff(g[:, 0])).max() <= 0.33 * step * 1.2 + 1e-9
+    turn = np.arccos(np.clip((g[1:, 1:] * g[:-1, 1:]).sum(axis=1), -1, 1))
+    assert turn.max() <= 0.3 * step * 3 + 1e-9  # |d n / d s| <= max |Hessian| (0.3) with margin
+    # and it is the surface: first-order tangent planes within the blend radius
+    truth = 0.3 * np.sin(xs) + 0.2 * np.cos(0.7 * ys)
+    assert np.abs(g[:, 0] - truth).max() <= 0.5 * 0.3 * s.blend_radius ** 2 + 1e-9
+
+
+def test_terrain_blend_is_exact_on_a_plane_and_averages_noise():
+    tilted = plane_terrain(lambda x, y: 0.2 * x - 0.1 * y, (0.2, -0.1))
+    s = TerrainSurface(tilted.positions, tilted.normals, cell_size=0.1)
+    rng = np.random.default_rng(3)
+    for x, y in rng.uniform([0, -2], [10, 2], (300, 2)).tolist():
+        zg, nx, ny, nz = s.ground(x, y, 0.0)
+        assert zg == pytest.approx(0.2 * x - 0.1 * y, abs=1e-9)
+        np.testing.assert_allclose([nx, ny, nz], tilted.normals[0], atol=1e-12)
+    # vertex heights with 5 mm noise: the blended height is closer to the truth than a vertex is
+    noisy = wavy_terrain(noise=0.005, seed=1)
+    q = rng.uniform([0, -2], [6, 2], (400, 2))
+    err = [noisy.ground(x, y, 0.0)[0] - (0.3 * math.sin(x) + 0.2 * math.cos(0.7 * y)) for x, y in q.tolist()]
+    assert float(np.std(err)) < 0.6 * 0.005
+
+
+def test_terrain_blend_keeps_levels_apart_and_rejects_bad_settings():
+    floor = plane_terrain(lambda x, y: 0 * x, (0.0, 0.0))
+    deck = plane_terrain(lambda x, y: 0 * x + 0.6, (0.0, 0.0), x=(2, 5))
+    s = TerrainSurface(np.vstack([floor.positions, deck.positions]), np.vstack([floor.normals, deck.normals]),
+                       cell_size=0.1)
+    assert s.ground(3.0, 0.0, 0.1)[0] == pytest.approx(0.0, abs=1e-12)
+    assert s.ground(3.0, 0.0, 0.5)[0] == pytest.approx(0.6, abs=1e-12)
+    for bad in ({"level_gap": 0.0}, {"level_gap": math.nan}, {"blend_cells": 0}, {"blend_cells": 5},
+                {"blend_cells": 1.5}, {"blend_cells": True}):
+        with pytest.raises(ValueError, match="terrain.(level_gap|blend_cells)"):
+            TerrainSurface(floor.positions, floor.normals, **bad)
+
+
+def test_reference_on_a_scanned_floor_has_no_height_steps():
+    """Regression: with the nearest vertex's tangent plane, this floor (4 mm height noise, 0.6°
+    normal noise) gave the reference z steps of 17 mm per 20 ms tick and roll/pitch jumps of 2-2.5°
+    where the nearest vertex changed; blended over two cells: 0.6 mm and 0.12°."""
+    rng = np.random.default_rng(4)
+    gx, gy = np.meshgrid(np.arange(0, 8, 0.1), np.arange(-2, 2, 0.1), indexing="ij")
+    pos = np.column_stack([gx.ravel(), gy.ravel(), rng.normal(0, 0.004, gx.size)])
+    nrm = np.column_stack([rng.normal(0, 0.01, (gx.size, 2)), np.ones(gx.size)])
+    s = TerrainSurface(pos, nrm, cell_size=0.1)
+    tr = rollout(np.array([[0.5, 0.0, 0.0], [7.5, 0.3, 0.0]]), ARTABAN, terrain=s)
+    assert tr.reached
+    assert np.abs(np.diff(tr.position[:, 2])).max() < 0.002
+    assert np.degrees(np.abs(np.diff(tr.roll))).max() < 0.25
+    assert np.degrees(np.abs(np.diff(tr.pitch))).max() < 0.25
+
+
 @pytest.mark.parametrize("path", [
     [[0, 0, 0], [0, 0, 0.25]],  # found by hypothesis: a purely vertical path
     [[0, 0, 0], [3, 0, 0], [3, 0, 0.2]],  # a step at the goal
