@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import re
+import sys
 from pathlib import Path
 
 import pytest
@@ -56,7 +57,7 @@ def fake_runs(monkeypatch: pytest.MonkeyPatch) -> list[list[int]]:
     calls: list[list[int]] = []
 
     def run(seeds, scenes=bench.GROUND_SCENES, drone=True, config=None, progress=None,  # noqa: ANN001, ANN202
-            ablation=False):
+            ablation=False, executor=None, runner=None):
         seeds = list(seeds)
         bench.check_scenes(scenes)
         calls.append(seeds)
@@ -174,3 +175,20 @@ def test_merge_tabulates_split_runs_as_one_table(tmp_path: Path, fake_runs: list
     capsys.readouterr()
     assert cli.main(["bench", "--merge", str(tmp_path / "missing.csv")]) == 2
     assert "missing.csv" in capsys.readouterr().err
+
+
+def test_without_ray_the_ray_executor_names_the_extra(monkeypatch: pytest.MonkeyPatch, fake_runs: list,
+                                                      capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    from mmnav.sim import executors
+
+    monkeypatch.setitem(sys.modules, "ray", None)  # what an environment without ray gives: ImportError
+    with pytest.raises(ImportError, match=re.escape("pip install mmnav[cluster]")):
+        executors.RayExecutor(num_cpus=1)
+    assert cli.main(["bench", "--executor", "ray", "--seeds", "1", "--no-drone", "--out", str(tmp_path),
+                     "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert err == "mmnav bench: error: the Ray executor needs the optional package ray: pip install mmnav[cluster]\n"
+    assert fake_runs == [] and not any(tmp_path.iterdir())
+    # the serial executor, the default, needs no ray
+    assert cli.main(["bench", "--seeds", "1", "--no-drone", "--out", str(tmp_path), "--no-progress"]) == 0
+    assert fake_runs == [[0]]

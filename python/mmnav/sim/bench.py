@@ -12,6 +12,12 @@ Output: a CSV of every run and a markdown table per configuration (success
 rate, median time to goal, energy proxy, tracking RMSE, mode switches), with
 the seeds and the software versions.
 
+Execution: the grid is a list of :class:`SceneTask` (one scene and seed with its
+planner/controller pairs, :func:`grid_tasks`), run by an executor of
+:mod:`mmnav.sim.executors`: in this process (the default) or as Ray tasks.
+Each run depends only on its own (scene, seed, planner, controller) key, so
+the rows are the same on either.
+
 Evaluation protocol: settings are chosen on *tuning seeds* and results are
 reported on disjoint *report seeds* (:func:`parse_seed_range`,
 :func:`check_disjoint`, :func:`run_protocol`).  A table from tuning seeds is
@@ -25,11 +31,15 @@ import math
 import os
 import platform
 import time
-from typing import Any, Callable, Iterable, Sequence
+from dataclasses import dataclass
+from typing import Any, Callable, Iterable, Sequence, Union
 
 import numpy as np
 
 from . import harness
+from .executors import RayExecutor, SerialExecutor, TaskFailure
+
+Executor = Union[SerialExecutor, RayExecutor]
 
 GROUND_SCENES = ("doorway", "terrain")
 #: Every scene ``--scenes`` may name: the quadruped scenes of :mod:`mmnav.sim.scenes`
@@ -132,49 +142,98 @@ def _run_config(config: harness.SimConfig | None, controller: str) -> tuple[str,
     return name, dataclasses.replace(config or harness.SimConfig(), controller_config=ablation_presets()[preset])
 
 
-def run_experiments(seeds: Iterable[int], scenes: Sequence[str] = GROUND_SCENES, drone: bool = True,
-                    config: harness.SimConfig | None = None,
-                    progress: Callable[[float, str], None] | None = None,
-                    ablation: bool = False) -> list[dict[str, Any]]:
-    """Every configuration (:func:`configurations`) on every seed; one metrics dict per run."""
+@dataclass(frozen=True)
+class SceneTask:
+    """One task of the grid: a scene and seed, prepared once (LiDAR, map, graph), and the
+    (planner, controller) pairs run on it.  Everything it computes follows from these fields."""
+
+    scene: str
+    robot: str
+    seed: int
+    pairs: tuple[tuple[str, str], ...]
+    config: harness.SimConfig | None = None
+
+    @property
+    def label(self) -> str:
+        return f"{self.scene}/s{self.seed}"
+
+
+def grid_tasks(seeds: Iterable[int], scenes: Sequence[str] = GROUND_SCENES, drone: bool = True,
+               config: harness.SimConfig | None = None, ablation: bool = False) -> list[SceneTask]:
+    """The tasks of :func:`configurations` x ``seeds``, in the order of the table's rows."""
     seeds = list(seeds)
     if not seeds:
         raise ValueError("seeds must not be empty")
     check_scenes(scenes)
-    confs = configurations(scenes, drone, ablation)
-    total = len(confs) * len(seeds)
-    rows: list[dict[str, Any]] = []
-    done = 0
     groups: dict[tuple[str, str], list[tuple[str, str]]] = {}
-    for sc, rb, pl, ct in confs:
+    for sc, rb, pl, ct in configurations(scenes, drone, ablation):
         groups.setdefault((sc, rb), []).append((pl, ct))
-    for (sc, rb), pairs in groups.items():
-        for seed in seeds:
-            t0 = time.perf_counter()
-            try:
-                prep = harness.prepare(sc, rb, seed=seed, config=config)
-            except Exception as exc:  # a stage failing is a result to report, not a reason to stop the table
-                for pl, ct in pairs:
-                    rows.append({"scene": sc, "robot": rb, "planner": pl, "controller": ct, "seed": seed,
-                                 "status": f"error:{type(exc).__name__}: {exc}", "success": False})
-                    done += 1
-                continue
-            prep_time = time.perf_counter() - t0
-            for pl, ct in pairs:
-                if progress is not None:
-                    progress(done / total, f"{sc}/{pl}/{ct}/s{seed}")
-                try:
-                    name, run_config = _run_config(config, ct)
-                    res = harness.run_prepared(prep, planner=pl, controller=name, config=run_config, keep=False)
-                    row = {**res.metrics(), "controller": ct}
-                except Exception as exc:
-                    row = {"scene": sc, "robot": rb, "planner": pl, "controller": ct, "seed": seed,
-                           "status": f"error:{type(exc).__name__}: {exc}", "success": False}
-                row["prepare_s"] = prep_time
-                rows.append(row)
-                done += 1
-    if progress is not None:
-        progress(1.0, "done")
+    return [SceneTask(sc, rb, seed, tuple(pairs), config) for (sc, rb), pairs in groups.items() for seed in seeds]
+
+
+def seed_from_key(*key: Any) -> None:
+    """Seed Python's and numpy's global generators from ``key`` alone (CRC-32 of its repr), so a run
+    does not depend on what its process ran before; the simulation's own generators take ``seed``."""
+    import random
+    import zlib
+
+    value = zlib.crc32(repr(key).encode("utf-8"))
+    random.seed(value)
+    np.random.seed(value)
+
+
+def _error_row(task: SceneTask, planner: str, controller: str, status: str) -> dict[str, Any]:
+    return {"scene": task.scene, "robot": task.robot, "planner": planner, "controller": controller,
+            "seed": task.seed, "status": status, "success": False}
+
+
+def run_scene_task(task: SceneTask) -> list[dict[str, Any]]:
+    """One metrics dict per pair of ``task``: prepare the scene and seed, then run each pair on it.
+    A stage that raises gives ``error:<type>: <message>`` rows (a result, not a crash)."""
+    seed_from_key(task.scene, task.robot, task.seed)
+    t0 = time.perf_counter()
+    try:
+        prep = harness.prepare(task.scene, task.robot, seed=task.seed, config=task.config)
+    except Exception as exc:  # a stage failing is a result to report, not a reason to stop the table
+        return [_error_row(task, pl, ct, f"error:{type(exc).__name__}: {exc}") for pl, ct in task.pairs]
+    prep_time = time.perf_counter() - t0
+    rows = []
+    for pl, ct in task.pairs:
+        seed_from_key(task.scene, task.seed, pl, ct)
+        try:
+            name, run_config = _run_config(task.config, ct)
+            res = harness.run_prepared(prep, planner=pl, controller=name, config=run_config, keep=False)
+            row = {**res.metrics(), "controller": ct}
+        except Exception as exc:
+            row = _error_row(task, pl, ct, f"error:{type(exc).__name__}: {exc}")
+        row["prepare_s"] = prep_time
+        rows.append(row)
+    return rows
+
+
+def crashed_rows(task: SceneTask, failure: "TaskFailure") -> list[dict[str, Any]]:
+    """The rows of a task that crashed on every attempt: status ``crashed:<reason> (<n> attempts)``,
+    so the table's runs and failures columns show them."""
+    status = f"crashed:{failure.reason} ({failure.attempts} attempts)"
+    return [_error_row(task, pl, ct, status) for pl, ct in task.pairs]
+
+
+def run_experiments(seeds: Iterable[int], scenes: Sequence[str] = GROUND_SCENES, drone: bool = True,
+                    config: harness.SimConfig | None = None,
+                    progress: Callable[[float, str], None] | None = None,
+                    ablation: bool = False, executor: Executor | None = None,
+                    runner: Callable[[SceneTask], list[dict[str, Any]]] = run_scene_task) -> list[dict[str, Any]]:
+    """Every configuration (:func:`configurations`) on every seed; one metrics dict per run, in the
+    order of :func:`grid_tasks` whatever the executor.  ``executor``: a
+    :class:`~mmnav.sim.executors.SerialExecutor` (default) or
+    :class:`~mmnav.sim.executors.RayExecutor`; the rows are the same run by run (timings aside).
+    ``runner``: the function run per task (default :func:`run_scene_task`; a replacement must be
+    importable or picklable by value on the executor's workers, e.g. to inject crashes in tests)."""
+    tasks = grid_tasks(seeds, scenes, drone, config, ablation)
+    results = (executor or SerialExecutor()).map(runner, tasks, progress=progress)
+    rows: list[dict[str, Any]] = []
+    for task, result in zip(tasks, results):
+        rows.extend(crashed_rows(task, result) if isinstance(result, TaskFailure) else result)
     return rows
 
 
@@ -351,8 +410,8 @@ def run_protocol(tune_seeds: Sequence[int], report_seeds: Sequence[int], outdir:
     """Run the experiments on the tuning and on the report seeds (either may be
     empty, not both; they must be disjoint) and write ``<stem>_tuning.{csv,md}``
     (labelled :data:`TUNING`) and ``<stem>.{csv,md}`` (:data:`REPORT`).
-    ``kwargs``: ``scenes``, ``drone``, ``config``, ``progress``, ``ablation`` of
-    :func:`run_experiments`, ``note`` of :func:`write_results`.
+    ``kwargs``: ``scenes``, ``drone``, ``config``, ``progress``, ``ablation``, ``executor``,
+    ``runner`` of :func:`run_experiments`, ``note`` of :func:`write_results`.
     Returns {"tuning": (csv, md), "report": (csv, md)} for the sets run."""
     check_disjoint(tune_seeds, report_seeds)
     if not tune_seeds and not report_seeds:

@@ -225,29 +225,62 @@ def cmd_bench(args: argparse.Namespace) -> int:
             quick=args.quick, seeds=None, budgets=None, out=args.out, range=0.0, data_dir=args.data_dir,
             scenes=list(planner_bench.SIM_SCENES + planner_bench.ISPRS_SAMPLES)))
     from . import bench
-    from .progress import ProgressBar
 
     if args.merge:
         return _bench_merge(args)
     bench.check_scenes(args.scenes)
-    tune, report, unsplit = _bench_seed_sets(args)
+    seed_sets = _bench_seed_sets(args)
     config = _bench_config(args)
-    bar = ProgressBar(enabled=not args.no_progress)
-    note = ("L_d = the controller's default" if config.lookahead_distance is None
-            else f"L_d = {config.lookahead_distance} m")
-    kwargs = dict(scenes=args.scenes, drone=not args.no_drone, config=config, progress=bar, ablation=args.ablation)
-    if unsplit:
-        t0 = time.perf_counter()
-        rows = bench.run_experiments(unsplit, **kwargs)
-        written = [bench.write_results(rows, args.out, stem=args.stem, seeds=unsplit,
-                                       wall_s=time.perf_counter() - t0, note=note)]
-    else:
-        written = list(bench.run_protocol(tune, report, args.out, stem=args.stem, note=note, **kwargs).values())
+    try:
+        executor = _bench_executor(args)
+    except (ImportError, ConnectionError) as exc:
+        print(f"mmnav bench: error: {exc}", file=sys.stderr)
+        return 2
+    try:
+        with executor:
+            written = _bench_run(args, seed_sets, config, executor)
+    except KeyboardInterrupt:
+        print("mmnav bench: interrupted", file=sys.stderr)
+        return 130
     for csv_path, md_path in written:
         with open(md_path, encoding="utf-8") as fh:
             print(fh.read())
         print(f"wrote {csv_path} and {md_path}")
     return 0
+
+
+def _bench_executor(args: argparse.Namespace) -> Any:
+    """The executor of ``--executor``/``--address``/``--num-cpus`` (ValueError for a bad combination,
+    ImportError without Ray, ConnectionError when the cluster does not answer)."""
+    from .executors import make_executor
+
+    if args.num_cpus is not None and args.num_cpus < 1:
+        raise ValueError(f"--num-cpus must be >= 1, got {args.num_cpus}")
+    if args.executor == "ray" and args.address is not None:
+        from .executors import parse_address
+
+        parse_address(args.address)  # a malformed address is bad input before Ray is imported
+    return make_executor(args.executor, address=args.address, num_cpus=args.num_cpus)
+
+
+def _bench_run(args: argparse.Namespace, seed_sets: tuple[list[int], list[int], list[int]], config: Any,
+               executor: Any) -> list[tuple[str, str]]:
+    """Run the seed sets of ``mmnav bench`` on ``executor``; the (csv, md) paths written."""
+    from . import bench
+    from .progress import ProgressBar
+
+    tune, report, unsplit = seed_sets
+    bar = ProgressBar(enabled=not args.no_progress)
+    note = ("L_d = the controller's default" if config.lookahead_distance is None
+            else f"L_d = {config.lookahead_distance} m")
+    kwargs = dict(scenes=args.scenes, drone=not args.no_drone, config=config, progress=bar, ablation=args.ablation,
+                  executor=executor)
+    if unsplit:
+        t0 = time.perf_counter()
+        rows = bench.run_experiments(unsplit, **kwargs)
+        return [bench.write_results(rows, args.out, stem=args.stem, seeds=unsplit,
+                                    wall_s=time.perf_counter() - t0, note=note)]
+    return list(bench.run_protocol(tune, report, args.out, stem=args.stem, note=note, **kwargs).values())
 
 
 def _bench_merge(args: argparse.Namespace) -> int:
@@ -350,6 +383,14 @@ def add_bench_arguments(p: argparse.ArgumentParser) -> None:
                    help="instead of running: tabulate the rows of these <stem>.csv files (one seed set, e.g. "
                         "scenes run in separate processes) into <out>/<stem>.{csv,md}")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--executor", choices=("serial", "ray"), default="serial",
+                   help="serial (default): every run in this process; ray: each scene and seed as a Ray task "
+                        "(pip install mmnav[cluster]), the same table run by run")
+    p.add_argument("--address", default=None, metavar="HOST:PORT",
+                   help="with --executor ray: join the Ray cluster whose head listens there (default: start a "
+                        "local instance)")
+    p.add_argument("--num-cpus", type=int, default=None, metavar="N",
+                   help="with --executor ray and no --address: CPUs of the local instance (default: all)")
     p.add_argument("--planners", action="store_true",
                    help="instead: the planner benchmark (heading_astar/astar vs OMPL under evaluate_path; "
                         "mmnav.sim.planner_bench, docs/ompl.md) with --out and --quick; writes planners.csv/.md/.png")
@@ -377,7 +418,9 @@ COMMANDS = (
      "unicycle, omni}, plus the drone scene. With --tune-seeds A-B --report-seeds C-D (disjoint) it runs both "
      "sets and writes <out>/sim_experiments_tuning.{csv,md} (tuning seeds, not a result) and "
      "<out>/sim_experiments.{csv,md} (report seeds). Exit status 2 for an unknown scene or an empty, malformed "
-     "or overlapping seed range. " + UNITS, add_bench_arguments, cmd_bench),
+     "or overlapping seed range. --executor ray runs each scene and seed as a Ray task (a local instance, or the "
+     "cluster at --address) with the same table; exit status 2 without Ray or when the address does not answer, "
+     "130 on Ctrl-C. " + UNITS, add_bench_arguments, cmd_bench),
 )
 
 
