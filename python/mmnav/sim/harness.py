@@ -14,8 +14,8 @@
 
 Frames: world ENU, metres, radians.  The state given to the controller, and
 the logged ground truth, is the robot's *reference point*: the body centre
-for a drone, the point ``stand_height`` below the trunk centre (ROS
-``base_footprint``) for the quadruped, so that it is compared with the path,
+for a drone, the point ``robot.reference_offset()`` below the trunk centre (ROS
+``base_footprint``) for the quadrupeds, so that it is compared with the path,
 which lies on the ground surface.
 """
 
@@ -86,6 +86,7 @@ class SimLog:
     clearance: np.ndarray  # (T,) [m] robot geoms to nearest obstacle geom (inf if none near)
     contact: np.ndarray  # (T,) bool, a robot geom touches an obstacle geom
     power: np.ndarray  # (T,) [W] sum |F v| over actuators, averaged over the tick
+    saturated: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))  # (T,) command clipped to limits
 
 
 @dataclass
@@ -128,6 +129,7 @@ class SimResult:
     scene_obj: Any = None
     goal_heading_error: float = math.nan  # [rad] final |yaw - goal heading| (nan without a goal heading)
     real_time_factor_cpu: float = math.nan  # sim_time / CPU time of the closed loop (robust to a busy machine)
+    saturated_commands: int = 0  # control ticks whose command the robot clipped to its limits (log.saturated)
     extra: dict[str, Any] = field(default_factory=dict)
 
     def metrics(self) -> dict[str, Any]:
@@ -143,7 +145,7 @@ class SimResult:
             "mode_switches": self.mode_switches,
             "energy_J": self.energy, "min_clearance_m": self.min_clearance, "contact_s": self.contact_time,
             "sim_time_s": self.sim_time, "real_time_factor": self.real_time_factor,
-            "real_time_factor_cpu": self.real_time_factor_cpu,
+            "real_time_factor_cpu": self.real_time_factor_cpu, "saturated_commands": self.saturated_commands,
             **{f"t_{k}_s": v for k, v in self.stage_times.items()},
         }
 
@@ -224,20 +226,21 @@ def _controller_config(cfg: SimConfig, controller: str) -> Any:
 
 def closed_loop(scene: scenes_mod.Scene, profile: Any, path: Any, *, controller: str = "multi",
                 config: SimConfig | None = None, reference_duration: float | None = None,
-                progress: Callable[[float], None] | None = None) -> tuple[SimLog, dict[str, Any]]:
+                progress: Callable[[float], None] | None = None, terrain: Any = None) -> tuple[SimLog, dict[str, Any]]:
     """Run pure pursuit on ``path`` (anything ``mmnav.MultiModelPurePursuit.step``
     accepts: a PlanResult, (K,3) points, a ReferencePath) with the simulated
-    robot in ``scene``.  Returns the log and a summary dict (status, energy,
-    wall time, goal time)."""
+    robot in ``scene``.  ``terrain``: the robot's own map surface (a graph or
+    ``mmnav.TerrainSurface``) for robots that step on it (the Go2), never the
+    scene's truth.  Returns the log and a summary dict (status, energy, wall
+    time, goal time)."""
     cfg = config or SimConfig()
     cfg.validate()
     ctrl = MultiModelPurePursuit(profile, _controller_config(cfg, controller))
     ref_path = ReferencePath.from_any(path, goal_heading=scene.goal_heading)
     robot_state = RobotState
-    robot = robots_mod.make_robot(profile)
+    robot = robots_mod.make_robot(profile, terrain=terrain)
     model, data = robots_mod.build_world(scene, robot)
-    offset = np.array([0.0, 0.0, getattr(getattr(robot, "cfg", None), "stand_height", 0.0) if not profile.aerial
-                       else 0.0])
+    offset = np.array([0.0, 0.0, robot.reference_offset()])
     monitor = _ContactMonitor(scene, model, data, robot, cfg.clearance_margin)
     dt = 1.0 / cfg.control_rate
     # settle: stand (or hover) still
@@ -250,6 +253,7 @@ def closed_loop(scene: scenes_mod.Scene, profile: Any, path: Any, *, controller:
     n_max = int(math.ceil(limit / dt))
     rows_t, rows_p, rows_rpy, rows_v, rows_w, rows_cmd, rows_model, rows_look, rows_clr, rows_con, rows_pow = (
         [] for _ in range(11))
+    rows_sat: list[bool] = []
     energy = 0.0
     status = "timeout"
     goal_time = math.nan
@@ -277,14 +281,16 @@ def closed_loop(scene: scenes_mod.Scene, profile: Any, path: Any, *, controller:
         rows_look.append(np.asarray(cmd.lookahead, dtype=np.float64))
         rows_clr.append(clr)
         rows_con.append(con)
-        if abs(s.rpy[0]) > cfg.fall_angle or abs(s.rpy[1]) > cfg.fall_angle:
+        if abs(s.rpy[0]) > cfg.fall_angle or abs(s.rpy[1]) > cfg.fall_angle or robot.fallen():
             status = "fell"
             rows_pow.append(0.0)
+            rows_sat.append(False)
             break
         if cmd.goal_reached:
             status = "goal"
             goal_time = t
             rows_pow.append(0.0)
+            rows_sat.append(False)
             break
         # within the scene's tolerance (and facing the goal heading, if any) for settle_at_goal: done
         near = float(np.linalg.norm(ref_point - goal)) <= scene.goal_tolerance
@@ -294,8 +300,10 @@ def closed_loop(scene: scenes_mod.Scene, profile: Any, path: Any, *, controller:
         if parked >= cfg.settle_at_goal * cfg.control_rate:
             status = "goal"
             rows_pow.append(0.0)
+            rows_sat.append(False)
             break
         robot.set_command(cmd.vx, cmd.vy, cmd.vz, cmd.yaw_rate)
+        rows_sat.append(robot.command_saturated)
         e = robot.advance(dt)
         energy += e
         rows_pow.append(e / dt)
@@ -306,7 +314,8 @@ def closed_loop(scene: scenes_mod.Scene, profile: Any, path: Any, *, controller:
     log = SimLog(t=np.array(rows_t), position=np.array(rows_p), rpy=np.array(rows_rpy),
                  velocity_body=np.array(rows_v), omega_body=np.array(rows_w), command=np.array(rows_cmd),
                  model=np.array(rows_model), lookahead=np.array(rows_look), clearance=np.array(rows_clr),
-                 contact=np.array(rows_con, dtype=bool), power=np.array(rows_pow))
+                 contact=np.array(rows_con, dtype=bool), power=np.array(rows_pow),
+                 saturated=np.array(rows_sat, dtype=bool))
     final_err = float(np.linalg.norm(log.position[-1] - goal))
     if status in ("goal", "timeout") and final_err <= scene.goal_tolerance:
         if math.isnan(goal_time):
@@ -456,7 +465,8 @@ def run_prepared(prep: Prepared, *, planner: str = "heading_astar", controller: 
     report("simulate", 0.4)
     log, summary = closed_loop(sc, profile, follow, controller=controller, config=cfg,
                                reference_duration=float(reference.t[-1]) if len(reference.t) else None,
-                               progress=lambda f: report("simulate", 0.4 + 0.55 * f))
+                               progress=lambda f: report("simulate", 0.4 + 0.55 * f),
+                               terrain=None if profile.aerial else graph)
     t = tick("simulate", t)
     pos_rmse, ang_rmse = _rmse_vs_reference(log, reference)
     models = list(log.model)
@@ -483,6 +493,7 @@ def run_prepared(prep: Prepared, *, planner: str = "heading_astar", controller: 
         log=log if keep else None, reference=reference if keep else None,
         goal_heading_error=summary["goal_heading_error"],
         real_time_factor_cpu=summary["sim_time"] / max(summary["cpu"], 1e-9),
+        saturated_commands=int(np.sum(log.saturated)),
         extra={"model": summary["model"], "data": summary["data"]} if keep else {}, **base)
 
 

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -97,6 +97,8 @@ class SimRobot:
         self.body_id = -1
         self.geom_ids: np.ndarray = np.zeros(0, dtype=np.int32)
         self.command = np.zeros(4)  # body frame: vx, vy, vz [m/s], yaw rate [rad/s]
+        self.command_saturated = False  # the last set_command was clipped to the robot's limits
+        self.saturated_commands = 0  # how many set_command calls were clipped
 
     # ----------------------------------------------------------------- MJCF
     def xml(self, position: np.ndarray, yaw: float) -> tuple[str, str]:  # pragma: no cover - abstract
@@ -128,6 +130,16 @@ class SimRobot:
     def set_command(self, vx: float, vy: float, vz: float, yaw_rate: float) -> None:
         """Body-frame velocity command: vx, vy, vz [m/s], yaw rate [rad/s]."""
         self.command = np.array([vx, vy, vz, yaw_rate], dtype=np.float64)
+
+    def reference_offset(self) -> float:
+        """[m] height of the base origin above the robot's reference point
+        (the ground point below it for a walking robot, 0 for a drone)."""
+        return 0.0
+
+    def fallen(self) -> bool:
+        """Whether the robot has fallen (the harness ends the run as "fell");
+        the base class checks nothing: the harness's tilt limit applies."""
+        return False
 
     def power(self) -> float:
         """[W] sum over actuators of |force * velocity| (the energy-proxy integrand)."""
@@ -208,6 +220,9 @@ class QuadrupedProxy(SimRobot):
         self.stumbles = 0  # number of stumble reflexes triggered
         self._last_swing = [-1.0] * 4  # [s] sim time each foot's last reflex swing began
         self._preload = 0.0
+
+    def reference_offset(self) -> float:
+        return self.cfg.stand_height
 
     def hip_positions(self) -> np.ndarray:
         hl, hw = 0.5 * self.profile.length - 0.1, 0.5 * self.profile.width - 0.05
@@ -512,10 +527,18 @@ class Quadrotor(SimRobot):
         return energy
 
 
-def make_robot(profile: RobotProfile) -> SimRobot:
+def make_robot(profile: RobotProfile, terrain: Any = None) -> SimRobot:
     """The simulation model for a profile: a quadrotor for an aerial profile,
-    the quadruped proxy otherwise."""
-    return Quadrotor(profile) if profile.aerial else QuadrupedProxy(profile)
+    the Unitree Go2 with its trot controller for the ``"go2"`` profile (its
+    ``terrain``, a :class:`mmnav.TerrainSurface` of the robot's map, gives the
+    touchdown heights), the quadruped proxy otherwise."""
+    if profile.aerial:
+        return Quadrotor(profile)
+    if profile.name == "go2":
+        from .legged.go2 import Go2
+
+        return Go2(profile, terrain=terrain)
+    return QuadrupedProxy(profile)
 
 
 def build_world(scene: Scene, robot: SimRobot, position: np.ndarray | None = None,

@@ -1,0 +1,72 @@
+"""Raibert-style foot placement with velocity feedback, and the swing-foot
+trajectory with clearance.  World frame ENU, metres, seconds; arrays hold
+the four legs FL, FR, RL, RR."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+GRAVITY = 9.81  # [m/s^2]
+
+
+def rot_z3(yaw: float) -> np.ndarray:
+    """(3, 3) rotation about z by ``yaw`` [rad]."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def raibert_foothold(base_xy: np.ndarray, yaw: float, v: np.ndarray, v_des: np.ndarray, yaw_rate_des: float,
+                     hip_offsets: np.ndarray, time_to_touchdown: np.ndarray, stance_time: float, height: float,
+                     gain: float, max_reach: float) -> np.ndarray:
+    """Touchdown points (4, 2) [m] of the feet.
+
+    The hip is carried to where it will be at touchdown by the desired motion
+    (``v_des`` (2,) [m/s, world], ``yaw_rate_des`` [rad/s]) over
+    ``time_to_touchdown`` (4,) [s]; the foot lands ahead of it by half a
+    stance of the measured velocity ``v`` (2,) (the neutral point), plus the
+    velocity feedback ``gain * (v - v_des)`` [s] and the centrifugal term
+    ``height / (2 g) * v x omega_des``.  The offset from the hip is clipped to
+    ``max_reach`` [m].  ``hip_offsets`` (4, 2) [m] body frame.
+    """
+    t = time_to_touchdown[:, None]
+    yaw_td = yaw + yaw_rate_des * time_to_touchdown
+    c, s = np.cos(yaw_td), np.sin(yaw_td)
+    hx, hy = hip_offsets[:, 0], hip_offsets[:, 1]
+    hips = base_xy[None, :] + v_des[None, :] * t + np.column_stack([c * hx - s * hy, s * hx + c * hy])
+    centrifugal = 0.5 * height / GRAVITY * np.array([v[1] * yaw_rate_des, -v[0] * yaw_rate_des])
+    offset = 0.5 * stance_time * v + gain * (v - v_des) + centrifugal
+    norm = float(np.hypot(offset[0], offset[1]))
+    if norm > max_reach:
+        offset = offset * (max_reach / norm)
+    return hips + offset[None, :]
+
+
+def _smoothstep(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """b(s) = 3 s^2 - 2 s^3 and db/ds."""
+    return s * s * (3.0 - 2.0 * s), 6.0 * s * (1.0 - s)
+
+
+def swing_reference(p0: np.ndarray, p1: np.ndarray, s: np.ndarray, swing_time: float,
+                    clearance: float) -> tuple[np.ndarray, np.ndarray]:
+    """Position and velocity (n, 3) of swinging feet at swing phase ``s`` (n,)
+    in [0, 1], from lift-off ``p0`` (n, 3) to touchdown ``p1`` (n, 3) [m].
+
+    x, y follow a smoothstep from p0 to p1.  z rises by a smoothstep to the
+    apex max(p0_z, p1_z) + ``clearance`` [m] at s = 0.5 and falls by one to
+    p1_z, so the foot clears a step on either side by ``clearance``.
+    """
+    s = np.clip(s, 0.0, 1.0)
+    b, db = _smoothstep(s)
+    pos = p0 + (p1 - p0) * b[:, None]
+    vel = (p1 - p0) * (db / swing_time)[:, None]
+    apex = np.maximum(p0[:, 2], p1[:, 2]) + clearance
+    rising = s < 0.5
+    u = np.where(rising, 2.0 * s, 2.0 * s - 1.0)
+    bu, dbu = _smoothstep(u)
+    z_from = np.where(rising, p0[:, 2], apex)
+    z_to = np.where(rising, apex, p1[:, 2])
+    pos[:, 2] = z_from + (z_to - z_from) * bu
+    vel[:, 2] = (z_to - z_from) * dbu * 2.0 / swing_time
+    return pos, vel

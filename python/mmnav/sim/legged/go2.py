@@ -1,0 +1,341 @@
+"""The Unitree Go2 in the closed loop, walked by a model-based trot.
+
+:class:`Go2` is a :class:`mmnav.sim.robots.SimRobot`: it takes the same
+50 Hz body-velocity command as the trunk-servo proxy (vx, vy [m/s] in the
+heading frame, yaw rate [rad/s]) and turns it into the 12 motor torques at
+every physics step (500 Hz):
+
+1. saturate the command to the robot's limits (logged) and ramp it;
+2. trot scheduling (:mod:`.gait`), with early touchdown on contact;
+3. the body's desired motion: heading-frame velocity, integrated yaw and
+   xy position, trunk height above the terrain, pitch along the terrain;
+4. stance legs: the wrench of a PD on that motion, distributed over the
+   stance feet by the friction-cone QP (:mod:`.stance_qp`), tau = -J^T f;
+5. swing legs: Raibert footholds and a swing curve with clearance
+   (:mod:`.footstep`), tracked by a Cartesian PD through J^T plus the
+   leg's gravity and Coriolis terms.
+
+The controller reads the true simulator state (no state estimator).  The
+terrain height under the feet comes from ``terrain``, the robot's own map
+(:class:`mmnav.TerrainSurface` of the planner's graph), or a flat ground
+at the height the robot started on.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ...trajectory import TerrainSurface
+from ..robots import GRAVITY, SimRobot
+from . import model as go2_model
+from .footstep import raibert_foothold, rot_z3, swing_reference
+from .gait import GaitConfig, TrotGait
+from .stance_qp import StanceQP, StanceQPConfig
+
+if TYPE_CHECKING:
+    from ...robot import RobotProfile
+    from ..scenes import MjData, MjModel
+
+HOME_POSE = np.array([0.0, 0.9, -1.8])  # [rad] hip, thigh, calf of every leg when standing up
+FOOT_RADIUS = 0.022  # [m] from go2.xml
+HIP_OFFSETS = np.array([[0.1934, 0.142], [0.1934, -0.142], [-0.1934, 0.142], [-0.1934, -0.142]])  # [m] body xy
+
+
+@dataclass
+class Go2Config:
+    """Locomotion controller settings (SI units, radians)."""
+
+    body_height: float = 0.30  # [m] trunk origin above the terrain
+    max_speed: float = 0.6  # [m/s] |vx| forward limit (the profile's max_speed may lower it)
+    max_backward_speed: float = 0.4  # [m/s]
+    max_lateral_speed: float = 0.4  # [m/s]
+    max_yaw_rate: float = 1.2  # [rad/s] (the profile's max_yaw_rate may lower it)
+    max_acceleration: float = 1.5  # [m/s^2] ramp of the commanded velocity
+    max_yaw_acceleration: float = 4.0  # [rad/s^2]
+    walk_threshold: float = 0.02  # [m/s] or [rad/s]: a command above this walks
+    kp_position: tuple[float, float, float] = (40.0, 40.0, 300.0)  # [1/s^2] trunk x, y, z
+    kd_velocity: tuple[float, float, float] = (12.0, 12.0, 30.0)  # [1/s]
+    kp_attitude: tuple[float, float, float] = (250.0, 250.0, 150.0)  # [1/s^2] roll, pitch, yaw
+    kd_attitude: tuple[float, float, float] = (25.0, 25.0, 20.0)  # [1/s]
+    position_error_limit: float = 0.08  # [m] the integrated xy set-point stays this close to the trunk
+    yaw_error_limit: float = 0.3  # [rad] the integrated yaw set-point stays this close to the yaw
+    raibert_gain: float = 0.08  # [s] foot placement velocity feedback
+    max_reach: float = 0.14  # [m] foothold offset from the hip, at most
+    step_clearance: float = 0.08  # [m] swing apex above the higher of lift-off and touchdown
+    swing_kp: float = 700.0  # [N/m]
+    swing_kd: float = 20.0  # [N s/m]
+    fall_tilt: float = 0.8  # [rad] roll or pitch beyond this is a fall
+    control_rate: float = 500.0  # [Hz] torque updates; the physics runs at 500 Hz, torques are held in between
+    gait: GaitConfig = field(default_factory=GaitConfig)
+    stance_qp: StanceQPConfig = field(default_factory=StanceQPConfig)
+
+    def validate(self) -> None:
+        for name in ("body_height", "max_speed", "max_backward_speed", "max_lateral_speed", "max_yaw_rate",
+                     "max_acceleration", "max_yaw_acceleration", "max_reach", "step_clearance", "swing_kp",
+                     "fall_tilt", "control_rate"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"go2.{name} must be > 0, got {getattr(self, name)}")
+        self.gait.validate()
+        self.stance_qp.validate()
+
+
+class Go2(SimRobot):
+    """Unitree Go2 (vendored MJCF, 15.2 kg, 12 torque motors) with a trot controller.
+
+    ``terrain``: a :class:`mmnav.TerrainSurface` of the robot's own map
+    (``ground(x, y, z_hint) -> (z, nx, ny, nz)``); None means flat ground at
+    the start height.
+    Counters after a run: ``saturated_commands`` (50 Hz commands clipped),
+    ``qp_failures``; ``fallen()`` says whether the trunk tilted past
+    ``fall_tilt`` or touched anything.
+    """
+
+    name = "go2"
+
+    def __init__(self, profile: RobotProfile, config: Go2Config | None = None, terrain: Any = None) -> None:
+        super().__init__()
+        self.profile = profile
+        self.cfg = config or Go2Config()
+        self.cfg.validate()
+        self.terrain = TerrainSurface.from_any(terrain) if terrain is not None else None
+        self.gait = TrotGait(self.cfg.gait)
+        self.qp = StanceQP(self.cfg.stance_qp)
+        c = self.cfg
+        self.limits_high = np.array([min(c.max_speed, profile.max_speed), min(c.max_lateral_speed, profile.max_speed),
+                                     min(c.max_yaw_rate, profile.max_yaw_rate)])
+        self.limits_low = -np.array([min(c.max_backward_speed, profile.max_speed), self.limits_high[1],
+                                     self.limits_high[2]])
+        self.saturated_commands = 0
+        self.command_saturated = False  # the last command was clipped
+        self.forces = np.zeros((4, 3))  # [N, world] last stance forces (zero for swing legs)
+
+    # ----------------------------------------------------------------- MJCF
+    def xml(self, position: np.ndarray, yaw: float) -> tuple[str, str]:
+        p = np.asarray(position, dtype=np.float64)
+        self._ground_z = float(p[2])
+        return go2_model.go2_fragments((float(p[0]), float(p[1]), float(p[2]) + self.cfg.body_height + 0.05), yaw)
+
+    def attach(self, model: MjModel, data: MjData) -> None:
+        import mujoco
+
+        super().attach(model, data)
+        self._mj = mujoco
+        model.opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC  # go2.xml's <option>, which the scene's replaces
+        model.opt.impratio = 100.0
+        jid = [[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, f"{leg}_{j}_joint") for j in go2_model.JOINTS]
+               for leg in go2_model.LEGS]
+        self.leg_qpos = np.array([[model.jnt_qposadr[j] for j in row] for row in jid])
+        self.leg_dofs = np.array([[model.jnt_dofadr[j] for j in row] for row in jid])
+        self.leg_act = np.array([[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, f"{leg}_{j}")
+                                  for j in go2_model.JOINTS] for leg in go2_model.LEGS])
+        self.torque_limit = model.actuator_ctrlrange[self.leg_act, 1]
+        self.foot_geoms = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, leg) for leg in go2_model.LEGS])
+        self.trunk_geoms = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, g)
+                                     for g in go2_model.TRUNK_GEOMS])
+        self._foot_of_geom = np.full(model.ngeom, -1, dtype=np.int64)
+        self._foot_of_geom[self.foot_geoms] = np.arange(4)
+        self._is_robot = np.zeros(model.ngeom, dtype=bool)
+        self._is_robot[self.geom_ids] = True
+        self._is_trunk = np.zeros(model.ngeom, dtype=bool)
+        self._is_trunk[self.trunk_geoms] = True
+        self._jacp = np.zeros((3, model.nv))
+        self._stand_up()
+        self.mass = float(model.body_subtreemass[self.body_id])
+        full = np.zeros((model.nv, model.nv))
+        mujoco.mj_fullM(model, data, full)
+        self.inertia_body = full[self.vadr + 3:self.vadr + 6, self.vadr + 3:self.vadr + 6].copy()
+        s = self.state()
+        self._yaw_des = float(s.rpy[2])
+        self._xy_des = s.position[:2].copy()
+        self._cmd_ramped = np.zeros(3)
+        self._tick = 0  # physics steps taken
+        self._liftoff = data.geom_xpos[self.foot_geoms].copy()
+        self._was_swing = np.zeros(4, dtype=bool)
+        self._touchdown = self._liftoff.copy()
+        self._normals = np.array([self.ground(float(p[0]), float(p[1]), float(p[2]))[1] for p in self._liftoff])
+
+    def _stand_up(self) -> None:
+        """Legs to the home pose, feet on the ground below the start."""
+        m, d = self.model, self.data
+        d.qpos[self.leg_qpos] = HOME_POSE[None, :]
+        d.qvel[:] = 0.0
+        self._mj.mj_forward(m, d)
+        lowest = float(d.geom_xpos[self.foot_geoms, 2].min()) - FOOT_RADIUS
+        d.qpos[self.qadr + 2] += self._ground_z - lowest
+        self._mj.mj_forward(m, d)
+
+    def reference_offset(self) -> float:
+        """[m] the harness's reference point lies this far below the trunk origin."""
+        return self.cfg.body_height
+
+    # ------------------------------------------------------------- command
+    def set_command(self, vx: float, vy: float, vz: float, yaw_rate: float) -> None:
+        """Heading-frame velocity command [m/s, rad/s]; vz is ignored.  Beyond
+        the limits it is clipped, and the clip is counted."""
+        raw = np.array([vx, vy, yaw_rate], dtype=np.float64)
+        if not np.all(np.isfinite(raw)):
+            raise ValueError(f"go2 command must be finite, got vx={vx}, vy={vy}, yaw_rate={yaw_rate}")
+        clipped = np.clip(raw, self.limits_low, self.limits_high)
+        self.command_saturated = bool(np.any(clipped != raw))
+        self.saturated_commands += int(self.command_saturated)
+        self.command = np.array([clipped[0], clipped[1], 0.0, clipped[2]])
+
+    # ------------------------------------------------------------- terrain
+    def ground(self, x: float, y: float, z_hint: float) -> tuple[float, np.ndarray]:
+        """Terrain height [m] and unit normal at (x, y) from the robot's map (or flat)."""
+        if self.terrain is None:
+            return self._ground_z, np.array([0.0, 0.0, 1.0])
+        z, nx, ny, nz = self.terrain.ground(x, y, z_hint)
+        return float(z), np.array([nx, ny, nz])
+
+    # -------------------------------------------------------------- checks
+    def foot_contacts(self) -> np.ndarray:
+        """(4,) bool: feet touching something that is not the robot."""
+        d = self.data
+        out = np.zeros(4, dtype=bool)
+        n = d.ncon
+        if n:
+            g1, g2 = d.contact.geom1[:n], d.contact.geom2[:n]
+            f1, f2 = self._foot_of_geom[g1], self._foot_of_geom[g2]
+            out[f1[(f1 >= 0) & ~self._is_robot[g2]]] = True
+            out[f2[(f2 >= 0) & ~self._is_robot[g1]]] = True
+        return out
+
+    def fallen(self) -> bool:
+        """Trunk roll or pitch beyond ``fall_tilt``, or a trunk geom touching anything."""
+        s = self.state()
+        if abs(s.rpy[0]) > self.cfg.fall_tilt or abs(s.rpy[1]) > self.cfg.fall_tilt:
+            return True
+        d = self.data
+        n = d.ncon
+        if n == 0:
+            return False
+        g1, g2 = d.contact.geom1[:n], d.contact.geom2[:n]
+        hit = (self._is_trunk[g1] & ~self._is_robot[g2]) | (self._is_trunk[g2] & ~self._is_robot[g1])
+        return bool(np.any(hit & (d.contact.dist[:n] <= 0)))
+
+    # -------------------------------------------------------- control cycle
+    def _ramp_command(self, dt: float) -> np.ndarray:
+        """The command, rate-limited by the acceleration limits: (vx, vy, yaw rate)."""
+        c = self.cfg
+        target = self.command[[0, 1, 3]]
+        step = np.array([c.max_acceleration, c.max_acceleration, c.max_yaw_acceleration]) * dt
+        self._cmd_ramped = self._cmd_ramped + np.clip(target - self._cmd_ramped, -step, step)
+        return self._cmd_ramped
+
+    def _desired_motion(self, cmd: np.ndarray, yaw: float, pos: np.ndarray,
+                        dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Desired trunk position (3,), velocity (3,), rotation (3, 3) and
+        angular velocity (3,), world frame, for the ramped command ``cmd``."""
+        c = self.cfg
+        self._yaw_des += cmd[2] * dt
+        self._yaw_des = yaw + float(np.clip(math.remainder(self._yaw_des - yaw, 2 * math.pi),
+                                            -c.yaw_error_limit, c.yaw_error_limit))
+        heading = rot_z3(self._yaw_des)
+        v_des = heading @ np.array([cmd[0], cmd[1], 0.0])
+        self._xy_des = self._xy_des + v_des[:2] * dt
+        err = self._xy_des - pos[:2]
+        norm = float(np.hypot(err[0], err[1]))
+        if norm > c.position_error_limit:
+            self._xy_des = pos[:2] + err * (c.position_error_limit / norm)
+        z_ground, normal = self.ground(float(pos[0]), float(pos[1]), float(pos[2]) - c.body_height)
+        forward = heading[:, 0]
+        pitch = math.atan2(float(normal @ forward), float(normal[2]))  # nose up on an uphill slope
+        cp, sp = math.cos(pitch), math.sin(pitch)
+        r_des = heading @ np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
+        p_des = np.array([self._xy_des[0], self._xy_des[1], z_ground + c.body_height])
+        return p_des, v_des, r_des, np.array([0.0, 0.0, cmd[2]])
+
+    def _body_wrench(self, pos: np.ndarray, vel: np.ndarray, rot: np.ndarray, omega: np.ndarray,
+                     p_des: np.ndarray, v_des: np.ndarray, r_des: np.ndarray, w_des: np.ndarray) -> np.ndarray:
+        """Desired wrench (6,) on the trunk [N, N m, world]: PD on position and
+        on attitude (the SO(3) error of R_des^T R), plus gravity."""
+        c = self.cfg
+        acc = np.asarray(c.kp_position) * (p_des - pos) + np.asarray(c.kd_velocity) * (v_des - vel)
+        force = self.mass * (acc + np.array([0.0, 0.0, GRAVITY]))
+        e = 0.5 * (r_des.T @ rot - rot.T @ r_des)
+        e_rot = np.array([e[2, 1], e[0, 2], e[1, 0]])  # body frame
+        w_body = rot.T @ omega
+        alpha_body = -np.asarray(c.kp_attitude) * e_rot + np.asarray(c.kd_attitude) * (rot.T @ w_des - w_body)
+        torque = rot @ (self.inertia_body @ alpha_body)
+        return np.concatenate([force, torque])
+
+    def _jacobians(self) -> np.ndarray:
+        """(4, 3, 3) foot-position Jacobians w.r.t. each leg's own joints [m/rad], world frame,
+        and (4, 3) foot velocities [m/s]."""
+        mj, m, d = self._mj, self.model, self.data
+        jac = np.zeros((4, 3, 3))
+        vel = np.zeros((4, 3))
+        for k in range(4):
+            mj.mj_jacGeom(m, d, self._jacp, None, int(self.foot_geoms[k]))
+            jac[k] = self._jacp[:, self.leg_dofs[k]]
+            vel[k] = self._jacp @ d.qvel
+        return jac, vel
+
+    def _footholds(self, s: Any, cmd: np.ndarray, v_des: np.ndarray) -> np.ndarray:
+        """Touchdown points (4, 3) [m]: Raibert xy, terrain z from the map."""
+        g = self.gait
+        sp = g.swing_phase
+        remaining = np.where(np.isnan(sp), 0.0, 1.0 - sp) * g.swing_time
+        xy = raibert_foothold(s.position[:2], float(s.rpy[2]), s.velocity_world[:2], v_des[:2], float(cmd[2]),
+                              HIP_OFFSETS, remaining, g.stance_time, self.cfg.body_height, self.cfg.raibert_gain,
+                              self.cfg.max_reach)
+        z = np.array([self.ground(float(x), float(y), float(self._liftoff[k, 2]))[0] for k, (x, y) in enumerate(xy)])
+        return np.column_stack([xy, z + FOOT_RADIUS - 0.005])
+
+    def _control(self, dt: float) -> None:
+        """One 500 Hz control cycle: gait, desired motion, stance QP, swing PD -> ctrl."""
+        d = self.data
+        s = self.state()
+        rot = s.rotation
+        omega = rot @ s.omega_body
+        cmd = self._ramp_command(dt)
+        want_walk = bool(np.any(np.abs(self.command[[0, 1, 3]]) > self.cfg.walk_threshold)
+                         or np.any(np.abs(cmd) > self.cfg.walk_threshold))
+        feet = d.geom_xpos[self.foot_geoms]
+        self.gait.update(dt, want_walk, self.foot_contacts())
+        swing = ~self.gait.stance
+        self._liftoff[swing & ~self._was_swing] = feet[swing & ~self._was_swing]
+        for k in np.nonzero(self._was_swing & ~swing)[0]:  # touchdown: the ground normal under that foot
+            self._normals[k] = self.ground(float(feet[k, 0]), float(feet[k, 1]), float(feet[k, 2]))[1]
+        self._was_swing = swing
+        p_des, v_des, r_des, w_des = self._desired_motion(cmd, float(s.rpy[2]), s.position, dt)
+        wrench = self._body_wrench(s.position, s.velocity_world, rot, omega, p_des, v_des, r_des, w_des)
+        jac, foot_vel = self._jacobians()
+        tau = np.zeros((4, 3))
+        stance = np.nonzero(self.gait.stance)[0]
+        com = d.subtree_com[self.body_id]
+        f = self.qp.solve(feet[stance] - com, self._normals[stance], wrench, self.forces[stance])
+        self.forces[:] = 0.0
+        self.forces[stance] = f
+        for i, k in enumerate(stance):
+            tau[k] = -jac[k].T @ f[i]
+        legs = np.nonzero(swing)[0]
+        if len(legs):
+            self._touchdown = self._footholds(s, cmd, v_des)
+            ref_p, ref_v = swing_reference(self._liftoff[legs], self._touchdown[legs], self.gait.swing_phase[legs],
+                                           self.gait.swing_time, self.cfg.step_clearance)
+            force = self.cfg.swing_kp * (ref_p - feet[legs]) + self.cfg.swing_kd * (ref_v - foot_vel[legs])
+            for i, k in enumerate(legs):
+                tau[k] = jac[k].T @ force[i] + d.qfrc_bias[self.leg_dofs[k]]
+        d.ctrl[self.leg_act] = np.clip(tau, -self.torque_limit, self.torque_limit)
+
+    def advance(self, duration: float) -> float:
+        """Control and physics at every physics step for ``duration`` [s];
+        returns the energy proxy [J]."""
+        m, d = self.model, self.data
+        h = m.opt.timestep
+        n = max(1, round(duration / h))
+        every = max(1, round(1.0 / (self.cfg.control_rate * h)))
+        energy = 0.0
+        for _ in range(n):
+            if self._tick % every == 0:
+                self._control(every * h)
+            self._tick += 1
+            self._mj.mj_step(m, d)
+            energy += self.power() * h
+        return energy
