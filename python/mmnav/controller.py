@@ -128,7 +128,7 @@ class ControllerConfig(ConfigMixin):
     lookahead_min: Optional[float] = 0.4
     lookahead_clearance: float = 0.25  # [m] width of that ramp in clearance
     footprint_guard: bool = True  # follow the plan where Eq. 18 would bring the footprint near an obstacle
-    guard_margin: float = 0.05  # [m] m_g, footprint margin of the guard (and of its clearance rule)
+    guard_margin: float = 0.03  # [m] m_g, footprint margin of the guard (and of its clearance rule)
     guard_hysteresis: float = 0.05  # [m] h_g, the clearance rule leaves the guard above r + m_g + h_g
     guard_deceleration: float = 1.0  # [m/s^2] a_g, braking of the guarded law for turns in place and the goal
     guard_heading_tolerance: float = 0.4  # [rad] δ_g, the guarded law stops translating beyond this heading error
