@@ -70,11 +70,35 @@ RobotProfile RobotProfile::builtin(const std::string& name) {
     r.aerial = true;
     return r;
   }
+  if (name == "go2") {
+    // Unitree Go2, from the vendored MJCF (python/mmnav/sim/models/go2) and
+    // its trot controller (mmnav.sim.legged; docs/legged.md).  Box: the
+    // standing robot's collision geoms span x from -0.371 m (rear knees) to
+    // +0.340 m (head), the feet reach +-(0.193 hip + 0.14 stride + 0.022
+    // foot) = +-0.36 m; hips and feet span y = +-0.164 m, plus sideways
+    // steps; trunk top 0.36 m above the ground at the 0.30 m walking height.  Step/slope: the controller's swing clears
+    // 8 cm above the higher foothold; 10 cm and 15 deg are what its tests
+    // and benchmark check.  Speeds: the range the flat-ground benchmark
+    // tracks within 10% (0.5 m/s, 1 rad/s).
+    r.name = "go2";
+    r.length = 0.76;
+    r.width = 0.36;
+    r.height = 0.40;
+    r.max_step = 0.10;
+    r.max_slope = 15.0 * M_PI / 180.0;
+    r.max_speed = 0.5;
+    r.max_yaw_rate = 1.0;
+    r.min_turning_radius = 0.0;  // turns in place by stepping
+    r.unicycle = true;
+    r.omnidirectional = true;
+    r.aerial = false;
+    return r;
+  }
   std::string known;
   for (const auto& n : builtin_names()) known += (known.empty() ? "" : ", ") + ("'" + n + "'");
   validation::fail("unknown built-in robot profile '" + name + "'; choose one of " + known);
 }
 
-std::vector<std::string> RobotProfile::builtin_names() { return {"artaban", "x3"}; }
+std::vector<std::string> RobotProfile::builtin_names() { return {"artaban", "x3", "go2"}; }
 
 }  // namespace mmnav

@@ -19,6 +19,16 @@ TEST(RobotProfile, BuiltinsAreValidAndMatchTheirDescription) {
   EXPECT_TRUE(a.unicycle && a.omnidirectional && !a.aerial);
   const RobotProfile x3 = RobotProfile::builtin("x3");
   EXPECT_TRUE(x3.aerial && x3.omnidirectional && !x3.unicycle);
+  const RobotProfile go2 = RobotProfile::builtin("go2");
+  EXPECT_TRUE(go2.unicycle && go2.omnidirectional && !go2.aerial);
+  EXPECT_DOUBLE_EQ(go2.min_turning_radius, 0.0);
+  // a small quadruped: its box fits inside the artaban's, so a door sized to
+  // the artaban is easier for the go2
+  EXPECT_LT(go2.length, a.length);
+  EXPECT_LT(go2.width, a.width);
+  EXPECT_LT(go2.circumscribed_radius(), a.circumscribed_radius());
+  EXPECT_LE(go2.max_step, a.max_step);
+  EXPECT_LE(go2.max_slope, a.max_slope);
 }
 
 TEST(RobotProfile, RadiiFollowPaperDefinition) {
