@@ -69,7 +69,7 @@ class Go2Config:
     swing_kp: float = 700.0  # [N/m]
     swing_kd: float = 20.0  # [N s/m]
     fall_tilt: float = 0.8  # [rad] roll or pitch beyond this is a fall
-    control_rate: float = 500.0  # [Hz] torque updates; the physics runs at 500 Hz, torques are held in between
+    control_rate: float = 250.0  # [Hz] torque updates; the physics runs at 500 Hz, torques are held in between
     gait: GaitConfig = field(default_factory=GaitConfig)
     stance_qp: StanceQPConfig = field(default_factory=StanceQPConfig)
 
@@ -276,47 +276,61 @@ class Go2(SimRobot):
             vel[k] = self._jacp @ d.qvel
         return jac, vel
 
-    def _footholds(self, s: Any, cmd: np.ndarray, v_des: np.ndarray) -> np.ndarray:
-        """Touchdown points (4, 3) [m]: Raibert xy, terrain z from the map."""
+    def _footholds(self, legs: np.ndarray, pos: np.ndarray, yaw: float, vel: np.ndarray, cmd: np.ndarray,
+                   v_des: np.ndarray) -> np.ndarray:
+        """Touchdown points (len(legs), 3) [m] of the swinging ``legs``: Raibert xy, z from the map."""
         g = self.gait
-        sp = g.swing_phase
-        remaining = np.where(np.isnan(sp), 0.0, 1.0 - sp) * g.swing_time
-        xy = raibert_foothold(s.position[:2], float(s.rpy[2]), s.velocity_world[:2], v_des[:2], float(cmd[2]),
-                              HIP_OFFSETS, remaining, g.stance_time, self.cfg.body_height, self.cfg.raibert_gain,
-                              self.cfg.max_reach)
-        z = np.array([self.ground(float(x), float(y), float(self._liftoff[k, 2]))[0] for k, (x, y) in enumerate(xy)])
+        remaining = (1.0 - g.swing_phase[legs]) * g.swing_time
+        xy = raibert_foothold(pos[:2], yaw, vel[:2], v_des[:2], float(cmd[2]), HIP_OFFSETS[legs], remaining,
+                              g.stance_time, self.cfg.body_height, self.cfg.raibert_gain, self.cfg.max_reach)
+        if self.terrain is None:
+            z = np.full(len(legs), self._ground_z)
+        else:
+            z = np.array([self.ground(float(x), float(y), float(self._liftoff[k, 2]))[0]
+                          for (x, y), k in zip(xy, legs)])
         return np.column_stack([xy, z + FOOT_RADIUS - 0.005])
 
-    def _control(self, dt: float) -> None:
-        """One 500 Hz control cycle: gait, desired motion, stance QP, swing PD -> ctrl."""
-        d = self.data
-        s = self.state()
-        rot = s.rotation
-        omega = rot @ s.omega_body
-        cmd = self._ramp_command(dt)
-        want_walk = bool(np.any(np.abs(self.command[[0, 1, 3]]) > self.cfg.walk_threshold)
-                         or np.any(np.abs(cmd) > self.cfg.walk_threshold))
-        feet = d.geom_xpos[self.foot_geoms]
+    def _update_gait(self, dt: float, cmd: np.ndarray, feet: np.ndarray) -> np.ndarray:
+        """Advance the trot; note lift-off points and touchdown normals. Returns the swinging legs."""
+        c = self.cfg
+        want_walk = bool(np.abs(self.command[[0, 1, 3]]).max() > c.walk_threshold
+                         or np.abs(cmd).max() > c.walk_threshold)
         self.gait.update(dt, want_walk, self.foot_contacts())
         swing = ~self.gait.stance
-        self._liftoff[swing & ~self._was_swing] = feet[swing & ~self._was_swing]
+        lifted = swing & ~self._was_swing
+        self._liftoff[lifted] = feet[lifted]
         for k in np.nonzero(self._was_swing & ~swing)[0]:  # touchdown: the ground normal under that foot
             self._normals[k] = self.ground(float(feet[k, 0]), float(feet[k, 1]), float(feet[k, 2]))[1]
         self._was_swing = swing
-        p_des, v_des, r_des, w_des = self._desired_motion(cmd, float(s.rpy[2]), s.position, dt)
-        wrench = self._body_wrench(s.position, s.velocity_world, rot, omega, p_des, v_des, r_des, w_des)
+        return np.nonzero(swing)[0]
+
+    def _control(self, dt: float) -> None:
+        """One control cycle: gait, desired motion, stance QP (tau = -J^T f), swing PD (tau = J^T F + bias)."""
+        d = self.data
+        pos = d.qpos[self.qadr:self.qadr + 3]
+        quat = d.qpos[self.qadr + 3:self.qadr + 7]
+        rot = np.empty(9)
+        self._mj.mju_quat2Mat(rot, quat / math.sqrt(float(quat @ quat)))
+        rot = rot.reshape(3, 3)
+        yaw = math.atan2(rot[1, 0], rot[0, 0])
+        vel = d.qvel[self.vadr:self.vadr + 3]
+        omega = rot @ d.qvel[self.vadr + 3:self.vadr + 6]
+        cmd = self._ramp_command(dt)
+        feet = d.geom_xpos[self.foot_geoms]
+        legs = self._update_gait(dt, cmd, feet)
+        p_des, v_des, r_des, w_des = self._desired_motion(cmd, yaw, pos, dt)
+        wrench = self._body_wrench(pos, vel, rot, omega, p_des, v_des, r_des, w_des)
         jac, foot_vel = self._jacobians()
         tau = np.zeros((4, 3))
         stance = np.nonzero(self.gait.stance)[0]
-        com = d.subtree_com[self.body_id]
-        f = self.qp.solve(feet[stance] - com, self._normals[stance], wrench, self.forces[stance])
+        f = self.qp.solve(feet[stance] - d.subtree_com[self.body_id], self._normals[stance], wrench,
+                          self.forces[stance])
         self.forces[:] = 0.0
         self.forces[stance] = f
         for i, k in enumerate(stance):
             tau[k] = -jac[k].T @ f[i]
-        legs = np.nonzero(swing)[0]
         if len(legs):
-            self._touchdown = self._footholds(s, cmd, v_des)
+            self._touchdown[legs] = self._footholds(legs, pos, yaw, vel, cmd, v_des)
             ref_p, ref_v = swing_reference(self._liftoff[legs], self._touchdown[legs], self.gait.swing_phase[legs],
                                            self.gait.swing_time, self.cfg.step_clearance)
             force = self.cfg.swing_kp * (ref_p - feet[legs]) + self.cfg.swing_kd * (ref_v - foot_vel[legs])
@@ -325,8 +339,8 @@ class Go2(SimRobot):
         d.ctrl[self.leg_act] = np.clip(tau, -self.torque_limit, self.torque_limit)
 
     def advance(self, duration: float) -> float:
-        """Control and physics at every physics step for ``duration`` [s];
-        returns the energy proxy [J]."""
+        """Physics (500 Hz) for ``duration`` [s], the controller every
+        1 / ``control_rate`` (torques held in between); returns the energy proxy [J]."""
         m, d = self.model, self.data
         h = m.opt.timestep
         n = max(1, round(duration / h))
