@@ -8,6 +8,7 @@ namespace py = pybind11;
 void bind_robot_profile(py::module_& m);
 void bind_cloud_io(py::module_& m);
 void bind_traversability_map(py::module_& m);
+void bind_online_map(py::module_& m);
 void bind_graph(py::module_& m);
 void bind_planner(py::module_& m);
 void bind_path_cost(py::module_& m);
@@ -19,6 +20,7 @@ PYBIND11_MODULE(_core, m) {
   bind_robot_profile(m);
   bind_cloud_io(m);
   bind_traversability_map(m);
+  bind_online_map(m);  // after bind_traversability_map: takes its config, returns its map
   bind_graph(m);
   bind_planner(m);
   bind_path_cost(m);
