@@ -40,7 +40,8 @@ def raibert_foothold(base_xy: np.ndarray, yaw: float, v: np.ndarray, v_des: np.n
     norm = float(np.hypot(offset[0], offset[1]))
     if norm > max_reach:
         offset = offset * (max_reach / norm)
-    return hips + offset[None, :]
+    out: np.ndarray = hips + offset[None, :]
+    return out
 
 
 def _smoothstep(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -264,7 +264,7 @@ class Go2(SimRobot):
         torque = rot @ (self.inertia_body @ alpha_body)
         return np.concatenate([force, torque])
 
-    def _jacobians(self) -> np.ndarray:
+    def _jacobians(self) -> tuple[np.ndarray, np.ndarray]:
         """(4, 3, 3) foot-position Jacobians w.r.t. each leg's own joints [m/rad], world frame,
         and (4, 3) foot velocities [m/s]."""
         mj, m, d = self._mj, self.model, self.data
@@ -309,9 +309,9 @@ class Go2(SimRobot):
         d = self.data
         pos = d.qpos[self.qadr:self.qadr + 3]
         quat = d.qpos[self.qadr + 3:self.qadr + 7]
-        rot = np.empty(9)
-        self._mj.mju_quat2Mat(rot, quat / math.sqrt(float(quat @ quat)))
-        rot = rot.reshape(3, 3)
+        flat = np.empty(9)
+        self._mj.mju_quat2Mat(flat, quat / math.sqrt(float(quat @ quat)))
+        rot = flat.reshape(3, 3)
         yaw = math.atan2(rot[1, 0], rot[0, 0])
         vel = d.qvel[self.vadr:self.vadr + 3]
         omega = rot @ d.qvel[self.vadr + 3:self.vadr + 6]

@@ -15,19 +15,20 @@ chosen by measurement over quadprog and OSQP, docs/legged.md).
 
 from __future__ import annotations
 
+import importlib
 import math
 from dataclasses import dataclass
+from types import ModuleType
 
 import numpy as np
 
 
-def _require_daqp() -> object:
+def _require_daqp() -> ModuleType:
     try:
-        import daqp
-    except ImportError as exc:  # pragma: no cover - exercised by monkeypatching in the tests
+        return importlib.import_module("daqp")
+    except ImportError as exc:
         raise ImportError("the Go2 stance controller needs the QP solver package 'daqp'; "
                           "install it with: pip install mmnav[sim]") from exc
-    return daqp
 
 
 @dataclass
@@ -136,5 +137,7 @@ class StanceQP:
         if flag < 1:
             self.failures += 1
             share = max(wrench[2], n * c.f_min) / n  # fallback: the weight shared along the normals
-            return normals * np.clip(share, c.f_min, c.f_max)
-        return np.asarray(x).reshape(n, 3)
+            fallback: np.ndarray = normals * float(np.clip(share, c.f_min, c.f_max))
+            return fallback
+        forces: np.ndarray = np.asarray(x, dtype=np.float64).reshape(n, 3)
+        return forces
