@@ -20,6 +20,7 @@ ray = pytest.importorskip("ray", reason="the Ray executor needs the optional ray
 
 from mmnav import cli  # noqa: E402
 from mmnav.sim import bench, harness, lidar  # noqa: E402
+from mmnav.sim.cli_commands import QUICK_LIDAR  # noqa: E402
 from mmnav.sim.executors import RayExecutor, SerialExecutor, TaskFailure  # noqa: E402
 
 # the crash-injecting runner below is shipped to the workers by value (this module is not on their path)
@@ -163,6 +164,50 @@ def test_an_address_that_does_not_answer_exits_2_with_one_line(capsys: pytest.Ca
     assert not any(tmp_path.iterdir())
 
 
+def test_a_port_that_is_not_a_ray_head_fails_after_the_bounded_wait(tmp_path: Path) -> None:
+    with socket.socket() as listener:  # accepts TCP connections, never answers as Ray
+        listener.bind(("127.0.0.1", 0))
+        listener.listen()
+        address = f"127.0.0.1:{listener.getsockname()[1]}"
+        t0 = time.perf_counter()
+        with pytest.raises(ConnectionError, match=f"{address}: something listens there but did not answer"):
+            RayExecutor(address=address, connect_timeout=2.0)
+        assert time.perf_counter() - t0 < 6.0
+
+
+@pytest.mark.slow
+def test_joins_an_existing_cluster(tmp_path: Path) -> None:
+    port = _closed_port()
+    ray_cli = Path(sys.executable).with_name("ray")  # the console script installed with the package
+    if not ray_cli.exists():
+        pytest.skip(f"no ray command next to {sys.executable}")
+    head = subprocess.Popen([str(ray_cli), "start", "--head", "--port", str(port),
+                             "--num-cpus", "2", "--include-dashboard=false", "--disable-usage-stats", "--block"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        argv = ["bench", "--executor", "ray", "--address", f"127.0.0.1:{port}", "--seeds", "1", "--scenes",
+                "corridor", "--no-drone", "--quick", "--no-progress", "--out", str(tmp_path)]
+        deadline = time.monotonic() + 60.0
+        while True:  # the head takes a few seconds to start
+            done = subprocess.run([sys.executable, "-m", "mmnav", *argv], capture_output=True, text=True,
+                                  timeout=300)
+            if done.returncode != 2 or time.monotonic() > deadline:
+                break
+            time.sleep(2.0)
+    finally:
+        head.terminate()  # `ray start --block` stops the head's processes on SIGTERM
+        try:
+            head.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            os.killpg(head.pid, signal.SIGKILL)
+            head.wait()
+    assert done.returncode == 0, done.stderr
+    joined, _ = bench.read_rows([str(tmp_path / "sim_experiments.csv")])
+    serial = bench.run_experiments([0], scenes=["corridor"], drone=False,
+                                   config=harness.SimConfig(lidar=lidar.LidarConfig(**QUICK_LIDAR)))
+    assert [_comparable(r) for r in joined] == [_comparable({**r, "seed_set": bench.UNSPLIT}) for r in serial]
+
+
 @pytest.mark.parametrize(("argv", "message"), [
     (["--executor", "ray", "--address", "localhost"], "HOST:PORT"),
     (["--executor", "ray", "--address", "host:99999"], "'host:99999'"),
@@ -216,7 +261,10 @@ def _alive(pids: Any) -> list[int]:
 @pytest.mark.slow
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads the process tree from /proc")
 def test_ctrl_c_stops_a_ray_bench_within_1_s_and_leaves_no_workers(tmp_path: Path) -> None:
-    cmd = [sys.executable, "-m", "mmnav", "bench", "--executor", "ray", "--num-cpus", "2", "--seeds", "4",
+    # SIGINT raises KeyboardInterrupt in the child even where this test runs with SIGINT ignored (a background job)
+    main = ("import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); from mmnav import cli; "
+            "sys.exit(cli.main(sys.argv[1:]))")
+    cmd = [sys.executable, "-c", main, "bench", "--executor", "ray", "--num-cpus", "2", "--seeds", "4",
            "--scenes", "corridor", "--no-drone", "--quick", "--no-progress", "--out", str(tmp_path)]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:

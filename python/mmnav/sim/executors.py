@@ -18,6 +18,9 @@ from __future__ import annotations
 import math
 import os
 import socket
+import subprocess
+import sys
+import time
 from dataclasses import dataclass
 from typing import Any, Callable, Sequence, TypeVar
 
@@ -29,7 +32,11 @@ EXECUTORS = ("serial", "ray")
 #: The install line named when Ray is missing.
 RAY_EXTRA = "pip install mmnav[cluster]"
 #: [s] default bound on the wait for a Ray cluster at ``address`` to answer.
-CONNECT_TIMEOUT = 5.0
+CONNECT_TIMEOUT = 20.0
+
+#: Ray's setting of its workers' niceness relative to the raylet (Ray's default 15); a local instance
+#: started here runs its workers at this process's own priority (0), like the serial executor.
+WORKER_NICENESS = "RAY_worker_niceness"
 
 Progress = Callable[[float, str], None]
 
@@ -112,15 +119,29 @@ def parse_address(address: str) -> tuple[str, int]:
 
 
 def check_reachable(address: str, timeout: float = CONNECT_TIMEOUT) -> None:
-    """Raise ConnectionError naming ``address`` when nothing accepts a TCP connection
-    there within ``timeout`` [s] (before Ray's own, much longer, retries)."""
+    """Raise ConnectionError naming ``address`` unless a Ray cluster answers there within ``timeout`` [s]:
+    first a TCP connection, then ``ray.init(address)`` in a child process (Ray's own connection retries
+    take minutes when the port is open but is not a Ray head)."""
     host, port = parse_address(address)
+    t0 = time.perf_counter()
     try:
         with socket.create_connection((host, port), timeout=timeout):
             pass
     except OSError as exc:
         raise ConnectionError(f"no Ray cluster answers at {address} (waited up to {timeout:g} s: "
                               f"{exc.strerror or exc})") from exc
+    probe = ("import sys, ray; ray.init(address=sys.argv[1], log_to_driver=False, configure_logging=False); "
+             "ray.shutdown()")
+    left = max(timeout - (time.perf_counter() - t0), 0.1)
+    try:
+        done = subprocess.run([sys.executable, "-c", probe, f"{host}:{port}"], capture_output=True, text=True,
+                              timeout=left, check=False)
+    except subprocess.TimeoutExpired as exc:
+        raise ConnectionError(f"no Ray cluster answers at {address}: something listens there but did not "
+                              f"answer as a Ray head within {timeout:g} s") from exc
+    if done.returncode != 0:
+        lines = [ln for ln in done.stderr.strip().splitlines() if ln.strip()]
+        raise ConnectionError(f"no Ray cluster answers at {address}: {lines[-1] if lines else 'ray.init failed'}")
 
 
 def _call(fn: Callable[[T], R], task: T) -> R:
@@ -136,7 +157,7 @@ class RayExecutor:
     to one, which is then used and left running; ``"HOST:PORT"`` joins the
     cluster whose head listens there (``ray start --head --port PORT``), after
     checking within ``connect_timeout`` [s] that it answers (ConnectionError
-    otherwise).  Every node of a cluster needs mmnav installed.  ``retries``:
+    otherwise; :func:`check_reachable`).  Every node of a cluster needs mmnav installed.  ``retries``:
     attempts after the first for a task that raises or whose worker dies
     (Ray's ``max_retries`` and ``retry_exceptions``).  :meth:`close` (or the
     ``with`` block's end) shuts down a local instance that this executor
@@ -170,7 +191,15 @@ class RayExecutor:
         if runtime_env is not None:
             kwargs["runtime_env"] = runtime_env
         if address is None:
-            self.ray.init(num_cpus=num_cpus or os.cpu_count() or 1, **kwargs)
+            previous = os.environ.get(WORKER_NICENESS)
+            os.environ[WORKER_NICENESS] = "0"  # the raylet reads it once, at its start
+            try:
+                self.ray.init(address="local", num_cpus=num_cpus or os.cpu_count() or 1, **kwargs)
+            finally:
+                if previous is None:
+                    del os.environ[WORKER_NICENESS]
+                else:
+                    os.environ[WORKER_NICENESS] = previous
         else:
             host, port = parse_address(address)
             self.ray.init(address=f"{host}:{port}", **{k: v for k, v in kwargs.items() if k != "include_dashboard"})
@@ -207,7 +236,7 @@ class RayExecutor:
         except exceptions.RayTaskError as err:  # the function raised on every attempt
             cause = getattr(err, "cause", None) or err
             return TaskFailure(label, self.retries + 1, f"{type(cause).__name__}: {cause}")
-        except (exceptions.WorkerCrashedError, exceptions.NodeDiedError, exceptions.ObjectLostError) as err:
+        except exceptions.RayError as err:  # the worker or its node died, or ran out of memory
             return TaskFailure(label, self.retries + 1, f"worker died ({type(err).__name__})")
 
     def cancel(self, refs: Sequence[Any]) -> None:
