@@ -275,3 +275,34 @@ def test_go2_passes_the_doorway_end_to_end() -> None:
     assert r.success, r.status
     assert r.contact_time == 0.0 and r.status != "fell"
     assert r.robot == "go2" and r.saturated_commands == 0
+
+
+@pytest.mark.slow
+def test_climbs_a_15_degree_ramp_with_heights_from_its_own_map() -> None:
+    """The ramp's heights come from the map built from a simulated LiDAR scan (the planner's graph),
+    not from the scene; on a flat-ground assumption the same walk fails on the ramp."""
+    h, x0 = 0.4, 0.6
+    run = h / math.tan(math.radians(15.0))
+    boxes = [scenes._ramp("ramp", x0, x0 + run, 0.0, 1.6, 0.0, h),
+             scenes.Box("top", (x0 + run + 1.0, 0.0, 0.5 * h), (1.0, 0.8, 0.5 * h), scenes.GROUND)]
+    sc = scenes.Scene(name="ramp", seed=0, boxes=boxes, start=np.zeros(3), goal=np.array([x0 + run + 0.8, 0.0, h]),
+                      start_heading=0.0, goal_heading=None,
+                      sensor_poses=np.array([[-0.5, 0.0, 1.8], [x0 + run, 0.0, 1.8 + h]]), floor_half_extent=(6.0, 6.0))
+    graph = harness.prepare(sc, "go2", seed=0, config=QUICK).graph
+    stop_x = x0 + run - 0.5  # trunk centre; the front feet are then just below the crest
+
+    def walk(terrain: object) -> tuple[bool, np.ndarray]:
+        robot = Go2(mmnav.RobotProfile.builtin("go2"), terrain=terrain)
+        build_world(sc, robot)
+        for _ in range(round(8.0 / 0.02)):
+            robot.set_command(0.4, 0.0, 0.0, 0.0)
+            robot.advance(0.02)
+            if robot.fallen() or robot.state().position[0] > stop_x:
+                break
+        return robot.fallen(), robot.state().position
+
+    fell, p = walk(graph)
+    assert not fell and p[0] > stop_x
+    assert p[2] > (stop_x - x0) * math.tan(math.radians(15.0)) + 0.2  # the trunk rose with the slope
+    fell_flat, p_flat = walk(None)
+    assert fell_flat or p_flat[0] < stop_x

@@ -61,6 +61,7 @@ class Go2Config:
     kd_velocity: tuple[float, float, float] = (12.0, 12.0, 30.0)  # [1/s]
     kp_attitude: tuple[float, float, float] = (250.0, 250.0, 150.0)  # [1/s^2] roll, pitch, yaw
     kd_attitude: tuple[float, float, float] = (25.0, 25.0, 20.0)  # [1/s]
+    terrain_probe: float = 0.25  # [m] the body height and pitch follow the map this far ahead of and behind the trunk
     position_error_limit: float = 0.08  # [m] the integrated xy set-point stays this close to the trunk
     yaw_error_limit: float = 0.3  # [rad] the integrated yaw set-point stays this close to the yaw
     raibert_gain: float = 0.08  # [s] foot placement velocity feedback
@@ -76,7 +77,7 @@ class Go2Config:
     def validate(self) -> None:
         for name in ("body_height", "max_speed", "max_backward_speed", "max_lateral_speed", "max_yaw_rate",
                      "max_acceleration", "max_yaw_acceleration", "max_reach", "step_clearance", "swing_kp",
-                     "fall_tilt", "control_rate"):
+                     "fall_tilt", "control_rate", "terrain_probe"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"go2.{name} must be > 0, got {getattr(self, name)}")
         self.gait.validate()
@@ -242,13 +243,22 @@ class Go2(SimRobot):
         norm = float(np.hypot(err[0], err[1]))
         if norm > c.position_error_limit:
             self._xy_des = pos[:2] + err * (c.position_error_limit / norm)
-        z_ground, normal = self.ground(float(pos[0]), float(pos[1]), float(pos[2]) - c.body_height)
-        forward = heading[:, 0]
-        pitch = math.atan2(float(normal @ forward), float(normal[2]))  # nose up on an uphill slope
+        z_ground, pitch = self._terrain_under_body(pos, heading[:, 0])
         cp, sp = math.cos(pitch), math.sin(pitch)
         r_des = heading @ np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
         p_des = np.array([self._xy_des[0], self._xy_des[1], z_ground + c.body_height])
         return p_des, v_des, r_des, np.array([0.0, 0.0, cmd[2]])
+
+    def _terrain_under_body(self, pos: np.ndarray, forward: np.ndarray) -> tuple[float, float]:
+        """(ground height [m], desired pitch [rad]) from the map at ``terrain_probe`` ahead of and behind
+        the trunk along the heading: their mean, and the pitch of the line through them (nose up uphill)."""
+        if self.terrain is None:
+            return self._ground_z, 0.0
+        a = self.cfg.terrain_probe
+        hint = float(pos[2]) - self.cfg.body_height
+        z_front = self.ground(float(pos[0] + a * forward[0]), float(pos[1] + a * forward[1]), hint)[0]
+        z_rear = self.ground(float(pos[0] - a * forward[0]), float(pos[1] - a * forward[1]), hint)[0]
+        return 0.5 * (z_front + z_rear), -math.atan2(z_front - z_rear, 2.0 * a)
 
     def _body_wrench(self, pos: np.ndarray, vel: np.ndarray, rot: np.ndarray, omega: np.ndarray,
                      p_des: np.ndarray, v_des: np.ndarray, r_des: np.ndarray, w_des: np.ndarray) -> np.ndarray:
