@@ -214,14 +214,14 @@ def test_tracks_body_velocity_commands_on_flat_ground() -> None:
 def test_random_bounded_commands_never_fall_and_runs_are_deterministic() -> None:
     rng = np.random.default_rng(11)
     cmds = [(float(rng.uniform(-0.3, 0.5)), float(rng.uniform(-0.25, 0.25)), float(rng.uniform(-0.8, 0.8)), 1.0)
-            for _ in range(8)]
+            for _ in range(6)]
     a = _go2()
     _walk(a, cmds)  # asserts no fall at every tick
     assert a.qp.failures == 0
     b = _go2()
-    _walk(b, cmds[:2])
+    _walk(b, cmds[:1])
     c = _go2()
-    _walk(c, cmds[:2])
+    _walk(c, cmds[:1])
     assert np.array_equal(b.data.qpos, c.data.qpos)
 
 

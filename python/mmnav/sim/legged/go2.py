@@ -61,6 +61,7 @@ class Go2Config:
     kd_velocity: tuple[float, float, float] = (12.0, 12.0, 30.0)  # [1/s]
     kp_attitude: tuple[float, float, float] = (250.0, 250.0, 150.0)  # [1/s^2] roll, pitch, yaw
     kd_attitude: tuple[float, float, float] = (25.0, 25.0, 20.0)  # [1/s]
+    ki_attitude: tuple[float, float, float] = (500.0, 500.0, 0.0)  # [1/s^3] on the integrated attitude error
     terrain_probe: float = 0.25  # [m] the body height and pitch follow the map this far ahead of and behind the trunk
     position_error_limit: float = 0.08  # [m] the integrated xy set-point stays this close to the trunk
     yaw_error_limit: float = 0.3  # [rad] the integrated yaw set-point stays this close to the yaw
@@ -154,6 +155,8 @@ class Go2(SimRobot):
         self._xy_des = s.position[:2].copy()
         self._cmd_ramped = np.zeros(3)
         self._tick = 0  # physics steps taken
+        self._e_rot_integral = np.zeros(3)  # [rad s] body-frame attitude error, integrated
+        self._dt = 1.0 / self.cfg.control_rate
         self._liftoff = data.geom_xpos[self.foot_geoms].copy()
         self._was_swing = np.zeros(4, dtype=bool)
         self._touchdown = self._liftoff.copy()
@@ -269,8 +272,10 @@ class Go2(SimRobot):
         force = self.mass * (acc + np.array([0.0, 0.0, GRAVITY]))
         e = 0.5 * (r_des.T @ rot - rot.T @ r_des)
         e_rot = np.array([e[2, 1], e[0, 2], e[1, 0]])  # body frame
+        self._e_rot_integral = np.clip(self._e_rot_integral + e_rot * self._dt, -0.2, 0.2)
         w_body = rot.T @ omega
-        alpha_body = -np.asarray(c.kp_attitude) * e_rot + np.asarray(c.kd_attitude) * (rot.T @ w_des - w_body)
+        alpha_body = (-np.asarray(c.kp_attitude) * e_rot - np.asarray(c.ki_attitude) * self._e_rot_integral
+                      + np.asarray(c.kd_attitude) * (rot.T @ w_des - w_body))
         torque = rot @ (self.inertia_body @ alpha_body)
         return np.concatenate([force, torque])
 
