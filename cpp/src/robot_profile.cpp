@@ -76,10 +76,12 @@ RobotProfile RobotProfile::builtin(const std::string& name) {
     // standing robot's collision geoms span x from -0.371 m (rear knees) to
     // +0.340 m (head), the feet reach +-(0.193 hip + 0.14 stride + 0.022
     // foot) = +-0.36 m; hips and feet span y = +-0.164 m, plus sideways
-    // steps; trunk top 0.36 m above the ground at the 0.30 m walking height.  Step/slope: the controller's swing clears
-    // 8 cm above the higher foothold; 10 cm and 15 deg are what its tests
-    // and benchmark check.  Speeds: the range the flat-ground benchmark
-    // tracks within 10% (0.5 m/s, 1 rad/s).
+    // steps; trunk top 0.36 m above the ground at the 0.30 m walking height.
+    // Step/slope: 10 cm and 15 deg are what a feasibility run of such a
+    // controller climbed with known terrain heights; mmnav's tests prove the
+    // 15 deg ramp up to its crest with heights from the robot's own map, not
+    // yet the crest or 10 cm stairs (docs/legged.md).  Speeds: the range the
+    // flat-ground benchmark tracks within 10% (0.5 m/s, 1 rad/s).
     r.name = "go2";
     r.length = 0.76;
     r.width = 0.36;
