@@ -9,7 +9,7 @@ every physics step (500 Hz):
 2. trot scheduling (:mod:`.gait`), with early touchdown on contact;
 3. the body's desired motion: heading-frame velocity, integrated yaw and
    xy position, trunk height above the terrain, pitch along the terrain;
-4. stance legs: the wrench of a PD on that motion, distributed over the
+4. stance legs: the wrench of a PD (PID on attitude) on that motion, distributed over the
    stance feet by the friction-cone QP (:mod:`.stance_qp`), tau = -J^T f;
 5. swing legs: Raibert footholds and a swing curve with clearance
    (:mod:`.footstep`), tracked by a Cartesian PD through J^T plus the
@@ -155,6 +155,11 @@ class Go2(SimRobot):
         self._xy_des = s.position[:2].copy()
         self._cmd_ramped = np.zeros(3)
         self._tick = 0  # physics steps taken
+        c = self.cfg
+        self._gains = {name: np.asarray(getattr(c, name), dtype=np.float64)
+                       for name in ("kp_position", "kd_velocity", "kp_attitude", "kd_attitude", "ki_attitude")}
+        self._gains["gravity"] = np.array([0.0, 0.0, GRAVITY])
+        self._gains["max_acceleration"] = np.array([c.max_acceleration, c.max_acceleration, c.max_yaw_acceleration])
         self._e_rot_integral = np.zeros(3)  # [rad s] body-frame attitude error, integrated
         self._dt = 1.0 / self.cfg.control_rate
         self._liftoff = data.geom_xpos[self.foot_geoms].copy()
@@ -225,9 +230,8 @@ class Go2(SimRobot):
     # -------------------------------------------------------- control cycle
     def _ramp_command(self, dt: float) -> np.ndarray:
         """The command, rate-limited by the acceleration limits: (vx, vy, yaw rate)."""
-        c = self.cfg
         target = self.command[[0, 1, 3]]
-        step = np.array([c.max_acceleration, c.max_acceleration, c.max_yaw_acceleration]) * dt
+        step = self._gains["max_acceleration"] * dt
         self._cmd_ramped = self._cmd_ramped + np.clip(target - self._cmd_ramped, -step, step)
         return self._cmd_ramped
 
@@ -265,17 +269,17 @@ class Go2(SimRobot):
 
     def _body_wrench(self, pos: np.ndarray, vel: np.ndarray, rot: np.ndarray, omega: np.ndarray,
                      p_des: np.ndarray, v_des: np.ndarray, r_des: np.ndarray, w_des: np.ndarray) -> np.ndarray:
-        """Desired wrench (6,) on the trunk [N, N m, world]: PD on position and
-        on attitude (the SO(3) error of R_des^T R), plus gravity."""
-        c = self.cfg
-        acc = np.asarray(c.kp_position) * (p_des - pos) + np.asarray(c.kd_velocity) * (v_des - vel)
-        force = self.mass * (acc + np.array([0.0, 0.0, GRAVITY]))
+        """Desired wrench (6,) on the trunk [N, N m, world]: PD on position, PID
+        on attitude (the SO(3) error of R_des^T R, integral on roll and pitch), plus gravity."""
+        g = self._gains
+        acc = g["kp_position"] * (p_des - pos) + g["kd_velocity"] * (v_des - vel)
+        force = self.mass * (acc + g["gravity"])
         e = 0.5 * (r_des.T @ rot - rot.T @ r_des)
         e_rot = np.array([e[2, 1], e[0, 2], e[1, 0]])  # body frame
         self._e_rot_integral = np.clip(self._e_rot_integral + e_rot * self._dt, -0.2, 0.2)
         w_body = rot.T @ omega
-        alpha_body = (-np.asarray(c.kp_attitude) * e_rot - np.asarray(c.ki_attitude) * self._e_rot_integral
-                      + np.asarray(c.kd_attitude) * (rot.T @ w_des - w_body))
+        alpha_body = (-g["kp_attitude"] * e_rot - g["ki_attitude"] * self._e_rot_integral
+                      + g["kd_attitude"] * (rot.T @ w_des - w_body))
         torque = rot @ (self.inertia_body @ alpha_body)
         return np.concatenate([force, torque])
 
