@@ -306,3 +306,12 @@ def test_climbs_a_15_degree_ramp_with_heights_from_its_own_map() -> None:
     assert p[2] > (stop_x - x0) * math.tan(math.radians(15.0)) + 0.2  # the trunk rose with the slope
     fell_flat, p_flat = walk(None)
     assert fell_flat or p_flat[0] < stop_x
+
+
+def test_a_fall_ends_the_closed_loop_with_status_fell(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(Go2, "fallen", lambda self: float(self.data.time) > 1.0)
+    path = np.column_stack([np.linspace(0.0, 3.0, 31), np.zeros(31), np.zeros(31)])
+    log, summary = harness.closed_loop(_flat((3.0, 0.0)), mmnav.RobotProfile.builtin("go2"), path,
+                                       config=harness.SimConfig(time_limit=5.0))
+    assert summary["status"] == "fell"
+    assert 1.0 <= log.t[-1] + 0.5 <= 1.1  # the tick after the fall, settle time (0.5 s) excluded from log.t
