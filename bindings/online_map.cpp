@@ -92,6 +92,9 @@ void bind_online_map(py::module_& m) {
                      "remove stored voxels the scan's rays pass through")
       .def_readwrite("clear_tolerance", &OnlineMapConfig::clear_tolerance,
                      "[m] voxels within this height of a ray's endpoint are not cleared")
+      .def_readwrite("update_tolerance", &OnlineMapConfig::update_tolerance,
+                     "[m] a voxel's centroid is taken over (its cell recomputed) when it moved more than this; "
+                     "0 = always")
       .def_readwrite("has_anchor", &OnlineMapConfig::has_anchor, "use `anchor` as the internal frame's centre")
       .def_readwrite("anchor", &OnlineMapConfig::anchor, "[m] (3,) frame anchor, world")
       .def("validate", py::overload_cast<>(&OnlineMapConfig::validate, py::const_),
@@ -106,7 +109,10 @@ void bind_online_map(py::module_& m) {
       .def_readonly("num_voxels_cleared", &InsertStats::num_voxels_cleared, "stored voxels removed by ray casting")
       .def_readonly("num_cells_changed", &InsertStats::num_cells_changed, "cells whose voxels changed")
       .def_readonly("num_cells_updated", &InsertStats::num_cells_updated, "cells whose levels were recomputed")
-      .def_readonly("seconds", &InsertStats::seconds, "[s] wall-clock time of the call");
+      .def_readonly("seconds", &InsertStats::seconds, "[s] wall-clock time of the call")
+      .def_readonly("seconds_clear", &InsertStats::seconds_clear, "[s] of which ray casting")
+      .def_readonly("seconds_region", &InsertStats::seconds_region, "[s] of which stages 6-8 over the changed region")
+      .def_readonly("seconds_normals", &InsertStats::seconds_normals, "[s] of which outliers and normals");
 
   py::class_<OnlineMap>(m, "OnlineMap",
                         "Traversability map updated scan by scan (C++ mmnav::OnlineMap); see "

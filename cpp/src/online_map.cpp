@@ -48,7 +48,10 @@ struct Voxel {
   std::uint8_t isolated = 1;  ///< stage 6 outlier (not part of any level)
   std::uint8_t label = 1;     ///< stage 8 point label
   int level = -1;             ///< index into its cell's levels
-  Eigen::Vector3f centroid() const {
+  /// [m] the centroid the map uses: the running mean, refreshed when it
+  /// moves more than config.update_tolerance (then the cell is recomputed).
+  Eigen::Vector3f used = Eigen::Vector3f::Zero();
+  Eigen::Vector3f mean() const {
     return {static_cast<float>(sx / count), static_cast<float>(sy / count), static_cast<float>(sz / count)};
   }
 };
@@ -108,6 +111,7 @@ void OnlineMapConfig::validate() const {
          " m) for OnlineMap, got " + fmt(map.grid_resolution));
   require_positive("config.window_size", window_size, "m");
   require_non_negative("config.clear_tolerance", clear_tolerance, "m");
+  require_non_negative("config.update_tolerance", update_tolerance, "m");
   if (has_anchor && !anchor.allFinite()) fail("config.anchor must be finite, got a NaN or Inf coordinate");
   const double cells = std::ceil(window_size / map.grid_resolution);
   if (cells * cells > static_cast<double>(map.max_grid_cells))
@@ -130,8 +134,13 @@ struct OnlineMap::Impl {
   int per_cell = 1;  ///< voxels per cell edge
   int W = 0;         ///< window edge [cells]
   int halo = 0;      ///< [cells] reach of a changed cell on stage 8's results
+  int normal_cells = 0;  ///< [cells] reach of a changed cell on normals and outlier tests
+  double seconds_clear = 0, seconds_normals = 0;  ///< [s] of the current insert
   int nthreads = 1;
   std::vector<Slot> slots;
+  /// (W*W,) [m] z range of each slot's voxels (lo > hi when empty): the ray
+  /// casting's first test, without touching the slot.
+  std::vector<Eigen::Vector2f> zrange;
   bool anchored = false, placed = false;
   Eigen::Vector3d c = Eigen::Vector3d::Zero();
   int wx0 = 0, wy0 = 0;  ///< window min cell, global
@@ -150,8 +159,10 @@ struct OnlineMap::Impl {
     const int rn = static_cast<int>(std::ceil(cfg.map.normal_radius / res));
     const int rf = static_cast<int>(std::floor(cfg.map.slope_fit_radius / res));
     halo = std::max(rf, 2) + 1 + rn;
+    normal_cells = rn;
     nthreads = cfg.map.num_threads > 0 ? cfg.map.num_threads : omp_get_max_threads();
     slots.resize(static_cast<std::size_t>(W) * static_cast<std::size_t>(W));
+    zrange.assign(slots.size(), Eigen::Vector2f(1.f, -1.f));
   }
 
   bool in_window(int gx, int gy) const { return gx >= wx0 && gy >= wy0 && gx - wx0 < W && gy - wy0 < W; }
@@ -191,7 +202,10 @@ struct OnlineMap::Impl {
   void clear_ray(const Eigen::Vector3d& s, const Eigen::Vector3f& p, std::size_t& cleared);
   void add_points(const std::vector<Eigen::Vector3f>& q);
   std::size_t update_region(CancelToken& cancel);
-  void refresh_z_range(Slot& s) const;
+  std::vector<int> non_isolated(const Cloud& cloud, const pcl::search::Search<pcl::PointXYZ>& search,
+                                const detail::ColumnSearch* columns, const std::vector<int>& candidates,
+                                CancelToken& cancel) const;
+  void refresh_z_range(Slot& s);
   TraversabilityMap snapshot(const CancelCheck& cancel) const;
 };
 
@@ -229,14 +243,17 @@ void OnlineMap::Impl::clear_ray(const Eigen::Vector3d& s, const Eigen::Vector3f&
   const double half = 0.5 * leaf, tol = cfg.clear_tolerance;
   double t = 0.0;
   const int max_steps = std::abs(ex - gx) + std::abs(ey - gy) + 1;
+  int mx = ((gx % W) + W) % W, my = ((gy % W) + W) % W;  // slot coordinates, stepped with the cell
   for (int step = 0; step < max_steps; ++step) {
     const double t1 = std::min({tx, ty, 1.0});
-    if (Slot* sl = find(gx, gy); sl && !sl->vox.empty()) {
-      const double za = s.z() + dz * t, zb = s.z() + dz * t1;
+    const Eigen::Vector2f& zr = zrange[static_cast<std::size_t>(my) * W + mx];
+    const double za = s.z() + dz * t, zb = s.z() + dz * t1;
+    const bool maybe = zr.y() >= std::min(za, zb) - half && zr.x() <= std::max(za, zb) + half;
+    if (Slot* sl = maybe ? find(gx, gy) : nullptr; sl && !sl->vox.empty()) {
       const double lo = std::min(za, zb) - half, hi = std::max(za, zb) + half;
       if (sl->zhi >= lo && sl->zlo <= hi) {
         for (std::size_t v = 0; v < sl->vox.size();) {
-          const double z = sl->vox[v].sz / sl->vox[v].count;
+          const double z = sl->vox[v].used.z();
           if (z >= lo && z <= hi && std::fabs(z - p.z()) > tol) {
             sl->vox[v] = sl->vox.back();
             sl->vox.pop_back();
@@ -251,10 +268,14 @@ void OnlineMap::Impl::clear_ray(const Eigen::Vector3d& s, const Eigen::Vector3f&
     if (gx == ex && gy == ey) break;
     if (tx < ty) {
       gx += sx;
+      mx += sx;
+      mx = mx == W ? 0 : (mx < 0 ? W - 1 : mx);
       t = tx;
       tx += tdx;
     } else {
       gy += sy;
+      my += sy;
+      my = my == W ? 0 : (my < 0 ? W - 1 : my);
       t = ty;
       ty += tdy;
     }
@@ -269,7 +290,8 @@ void OnlineMap::Impl::add_points(const std::vector<Eigen::Vector3f>& q) {
     Slot& sl = claim(floor_div(kx, per_cell), floor_div(ky, per_cell));
     auto it = std::find_if(sl.vox.begin(), sl.vox.end(),
                            [&](const Voxel& v) { return v.kx == kx && v.ky == ky && v.kz == kz; });
-    if (it == sl.vox.end()) {
+    const bool fresh = it == sl.vox.end();
+    if (fresh) {
       sl.vox.emplace_back();
       it = sl.vox.end() - 1;
       it->kx = kx;
@@ -280,18 +302,23 @@ void OnlineMap::Impl::add_points(const std::vector<Eigen::Vector3f>& q) {
     it->sx += p.x();
     it->sy += p.y();
     it->sz += p.z();
-    mark(sl);
+    const Eigen::Vector3f now = it->mean();
+    if (fresh || (now - it->used).cwiseAbs().maxCoeff() > cfg.update_tolerance) {
+      it->used = now;
+      mark(sl);
+    }
   }
 }
 
-void OnlineMap::Impl::refresh_z_range(Slot& s) const {
+void OnlineMap::Impl::refresh_z_range(Slot& s) {
   s.zlo = std::numeric_limits<float>::infinity();
   s.zhi = -std::numeric_limits<float>::infinity();
   for (const Voxel& v : s.vox) {
-    const float z = static_cast<float>(v.sz / v.count);
+    const float z = v.used.z();
     s.zlo = std::min(s.zlo, z);
     s.zhi = std::max(s.zhi, z);
   }
+  zrange[slot_index(s.gx, s.gy)] = Eigen::Vector2f(s.zlo, s.zhi);
 }
 
 InsertStats OnlineMap::Impl::insert(const Eigen::Ref<const Points3>& points, const Eigen::Vector3d* sensor,
@@ -343,6 +370,8 @@ InsertStats OnlineMap::Impl::insert(const Eigen::Ref<const Points3>& points, con
     }
     q.push_back(p);
   }
+  seconds_normals = 0.0;
+  const auto t_clear = std::chrono::steady_clock::now();
   if (sensor && cfg.clear_seen_through) {
     const Eigen::Vector3d s = *sensor - c;
     for (std::size_t i = 0; i < q.size(); ++i) {
@@ -351,14 +380,47 @@ InsertStats OnlineMap::Impl::insert(const Eigen::Ref<const Points3>& points, con
     }
   }
   total_cleared += st.num_voxels_cleared;
+  st.seconds_clear = elapsed(t_clear);
   add_points(q);
   total_input += q.size();
   if (!q.empty()) ++scans;
   st.num_cells_changed = dirty.size();
   for (const auto& [gx, gy] : dirty) refresh_z_range(*find(gx, gy));
+  const auto t_region = std::chrono::steady_clock::now();
   st.num_cells_updated = update_region(cancel_token);
+  st.seconds_region = elapsed(t_region);
+  st.seconds_normals = seconds_normals;
   st.seconds = elapsed(t0);
   return st;
+}
+
+/// Stage 6a (outlier test) for the points `candidates` of `cloud`: those
+/// with at least outlier_min_neighbors others within normal_radius, in order.
+std::vector<int> OnlineMap::Impl::non_isolated(const Cloud& cloud, const pcl::search::Search<pcl::PointXYZ>& search,
+                                               const detail::ColumnSearch* columns, const std::vector<int>& candidates,
+                                               CancelToken& cancel_token) const {
+  const int need = cfg.map.outlier_min_neighbors, n = static_cast<int>(candidates.size());
+  if (need <= 0) return candidates;
+  std::vector<char> ok(candidates.size(), 0);
+#pragma omp parallel num_threads(nthreads)
+  {
+    pcl::Indices nn;
+    std::vector<float> d2;
+#pragma omp for schedule(dynamic, 1024)
+    for (int j = 0; j < n; ++j) {
+      if (cancel_token.cancelled_at(j)) continue;
+      const int i = candidates[static_cast<std::size_t>(j)];
+      const int found = columns ? columns->countNeighbors(i, cfg.map.normal_radius, need)
+                                : search.radiusSearch(cloud[static_cast<std::size_t>(i)], cfg.map.normal_radius, nn,
+                                                      d2, static_cast<unsigned>(need + 1)) - 1;
+      ok[static_cast<std::size_t>(j)] = found >= need;
+    }
+  }
+  cancel_token.throw_if_cancelled();
+  std::vector<int> kept;
+  for (int j = 0; j < n; ++j)
+    if (ok[static_cast<std::size_t>(j)]) kept.push_back(candidates[static_cast<std::size_t>(j)]);
+  return kept;
 }
 
 /// Stages 6-8 over the changed cells' neighbourhood.  A cell's stage-8
@@ -376,7 +438,7 @@ std::size_t OnlineMap::Impl::update_region(CancelToken& cancel_token) {
     y0 = std::min(y0, gy);
     y1 = std::max(y1, gy);
   }
-  const int H = halo;
+  const int H = halo, rn = normal_cells;
   x0 = std::max(wx0, x0 - 2 * H);
   y0 = std::max(wy0, y0 - 2 * H);
   x1 = std::min(wx0 + W - 1, x1 + 2 * H);
@@ -384,12 +446,13 @@ std::size_t OnlineMap::Impl::update_region(CancelToken& cancel_token) {
   const int bw = x1 - x0 + 1, bh = y1 - y0 + 1;
   std::vector<std::uint8_t> changed(static_cast<std::size_t>(bw) * bh, 0);
   for (const auto& [gx, gy] : dirty) changed[static_cast<std::size_t>(gy - y0) * bw + (gx - x0)] = 1;
+  const std::vector<std::uint8_t> near = dilate(changed, bw, bh, rn);  // normals and outlier tests may change
   const std::vector<std::uint8_t> written = dilate(changed, bw, bh, H);
-  const std::vector<std::uint8_t> input = dilate(written, bw, bh, H);
+  const std::vector<std::uint8_t> input = dilate(written, bw, bh, std::max(H - rn, rn));
   // The region's points, with the voxel each came from.
   auto cloud = std::make_shared<Cloud>();
   std::vector<Voxel*> source;
-  std::vector<int> local_cell;
+  std::vector<int> local_cell, redo;
   for (int y = 0; y < bh; ++y)
     for (int x = 0; x < bw; ++x) {
       const int lc = y * bw + x;
@@ -397,23 +460,42 @@ std::size_t OnlineMap::Impl::update_region(CancelToken& cancel_token) {
       Slot* sl = find(x0 + x, y0 + y);
       if (!sl) continue;
       for (Voxel& v : sl->vox) {
-        const Eigen::Vector3f p = v.centroid();
-        cloud->push_back(pcl::PointXYZ(p.x(), p.y(), p.z()));
+        if (near[static_cast<std::size_t>(lc)]) redo.push_back(static_cast<int>(cloud->size()));
+        cloud->push_back(pcl::PointXYZ(v.used.x(), v.used.y(), v.used.z()));
         source.push_back(&v);
         local_cell.push_back(lc);
       }
     }
+  const auto t_collect = std::chrono::steady_clock::now();
+  // Stages 6-7 for the points near a change; the others keep theirs.
+  if (!redo.empty()) {
+    std::shared_ptr<detail::ColumnSearch> columns;
+    const auto search = detail::make_search(cfg.map, cfg.map.normal_radius, &columns);
+    search->setInputCloud(cloud);
+    const std::vector<int> kept = non_isolated(*cloud, *search, columns.get(), redo, cancel_token);
+    const auto normals = detail::point_normals(cloud, search, kept, cfg.map, nthreads, cancel_token);
+    const detail::ClassifiedPoints sub = detail::classify_normals(*cloud, kept, normals, robot, cfg.map);
+    for (int k : redo) source[static_cast<std::size_t>(k)]->isolated = 1;
+    for (std::size_t j = 0; j < kept.size(); ++j) {
+      Voxel& v = *source[static_cast<std::size_t>(kept[j])];
+      v.isolated = 0;
+      v.normal = sub.nrm[j];
+      v.nclass = sub.nclass[j];
+    }
+  }
+  const auto t_normals = std::chrono::steady_clock::now();
+  seconds_normals += std::chrono::duration<double>(t_normals - t_collect).count();
   std::size_t updated = 0;
   detail::GridWork w;
   detail::ClassifiedPoints cp;
   std::vector<int> kept;
-  if (!cloud->empty()) {
-    std::shared_ptr<detail::ColumnSearch> columns;
-    const auto search = detail::make_search(cfg.map, cfg.map.normal_radius, &columns);
-    search->setInputCloud(cloud);
-    kept = detail::non_isolated_points(*cloud, *search, columns.get(), cfg.map, nthreads, cancel_token);
-    const auto normals = detail::point_normals(cloud, search, kept, cfg.map, nthreads, cancel_token);
-    cp = detail::classify_normals(*cloud, kept, normals, robot, cfg.map);
+  for (std::size_t k = 0; k < source.size(); ++k) {
+    const Voxel& v = *source[k];
+    if (v.isolated) continue;
+    kept.push_back(static_cast<int>(k));
+    cp.pts.push_back(v.used);
+    cp.nrm.push_back(v.normal);
+    cp.nclass.push_back(v.nclass);
   }
   w.g.nx = bw;
   w.g.ny = bh;
@@ -427,15 +509,10 @@ std::size_t OnlineMap::Impl::update_region(CancelToken& cancel_token) {
   detail::fit_levels(robot, cfg.map, nthreads, cancel_token, w);
   detail::label_points(cp, robot, w);
   // Write back the cells whose results are exact.
-  for (std::size_t k = 0; k < source.size(); ++k)
-    if (written[static_cast<std::size_t>(local_cell[k])]) source[k]->isolated = 1;
   for (std::size_t k = 0; k < kept.size(); ++k) {
     const int lc = w.pcell[k];
     if (!written[static_cast<std::size_t>(lc)]) continue;
     Voxel& v = *source[static_cast<std::size_t>(kept[k])];
-    v.isolated = 0;
-    v.normal = cp.nrm[k];
-    v.nclass = cp.nclass[k];
     v.label = w.plabel[k];
     v.level = w.plevel[k] - w.g.cell_start[lc];
   }
@@ -501,7 +578,7 @@ TraversabilityMap OnlineMap::Impl::snapshot(const CancelCheck& cancel) const {
   std::vector<const Slot*> pslot;
   std::vector<const Voxel*> pvox;
   for (const auto& [s, v] : all) {
-    const Eigen::Vector3f p = v->centroid();
+    const Eigen::Vector3f p = v->used;
     cloud.push_back(pcl::PointXYZ(p.x(), p.y(), p.z()));
     if (v->isolated) continue;
     cp.pts.push_back(p);

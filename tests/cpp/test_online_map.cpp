@@ -90,6 +90,7 @@ TEST(OnlineMap, SnapshotEqualsBuildMapOnTheAccumulatedScans) {
   ASSERT_EQ(ref.num_height_filtered, 0u);
   OnlineMapConfig cfg;
   cfg.clear_seen_through = false;
+  cfg.update_tolerance = 0.0;
   cfg.has_anchor = true;
   cfg.anchor = ref.centroid;  // the frame build_map chose, so cells and voxels coincide
   OnlineMap om(artaban(), cfg);

@@ -39,6 +39,11 @@ struct OnlineMapConfig {
   /// [m] a ray removes no voxel whose height lies within this of the ray's
   /// own endpoint height: grazing rays over a floor do not carve it.
   double clear_tolerance = 0.1;
+  /// [m] a re-observed voxel's centroid (the running mean of its points) is
+  /// taken over, and its cell recomputed, when it has moved more than this
+  /// since it was last taken over; 0 = on every change (the snapshot then
+  /// equals build_map on the accumulated points).
+  double update_tolerance = 0.005;
   /// Frame anchor: when has_anchor, the internal float32 frame is centred on
   /// `anchor` [m, world] (cells and voxels lie on multiples of their edge
   /// from it); otherwise on the first points inserted, by build_map's rule
@@ -60,7 +65,10 @@ struct InsertStats {
   std::size_t num_voxels_cleared = 0;     ///< stored voxels removed by ray casting
   std::size_t num_cells_changed = 0;      ///< cells whose voxels changed
   std::size_t num_cells_updated = 0;      ///< cells whose levels were recomputed (changed cells and their halo)
-  double seconds = 0.0;                   ///< wall-clock time of the call
+  double seconds = 0.0;                   ///< [s] wall-clock time of the call
+  double seconds_clear = 0.0;             ///< [s] of which ray casting
+  double seconds_region = 0.0;            ///< [s] of which stages 6-8 over the changed region
+  double seconds_normals = 0.0;           ///< [s] of which (within seconds_region) outliers and normals
 };
 
 /// A traversability map that grows scan by scan.  insert() stores the scan's
