@@ -173,6 +173,10 @@ def test_swing_curve_clears_both_ends_and_lands_on_the_foothold() -> None:
     assert np.allclose(pos[:, :, 2].max(axis=0), 0.12 + 0.08)
     v_end = swing_reference(p0, p1, np.array([1.0, 1.0]), 0.2, 0.08)[1]
     assert np.allclose(v_end, 0.0)
+    # the foot lifts before it moves: no horizontal progress until it has risen
+    early = np.array([swing_reference(p0, p1, np.full(2, x), 0.2, 0.08)[0] for x in s[s <= 0.2]])
+    assert np.allclose(early[:, :, :2], p0[None, :, :2])
+    assert np.all(early[-1, :, 2] > p0[:, 2] + 0.03)
     # numerical derivative matches the reported velocity
     ds = 1e-6
     pa = swing_reference(p0, p1, np.full(2, 0.3), 0.2, 0.08)
@@ -279,8 +283,9 @@ def test_go2_passes_the_doorway_end_to_end() -> None:
 
 @pytest.mark.slow
 def test_climbs_a_15_degree_ramp_with_heights_from_its_own_map() -> None:
-    """The ramp's heights come from the map built from a simulated LiDAR scan (the planner's graph),
-    not from the scene; on a flat-ground assumption the same walk fails on the ramp."""
+    """Up the ramp, over its crest and onto the platform, with the heights from the map built from a
+    simulated LiDAR scan (the planner's graph), not from the scene; on a flat-ground assumption the
+    same walk fails on the ramp."""
     h, x0 = 0.4, 0.6
     run = h / math.tan(math.radians(15.0))
     boxes = [scenes._ramp("ramp", x0, x0 + run, 0.0, 1.6, 0.0, h),
@@ -289,12 +294,12 @@ def test_climbs_a_15_degree_ramp_with_heights_from_its_own_map() -> None:
                       start_heading=0.0, goal_heading=None,
                       sensor_poses=np.array([[-0.5, 0.0, 1.8], [x0 + run, 0.0, 1.8 + h]]), floor_half_extent=(6.0, 6.0))
     graph = harness.prepare(sc, "go2", seed=0, config=QUICK).graph
-    stop_x = x0 + run - 0.5  # trunk centre; the front feet are then just below the crest
+    stop_x = x0 + run + 0.6  # trunk centre: over the crest, all four feet on the platform
 
     def walk(terrain: object) -> tuple[bool, np.ndarray]:
         robot = Go2(mmnav.RobotProfile.builtin("go2"), terrain=terrain)
         build_world(sc, robot)
-        for _ in range(round(8.0 / 0.02)):
+        for _ in range(round(9.0 / 0.02)):
             robot.set_command(0.4, 0.0, 0.0, 0.0)
             robot.advance(0.02)
             if robot.fallen() or robot.state().position[0] > stop_x:
@@ -303,7 +308,7 @@ def test_climbs_a_15_degree_ramp_with_heights_from_its_own_map() -> None:
 
     fell, p = walk(graph)
     assert not fell and p[0] > stop_x
-    assert p[2] > (stop_x - x0) * math.tan(math.radians(15.0)) + 0.2  # the trunk rose with the slope
+    assert p[2] > h + 0.25  # standing on the platform
     fell_flat, p_flat = walk(None)
     assert fell_flat or p_flat[0] < stop_x
 

@@ -49,25 +49,32 @@ def _smoothstep(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return s * s * (3.0 - 2.0 * s), 6.0 * s * (1.0 - s)
 
 
-def swing_reference(p0: np.ndarray, p1: np.ndarray, s: np.ndarray, swing_time: float,
-                    clearance: float) -> tuple[np.ndarray, np.ndarray]:
+def swing_reference(p0: np.ndarray, p1: np.ndarray, s: np.ndarray, swing_time: float, clearance: float,
+                    apex_phase: float = 0.4, xy_window: tuple[float, float] = (0.2, 0.9)) -> tuple[np.ndarray,
+                                                                                                 np.ndarray]:
     """Position and velocity (n, 3) of swinging feet at swing phase ``s`` (n,)
     in [0, 1], from lift-off ``p0`` (n, 3) to touchdown ``p1`` (n, 3) [m].
 
-    x, y follow a smoothstep from p0 to p1.  z rises by a smoothstep to the
-    apex max(p0_z, p1_z) + ``clearance`` [m] at s = 0.5 and falls by one to
-    p1_z, so the foot clears a step on either side by ``clearance``.
+    z rises by a smoothstep to the apex max(p0_z, p1_z) + ``clearance`` [m] at
+    ``apex_phase`` and falls by one to p1_z, so the foot clears a step on
+    either side by ``clearance``; x, y follow a smoothstep from p0 to p1 within
+    ``xy_window`` of the swing, so a foot lifts before it moves (it does not
+    push into a riser or an edge it stands against) and is down before it stops.
     """
     s = np.clip(s, 0.0, 1.0)
-    b, db = _smoothstep(s)
+    w0, w1 = xy_window
+    sxy = np.clip((s - w0) / (w1 - w0), 0.0, 1.0)
+    b, db = _smoothstep(sxy)
+    inside = (s > w0) & (s < w1)
     pos = p0 + (p1 - p0) * b[:, None]
-    vel = (p1 - p0) * (db / swing_time)[:, None]
+    vel = (p1 - p0) * (np.where(inside, db, 0.0) / ((w1 - w0) * swing_time))[:, None]
     apex = np.maximum(p0[:, 2], p1[:, 2]) + clearance
-    rising = s < 0.5
-    u = np.where(rising, 2.0 * s, 2.0 * s - 1.0)
+    rising = s < apex_phase
+    u = np.where(rising, s / apex_phase, (s - apex_phase) / (1.0 - apex_phase))
+    span = np.where(rising, apex_phase, 1.0 - apex_phase)
     bu, dbu = _smoothstep(u)
     z_from = np.where(rising, p0[:, 2], apex)
     z_to = np.where(rising, apex, p1[:, 2])
     pos[:, 2] = z_from + (z_to - z_from) * bu
-    vel[:, 2] = (z_to - z_from) * dbu * 2.0 / swing_time
+    vel[:, 2] = (z_to - z_from) * dbu / (span * swing_time)
     return pos, vel
