@@ -10,7 +10,8 @@ from __future__ import annotations
 
 from . import _core, scenes
 from .io import load_cloud, save_cloud
-from .mapping import FREE, OBSTACLE, TraversabilityConfig, TraversabilityMap, build_map
+from .mapping import (FREE, OBSTACLE, OnlineMap, OnlineMapConfig, TraversabilityConfig, TraversabilityMap,
+                      build_map)
 from .robot import OMNI, UNICYCLE, RobotProfile
 from .controller import Command, ControllerConfig, ControllerModel, MultiModelPurePursuit, ReferencePath, RobotState
 from .trajectory import TerrainSurface, Trajectory, rollout
@@ -22,7 +23,7 @@ from .ompl import OmplConfig, plan_ompl
 __version__ = "0.1.0"
 
 __all__ = ["OMNI", "UNICYCLE", "RobotProfile", "_core", "__version__", "load_cloud", "save_cloud", "scenes",
-           "FREE", "OBSTACLE", "TraversabilityConfig", "TraversabilityMap", "build_map",
+           "FREE", "OBSTACLE", "TraversabilityConfig", "TraversabilityMap", "build_map", "OnlineMap", "OnlineMapConfig",
            "Command", "ControllerConfig", "ControllerModel", "MultiModelPurePursuit", "ReferencePath", "RobotState",
            "TerrainSurface", "Trajectory", "rollout",
            "Algorithm", "GoalHeadingMode", "GraphConfig", "PlannerConfig", "PlanResult", "TraversabilityGraph",

@@ -16,14 +16,15 @@ metres, radians.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import dataclasses
+from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
 import numpy.typing as npt
 
 from . import _core
-from ._config import ConfigMixin, check_field_types, coerce_config, core_default, to_core
+from ._config import ConfigMixin, check_field_types, coerce_config, core_default, finite_number, to_core
 from .robot import RobotProfile, as_robot, robot_core
 
 _C = _core.TraversabilityConfig
@@ -403,3 +404,139 @@ def build_map(
     else:
         cfg = coerce_config(config, TraversabilityConfig)
     return TraversabilityMap(_core.build_map(arr, core_robot, cfg.to_core()))
+
+
+_OC = _core.OnlineMapConfig
+
+
+@dataclass
+class OnlineMapConfig(ConfigMixin):
+    """Settings of an :class:`OnlineMap` (mirrors C++ ``mmnav::OnlineMapConfig``).
+
+    ``map`` holds the map stages as for :func:`build_map`; the online map needs
+    ``voxel_size > 0`` and ``grid_resolution`` an integer multiple of it.
+    Rules: ``docs/traversability.md``, "Online map".
+    """
+
+    map: TraversabilityConfig = field(default_factory=TraversabilityConfig)
+    window_size: float = core_default(_OC, "window_size")  # [m] rolling window edge around the sensor
+    clear_seen_through: bool = core_default(_OC, "clear_seen_through")  # ray casting clears seen-through voxels
+    clear_tolerance: float = core_default(_OC, "clear_tolerance")  # [m] rays keep voxels this near their end height
+    update_tolerance: float = core_default(_OC, "update_tolerance")  # [m] centroid move that triggers a recompute
+    anchor: tuple[float, float, float] | None = None  # [m] frame anchor, world; None = from the first points
+
+    def __post_init__(self) -> None:
+        if isinstance(self.map, dict):
+            self.map = TraversabilityConfig.from_dict(self.map, source="OnlineMapConfig.map")
+        if not isinstance(self.map, TraversabilityConfig):
+            raise ValueError(f"config.map must be a TraversabilityConfig, got {type(self.map).__name__}")
+        if self.anchor is not None:
+            a = np.asarray(self.anchor, dtype=np.float64)
+            if a.shape != (3,) or not np.all(np.isfinite(a)):
+                raise ValueError(f"config.anchor must be None or 3 finite numbers [m], got {self.anchor!r}")
+            self.anchor = (float(a[0]), float(a[1]), float(a[2]))
+        for name in ("window_size", "clear_tolerance", "update_tolerance"):
+            setattr(self, name, finite_number(f"config.{name}", getattr(self, name)))
+        if not isinstance(self.clear_seen_through, (bool, np.bool_)):
+            raise ValueError(f"config.clear_seen_through must be a bool, got {self.clear_seen_through!r}")
+
+    def to_core(self) -> Any:
+        core = _OC()
+        core.map = self.map.to_core()
+        core.window_size = self.window_size
+        core.clear_seen_through = bool(self.clear_seen_through)
+        core.clear_tolerance = self.clear_tolerance
+        core.update_tolerance = self.update_tolerance
+        core.has_anchor = self.anchor is not None
+        if self.anchor is not None:
+            core.anchor = np.asarray(self.anchor, dtype=np.float64)
+        return core
+
+    def validate(self, robot: RobotProfile | str | None = None) -> None:
+        """Raise ``ValueError`` for a bad field; with ``robot``, also the robot-dependent checks."""
+        core = self.to_core()
+        if robot is None:
+            core.validate()
+        else:
+            core.validate_for(robot_core(robot))
+
+
+class OnlineMap:
+    """A traversability map updated scan by scan (C++ ``mmnav::OnlineMap``).
+
+    ``insert`` stores a world-frame scan as voxel centroids, clears what its
+    rays saw through, and recomputes the map stages 6-8 of the cells the scan
+    can change; ``snapshot`` returns a :class:`TraversabilityMap` of the
+    rolling window (``config.window_size`` around the latest sensor position).
+    ``prior``: a cloud (N, 3) or a :class:`TraversabilityMap` to start from
+    (a map's recentring offset then anchors the frame unless ``config.anchor`` is set).
+    Rules and differences from :func:`build_map`: ``docs/traversability.md``.
+    """
+
+    def __init__(self, robot: RobotProfile | str, config: OnlineMapConfig | None = None, *,
+                 prior: npt.ArrayLike | TraversabilityMap | None = None) -> None:
+        self.config = coerce_config(config, OnlineMapConfig)
+        if isinstance(prior, TraversabilityMap) and self.config.anchor is None:
+            # the prior's own frame: its voxels stay voxels
+            self.config = dataclasses.replace(self.config, anchor=tuple(float(v) for v in prior.centroid))
+        self._core = _core.OnlineMap(robot_core(robot), self.config.to_core())
+        if prior is not None:
+            self.insert_prior(prior)
+
+    def insert(self, points: np.ndarray, sensor_pose: npt.ArrayLike, stamp: float | None = None) -> Any:
+        """Insert a scan and return its ``InsertStats``.
+
+        Args:
+            points: float64 array (N, 3) [m], world frame; NaN/Inf rows are
+                dropped and counted; an empty (0, 3) scan changes nothing.
+            sensor_pose: (7,) ``[x, y, z, qw, qx, qy, qz]`` or (4, 4)
+                sensor-to-world transform; its position is the rays' origin.
+            stamp: [s] optional; must not be earlier than the last one given.
+
+        Raises:
+            ValueError: wrong shape or dtype, a non-finite or non-rigid pose,
+                a stamp going backwards.
+        """
+        return self._core.insert(points, sensor_pose, stamp)
+
+    def insert_prior(self, prior: npt.ArrayLike | TraversabilityMap) -> Any:
+        """Seed with a prior cloud (N, 3) [m] or a :class:`TraversabilityMap`'s points, without ray casting."""
+        pts = prior.points if isinstance(prior, TraversabilityMap) else _as_points(prior)
+        return self._core.insert_prior(np.ascontiguousarray(pts, dtype=np.float64))
+
+    def snapshot(self) -> TraversabilityMap:
+        """The map of the window's stored points (raises ValueError when fewer than 3 are stored)."""
+        return TraversabilityMap(self._core.snapshot())
+
+    @property
+    def num_voxels(self) -> int:
+        return int(self._core.num_voxels)
+
+    @property
+    def num_cells(self) -> int:
+        return int(self._core.num_cells)
+
+    @property
+    def num_nonfinite_dropped(self) -> int:
+        """NaN/Inf rows dropped over all inserts."""
+        return int(self._core.num_nonfinite_dropped)
+
+    @property
+    def num_voxels_cleared(self) -> int:
+        """Voxels removed by ray casting over all inserts."""
+        return int(self._core.num_voxels_cleared)
+
+    @property
+    def num_scans(self) -> int:
+        return int(self._core.num_scans)
+
+    @property
+    def anchor(self) -> npt.NDArray[np.float64] | None:
+        """[m] (3,) internal frame anchor, world; None before the first points."""
+        return np.array(self._core.anchor) if self._core.anchored else None
+
+    @property
+    def window(self) -> tuple[float, float, float]:
+        """[m] (x_min, y_min, edge) of the rolling window."""
+        w = self._core.window
+        return float(w[0]), float(w[1]), float(w[2])
