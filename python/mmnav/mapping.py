@@ -478,7 +478,8 @@ class OnlineMap:
         self.config = coerce_config(config, OnlineMapConfig)
         if isinstance(prior, TraversabilityMap) and self.config.anchor is None:
             # the prior's own frame: its voxels stay voxels
-            self.config = dataclasses.replace(self.config, anchor=tuple(float(v) for v in prior.centroid))
+            c = prior.centroid
+            self.config = dataclasses.replace(self.config, anchor=(float(c[0]), float(c[1]), float(c[2])))
         self._core = _core.OnlineMap(robot_core(robot), self.config.to_core())
         if prior is not None:
             self.insert_prior(prior)
