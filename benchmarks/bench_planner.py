@@ -33,7 +33,12 @@ Writes ``benchmarks/results/planner.csv`` and ``planner.md``.
 and corner-to-corner diagonal queries of 100-135 m (issue 11); writes
 ``planner_open.csv`` / ``planner_open.md``.
 
-Run: ``python benchmarks/bench_planner.py [--world hills|open] [--repeats N] [--queries Q] [--boxes B]``.
+``--headings 8,16,32`` (issue 11): the graph is built and heading_astar and
+astar are timed at each heading count (``GraphConfig.headings``) in the
+same run, on the same queries; dijkstra and pyastar2d at the first count.
+
+Run: ``python benchmarks/bench_planner.py [--world hills|open] [--repeats N] [--queries Q] [--boxes B]
+[--headings H,...]``.
 """
 
 from __future__ import annotations
@@ -142,41 +147,61 @@ def main() -> None:
     ap.add_argument("--world", choices=("hills", "open"), default="hills",
                     help="hills: the issue-3 world; open: a flat floor with 1.2 m boxes and diagonal queries")
     ap.add_argument("--out", default=os.path.join(os.path.dirname(__file__), "results"))
+    ap.add_argument("--headings", default=None,
+                    help="comma-separated heading counts to compare (default: GraphConfig's default only)")
     args = ap.parse_args()
+    heading_counts = ([int(h) for h in args.headings.split(",")] if args.headings
+                      else [mmnav.GraphConfig().headings])
 
     if args.boxes is None:
         args.boxes = 150 if args.world == "open" else 300
     z, obstacles = make_open_world(args.boxes) if args.world == "open" else make_world(args.boxes)
     tmap = mmnav.heightmap_to_map(z, resolution=RES, obstacle_points=obstacles)
     robot = mmnav.RobotProfile.builtin("artaban")
-    builds, cpus = [], []
-    for _ in range(args.repeats):
-        c, t = time.process_time(), time.perf_counter()
-        g = mmnav.build_graph(tmap, robot)
-        builds.append(time.perf_counter() - t)
-        cpus.append(time.process_time() - c)  # all OpenMP threads
-    t_build, c_build = statistics.median(builds), statistics.median(cpus)
-    V = g.num_vertices
-    print(f"graph: {g}  obstacle points {len(obstacles)}  build median {t_build * 1e3:.1f} ms")
-
-    pairs = query_pairs(g, args.queries, args.world)
-
     cfg = mmnav.PlannerConfig(time_limit=60.0)
     rows = []
     results: dict[str, list[float]] = {}
     cpu_results: dict[str, list[float]] = {}
     stats: dict[str, list] = {}
-    for alg in ("heading_astar", "astar", "dijkstra"):
-        for qi, (s, t) in enumerate(pairs):
-            reps = args.repeats if alg != "dijkstra" else 1
-            dt, r = median_time(lambda: mmnav.plan(g, s, t, algorithm=alg, config=cfg), reps)
-            results.setdefault(alg, []).append(dt)
-            cpu_results.setdefault(alg, []).append(CPU[id(r)])
-            stats.setdefault(alg, []).append(r)
-            rows.append({"algorithm": alg, "query": qi, "distance_m": float(np.linalg.norm(t - s)),
-                         "median_s": dt, "cpu_s": CPU[id(r)], "status": r.status, "cost": r.cost,
-                         "expansions": r.expansions, "expansions_per_cpu_s": r.expansions / CPU[id(r)],
-                         "turning_rad": r.total_turning, "scratch_bytes": r.scratch_bytes})
+    per_h: dict[int, dict[str, float]] = {}
+    pairs: list = []
+    graphs = {}
+    for hi, H in enumerate(heading_counts):
+        builds, cpus = [], []
+        for _ in range(args.repeats):
+            c, t = time.process_time(), time.perf_counter()
+            gh = mmnav.build_graph(tmap, robot, mmnav.GraphConfig(headings=H))
+            builds.append(time.perf_counter() - t)
+            cpus.append(time.process_time() - c)  # all OpenMP threads
+        graphs[H] = gh
+        print(f"headings {H}: graph {gh}  obstacle points {len(obstacles)}  build median "
+              f"{statistics.median(builds) * 1e3:.1f} ms", flush=True)
+        if hi == 0:
+            g = gh
+            t_build, c_build = statistics.median(builds), statistics.median(cpus)
+            pairs = query_pairs(g, args.queries, args.world)
+        hres: dict[str, list[float]] = {}
+        hcpu: dict[str, list[float]] = {}
+        for alg in (("heading_astar", "astar", "dijkstra") if hi == 0 else ("heading_astar", "astar")):
+            for qi, (s, t) in enumerate(pairs):
+                reps = args.repeats if alg != "dijkstra" else 1
+                dt, r = median_time(lambda: mmnav.plan(gh, s, t, algorithm=alg, config=cfg), reps)
+                hres.setdefault(alg, []).append(dt)
+                hcpu.setdefault(alg, []).append(CPU[id(r)])
+                if hi == 0:
+                    results.setdefault(alg, []).append(dt)
+                    cpu_results.setdefault(alg, []).append(CPU[id(r)])
+                    stats.setdefault(alg, []).append(r)
+                rows.append({"headings": H, "algorithm": alg, "query": qi, "distance_m": float(np.linalg.norm(t - s)),
+                             "median_s": dt, "cpu_s": CPU[id(r)], "status": r.status, "cost": r.cost,
+                             "expansions": r.expansions, "expansions_per_cpu_s": r.expansions / CPU[id(r)],
+                             "turning_rad": r.total_turning, "scratch_bytes": r.scratch_bytes})
+        per_h[H] = {"build_wall": statistics.median(builds), "build_cpu": statistics.median(cpus),
+                    "vertices": gh.num_vertices, "edges": gh.num_edges,
+                    **{f"{a}_wall": statistics.median(v) for a, v in hres.items()},
+                    **{f"{a}_cpu": statistics.median(v) for a, v in hcpu.items()}}
+        print(f"headings {H}: " + ", ".join(f"{k} {v:.4g}" for k, v in per_h[H].items()), flush=True)
+    V = g.num_vertices
 
     # Peer: pyastar2d on the same grid and cell costs.
     try:
@@ -196,7 +221,7 @@ def main() -> None:
             dt, path = median_time(lambda: pyastar2d.astar_path(weights, si, ti, allow_diagonal=True), args.repeats)
             results.setdefault("pyastar2d", []).append(dt)
             cpu_results.setdefault("pyastar2d", []).append(CPU[id(path)])
-            rows.append({"algorithm": "pyastar2d", "query": qi, "distance_m": float(np.linalg.norm(t - s)),
+            rows.append({"headings": heading_counts[0], "algorithm": "pyastar2d", "query": qi, "distance_m": float(np.linalg.norm(t - s)),
                          "median_s": dt, "cpu_s": CPU[id(path)], "status": "found" if path is not None else "no_path",
                          "cost": math.nan, "expansions": math.nan, "expansions_per_cpu_s": math.nan,
                          "turning_rad": math.nan, "scratch_bytes": math.nan})
@@ -218,6 +243,7 @@ def main() -> None:
     lines = [
         "# Planner benchmark (issue 3)" if args.world == "hills" else "# Planner benchmark: open floor (issue 11)",
         "",
+        f"Heading counts {heading_counts}; the table below is for {heading_counts[0]}. "
         f"World `{args.world}`: 1000 x 1000 grid at 0.1 m, {V} vertices, {g.num_edges} directed edges, {len(obstacles)} obstacle points "
         f"({args.boxes} boxes); robot artaban; {len(pairs)} connected queries of {min(np.linalg.norm(t - s) for s, t in pairs):.0f}-{max(np.linalg.norm(t - s) for s, t in pairs):.0f} m; medians over "
         f"{args.repeats} repeats (dijkstra: 1); {os.cpu_count()} CPUs ({cpu}), one thread per query; load average "
@@ -239,6 +265,21 @@ def main() -> None:
             f"| ratio astar / pyastar2d | {med['astar'] / med['pyastar2d']:.2f} | "
             f"{cmed['astar'] / cmed['pyastar2d']:.2f} | <= 1 |",
         ]
+    hdr_lines = [
+        "",
+        "By heading count (`GraphConfig.headings`), same queries, same run; medians over the queries of each "
+        "query's median; astar runs on the graph of the same heading count (its moves are that lattice's):",
+        "",
+        "| headings | vertices | directed edges | build_graph wall / CPU [ms] | heading_astar wall / CPU [ms] | "
+        "astar wall / CPU [ms] | heading_astar / astar (CPU) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for H, d in per_h.items():
+        hdr_lines.append(
+            f"| {H} | {d['vertices']} | {d['edges']} | {d['build_wall'] * 1e3:.0f} / {d['build_cpu'] * 1e3:.0f} | "
+            f"{d['heading_astar_wall'] * 1e3:.1f} / {d['heading_astar_cpu'] * 1e3:.1f} | "
+            f"{d['astar_wall'] * 1e3:.1f} / {d['astar_cpu'] * 1e3:.1f} | "
+            f"{d['heading_astar_cpu'] / d['astar_cpu']:.2f} |")
     lines += [
         f"| ratio heading_astar / astar | {med['heading_astar'] / med['astar']:.2f} | "
         f"{cmed['heading_astar'] / cmed['astar']:.2f} | <= 3 |",
@@ -249,13 +290,15 @@ def main() -> None:
         "(so its Chebyshev heuristic is exact in open space), no slope term and no step/footprint rules; "
         "ours: float64 g and f, sqrt(2) diagonals, the octile heuristic.",
         "",
+        *hdr_lines,
+        "",
         "Per query:",
         "",
-        "| algorithm | query | distance [m] | wall [ms] | CPU [ms] | status | cost | expansions | turning [rad] |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| headings | algorithm | query | distance [m] | wall [ms] | CPU [ms] | status | cost | expansions | turning [rad] |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
-        lines.append(f"| {r['algorithm']} | {r['query']} | {r['distance_m']:.1f} | {r['median_s'] * 1e3:.1f} | "
+        lines.append(f"| {r['headings']} | {r['algorithm']} | {r['query']} | {r['distance_m']:.1f} | {r['median_s'] * 1e3:.1f} | "
                      f"{r['cpu_s'] * 1e3:.1f} | {r['status']} | {r['cost']:.2f} | {r['expansions']} | "
                      f"{r['turning_rad']:.2f} |")
     with open(os.path.join(args.out, f"{stem}.md"), "w") as fh:

@@ -48,6 +48,9 @@ void bind_graph(py::module_& m) {
       .def_readwrite("aerial_min_altitude", &GraphConfig::aerial_min_altitude, "[m] lowest voxel centre above ground")
       .def_readwrite("aerial_max_altitude", &GraphConfig::aerial_max_altitude, "[m] highest voxel centre above ground")
       .def_readwrite("num_threads", &GraphConfig::num_threads, "OpenMP threads, 0 = default")
+      .def_readwrite("headings", &GraphConfig::headings,
+                     "ground graph heading slots H, one of 8, 16, 32 (lattice moves: 8-neighbourhood, plus knight "
+                     "moves, plus (1, 3) and (2, 3) moves)")
       .def("validate", &GraphConfig::validate, "Raises ValueError naming the bad field, its bound and value.");
 
   py::class_<TraversabilityGraph, std::shared_ptr<TraversabilityGraph>>(
@@ -60,7 +63,7 @@ void bind_graph(py::module_& m) {
                              })
       .def_readonly("robot", &TraversabilityGraph::robot)
       .def_readonly("config", &TraversabilityGraph::config)
-      .def_readonly("num_dirs", &TraversabilityGraph::num_dirs, "D: 8 (ground) or 26 (aerial) lattice directions")
+      .def_readonly("num_dirs", &TraversabilityGraph::num_dirs, "D: config.headings (ground) or 26 (aerial) lattice directions")
       .def_readonly("resolution", &TraversabilityGraph::resolution, "[m] lattice spacing")
       .def_property_readonly("origin", [](const TraversabilityGraph& g) { return py::make_tuple(g.x0, g.y0, g.z0); },
                              "[m] min corner (x0, y0, z0) of lattice cell (0, 0, 0)")
@@ -103,7 +106,7 @@ void bind_graph(py::module_& m) {
             const auto& g = self.cast<const TraversabilityGraph&>();
             return view(g.heading_mask.data(), static_cast<py::ssize_t>(g.heading_mask.size()), 0, self);
           },
-          "uint8 (V,) bit k set = oriented footprint free at heading k*pi/4")
+          "uint32 (V,) bit k set = oriented footprint free at heading slot k (slot_heading(k))")
       .def_property_readonly(
           "neighbors", [](py::object self) {
             const auto& g = self.cast<const TraversabilityGraph&>();
@@ -119,7 +122,11 @@ void bind_graph(py::module_& m) {
       .def("edges", &TraversabilityGraph::edges, "int32 (E, 2) directed edges (u, v) (a copy)")
       .def("direction", &TraversabilityGraph::direction, py::arg("d"), "lattice offset (dx, dy, dz) of direction d")
       .def("direction_slot", &TraversabilityGraph::direction_slot, py::arg("d"),
-           "heading slot k (heading k*pi/4) of direction d, -1 if vertical")
+           "heading slot k of direction d (ground: d), -1 if vertical")
+      .def_property_readonly("num_headings", &TraversabilityGraph::num_headings,
+                             "H: heading slots (config.headings ground, 8 aerial)")
+      .def("slot_heading", &TraversabilityGraph::slot_heading, py::arg("k"),
+           "[rad] heading of slot k in (-pi, pi]: atan2 of direction k's cell offset (ground), k*pi/4 (aerial)")
       .def(
           "nearest_vertex",
           [](const TraversabilityGraph& g, const Eigen::Vector3d& p, double radius) {

@@ -333,6 +333,40 @@ std::uint32_t FootprintChecker::colliding_sweeps(double x, double y, double z_lo
   return hit;
 }
 
+std::uint32_t FootprintChecker::colliding_translations(double x, double y, double z_lo, double z_hi,
+                                                       const double* headings, const double* lengths,
+                                                       const double* rises, int n) const {
+  const Impl& m = *impl_;
+  const double hl = 0.5 * m.length, hw = 0.5 * m.width, mg = m.margin;
+  double c[32], s[32], lmax = 0.0;
+  for (int k = 0; k < n; ++k) {
+    c[k] = std::cos(headings[k]);
+    s[k] = std::sin(headings[k]);
+    lmax = std::max(lmax, lengths[k]);
+  }
+  const double reach = lmax + std::hypot(hl, hw) + mg;
+  const std::uint32_t all = n >= 32 ? ~0u : (1u << n) - 1u;
+  std::uint32_t hit = 0;
+  m.any_column_in_square(x, y, reach, [&](int col) {
+    const double dx = m.col_x[col] - x, dy = m.col_y[col] - y;
+    for (int k = 0; k < n; ++k) {
+      if ((hit >> k) & 1u) continue;
+      // Body frame of the start pose: a along the heading, b to the left.
+      const double a = c[k] * dx + s[k] * dy, b = std::abs(-s[k] * dx + c[k] * dy);
+      if (b > hw + mg) continue;
+      // Half extent along the axis of the margin-rounded box at lateral offset b.
+      const double e = b <= hw ? hl + mg : hl + std::sqrt(std::max(mg * mg - (b - hw) * (b - hw), 0.0));
+      // The box centre at parameter t in [0, 1] sits at t * length along the axis.
+      const double t0 = std::max(0.0, (a - e) / lengths[k]), t1 = std::min(1.0, (a + e) / lengths[k]);
+      if (t0 > t1) continue;
+      const double r0 = t0 * rises[k], r1 = t1 * rises[k];
+      if (m.column_meets(col, z_lo + std::min(r0, r1) - mg, z_hi + std::max(r0, r1) + mg)) hit |= 1u << k;
+    }
+    return hit == all;
+  });
+  return hit;
+}
+
 double FootprintChecker::nearest_xy(double x, double y, double z_lo, double z_hi, double radius) const {
   const Impl& m = *impl_;
   if (m.nbx == 0 || !(radius > 0)) return kInf;

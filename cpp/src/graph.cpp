@@ -34,6 +34,8 @@ void GraphConfig::validate() const {
     fail("graph.aerial_max_altitude must be > graph.aerial_min_altitude (" + std::to_string(aerial_min_altitude) +
          ") [m], got " + std::to_string(aerial_max_altitude));
   require_at_least("graph.num_threads", num_threads, 0);
+  if (headings != 8 && headings != 16 && headings != 32)
+    fail("graph.headings must be one of 8, 16, 32, got " + std::to_string(headings));
 }
 
 namespace detail {
@@ -41,6 +43,73 @@ namespace detail {
 const Dirs26& dirs26() {
   static const Dirs26 d;
   return d;
+}
+
+GroundLattice::GroundLattice(int headings) : H(headings) {
+  // First octant's offsets (0 <= dy <= dx), in increasing angle; the other
+  // octants follow by the symmetries of the square.
+  std::vector<std::pair<int, int>> octant = {{1, 0}, {1, 1}};
+  if (headings >= 16) octant = {{1, 0}, {2, 1}, {1, 1}};
+  if (headings >= 32) octant = {{1, 0}, {3, 1}, {2, 1}, {3, 2}, {1, 1}};
+  std::vector<std::pair<int, int>> all;
+  for (const auto& [a, b] : octant)
+    for (int sx : {1, -1})
+      for (int sy : {1, -1})
+        for (bool swap : {false, true}) {
+          const int x = sx * (swap ? b : a), y = sy * (swap ? a : b);
+          if (std::find(all.begin(), all.end(), std::make_pair(x, y)) == all.end()) all.emplace_back(x, y);
+        }
+  auto angle = [](const std::pair<int, int>& o) {
+    const double t = std::atan2(double(o.second), double(o.first));
+    return t < 0 ? t + 2.0 * kPi : t;
+  };
+  std::sort(all.begin(), all.end(), [&](const auto& a, const auto& b) { return angle(a) < angle(b); });
+  if (static_cast<int>(all.size()) != headings) validation::fail("internal: ground lattice size mismatch");
+  for (int d = 0; d < headings; ++d) {
+    dx[d] = all[d].first;
+    dy[d] = all[d].second;
+    heading[d] = std::atan2(double(dy[d]), double(dx[d]));
+    for (int k = 0; k < 8; ++k)  // the 8-neighbourhood's headings exactly as slot_heading gives them
+      if (kDx8[k] == dx[d] && kDy8[k] == dy[d]) heading[d] = slot_heading(k);
+    length[d] = std::hypot(double(dx[d]), double(dy[d]));
+    // Midpoints of 64 equal pieces: a piece lies in one cell unless it meets
+    // a cell boundary, and every cell the segment crosses holds a piece.
+    for (int j = 0; j < 64; ++j) {
+      const double t = (j + 0.5) / 64.0;
+      const int cx = static_cast<int>(std::floor(0.5 + t * dx[d])), cy = static_cast<int>(std::floor(0.5 + t * dy[d]));
+      const std::pair<int, int> c{cx, cy};
+      if (c == std::make_pair(0, 0) || c == std::make_pair(dx[d], dy[d])) continue;
+      if (std::find(crossed[d].begin(), crossed[d].end(), c) == crossed[d].end()) crossed[d].push_back(c);
+    }
+  }
+}
+
+const GroundLattice& ground_lattice(int headings) {
+  static const GroundLattice l8(8), l16(16), l32(32);
+  if (headings == 8) return l8;
+  if (headings == 16) return l16;
+  if (headings == 32) return l32;
+  validation::fail("headings must be one of 8, 16, 32, got " + std::to_string(headings));
+}
+
+std::optional<PlanStatus> snap_endpoints(const TraversabilityGraph& g, const Eigen::Vector3d& start,
+                                         const Eigen::Vector3d& goal, double snap_tolerance, PlanResult& res,
+                                         std::string& message) {
+  const int V = g.num_vertices();
+  double ds = kInf, dg = kInf;
+  res.start_vertex = g.nearest_vertex(start, snap_tolerance, &ds);
+  res.start_distance = ds;
+  if (res.start_vertex < 0) {
+    message = snap_failure_message("start", start, ds, V, snap_tolerance);
+    return PlanStatus::StartInvalid;
+  }
+  res.goal_vertex = g.nearest_vertex(goal, snap_tolerance, &dg);
+  res.goal_distance = dg;
+  if (res.goal_vertex < 0) {
+    message = snap_failure_message("goal", goal, dg, V, snap_tolerance);
+    return PlanStatus::GoalInvalid;
+  }
+  return std::nullopt;
 }
 
 namespace {
@@ -209,14 +278,25 @@ Eigen::Matrix<int, Eigen::Dynamic, 2, Eigen::RowMajor> TraversabilityGraph::edge
 
 Eigen::Vector3i TraversabilityGraph::direction(int d) const {
   if (d < 0 || d >= num_dirs) validation::fail("direction index must be in [0, " + std::to_string(num_dirs) + "), got " + std::to_string(d));
-  if (num_dirs == 8) return {detail::kDx8[d], detail::kDy8[d], 0};
+  if (kind == GraphKind::Ground) {
+    const auto& l = detail::ground_lattice(num_dirs);
+    return {l.dx[d], l.dy[d], 0};
+  }
   const auto& t = detail::dirs26();
   return {t.dx[d], t.dy[d], t.dz[d]};
 }
 
 int TraversabilityGraph::direction_slot(int d) const {
   if (d < 0 || d >= num_dirs) validation::fail("direction index must be in [0, " + std::to_string(num_dirs) + "), got " + std::to_string(d));
-  return num_dirs == 8 ? d : detail::dirs26().slot[d];
+  return kind == GraphKind::Ground ? d : detail::dirs26().slot[d];
+}
+
+int TraversabilityGraph::num_headings() const { return kind == GraphKind::Ground ? num_dirs : 8; }
+
+double TraversabilityGraph::slot_heading(int k) const {
+  const int H = num_headings();
+  if (k < 0 || k >= H) validation::fail("heading slot must be in [0, " + std::to_string(H) + "), got " + std::to_string(k));
+  return kind == GraphKind::Ground ? detail::ground_lattice(H).heading[k] : detail::slot_heading(k);
 }
 
 int TraversabilityGraph::nearest_vertex(const Eigen::Vector3d& p, double radius, double* distance) const {
@@ -281,11 +361,11 @@ std::vector<int> TraversabilityGraph::vertices_within(const Eigen::Vector3d& p, 
 
 namespace {
 
-/// Are the 45 deg slots strictly inside the rotation from `from` through the
+/// Are the heading slots strictly inside the rotation from `from` through the
 /// signed `delta` [rad] all set in `mask`?
-bool slots_inside_free(std::uint8_t mask, double from, double delta) {
-  for (int k = 0; k < 8; ++k) {
-    const double t = std::remainder(detail::slot_heading(k) - from, 2.0 * detail::kPi);
+bool slots_inside_free(const TraversabilityGraph& g, std::uint32_t mask, double from, double delta) {
+  for (int k = 0; k < g.num_headings(); ++k) {
+    const double t = std::remainder(g.slot_heading(k) - from, 2.0 * detail::kPi);
     const double u = delta > 0 ? (t < 0 ? t + 2.0 * detail::kPi : t) : (t > 0 ? t - 2.0 * detail::kPi : t);
     const bool inside = delta > 0 ? (u > 1e-12 && u < delta - 1e-12) : (u < -1e-12 && u > delta + 1e-12);
     if (inside && !((mask >> k) & 1u)) return false;
@@ -300,11 +380,11 @@ bool TraversabilityGraph::rotation_free(int v, double from, double to) const {
     validation::fail("vertex index must be in [0, " + std::to_string(num_vertices()) + "), got " + std::to_string(v));
   if (!std::isfinite(from) || !std::isfinite(to))
     validation::fail("rotation headings must be finite [rad], got " + std::to_string(from) + " and " + std::to_string(to));
-  const std::uint8_t mask = heading_mask[static_cast<std::size_t>(v)];
+  const std::uint32_t mask = heading_mask[static_cast<std::size_t>(v)];
   const bool swept = kind == GraphKind::Ground && footprint && !(clearance[v] > robot.circumscribed_radius());
   const double z = positions(v, 2), lo = z + detail::band_lo(*this), hi = z + detail::band_hi(*this);
   auto arc_free = [&](double delta) {
-    return slots_inside_free(mask, from, delta) &&
+    return slots_inside_free(*this, mask, from, delta) &&
            !(swept && footprint->sweep_collides(positions(v, 0), positions(v, 1), lo, hi, from, delta));
   };
   const double delta = std::remainder(to - from, 2.0 * detail::kPi);
@@ -335,7 +415,11 @@ void TraversabilityGraph::check() const {
     if (got != want)
       fail(std::string("graph.") + name + " has " + std::to_string(got) + " entries, expected " + std::to_string(want));
   };
-  if (num_dirs != (kind == GraphKind::Ground ? 8 : 26)) fail("graph.num_dirs is " + std::to_string(num_dirs) + ", expected 8 (ground) or 26 (aerial)");
+  if (kind == GraphKind::Ground ? (num_dirs != 8 && num_dirs != 16 && num_dirs != 32) : num_dirs != 26)
+    fail("graph.num_dirs is " + std::to_string(num_dirs) + ", expected 8, 16 or 32 (ground) or 26 (aerial)");
+  if (kind == GraphKind::Ground && num_dirs != config.headings)
+    fail("graph.num_dirs is " + std::to_string(num_dirs) + ", expected config.headings (" +
+         std::to_string(config.headings) + ")");
   if (V > 0 && !(resolution > 0 && std::isfinite(resolution))) fail("graph.resolution must be > 0 [m], got " + std::to_string(resolution));
   if (nx < 0 || ny < 0 || nz < 0) fail("graph lattice dimensions must be >= 0");
   if (static_cast<long long>(nx) * ny * nz > 2'000'000'000LL) fail("graph lattice has too many cells");
@@ -368,8 +452,9 @@ void TraversabilityGraph::check() const {
 
 std::size_t TraversabilityGraph::memory_bytes() const {
   const std::size_t V = static_cast<std::size_t>(num_vertices());
-  return V * (3 * 8 + 8 + 8 + 3 * 8 + 8 + 1 + 4) + neighbors.size() * 4 + search_data.size() * 8 +
-         search_records.size() * sizeof(SearchRecord) + search_in.size() * 8 + component.size() * 4 + arc_mask.size() +
+  return V * (3 * 8 + 8 + 8 + 3 * 8 + 8 + 4 + 4) + neighbors.size() * 4 + search_data.size() * 8 +
+         search_records.size() * sizeof(SearchRecord) + search_in.size() * 8 + component.size() * 4 +
+         arc_mask.size() * sizeof(std::uint32_t) +
          static_cast<std::size_t>(cell_start.size()) * 4 + static_cast<std::size_t>(obstacles.rows()) * 24;
 }
 
@@ -409,28 +494,42 @@ std::vector<std::int32_t> connected_components(const TraversabilityGraph& g) {
   return parent;
 }
 
-/// arc_mask (graph.hpp) of every vertex.
-std::vector<std::uint8_t> rotation_arcs(const TraversabilityGraph& g) {
-  const int V = g.num_vertices();
-  std::vector<std::uint8_t> arcs(static_cast<std::size_t>(V), 0xFF);
+/// arc_mask (graph.hpp) of every vertex: the arcs between neighbouring
+/// slots whose both ends are valid and whose sweep is clear.  Arcs k and
+/// k + H/2 agree (the box is symmetric), so the first half is tested, in one
+/// colliding_sweeps pass per distinct arc width.
+std::vector<std::uint32_t> rotation_arcs(const TraversabilityGraph& g) {
+  const int V = g.num_vertices(), H = g.num_headings();
+  const std::uint32_t full = H >= 32 ? ~0u : (1u << H) - 1u;
+  std::vector<std::uint32_t> arcs(static_cast<std::size_t>(V), full);
   if (g.kind != GraphKind::Ground || !g.footprint) return arcs;
   const double lo = detail::band_lo(g), hi = detail::band_hi(g);
+  // Arcs of the first half grouped by their width [rad].
+  std::vector<std::pair<double, std::vector<int>>> groups;
+  for (int k = 0; k < H / 2; ++k) {
+    const double w = std::remainder(g.slot_heading((k + 1) % H) - g.slot_heading(k), 2.0 * detail::kPi);
+    auto it = std::find_if(groups.begin(), groups.end(), [&](const auto& e) { return std::abs(e.first - w) < 1e-12; });
+    if (it == groups.end()) groups.push_back({w, {k}});
+    else it->second.push_back(k);
+  }
 #pragma omp parallel for schedule(dynamic, 256)
   for (int v = 0; v < V; ++v) {
-    const std::uint8_t m = g.heading_mask[static_cast<std::size_t>(v)];
+    const std::uint32_t m = g.heading_mask[static_cast<std::size_t>(v)];
     if (g.clearance[v] > g.robot.circumscribed_radius()) continue;  // nothing within reach at any heading
     const double x = g.positions(v, 0), y = g.positions(v, 1), z = g.positions(v, 2);
-    int arc_slot[4], n = 0;
-    double from[4];
-    for (int k = 0; k < 4; ++k)
-      if (((m >> k) & 1u) && ((m >> (k + 1)) & 1u)) {  // both ends valid
-        arc_slot[n] = k;
-        from[n++] = detail::slot_heading(k);
-      }
-    const std::uint32_t hit = n ? g.footprint->colliding_sweeps(x, y, z + lo, z + hi, from, n, 0.25 * detail::kPi) : 0;
-    std::uint8_t a = 0;
-    for (int i = 0; i < n; ++i)
-      if (!((hit >> i) & 1u)) a = static_cast<std::uint8_t>(a | (1u << arc_slot[i]) | (1u << (arc_slot[i] + 4)));
+    std::uint32_t a = 0;
+    for (const auto& [width, ks] : groups) {
+      int arc_slot[32], n = 0;
+      double from[32];
+      for (int k : ks)
+        if (((m >> k) & 1u) && ((m >> ((k + 1) % H)) & 1u)) {  // both ends valid
+          arc_slot[n] = k;
+          from[n++] = g.slot_heading(k);
+        }
+      const std::uint32_t hit = n ? g.footprint->colliding_sweeps(x, y, z + lo, z + hi, from, n, width) : 0;
+      for (int i = 0; i < n; ++i)
+        if (!((hit >> i) & 1u)) a |= (1u << arc_slot[i]) | (1u << (arc_slot[i] + H / 2));
+    }
     arcs[static_cast<std::size_t>(v)] = a;
   }
   return arcs;

@@ -3,6 +3,7 @@
 #pragma once
 
 #include "mmnav/graph.hpp"
+#include "mmnav/plan_types.hpp"
 
 #include <Eigen/Core>
 
@@ -29,6 +30,24 @@ inline double slot_heading(int k) {
                                           kPi,         -3 * kPi / 4, -kPi / 2, -kPi / 4};
   return h[static_cast<std::size_t>(k)];
 }
+
+/// Ground lattice of H = 8, 16 or 32 headings: direction d is the cell
+/// offset (dx[d], dy[d]) and its heading slot is d; slots are sorted by
+/// angle counter-clockwise from +x, so slot k + H/2 is the reverse of slot
+/// k.  8: the 8-neighbourhood (kDx8); 16: plus the knight moves (2, 1);
+/// 32: plus (3, 1) and (3, 2).  heading[d] = atan2(dy, dx) [rad] in (-pi, pi].
+struct GroundLattice {
+  int H = 8;
+  std::array<int, 32> dx{}, dy{};
+  std::array<double, 32> heading{}, length{};  ///< length in cells
+  /// Cell offsets, other than the two ends, whose interior the segment
+  /// between the cell centres crosses (empty for the 8-neighbourhood).
+  std::array<std::vector<std::pair<int, int>>, 32> crossed;
+  explicit GroundLattice(int headings);
+};
+/// The lattice of `headings` (8, 16 or 32; anything else throws
+/// std::invalid_argument naming the allowed values).
+const GroundLattice& ground_lattice(int headings);
 
 /// Aerial lattice directions (26), enumerated dz, dy, dx in {-1, 0, 1}
 /// without (0, 0, 0).
@@ -85,6 +104,14 @@ TraversabilityGraph build_aerial_graph(const TraversabilityMap& map, const Robot
 
 /// Builds the cell -> vertex CSR from vertex_cell (sorted by cell).
 void build_cell_index(TraversabilityGraph& g);
+
+/// Snaps start and goal [m] to their nearest vertices within
+/// `snap_tolerance` [m] into res.start_vertex / goal_vertex and the
+/// distances; on failure returns the status (StartInvalid / GoalInvalid)
+/// and sets `message`.  Shared by every planner.
+std::optional<PlanStatus> snap_endpoints(const TraversabilityGraph& g, const Eigen::Vector3d& start,
+                                         const Eigen::Vector3d& goal, double snap_tolerance, PlanResult& res,
+                                         std::string& message);
 
 /// "(x, y, z)" with 6 significant digits, for messages.
 std::string format_point(const Eigen::Vector3d& p);

@@ -1,11 +1,12 @@
 // Ground graph: one vertex per free level of the multi-level 2.5D map,
-// 8-connected, with heading-dependent oriented-footprint masks.
+// connected by the H lattice moves of GraphConfig::headings (8, 16, 32),
+// with heading-dependent oriented-footprint masks and swept-edge checks.
 //
 // Collision classification of a vertex with clearance c (xy distance to the
 // nearest obstacle point in the body's vertical band, minus the margin):
 //   c <  inscribed radius   -> blocked for every heading (vertex dropped)
-//   c >  circumscribed r    -> free for every heading (mask 0xFF)
-//   otherwise               -> oriented box checked at the 8 edge headings
+//   c >  circumscribed r    -> free for every heading (all H mask bits)
+//   otherwise               -> oriented box checked at the H edge headings
 // A coarse Euclidean distance transform of all obstacle points (any z) skips
 // the exact search for vertices that are certainly far from every obstacle.
 //
@@ -38,7 +39,10 @@ TraversabilityGraph build_ground_graph(const TraversabilityMap& map, const Robot
   g.kind = GraphKind::Ground;
   g.robot = robot;
   g.config = config;
-  g.num_dirs = 8;
+  const detail::GroundLattice& lat = ground_lattice(config.headings);
+  const int H = lat.H, H2 = H / 2;
+  const std::uint32_t all_bits = H >= 32 ? ~0u : (1u << H) - 1u;
+  g.num_dirs = H;
   g.resolution = gr.resolution;
   g.x0 = gr.x0;
   g.y0 = gr.y0;
@@ -142,15 +146,15 @@ TraversabilityGraph build_ground_graph(const TraversabilityMap& map, const Robot
     min_pass(row_min, low_win, false);
   }
   const double half_l = 0.5 * robot.length, half_w = 0.5 * robot.width;
-  double axis_c[4], axis_s[4];
-  for (int k = 0; k < 4; ++k) {
-    axis_c[k] = std::cos(slot_heading(k));
-    axis_s[k] = std::sin(slot_heading(k));
+  double axis_c[16], axis_s[16];
+  for (int k = 0; k < H2; ++k) {
+    axis_c[k] = std::cos(lat.heading[k]);
+    axis_s[k] = std::sin(lat.heading[k]);
   }
-  // Heading bits (k and k + 4: the box is symmetric) whose box at (x, y)
+  // Heading bits (k and k + H/2: the box is symmetric) whose box at (x, y)
   // overhangs no drop for a surface at z [m].
   auto support_mask = [&](int ix, int iy, double x, double y, double z) {
-    std::uint8_t m = 0xFF;
+    std::uint32_t m = all_bits;
     for (int jy = std::max(0, iy - Wc); jy <= std::min(ny - 1, iy + Wc) && m; ++jy)
       for (int jx = std::max(0, ix - Wc); jx <= std::min(nx - 1, ix + Wc) && m; ++jx) {
         const int c = jy * nx + jx;
@@ -168,9 +172,9 @@ TraversabilityGraph build_ground_graph(const TraversabilityMap& map, const Robot
         for (int u = gr.cell_start[c]; u < gr.cell_start[c + 1] && !supported; ++u)
           supported = std::abs(gr.elevation[u] - z) <= a;
         if (supported) continue;
-        for (int k = 0; k < 4; ++k)
+        for (int k = 0; k < H2; ++k)
           if (std::abs(dx * axis_c[k] + dy * axis_s[k]) <= half_l && std::abs(-dx * axis_s[k] + dy * axis_c[k]) <= half_w)
-            m = static_cast<std::uint8_t>(m & ~((1u << k) | (1u << (k + 4))));
+            m &= ~((1u << k) | (1u << (k + H2)));
       }
     return m;
   };
@@ -181,9 +185,10 @@ TraversabilityGraph build_ground_graph(const TraversabilityMap& map, const Robot
   const FootprintChecker& checker = *checker_ptr;
   g.footprint = checker_ptr;
   std::vector<double> clear(static_cast<std::size_t>(L), kInf);
-  std::vector<std::uint8_t> mask(static_cast<std::size_t>(L), 0);
+  std::vector<std::uint32_t> mask(static_cast<std::size_t>(L), 0);
+  std::vector<float> lower_bound(static_cast<std::size_t>(L), kInfF);  // [m] any obstacle's xy distance, a lower bound
   const double half_diag = res * std::sqrt(0.5);
-  const double slot_headings[4] = {slot_heading(0), slot_heading(1), slot_heading(2), slot_heading(3)};
+  const double* slot_headings = lat.heading.data();  // the first H/2 are tested
 #pragma omp parallel for schedule(dynamic, 256) num_threads(nthreads)
   for (int l = 0; l < L; ++l) {
     if (cancel.cancelled_at(l) || !cand[l]) continue;
@@ -194,6 +199,7 @@ TraversabilityGraph build_ground_graph(const TraversabilityMap& map, const Robot
     const double z = gr.elevation[l];
     const float d2 = raster[static_cast<std::size_t>((iy + P) * rx + ix + P)];
     const double lower = std::isfinite(d2) ? std::sqrt(static_cast<double>(d2)) * res - half_diag : kInf;
+    lower_bound[l] = static_cast<float>(lower);
     double cl = kInf;
     if (lower <= R + margin) {
       const double d = checker.nearest_xy(x, y, z + lo, z + hi, R + margin);
@@ -201,15 +207,15 @@ TraversabilityGraph build_ground_graph(const TraversabilityMap& map, const Robot
       if (std::isfinite(d) && d - margin < 0) cl = 0.0;
     }
     clear[l] = cl;
-    std::uint8_t m = 0;
+    std::uint32_t m = 0;
     if (cl < r_in) {
       m = 0;
     } else if (cl > r_out) {
-      m = 0xFF;
+      m = all_bits;
     } else {
-      const std::uint32_t hit = checker.colliding_headings(x, y, z + lo, z + hi, slot_headings, 4);
-      for (int k = 0; k < 4; ++k)
-        if (!((hit >> k) & 1u)) m = static_cast<std::uint8_t>(m | (1u << k) | (1u << (k + 4)));
+      const std::uint32_t hit = checker.colliding_headings(x, y, z + lo, z + hi, slot_headings, H2);
+      for (int k = 0; k < H2; ++k)
+        if (!((hit >> k) & 1u)) m |= (1u << k) | (1u << (k + H2));
     }
     if (m != 0 && z - static_cast<double>(low_win[static_cast<std::size_t>(c)]) > robot.max_step)
       m &= support_mask(ix, iy, x, y, z);
@@ -251,21 +257,42 @@ TraversabilityGraph build_ground_graph(const TraversabilityMap& map, const Robot
   }
   build_cell_index(g);
 
-  // 6. Edges: 8 neighbours in xy, matched to the neighbouring cell's level
-  //    with the smallest height difference among the feasible ones.
-  g.neighbors.assign(static_cast<std::size_t>(V) * 8, -1);
+  // 6. Edges: the H lattice moves, matched to the target cell's level with
+  //    the smallest height difference among the feasible ones; then the
+  //    swept footprint (edge_sweep_free).
+  g.neighbors.assign(static_cast<std::size_t>(V) * H, -1);
   const double tan_max = std::tan(robot.max_slope);
-#pragma omp parallel for schedule(static) num_threads(nthreads)
+  // Does cell (jx, jy) carry a vertex within max_step of [z_a, z_b]?  (A
+  // longer move's centre crosses it: the centre stays on the graph's surface.)
+  auto crossed_cell_ok = [&](int jx, int jy, double z_a, double z_b) {
+    if (jx < 0 || jy < 0 || jx >= nx || jy >= ny) return false;
+    const int c = jy * nx + jx;
+    for (int u = gr.cell_start[c]; u < gr.cell_start[c + 1]; ++u)
+      if (vertex_of[static_cast<std::size_t>(u)] >= 0 && gr.elevation[u] >= std::min(z_a, z_b) - robot.max_step &&
+          gr.elevation[u] <= std::max(z_a, z_b) + robot.max_step)
+        return true;
+    return false;
+  };
+  std::vector<int> level_of(static_cast<std::size_t>(V));
+  for (int l = 0; l < L; ++l)
+    if (vertex_of[l] >= 0) level_of[static_cast<std::size_t>(vertex_of[l])] = l;
+#pragma omp parallel for schedule(dynamic, 256) num_threads(nthreads)
   for (int v = 0; v < V; ++v) {
     if (cancel.cancelled_at(v)) continue;
     const int c = g.vertex_cell[v];
     const int ix = c % nx, iy = c / nx;
-    const double z = g.positions(v, 2);
-    for (int k = 0; k < 8; ++k) {
-      const int jx = ix + kDx8[k], jy = iy + kDy8[k];
+    const double x = g.positions(v, 0), y = g.positions(v, 1), z = g.positions(v, 2);
+    int target[32];
+    // Moves whose ends are valid but whose height changes: the band moves,
+    // so the intermediate poses are tested (see below).
+    int sloped[32], ns = 0;
+    double sh[32], sl[32], sr[32];
+    for (int k = 0; k < H; ++k) {
+      target[k] = -1;
+      const int jx = ix + lat.dx[k], jy = iy + lat.dy[k];
       if (jx < 0 || jy < 0 || jx >= nx || jy >= ny) continue;
       const int cn = jy * nx + jx;
-      const double run = (k & 1) ? res * std::sqrt(2.0) : res;
+      const double run = res * lat.length[k];
       int best = -1;
       double best_dz = kInf;
       for (int u = g.cell_start[cn]; u < g.cell_start[cn + 1]; ++u) {
@@ -279,9 +306,28 @@ TraversabilityGraph build_ground_graph(const TraversabilityMap& map, const Robot
       }
       if (best < 0) continue;
       const unsigned bit = 1u << k;
-      if ((g.heading_mask[v] & bit) && (g.heading_mask[best] & bit))
-        g.neighbors[static_cast<std::size_t>(v) * 8 + k] = best;
+      if (!((g.heading_mask[v] & bit) && (g.heading_mask[best] & bit))) continue;
+      const double zb = g.positions(best, 2);
+      bool crossed_ok = true;
+      for (const auto& [ox, oy] : lat.crossed[k]) crossed_ok = crossed_ok && crossed_cell_ok(ix + ox, iy + oy, z, zb);
+      if (!crossed_ok) continue;
+      target[k] = best;
+      // Flat moves along the heading sweep exactly the union of the two end
+      // boxes (shorter than L), which the masks tested.  With a height change
+      // the band of an intermediate pose lies between the ends' bands, so a
+      // point can meet it while missing both ends; those moves get the exact
+      // translation test, unless no obstacle at any height is within reach.
+      if (zb != z && lower_bound[static_cast<std::size_t>(level_of[v])] <= run + r_out + margin) {
+        sloped[ns] = k;
+        sh[ns] = lat.heading[k];
+        sl[ns] = run;
+        sr[ns++] = zb - z;
+      }
     }
+    const std::uint32_t hit = ns ? checker.colliding_translations(x, y, z + lo, z + hi, sh, sl, sr, ns) : 0;
+    for (int i = 0; i < ns; ++i)
+      if ((hit >> i) & 1u) target[sloped[i]] = -1;
+    for (int k = 0; k < H; ++k) g.neighbors[static_cast<std::size_t>(v) * H + k] = target[k];
   }
   cancel.throw_if_cancelled();
   return g;

@@ -18,7 +18,7 @@ namespace mmnav {
 namespace {
 
 constexpr char kMagic[8] = {'M', 'M', 'N', 'A', 'V', 'G', 'R', 'F'};
-constexpr std::uint32_t kVersion = 1;
+constexpr std::uint32_t kVersion = 2;  // 2: GraphConfig::headings, 32-bit heading masks
 constexpr std::uint32_t kBom = 0x01020304u;
 
 std::uint64_t fnv1a(const char* p, std::size_t n) {
@@ -79,6 +79,7 @@ void write_config(Writer& w, const GraphConfig& c) {
                    c.aerial_min_altitude, c.aerial_max_altitude})
     w.put(v);
   w.put(static_cast<std::int32_t>(c.num_threads));
+  w.put(static_cast<std::int32_t>(c.headings));
 }
 
 GraphConfig read_config(Reader& r) {
@@ -88,6 +89,7 @@ GraphConfig read_config(Reader& r) {
                     &c.aerial_resolution, &c.aerial_min_altitude, &c.aerial_max_altitude})
     *v = r.get<double>("graph config");
   c.num_threads = r.get<std::int32_t>("graph config");
+  c.headings = r.get<std::int32_t>("graph config");
   return c;
 }
 
@@ -131,7 +133,7 @@ void save_graph(const TraversabilityGraph& g, const std::string& path) {
   w.bytes(g.slope.data(), sizeof(double) * V);
   w.bytes(g.normals.data(), sizeof(double) * 3 * V);
   w.bytes(g.clearance.data(), sizeof(double) * V);
-  w.bytes(g.heading_mask.data(), g.heading_mask.size());
+  w.bytes(g.heading_mask.data(), sizeof(std::uint32_t) * g.heading_mask.size());
   w.bytes(g.neighbors.data(), sizeof(std::int32_t) * g.neighbors.size());
   w.bytes(g.vertex_cell.data(), sizeof(int) * V);
   w.bytes(g.cell_start.data(), sizeof(int) * g.cell_start.size());
@@ -168,7 +170,7 @@ TraversabilityGraph load_graph(const std::string& path) {
   if (kind > 1) validation::fail("graph file '" + path + "' has an unknown graph kind " + std::to_string(kind));
   g.kind = static_cast<GraphKind>(kind);
   g.num_dirs = r.get<std::int32_t>("num_dirs");
-  if (g.num_dirs != 8 && g.num_dirs != 26) validation::fail("graph file '" + path + "' has num_dirs " + std::to_string(g.num_dirs));
+  if (g.num_dirs != 8 && g.num_dirs != 16 && g.num_dirs != 32 && g.num_dirs != 26) validation::fail("graph file '" + path + "' has num_dirs " + std::to_string(g.num_dirs));
   g.resolution = r.get<double>("resolution");
   g.x0 = r.get<double>("x0");
   g.y0 = r.get<double>("y0");
@@ -196,7 +198,7 @@ TraversabilityGraph load_graph(const std::string& path) {
   g.clearance.resize(V);
   r.bytes(g.clearance.data(), sizeof(double) * V, "clearance");
   g.heading_mask.resize(static_cast<std::size_t>(V));
-  r.bytes(g.heading_mask.data(), static_cast<std::size_t>(V), "heading_mask");
+  r.bytes(g.heading_mask.data(), sizeof(std::uint32_t) * static_cast<std::size_t>(V), "heading_mask");
   g.neighbors.resize(static_cast<std::size_t>(V) * g.num_dirs);
   r.bytes(g.neighbors.data(), sizeof(std::int32_t) * g.neighbors.size(), "neighbors");
   g.vertex_cell.resize(V);

@@ -27,7 +27,11 @@ constexpr std::uint32_t kNone = 0xFFFFFFFFu;
 // Two cache lines' worth; not forced onto line boundaries (alignas(64) measured
 // ~3 % slower for astar in bench_planner, within run-to-run noise).
 static_assert(sizeof(TraversabilityGraph::SearchRecord) == 128, "a search record is 128 bytes");
-constexpr int kSlots = 9;  // 8 edge headings + "start heading"
+// State (v, k) is v * (H + 1) + k: H edge headings (GraphConfig::headings)
+// and slot H, "the start heading".
+constexpr int kSlots8 = 9;      // H + 1 on the 8-heading lattice (the record fast path)
+constexpr int kMaxSlots = 33;   // H + 1 for H = 32
+constexpr int kMaxDirs = 32;    // lattice directions: at most 32 ground, 26 aerial
 constexpr int kGoalClasses = 17;  // 8 lattice directions, 8 sectors between them, "at the goal"
 
 /// Direction class of the cell offset (dx, dy) from a vertex to the goal:
@@ -48,7 +52,7 @@ int goal_class(int dx, int dy) {
 
 /// Is the in-place rotation from slot a to slot b free, given `arcs` (bit j:
 /// the rotation from slot j to slot j+1 is free, graph.hpp arc_mask)?  It
-/// takes the shorter way round, either way for a half turn.
+/// takes the shorter way round, either way for a half turn.  8 slots.
 bool arcs_free(std::uint8_t arcs, int a, int b) {
   const int up = (b - a + 8) % 8;  // slots passed turning counter-clockwise
   auto ccw = [&] {
@@ -259,19 +263,29 @@ struct Query {
   bool hard = false, soft = false;
   double w_dist, w_psi, w_terrain, beta, eps, w_h;
   bool grid_h;
-  std::array<int, 26> slot{};
-  std::array<double, 26> ux{}, uy{};  // unit xy direction of each lattice direction (0 for vertical)
-  std::array<std::array<double, kSlots>, kSlots> turn{};  // [rad] |turn| from slot a to slot b
-  std::array<std::uint8_t, 8> start_turn_ok{};
-  std::array<double, kSlots> h_head{};    // heuristic heading term per slot
-  std::array<double, kSlots> terminal{};  // goal terminal cost per arrival slot (inf = not a goal)
-  std::array<double, kSlots> final_turn{};  // [rad] signed in-place goal turn per arrival slot
+  int H = 8;         // heading slots (graph.num_headings())
+  int NS = kSlots8;  // states per vertex, H + 1; slot H is the start heading
+  std::uint32_t full = 0xFFu;  // every arc free
+  std::array<double, kMaxSlots> angle{};  // [rad] heading of each slot (slot H: the start heading)
+  std::array<int, kMaxDirs> slot{};
+  std::array<double, kMaxDirs> ux{}, uy{};  // unit xy direction of each lattice direction (0 for vertical)
+  std::array<std::array<double, kMaxSlots>, kMaxSlots> turn{};  // [rad] |turn| from slot a to slot b
+  std::array<std::uint8_t, kMaxDirs> start_turn_ok{};
+  std::array<double, kMaxSlots> h_head{};    // heuristic heading term per slot
+  std::array<double, kMaxSlots> terminal{};  // goal terminal cost per arrival slot (inf = not a goal)
+  std::array<double, kMaxSlots> final_turn{};  // [rad] signed in-place goal turn per arrival slot
+  /// The arcs a turn from slot a to slot b passes, counter-clockwise and
+  /// clockwise (bit j: the arc from slot j to j + 1), at [a * H + b]; H > 8.
+  std::vector<std::uint32_t> need_ccw, need_cw;
   /// [rad] least turning of any lattice path from a state of slot k to the
   /// goal, by the goal's direction class (goal_class); see fill_turn_bounds.
-  std::array<std::array<double, kSlots>, kGoalClasses> turn_lb{};
+  std::array<std::array<double, kMaxSlots>, kGoalClasses> turn_lb{};
+  /// First-octant lattice moves (dx >= dy >= 0) in increasing angle, their
+  /// lengths in cells: the "grid" distance of the ground lattice (H > 8).
+  std::vector<std::array<double, 3>> octant;
   Eigen::Vector3d pg;
   const double* hot = nullptr;   // graph.search_data: 8 doubles per vertex
-  const std::uint8_t* arcs = nullptr;  // graph.arc_mask: free in-place rotation arcs per vertex
+  const std::uint32_t* arcs = nullptr;  // graph.arc_mask: free in-place rotation arcs per vertex
   /// graph.search_records (ground lattice fast path) or nullptr.
   const TraversabilityGraph::SearchRecord* rec = nullptr;
   int gx = 0, gy = 0;  // goal cell (fast path)
@@ -283,11 +297,16 @@ struct Query {
     const double dx = std::abs(ix - jx), dy = std::abs(iy - jy);
     return res * (std::max(dx, dy) + (std::sqrt(2.0) - 1.0) * std::min(dx, dy));
   }
-  std::array<int, 26> opp{};  // lattice direction opposite to d
+  std::array<int, kMaxDirs> opp{};  // lattice direction opposite to d
+  /// Lattice steps of direction d: max(|dx|, |dy|) of its cell offset (1
+  /// for the 8-neighbourhood and the aerial moves).  A move pays its target's
+  /// vertex cost that many times, as many as the 8-neighbour path to the
+  /// same cell visits vertices (Eq. 1's vertex term per lattice step).
+  std::array<double, kMaxDirs> steps{};
 
   Query(const TraversabilityGraph& g, const PlannerConfig& c) : G(g), cfg(c), D(g.num_dirs) {}
 
-  double slot_angle(int k) const { return k < 8 ? detail::slot_heading(k) : start_heading; }
+  double slot_angle(int k) const { return angle[static_cast<std::size_t>(k)]; }
 
   double dist_h(int v) const { return dist_to(v, pg); }
 
@@ -298,10 +317,11 @@ struct Query {
                  dz = std::abs(p[2] - target.z());
     if (!grid_h) return std::sqrt(dx * dx + dy * dy + dz * dz);
     if (G.kind == GraphKind::Ground) {
-      // Octile xy distance: the shortest 8-connected lattice path; 3D edge
-      // lengths are never shorter than their xy run.
+      // The shortest lattice path in the plane: octile for 8 headings; 3D
+      // edge lengths are never shorter than their xy run.
       const double a = std::max(dx, dy), b = std::min(dx, dy);
-      return a + (std::sqrt(2.0) - 1.0) * b;
+      if (H == 8) return a + (std::sqrt(2.0) - 1.0) * b;
+      return lattice_length(a, b);
     }
     double m[3] = {dx, dy, dz};
     std::sort(m, m + 3);
@@ -309,6 +329,21 @@ struct Query {
   }
 
   double h(int v, int k) const { return eps * (w_dist * dist_h(v) + w_h * h_head[k]); }
+
+  /// Length [m] of the shortest path over the first-octant lattice moves
+  /// from the origin to (a, b) [m], a >= b >= 0: the offset written as a
+  /// non-negative combination of the two moves that bound its angle (the
+  /// gauge of the moves' convex hull, so a norm: admissible and consistent).
+  double lattice_length(double a, double b) const {
+    for (std::size_t i = 0; i + 1 < octant.size(); ++i) {
+      const double ux1 = octant[i][0], uy1 = octant[i][1], ux2 = octant[i + 1][0], uy2 = octant[i + 1][1];
+      if (b * ux2 > a * uy2 && i + 2 < octant.size()) continue;  // beyond the sector's upper move
+      const double det = ux1 * uy2 - uy1 * ux2;
+      const double c1 = (a * uy2 - b * ux2) / det, c2 = (ux1 * b - uy1 * a) / det;
+      return std::max(c1, 0.0) * octant[i][2] + std::max(c2, 0.0) * octant[i + 1][2];
+    }
+    return std::hypot(a, b);
+  }
 
   /// C_slope of leaving v along lattice direction d (Eq. 5, made >= 0):
   /// w_terrain * sin(theta) * (1 + beta * cos(phi)), phi the angle between
@@ -326,11 +361,19 @@ struct Query {
   }
 
   bool turn_allowed(int v, int a, int b) const {
-    const std::uint8_t m = arcs[v];
-    if (m == 0xFF || a == b) return true;
-    if (a < 8) return turn_table().ok[m][a * 8 + b] != 0;
+    const std::uint32_t m = arcs[v];
+    if (m == full || a == b) return true;
+    if (a < H) {
+      if (H == 8) return turn_table().ok[m & 0xFFu][a * 8 + b] != 0;
+      const int up = (b - a + H) % H;
+      const std::uint32_t ccw = need_ccw[static_cast<std::size_t>(a * H + b)];
+      const std::uint32_t cw = need_cw[static_cast<std::size_t>(a * H + b)];
+      if (2 * up < H) return (m & ccw) == ccw;
+      if (2 * up > H) return (m & cw) == cw;
+      return (m & ccw) == ccw || (m & cw) == cw;
+    }
     if (!has_start_heading) return true;
-    return b < 8 ? start_turn_ok[b] != 0 : true;
+    return b < H ? start_turn_ok[b] != 0 : true;
   }
 };
 
@@ -348,10 +391,10 @@ struct Query {
 void fill_turn_bounds(Query& q) {
   const double quarter = detail::kPi / 4;
   for (int c = 0; c < kGoalClasses; ++c)
-    for (int k = 0; k < kSlots; ++k) {
-      const bool defined = k < 8 || q.has_start_heading;
+    for (int k = 0; k < q.NS; ++k) {
+      const bool defined = k < q.H || q.has_start_heading;
       double lb = 0.0;
-      if (c < 16) {
+      if (c < 16 && q.H == 8) {  // the sector argument needs the 45 deg lattice
         const double a = (c / 2) * quarter;
         const double from_a = wrap_angle(q.slot_angle(k) - a);
         if (c % 2 == 0) {
@@ -488,7 +531,7 @@ class Search {
   Workspace& ws = tls_states;
   VertexWorkspace& wv = tls_vertices;
   std::vector<double> local_hot_;  // graphs edited without finalize()
-  std::vector<std::uint8_t> local_arcs_;
+  std::vector<std::uint32_t> local_arcs_;
   Eigen::Vector3d p_start_ = Eigen::Vector3d::Zero();
   int sx_ = 0, sy_ = 0;  // start cell (fast path)
   long long expansions_ = 0;
@@ -496,7 +539,7 @@ class Search {
   std::string limit_msg_;
   bool two_phase_ = false, backward_ = false;
   double C0_ = 0.0;  // phase 1: the optimal cost without heading terms
-  std::uint32_t goal_state_ = 0;  // the virtual goal state, V * kSlots
+  std::uint32_t goal_state_ = 0;  // the virtual goal state, V * (H + 1)
   std::vector<std::pair<int, int>> states_;  // the path as (vertex, slot), start first
   int goal_slot_ = -1;
 };
@@ -520,7 +563,8 @@ PlanResult Search::run(const Eigen::Vector3d& start, const Eigen::Vector3d& goal
                        std::optional<double> start_heading, std::optional<double> goal_heading) {
   res.algorithm = algorithm_;
   const int V = G.num_vertices();
-  if (static_cast<double>(V) * kSlots + 1 >= 4.0e9) validation::fail("graph too large for 32-bit search states");
+  if (static_cast<double>(V) * (G.num_headings() + 1) + 1 >= 4.0e9)
+    validation::fail("graph too large for 32-bit search states");
   if (!snap_endpoints(start, goal)) return std::move(res);
   reconnect_endpoints(G, start, goal, res);
   set_query(start_heading, goal_heading);
@@ -544,24 +588,13 @@ PlanResult Search::run(const Eigen::Vector3d& start, const Eigen::Vector3d& goal
   return path_result();
 }
 
-/// Snaps start and goal to their nearest vertices; false (res finished)
-/// when one has none within snap_tolerance.
+/// Snaps start and goal to their nearest vertices (detail::snap_endpoints);
+/// false (res finished) when one has none within snap_tolerance.
 bool Search::snap_endpoints(const Eigen::Vector3d& start, const Eigen::Vector3d& goal) {
-  const int V = G.num_vertices();
-  double ds = kInf, dg = kInf;
-  res.start_vertex = G.nearest_vertex(start, cfg.snap_tolerance, &ds);
-  res.start_distance = ds;
-  if (res.start_vertex < 0) {
-    conclude(PlanStatus::StartInvalid, detail::snap_failure_message("start", start, ds, V, cfg.snap_tolerance));
-    return false;
-  }
-  res.goal_vertex = G.nearest_vertex(goal, cfg.snap_tolerance, &dg);
-  res.goal_distance = dg;
-  if (res.goal_vertex < 0) {
-    conclude(PlanStatus::GoalInvalid, detail::snap_failure_message("goal", goal, dg, V, cfg.snap_tolerance));
-    return false;
-  }
-  return true;
+  std::string message;
+  const auto failed = detail::snap_endpoints(G, start, goal, cfg.snap_tolerance, res, message);
+  if (failed) conclude(*failed, std::move(message));
+  return !failed;
 }
 
 /// The endpoints, the headings and the weights of Eqs. 4-7.
@@ -582,6 +615,27 @@ void Search::set_query(std::optional<double> start_heading, std::optional<double
   q.eps = algorithm_ == "dijkstra" ? 0.0 : cfg.heuristic_inflation;
   q.w_h = algorithm_ == "astar" ? 0.0 : std::min(cfg.goal_heading_weight, cfg.heading_weight);
   q.grid_h = cfg.distance_heuristic == "grid";
+  q.H = G.num_headings();
+  q.NS = q.H + 1;
+  q.full = q.H >= 32 ? ~0u : (1u << q.H) - 1u;
+  for (int k = 0; k < q.H; ++k) q.angle[static_cast<std::size_t>(k)] = G.slot_heading(k);
+  q.angle[static_cast<std::size_t>(q.H)] = q.start_heading;
+  if (q.H > 8) {
+    q.need_ccw.assign(static_cast<std::size_t>(q.H * q.H), 0u);
+    q.need_cw.assign(static_cast<std::size_t>(q.H * q.H), 0u);
+    for (int a = 0; a < q.H; ++a)
+      for (int b = 0; b < q.H; ++b) {
+        std::uint32_t ccw = 0, cw = 0;
+        for (int j = a; j != b; j = (j + 1) % q.H) ccw |= 1u << j;
+        for (int j = a; j != b; j = (j - 1 + q.H) % q.H) cw |= 1u << ((j - 1 + q.H) % q.H);
+        q.need_ccw[static_cast<std::size_t>(a * q.H + b)] = ccw;
+        q.need_cw[static_cast<std::size_t>(a * q.H + b)] = cw;
+      }
+    const detail::GroundLattice& lat = detail::ground_lattice(q.H);
+    for (int d = 0; d < q.H; ++d)
+      if (lat.dx[d] >= lat.dy[d] && lat.dy[d] >= 0)
+        q.octant.push_back({lat.dx[d] * G.resolution, lat.dy[d] * G.resolution, lat.length[d] * G.resolution});
+  }
 }
 
 /// Points the query at the graph's search data (derived here for a graph
@@ -618,6 +672,7 @@ void Search::fill_direction_tables() {
   for (int d = 0; d < q.D; ++d) {
     q.slot[d] = G.direction_slot(d);
     const Eigen::Vector3i o = G.direction(d);
+    q.steps[d] = G.kind == GraphKind::Ground ? std::max(std::abs(o.x()), std::abs(o.y())) : 1.0;
     const double n = std::hypot(double(o.x()), double(o.y()));
     q.ux[d] = n > 0 ? o.x() / n : 0.0;
     q.uy[d] = n > 0 ? o.y() / n : 0.0;
@@ -638,13 +693,12 @@ bool Search::start_heading_collides() {
 /// Eq. 4's |turn| [rad] per slot pair, and which in-place turns from the
 /// start heading to a slot keep the footprint free.
 void Search::fill_turn_costs() {
-  for (int a = 0; a < kSlots; ++a)
-    for (int b = 0; b < kSlots; ++b) {
-      const bool a_def = a < 8 || q.has_start_heading;
-      q.turn[a][b] = (a == b || !a_def || b == 8) ? 0.0 : std::abs(wrap_angle(q.slot_angle(b) - q.slot_angle(a)));
+  for (int a = 0; a < q.NS; ++a)
+    for (int b = 0; b < q.NS; ++b) {
+      const bool a_def = a < q.H || q.has_start_heading;
+      q.turn[a][b] = (a == b || !a_def || b == q.H) ? 0.0 : std::abs(wrap_angle(q.slot_angle(b) - q.slot_angle(a)));
     }
-  for (int b = 0; b < 8; ++b)
-    q.start_turn_ok[b] = G.rotation_free(q.s, q.start_heading, detail::slot_heading(b));
+  for (int b = 0; b < q.H; ++b) q.start_turn_ok[b] = G.rotation_free(q.s, q.start_heading, q.slot_angle(b));
 }
 
 /// The goal heading mode per arrival slot: the terminal cost ("soft": the
@@ -654,8 +708,8 @@ void Search::fill_turn_costs() {
 void Search::fill_goal_terms() {
   const bool can_turn_at_goal =
       q.hard && cfg.goal_turn_in_place && G.robot.omnidirectional && G.footprint_free(q.t, q.goal_heading);
-  for (int k = 0; k < kSlots; ++k) {
-    const bool defined = k < 8 || q.has_start_heading;
+  for (int k = 0; k < q.NS; ++k) {
+    const bool defined = k < q.H || q.has_start_heading;
     const double dpsi = defined ? std::abs(wrap_angle(q.slot_angle(k) - q.goal_heading)) : 0.0;
     q.final_turn[k] = 0.0;
     if (!q.has_goal_heading) {
@@ -758,7 +812,7 @@ void Search::expand_vertex_generic(std::uint32_t cur, double gc, double ew, doub
     if (n < 0) continue;
     const double* pn = q.hot + static_cast<std::size_t>(n) * 8;
     const double dx = pn[0] - pv[0], dy = pn[1] - pv[1], dz = pn[2] - pv[2];
-    const double gnew = gc + pn[3] + q.w_dist * std::sqrt(dx * dx + dy * dy + dz * dz) +
+    const double gnew = gc + q.steps[d] * pn[3] + q.w_dist * std::sqrt(dx * dx + dy * dy + dz * dz) +
                         q.w_terrain * (tv + q.beta * (q.ux[d] * wx + q.uy[d] * wy));
     if (!(gnew < wv.g(n))) continue;
     relax_vertex(static_cast<std::uint32_t>(n), gnew, cur, gnew + ew * q.dist_h(n), q.t, best);
@@ -826,7 +880,7 @@ void Search::expand_backward_generic(std::uint32_t cur, double gc, double& best)
     const int d = q.opp[e];
     const double* pu = q.hot + static_cast<std::size_t>(u) * 8;
     const double dx = pv[0] - pu[0], dy = pv[1] - pu[1], dz = pv[2] - pu[2];
-    const double gnew = gc + cv + q.w_dist * std::sqrt(dx * dx + dy * dy + dz * dz) +
+    const double gnew = gc + q.steps[d] * cv + q.w_dist * std::sqrt(dx * dx + dy * dy + dz * dz) +
                         q.w_terrain * (pu[4] + q.beta * (q.ux[d] * pu[5] + q.uy[d] * pu[6]));
     if (!(gnew < wv.g(u))) continue;
     relax_vertex(static_cast<std::uint32_t>(u), gnew, cur, gnew + h_start(u), q.s, best);
@@ -921,16 +975,16 @@ void Search::state_astar(double& best) {
 /// SearchRecord): the Eq. 6 step along each edge whose in-place turn from k
 /// is free; h from the cell indices.
 void Search::expand_state_record(std::uint32_t cur, double gc, double& best) {
-  const int v = static_cast<int>(cur / kSlots), k = static_cast<int>(cur % kSlots);
-  const std::uint8_t mv = q.arcs[v];  // 0xFF: every in-place turn is free
+  const int v = static_cast<int>(cur / kSlots8), k = static_cast<int>(cur % kSlots8);
+  const std::uint32_t mv = q.arcs[v];  // 0xFF: every in-place turn is free
   const Record& r = q.rec[v];
   const StepFrom from = step_from(r, gc);
   for (int d = 0; d < 8; ++d) {
     const int n = r.neighbors[d];
     if (n < 0) continue;
     const int kn = q.slot[d];
-    if (mv != 0xFF && !q.turn_allowed(v, k, kn)) continue;
-    const std::uint32_t sn = static_cast<std::uint32_t>(n) * kSlots + kn;
+    if (mv != 0xFFu && !q.turn_allowed(v, k, kn)) continue;
+    const std::uint32_t sn = static_cast<std::uint32_t>(n) * kSlots8 + kn;
     const double gnew = from.base + r.step[d] + eq4_turn(k, kn) + eq5_uphill(from, d);  // Eq. 6
     if (!(gnew < ws.node[sn].g)) continue;
     double f = gnew;
@@ -948,8 +1002,9 @@ void Search::expand_state_record(std::uint32_t cur, double gc, double& best) {
 
 /// Successors of state (v, k) from search_data; vertical moves keep k.
 void Search::expand_state_generic(std::uint32_t cur, double gc, double& best) {
-  const int v = static_cast<int>(cur / kSlots), k = static_cast<int>(cur % kSlots);
-  const std::uint8_t mv = q.arcs[v];
+  const std::uint32_t ns = static_cast<std::uint32_t>(q.NS);
+  const int v = static_cast<int>(cur / ns), k = static_cast<int>(cur % ns);
+  const std::uint32_t mv = q.arcs[v];
   const double* pv = q.hot + static_cast<std::size_t>(v) * 8;
   const double tv = pv[4], wx = pv[5], wy = pv[6];
   const std::int32_t* nb = &G.neighbors[static_cast<std::size_t>(v) * q.D];
@@ -957,12 +1012,12 @@ void Search::expand_state_generic(std::uint32_t cur, double gc, double& best) {
     const int n = nb[d];
     if (n < 0) continue;
     const int kn = q.slot[d] >= 0 ? q.slot[d] : k;
-    if (mv != 0xFF && !q.turn_allowed(v, k, kn)) continue;
-    const std::uint32_t sn = static_cast<std::uint32_t>(n) * kSlots + kn;
+    if (mv != q.full && !q.turn_allowed(v, k, kn)) continue;
+    const std::uint32_t sn = static_cast<std::uint32_t>(n) * ns + kn;
     const double* pn = q.hot + static_cast<std::size_t>(n) * 8;
     const double dx = pn[0] - pv[0], dy = pn[1] - pv[1], dz = pn[2] - pv[2];
     const double len = std::sqrt(dx * dx + dy * dy + dz * dz);
-    const double step = pn[3] + q.w_dist * len + eq4_turn(k, kn) +
+    const double step = q.steps[d] * pn[3] + q.w_dist * len + eq4_turn(k, kn) +
                         q.w_terrain * (tv + q.beta * (q.ux[d] * wx + q.uy[d] * wy));  // Eq. 6
     const double gnew = gc + step;
     if (!(gnew < ws.node[sn].g)) continue;
@@ -977,15 +1032,15 @@ void Search::expand_state_generic(std::uint32_t cur, double gc, double& best) {
 /// arrival (with a limit: the best one so far).
 void Search::trace_states() {
   const bool vertex_path = run_phase1();
-  const std::size_t S = static_cast<std::size_t>(G.num_vertices()) * kSlots;
+  const std::size_t S = static_cast<std::size_t>(G.num_vertices()) * q.NS;
   goal_state_ = static_cast<std::uint32_t>(S);
   double best = kInf;  // cost of the best goal arrival (the goal state's g)
   if (vertex_path && !limit_hit_) {
     ws.ensure(S + 1);
-    const std::uint32_t s0 = static_cast<std::uint32_t>(q.s) * kSlots + 8;
+    const std::uint32_t s0 = static_cast<std::uint32_t>(q.s) * q.NS + q.H;
     const int start_class = q.rec ? goal_class(q.gx - sx_, q.gy - sy_) : 16;
-    relax_state(s0, 0.0, kNone, q.eps > 0 ? eq7_heuristic(q.s, 8, q.dist_h(q.s), 0.0, start_class) : 0.0, best);
-    if (q.s == q.t && q.terminal[8] < kInf) relax_state(goal_state_, q.terminal[8], s0, q.terminal[8], best);
+    relax_state(s0, 0.0, kNone, q.eps > 0 ? eq7_heuristic(q.s, q.H, q.dist_h(q.s), 0.0, start_class) : 0.0, best);
+    if (q.s == q.t && q.terminal[q.H] < kInf) relax_state(goal_state_, q.terminal[q.H], s0, q.terminal[q.H], best);
     if (q.rec) state_astar<true>(best);
     else state_astar<false>(best);
   }
@@ -993,9 +1048,10 @@ void Search::trace_states() {
   res.scratch_bytes = ws.bytes() + wv.bytes();
   if (!(best < kInf)) return;
   std::uint32_t st = ws.node[goal_state_].parent;
-  goal_slot_ = static_cast<int>(st % kSlots);
+  const std::uint32_t ns = static_cast<std::uint32_t>(q.NS);
+  goal_slot_ = static_cast<int>(st % ns);
   for (; st != kNone; st = ws.node[st].parent)
-    states_.emplace_back(static_cast<int>(st / kSlots), static_cast<int>(st % kSlots));
+    states_.emplace_back(static_cast<int>(st / ns), static_cast<int>(st % ns));
   std::reverse(states_.begin(), states_.end());
 }
 
@@ -1012,7 +1068,7 @@ bool Search::trace_vertices() {
   for (std::uint32_t st = static_cast<std::uint32_t>(q.t); st != kNone; st = wv.node[st].parent)
     vs.push_back(static_cast<int>(st));
   std::reverse(vs.begin(), vs.end());
-  states_.emplace_back(vs[0], 8);
+  states_.emplace_back(vs[0], q.H);
   for (std::size_t i = 1; i < vs.size(); ++i) {
     int kn = states_.back().second;
     for (int d = 0; d < q.D; ++d)
@@ -1054,15 +1110,15 @@ void Search::eq6_breakdown() {
   double fallback = q.has_start_heading ? q.start_heading : (q.has_goal_heading ? q.goal_heading : 0.0);
   if (!q.has_start_heading)
     for (const auto& st : states_)
-      if (st.second < 8) {
-        fallback = detail::slot_heading(st.second);
+      if (st.second < q.H) {
+        fallback = q.slot_angle(st.second);
         break;
       }
   for (std::size_t i = 0; i < K; ++i) {
     const int v = states_[i].first, k = states_[i].second;
     res.path.row(static_cast<Eigen::Index>(i)) = G.positions.row(v);
     res.vertices[static_cast<Eigen::Index>(i)] = v;
-    res.headings[static_cast<Eigen::Index>(i)] = k < 8 ? detail::slot_heading(k) : fallback;
+    res.headings[static_cast<Eigen::Index>(i)] = k < q.H ? q.slot_angle(k) : fallback;
     if (i == 0) continue;
     const int u = states_[i - 1].first, ku = states_[i - 1].second;
     int dir = -1;
@@ -1071,7 +1127,7 @@ void Search::eq6_breakdown() {
         dir = d;
         break;
       }
-    res.cost_base += G.cost[v] + q.w_dist * q.edge_len(u, v);
+    res.cost_base += q.steps[dir] * G.cost[v] + q.w_dist * q.edge_len(u, v);
     res.cost_heading += q.w_psi * q.turn[ku][k];
     res.cost_slope += q.terrain(u, dir);
   }
@@ -1085,7 +1141,7 @@ PlanResult Search::path_result() {
   res.cost_heading += q.terminal[goal_slot_];
   res.goal_turn = q.final_turn[goal_slot_];
   if (res.goal_turn != 0.0) res.headings[last] = q.goal_heading;
-  else if (q.hard && goal_slot_ == 8 && !q.has_start_heading) res.headings[last] = q.goal_heading;
+  else if (q.hard && goal_slot_ == q.H && !q.has_start_heading) res.headings[last] = q.goal_heading;
   res.cost = res.cost_base + res.cost_heading + res.cost_slope;
   std::ostringstream o;
   if (limit_hit_) {

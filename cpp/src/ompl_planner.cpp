@@ -548,24 +548,13 @@ PlanResult OmplQuery::run(const Eigen::Vector3d& start, const Eigen::Vector3d& g
   return score(goal_heading);
 }
 
-/// Snaps start and goal to their nearest vertices; false (res finished)
-/// when one has none within snap_tolerance.
+/// Snaps start and goal to their nearest vertices (detail::snap_endpoints);
+/// false (res finished) when one has none within snap_tolerance.
 bool OmplQuery::snap_endpoints(const Eigen::Vector3d& start, const Eigen::Vector3d& goal) {
-  const int V = G.num_vertices();
-  double ds = kInf, dg = kInf;
-  res.start_vertex = G.nearest_vertex(start, pcfg.snap_tolerance, &ds);
-  res.start_distance = ds;
-  if (res.start_vertex < 0) {
-    conclude(PlanStatus::StartInvalid, detail::snap_failure_message("start", start, ds, V, pcfg.snap_tolerance));
-    return false;
-  }
-  res.goal_vertex = G.nearest_vertex(goal, pcfg.snap_tolerance, &dg);
-  res.goal_distance = dg;
-  if (res.goal_vertex < 0) {
-    conclude(PlanStatus::GoalInvalid, detail::snap_failure_message("goal", goal, dg, V, pcfg.snap_tolerance));
-    return false;
-  }
-  return true;
+  std::string message;
+  const auto failed = detail::snap_endpoints(G, start, goal, pcfg.snap_tolerance, res, message);
+  if (failed) conclude(*failed, message);
+  return !failed;
 }
 
 /// The validity context: the state bounds (the lattice box), the motion

@@ -62,6 +62,9 @@ class GraphConfig(ConfigMixin):
     aerial_min_altitude: float = core_default(_G, "aerial_min_altitude")  # [m] above ground reference
     aerial_max_altitude: float = core_default(_G, "aerial_max_altitude")  # [m] above ground reference
     num_threads: int = core_default(_G, "num_threads")  # OpenMP threads, 0 = default
+    #: ground heading slots H, one of 8, 16, 32: the lattice moves are the
+    #: 8-neighbourhood, plus knight moves (16), plus (1, 3) and (2, 3) moves (32)
+    headings: int = core_default(_G, "headings")
 
     def __post_init__(self) -> None:
         check_field_types(self, "graph")
@@ -122,8 +125,17 @@ class TraversabilityGraph:
 
     @property
     def heading_mask(self) -> np.ndarray:
-        """uint8 (V,): bit k set when the oriented footprint is free at heading k*pi/4."""
+        """uint32 (V,): bit k set when the oriented footprint is free at heading slot k (:meth:`slot_heading`)."""
         return self._core.heading_mask
+
+    @property
+    def num_headings(self) -> int:
+        """H: heading slots (``config.headings`` for a ground graph, 8 for an aerial one)."""
+        return int(self._core.num_headings)
+
+    def slot_heading(self, k: int) -> float:
+        """[rad] heading of slot ``k`` in (-pi, pi]: atan2 of lattice direction k's cell offset (ground)."""
+        return float(self._core.slot_heading(int(k)))
 
     @property
     def neighbors(self) -> np.ndarray:
@@ -228,7 +240,7 @@ def build_graph(tmap: Any, robot: RobotProfile | str, config: GraphConfig | None
             (``robot.aerial``) gets the 3D free-voxel graph of the map's points
             (26-connected, obstacles inflated by its circumscribed radius,
             ``config.aerial_*`` altitude band); any other robot the ground
-            graph on every free level (8-connected; edges within
+            graph on every free level (``config.headings`` lattice moves; edges within
             ``robot.max_step`` / ``robot.max_slope``; oriented footprint).
         config: :class:`GraphConfig`; ``None`` for the defaults.
 

@@ -10,6 +10,7 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <numeric>
 #include <random>
 #include <stdexcept>
 #include <string>
@@ -472,4 +473,120 @@ TEST(GroundGraph, EmptyMapGivesEmptyGraphAndBadMapsThrow) {
   RobotProfile r = small_robot();
   r.width = -1;
   EXPECT_THROW(build_graph(m, r), std::invalid_argument);
+}
+
+TEST(GraphConfig, HeadingsOtherThan8Or16Or32AreRefusedNamingTheAllowedValues) {
+  for (int h : {0, 4, 12, 24, 64}) {
+    GraphConfig c;
+    c.headings = h;
+    try {
+      c.validate();
+      FAIL() << "expected invalid_argument for " << h;
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find("graph.headings must be one of 8, 16, 32, got " + std::to_string(h)),
+                std::string::npos)
+          << e.what();
+    }
+  }
+  GraphConfig c;
+  c.headings = 12;
+  EXPECT_THROW(build_graph(heightmap_to_map(Eigen::MatrixXd::Zero(5, 5), Mask(), 0.1, 0.0, 0.0, Points3(0, 3)),
+                           small_robot(), c),
+               std::invalid_argument);
+}
+
+TEST(GroundGraph, EveryHeadingCountMovesAlongItsSlotHeadingsOnAFlatFloor) {
+  const auto map = heightmap_to_map(Eigen::MatrixXd::Zero(20, 20), Mask(), 0.1, 0.0, 0.0, Points3(0, 3));
+  for (int H : {8, 16, 32}) {
+    GraphConfig c;
+    c.headings = H;
+    const auto g = build_graph(map, small_robot(), c);
+    ASSERT_EQ(g.num_dirs, H);
+    ASSERT_EQ(g.num_headings(), H);
+    double prev = -1.0;
+    for (int d = 0; d < H; ++d) {
+      const Eigen::Vector3i o = g.direction(d);
+      EXPECT_EQ(std::gcd(std::abs(o.x()), std::abs(o.y())), 1) << d;
+      EXPECT_LE(std::max(std::abs(o.x()), std::abs(o.y())), H == 8 ? 1 : (H == 16 ? 2 : 3)) << d;
+      EXPECT_EQ(g.direction(d + H / 2 < H ? d + H / 2 : d - H / 2), -o) << "slot k + H/2 reverses slot k";
+      EXPECT_NEAR(wrap(g.slot_heading(d) - std::atan2(double(o.y()), double(o.x()))), 0.0, 1e-15) << d;
+      double a = std::atan2(double(o.y()), double(o.x()));
+      if (a < 0) a += 2 * M_PI;
+      EXPECT_GT(a, prev) << "slots sorted by angle";
+      prev = a;
+    }
+    // An interior vertex: every move exists and lands on the offset cell.
+    const int v = g.nearest_vertex(Eigen::Vector3d(1.05, 1.05, 0.0), 0.01, nullptr);
+    ASSERT_GE(v, 0);
+    const std::uint32_t all = H == 32 ? ~0u : (1u << H) - 1u;
+    EXPECT_EQ(g.heading_mask[v], all);
+    for (int d = 0; d < H; ++d) {
+      const int n = g.neighbors[static_cast<std::size_t>(v) * H + d];
+      ASSERT_GE(n, 0) << "H " << H << " direction " << d;
+      const Eigen::Vector3i o = g.direction(d);
+      EXPECT_NEAR(g.positions(n, 0) - g.positions(v, 0), 0.1 * o.x(), 1e-12);
+      EXPECT_NEAR(g.positions(n, 1) - g.positions(v, 1), 0.1 * o.y(), 1e-12);
+    }
+    EXPECT_TRUE(g.symmetric_edges);
+  }
+}
+
+// Every edge, sampled every 1/40 of its length with the body band at the
+// interpolated height and the heading along the edge, is clear under FCL;
+// and the worlds hold moves whose two end poses are clear but an
+// intermediate one is not (so the check has something to reject).
+TEST(GroundGraph, EveryEdgeSweepsAClearFootprintUnderDensePoseSampling) {
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u01(0.0, 1.0);
+  RobotProfile r = small_robot();
+  r.max_slope = 1.2;
+  long long edges = 0, interior_only = 0;
+  for (int trial = 0; trial < 12; ++trial) {
+    const int nx = 24, ny = 24;
+    const double grade = 0.02 + 0.03 * u01(rng);  // [m] rise per cell along x
+    Eigen::MatrixXd z(ny, nx);
+    for (int iy = 0; iy < ny; ++iy)
+      for (int ix = 0; ix < nx; ++ix) z(iy, ix) = grade * ix + 0.01 * std::sin(0.7 * iy);
+    std::vector<Eigen::Vector3d> pts;
+    for (int i = 0; i < 120; ++i) {
+      const double x = 2.4 * u01(rng), y = 2.4 * u01(rng);
+      pts.emplace_back(x, y, grade * (x / 0.1 - 0.5) + 0.05 + 0.6 * u01(rng));
+    }
+    const auto map = heightmap_to_map(z, Mask(), 0.1, 0.0, 0.0, to_points(pts));
+    for (int H : {8, 16, 32}) {
+      GraphConfig c;
+      c.headings = H;
+      c.obstacle_margin = trial % 3 == 0 ? 0.02 : 0.0;
+      const auto g = build_graph(map, r, c);
+      const double lo = r.max_step, hi = r.height;
+      auto sweep_hits = [&](int v, int n, double h, bool ends) {
+        for (int j = ends ? 0 : 1; j <= (ends ? 40 : 39); ++j) {
+          const double t = j / 40.0;
+          const Eigen::Vector3d p = (1 - t) * g.positions.row(v).transpose() + t * g.positions.row(n).transpose();
+          if (g.footprint->collides(p.x(), p.y(), p.z() + lo, p.z() + hi, h)) return true;
+        }
+        return false;
+      };
+      for (int v = 0; v < g.num_vertices(); ++v)
+        for (int d = 0; d < H; ++d) {
+          const double h = g.slot_heading(d);
+          const int n = g.neighbors[static_cast<std::size_t>(v) * H + d];
+          if (n >= 0) {
+            ++edges;
+            EXPECT_FALSE(sweep_hits(v, n, h, true)) << "trial " << trial << " H " << H << " edge " << v << " -> " << n;
+            continue;
+          }
+          // A move between two vertices whose end poses are clear at h.
+          const Eigen::Vector3i o = g.direction(d);
+          const int m = g.nearest_vertex(g.positions.row(v).transpose() + Eigen::Vector3d(0.1 * o.x(), 0.1 * o.y(),
+                                                                                           grade * o.x()),
+                                         0.5 * r.max_step, nullptr);
+          if (m < 0 || std::abs(g.positions(m, 2) - g.positions(v, 2)) > r.max_step) continue;
+          if (!g.footprint_free(v, h) || !g.footprint_free(m, h)) continue;
+          if (sweep_hits(v, m, h, false)) ++interior_only;
+        }
+    }
+  }
+  EXPECT_GT(edges, 10000);
+  EXPECT_GT(interior_only, 0) << "no move was blocked between its clear end poses: the test has no teeth";
 }

@@ -13,6 +13,7 @@
 #include <cmath>
 #include <functional>
 #include <queue>
+#include <numeric>
 #include <random>
 #include <thread>
 #include <vector>
@@ -31,12 +32,29 @@ struct RefResult {
   double cost = INFINITY;
 };
 
-bool ref_slots_ok(std::uint8_t mask, double from, double to) {
-  if (mask == 0xFF) return true;
+// The heading slots of a lattice of H moves, written out here: the cell
+// offsets (dx, dy) with |dx|, |dy| <= 1 (H = 8), plus the knight moves
+// (16), plus (1, 3) and (2, 3) (32), gcd 1, sorted by angle from +x.
+std::vector<double> ref_slot_angles(int H) {
+  std::vector<double> a;
+  const int r = H == 8 ? 1 : (H == 16 ? 2 : 3);
+  for (int dx = -r; dx <= r; ++dx)
+    for (int dy = -r; dy <= r; ++dy) {
+      if (std::gcd(std::abs(dx), std::abs(dy)) != 1) continue;
+      if (H == 16 && std::abs(dx) + std::abs(dy) > 3) continue;  // (2, 2) has gcd 2; no (2, 2) anyway
+      a.push_back(std::atan2(double(dy), double(dx)) < 0 ? std::atan2(double(dy), double(dx)) + 2 * M_PI
+                                                          : std::atan2(double(dy), double(dx)));
+    }
+  std::sort(a.begin(), a.end());
+  return a;
+}
+
+bool ref_slots_ok(const TraversabilityGraph& g, std::uint32_t mask, double from, double to) {
+  const std::vector<double> slots = ref_slot_angles(g.num_headings());
   const double delta = wrap(to - from);
   auto arc = [&](double span) {
-    for (int k = 0; k < 8; ++k) {
-      const double t = wrap(k * M_PI / 4 - from);
+    for (int k = 0; k < static_cast<int>(slots.size()); ++k) {
+      const double t = wrap(slots[k] - from);
       const bool inside = span > 0 ? (t > 1e-9 && t < span - 1e-9) : (t < -1e-9 && t > span + 1e-9);
       if (inside && !((mask >> k) & 1u)) return false;
     }
@@ -49,8 +67,8 @@ bool ref_slots_ok(std::uint8_t mask, double from, double to) {
 // The in-place rotation rule: the slots inside the arc valid, and the box
 // clear over the whole arc (graph.footprint's exact sweep test).
 bool ref_turn_ok(const TraversabilityGraph& g, int v, double from, double to) {
-  const std::uint8_t mask = g.heading_mask[v];
-  if (!ref_slots_ok(mask, from, to)) return false;
+  const std::uint32_t mask = g.heading_mask[v];
+  if (!ref_slots_ok(g, mask, from, to)) return false;
   if (g.clearance[v] > g.robot.circumscribed_radius()) return true;
   const double z = g.positions(v, 2), delta = wrap(to - from);
   auto clear = [&](double d) {
@@ -82,7 +100,9 @@ RefResult brute_force(const TraversabilityGraph& g, int s, int t, std::optional<
       const double cosphi = -(d.x() * nx + d.y() * ny) / (dxy * nxy);
       slope = c.terrain_weight * std::sin(g.slope[u]) * (1 + c.uphill_bias * cosphi);
     }
-    return g.cost[v] + g.config.distance_weight * d.norm() + slope;
+    // A move of n lattice steps (max(|dx|, |dy|) cells) pays c(v) n times.
+    const double steps = std::round(std::max(std::abs(d.x()), std::abs(d.y())) / g.resolution);
+    return steps * g.cost[v] + g.config.distance_weight * d.norm() + slope;
   };
   const bool soft = psi_g && c.goal_heading_mode == "soft";
   const bool hard = psi_g && c.goal_heading_mode == "hard";
@@ -164,7 +184,7 @@ RobotProfile small_robot() {
 }
 
 // A random small terrain: bumpy heights with some cliffs, holes and clutter.
-TraversabilityGraph random_graph(std::mt19937& rng, bool omni) {
+TraversabilityGraph random_graph(std::mt19937& rng, bool omni, int headings = 8) {
   std::uniform_int_distribution<int> un(5, 11);
   const int nx = un(rng), ny = un(rng);
   std::uniform_real_distribution<double> u01(0.0, 1.0);
@@ -189,19 +209,21 @@ TraversabilityGraph random_graph(std::mt19937& rng, bool omni) {
   gc.slope_weight = u01(rng);
   gc.distance_weight = 0.5 + u01(rng);
   gc.clearance_search_radius = 0.4;
+  gc.headings = headings;
   return build_graph(map, r, gc);
 }
 
-}  // namespace
-
-TEST(HeadingAstar, EqualsDijkstraAndTheExplicitStateBruteForceOnRandomGraphs) {
-  std::mt19937 rng(2024);
+// heading_astar and dijkstra against the brute force on `trials` random
+// graphs of `headings` slots.
+void compare_with_brute_force(int headings, int trials, unsigned seed, int min_compared, int min_found) {
+  std::mt19937 rng(seed);
   std::uniform_real_distribution<double> u01(0.0, 1.0), uh(-M_PI, M_PI);
   int found = 0, compared = 0;
   const char* modes[] = {"soft", "hard", "ignore"};
-  for (int trial = 0; trial < 300; ++trial) {
+  for (int trial = 0; trial < trials; ++trial) {
     const bool omni = trial % 2 == 0;
-    const auto g = random_graph(rng, omni);
+    const auto g = random_graph(rng, omni, headings);
+    ASSERT_EQ(g.num_headings(), headings);
     if (g.num_vertices() < 2) continue;
     std::uniform_int_distribution<int> uv(0, g.num_vertices() - 1);
     const int s = uv(rng), t = uv(rng);
@@ -241,12 +263,24 @@ TEST(HeadingAstar, EqualsDijkstraAndTheExplicitStateBruteForceOnRandomGraphs) {
     // Consecutive path vertices are graph edges.
     for (Eigen::Index i = 1; i < a.vertices.size(); ++i) {
       bool edge = false;
-      for (int k = 0; k < 8; ++k) edge |= g.neighbors[static_cast<std::size_t>(a.vertices[i - 1]) * 8 + k] == a.vertices[i];
+      for (int k = 0; k < g.num_dirs; ++k)
+        edge |= g.neighbors[static_cast<std::size_t>(a.vertices[i - 1]) * g.num_dirs + k] == a.vertices[i];
       EXPECT_TRUE(edge);
     }
   }
-  EXPECT_GT(compared, 200);
-  EXPECT_GT(found, 100);
+  EXPECT_GT(compared, min_compared);
+  EXPECT_GT(found, min_found);
+}
+
+}  // namespace
+
+TEST(HeadingAstar, EqualsDijkstraAndTheExplicitStateBruteForceOnRandomGraphs) {
+  compare_with_brute_force(8, 300, 2024, 200, 100);
+}
+
+TEST(HeadingAstar, EqualsTheBruteForceWith16And32Headings) {
+  compare_with_brute_force(16, 150, 2025, 100, 50);
+  compare_with_brute_force(32, 150, 2026, 100, 50);
 }
 
 TEST(HeadingAstar, WithoutHeadingAndSlopeTermsEqualsPlainVertexDijkstra) {

@@ -308,12 +308,13 @@ def poses_free(points: np.ndarray, poses: np.ndarray, length: float, width: floa
     return out
 
 
-def motion_poses(path: np.ndarray, headings: np.ndarray, step_deg: float = 0.5) -> np.ndarray:
+def motion_poses(path: np.ndarray, headings: np.ndarray, step_deg: float = 0.5,
+                 step_m: float = 0.02) -> np.ndarray:
     """(K', 3) poses (x, y, theta) a path passes through: each vertex at its heading and, between
     vertex i at headings[i] and the move to vertex i+1 at headings[i+1], the in-place turn the
-    shorter way round, every ``step_deg`` degrees.  (A move along an edge keeps the heading along the
-    edge, a translation along the box's own axis by less than its length, so the box sweeps exactly
-    the union of its two end boxes.)"""
+    shorter way round, every ``step_deg`` degrees, then the move itself at headings[i+1], every
+    ``step_m`` [m] (on a flat floor a move along the heading sweeps the union of its two end boxes,
+    so these samples only confirm it)."""
     p = np.asarray(path, dtype=np.float64)
     h = np.asarray(headings, dtype=np.float64)
     out = []
@@ -323,6 +324,9 @@ def motion_poses(path: np.ndarray, headings: np.ndarray, step_deg: float = 0.5) 
             turn = math.remainder(h[i + 1] - h[i], 2.0 * math.pi)
             n = int(math.ceil(abs(turn) / math.radians(step_deg)))
             out += [(p[i, 0], p[i, 1], h[i] + turn * k / n) for k in range(1, n + 1)]
+            m = max(1, int(math.ceil(math.hypot(*(p[i + 1, :2] - p[i, :2])) / step_m)))
+            out += [(p[i, 0] + (p[i + 1, 0] - p[i, 0]) * k / m, p[i, 1] + (p[i + 1, 1] - p[i, 1]) * k / m, h[i + 1])
+                    for k in range(1, m)]
     return np.array(out, dtype=np.float64).reshape(-1, 3)
 
 

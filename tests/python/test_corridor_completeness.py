@@ -2,8 +2,9 @@
 
 The reference (``corridor_reference.py``, numpy only) searches the robot's configuration space on a
 0.02 m x 0.02 m x 2 deg pose grid; the analytic bound for a W x L rectangle turning a right-angle
-corner is L <= 2 (sqrt(2) w - W).  Widths, verdicts and what remains: ``docs/planner.md``,
-"Completeness in L corridors: the reference".
+corner is L <= 2 (sqrt(2) w - W).  heading_astar is checked at 8 heading slots (the default) and at
+16 (``GraphConfig.headings``, knight moves on the lattice), which turns the corner from 0.75 m.  Widths,
+verdicts and what remains: ``docs/planner.md``, "Completeness in L corridors: the reference".
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ BOUND = cr.analytic_min_width(L, W)  # [m] 0.636 for the artaban
 #: as sampled points (400 per m^2), and between samples the true surface lies up to a few mm nearer.
 SAMPLING_TOLERANCE = 0.01
 
+FINE = 16  #: the heading count that turns the corner down to 0.75 m
 NO_TURN = ("8 heading slots on the 0.1 m lattice: heading_astar does not get round the corner (no vertex "
            "of leg 2 is reachable), where the reference passes from 0.68 m; needs 16/32 headings "
            "(issue 11 item 1)")
@@ -32,26 +34,32 @@ NO_COLUMN = ("8 heading slots: heading_astar turns the corner (a vertex of leg 2
              "the goal vertex's lattice column: every move is along the heading, and in a leg narrower than "
              "L sin 45 + W cos 45 = 0.955 m the 45-degree turns of a sideways step do not fit; needs 16/32 "
              "headings (issue 11 item 1)")
+NO_TURN_16 = ("16 heading slots: 0.70 m lies 0.064 m above the bound and the reference passes, but no "
+              "sequence of the 16-slot lattice's moves and in-place turns gets the box round the corner")
 
 
 @functools.lru_cache(maxsize=None)
-def _scene(width: float, margin: float = 0.0) -> tuple[cr.LCorridor, np.ndarray, np.ndarray, Any]:
-    """(corridor, cloud, is_wall, graph) of the L corridor of ``width`` [m], seed 0."""
+def _scene(width: float, margin: float = 0.0, headings: int = 8,
+           seed: int = 0) -> tuple[cr.LCorridor, np.ndarray, np.ndarray, Any]:
+    """(corridor, cloud, is_wall, graph) of the L corridor of ``width`` [m]."""
     c = cr.LCorridor(width)
-    cloud, is_wall = cr.corridor_cloud(c, seed=0)
-    graph = mmnav.build_graph(mmnav.build_map(cloud, ROBOT), ROBOT, mmnav.GraphConfig(obstacle_margin=margin))
+    cloud, is_wall = cr.corridor_cloud(c, seed=seed)
+    graph = mmnav.build_graph(mmnav.build_map(cloud, ROBOT), ROBOT,
+                              mmnav.GraphConfig(obstacle_margin=margin, headings=headings))
     return c, cloud, is_wall, graph
 
 
-def _plan(width: float, margin: float = 0.0) -> mmnav.PlanResult:
-    c, _, _, graph = _scene(width, margin)
+def _plan(width: float, margin: float = 0.0, headings: int = 8, seed: int = 0) -> mmnav.PlanResult:
+    c, _, _, graph = _scene(width, margin, headings, seed)
     return mmnav.plan(graph, c.start, c.goal, start_heading=0.0, algorithm="heading_astar")
 
 
-def _check_path(width: float, margin: float, r: mmnav.PlanResult, tolerance: float) -> None:
+def _check_path(width: float, margin: float, r: mmnav.PlanResult, tolerance: float, headings: int = 8,
+                seed: int = 0) -> None:
     """The path is valid for evaluate_path, clear of the wall samples in the body band, and the true
-    walls reach at most ``tolerance`` [m] into its box at every vertex and through every turn."""
-    c, cloud, is_wall, graph = _scene(width, margin)
+    walls reach at most ``tolerance`` [m] into its box at every vertex, through every turn and along
+    every move."""
+    c, cloud, is_wall, graph = _scene(width, margin, headings, seed)
     ev = mmnav.evaluate_path(graph, r.path, r.headings)
     assert ev.collision_free and ev.on_graph, ev.message
     poses = cr.motion_poses(r.path, r.headings)
@@ -104,11 +112,12 @@ def test_grid_and_single_pose_checks_agree() -> None:
 
 
 # ------------------------------------------------------------------ negative side: below the bound
+@pytest.mark.parametrize("headings", [8, 16, 32])
 @pytest.mark.parametrize("width", [0.52, 0.55, 0.58, 0.60, 0.62, 0.63])
-def test_below_the_bound_heading_astar_reports_no_path(width: float) -> None:
+def test_below_the_bound_heading_astar_reports_no_path(width: float, headings: int) -> None:
     assert width < BOUND
     assert not cr.corridor_verdict(width, L, W).passable
-    r = _plan(width)
+    r = _plan(width, headings=headings)
     assert r.status == "no_path", r.message
 
 
@@ -118,12 +127,13 @@ def test_narrower_than_any_lattice_row_fits_the_start_is_invalid() -> None:
     assert r.status in ("no_path", "start_invalid"), r.message
 
 
+@pytest.mark.parametrize("headings", [8, FINE])
 @pytest.mark.parametrize("width", [0.66, 0.70])
-def test_below_the_bound_after_the_margin_heading_astar_reports_no_path(width: float) -> None:
+def test_below_the_bound_after_the_margin_heading_astar_reports_no_path(width: float, headings: int) -> None:
     m = 0.05
     assert width < cr.analytic_min_width(L, W + 2 * m)
     assert not cr.corridor_verdict(width, L, W, m).passable
-    r = _plan(width, m)
+    r = _plan(width, m, headings)
     assert r.status == "no_path", r.message
 
 
@@ -143,6 +153,26 @@ def test_passable_corridor_is_found_and_the_path_clears_the_walls(width: float) 
     _check_path(width, 0.0, r, SAMPLING_TOLERANCE)
 
 
+@pytest.mark.parametrize("width", [
+    pytest.param(0.70, marks=pytest.mark.xfail(strict=True, reason=NO_TURN_16)),
+    0.75, 0.80, 0.85, 0.90, 0.95, 1.00, 1.10, 1.20,
+])
+def test_with_16_headings_passable_corridors_from_075_are_found_and_clear(width: float) -> None:
+    """The 8-slot xfails above (0.75-0.90 m) pass with 16 headings (seed 0)."""
+    assert cr.corridor_verdict(width, L, W, rigorous="passable").passable
+    r = _plan(width, headings=FINE)
+    assert r.status == "found", r.message
+    _check_path(width, 0.0, r, SAMPLING_TOLERANCE, FINE)
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+@pytest.mark.parametrize("width", [0.85, 0.90])
+def test_with_16_headings_the_issue_widths_are_found_for_other_scans(width: float, seed: int) -> None:
+    r = _plan(width, headings=FINE, seed=seed)
+    assert r.status == "found", r.message
+    _check_path(width, 0.0, r, SAMPLING_TOLERANCE, FINE, seed)
+
+
 @pytest.mark.parametrize("width", [0.85, 0.90])
 def test_the_corner_is_turned_where_the_goal_column_is_missed(width: float) -> None:
     c, _, _, graph = _scene(width)
@@ -154,8 +184,8 @@ def test_the_corner_is_turned_where_the_goal_column_is_missed(width: float) -> N
     _check_path(width, 0.0, found[0], SAMPLING_TOLERANCE)
 
 
-@pytest.mark.parametrize("width", [1.00, 1.10])
-def test_with_a_margin_above_the_sampling_gap_the_path_clears_the_true_walls(width: float) -> None:
-    r = _plan(width, 0.01)
+@pytest.mark.parametrize(("width", "headings"), [(1.00, 8), (1.10, 8), (0.85, FINE), (0.90, FINE)])
+def test_with_a_margin_above_the_sampling_gap_the_path_clears_the_true_walls(width: float, headings: int) -> None:
+    r = _plan(width, 0.01, headings)
     assert r.status == "found", r.message
-    _check_path(width, 0.01, r, 0.0)
+    _check_path(width, 0.01, r, 0.0, headings)

@@ -54,7 +54,8 @@ def brute_force(g: TraversabilityGraph, s: int, t: int, psi_s, psi_g, c: Planner
         if nxy > 1e-12:
             cosphi = -(d[0] * normals[u, 0] + d[1] * normals[u, 1]) / (math.hypot(d[0], d[1]) * nxy)
             sl = c.terrain_weight * math.sin(slope[u]) * (1 + c.uphill_bias * cosphi)
-        return cost[v] + w_dist * float(np.linalg.norm(d)) + sl
+        steps = round(max(abs(d[0]), abs(d[1])) / g.resolution)  # a move of n lattice steps pays c(v) n times
+        return steps * cost[v] + w_dist * float(np.linalg.norm(d)) + sl
 
     def terminal(psi) -> float:
         if psi_g is None or c.goal_heading_mode == "ignore" or psi is None:
@@ -105,7 +106,8 @@ def random_graph(data) -> TraversabilityGraph:
     obs = np.array([[data.draw(st.floats(0, nx * 0.1)), data.draw(st.floats(0, ny * 0.1)),
                      data.draw(st.floats(0.15, 0.45))] for _ in range(n_obs)]).reshape(-1, 3)
     cfg = GraphConfig(collision_penalty=data.draw(st.floats(0, 2)), collision_decay=data.draw(st.floats(0.05, 0.4)),
-                      slope_weight=data.draw(st.floats(0, 1)), clearance_search_radius=0.4)
+                      slope_weight=data.draw(st.floats(0, 1)), clearance_search_radius=0.4,
+                      headings=data.draw(st.sampled_from([8, 16, 32]), label="headings"))
     robot = small_robot(omnidirectional=data.draw(st.booleans(), label="omni"))
     return build_graph(heightmap_to_map(z, obstacle_points=obs), robot, cfg)
 
@@ -129,6 +131,7 @@ def test_config_defaults_come_from_the_core() -> None:
         (lambda: GraphConfig(collision_decay=-0.1).validate(), r"graph\.collision_decay must be > 0 \[m\], got -0.1"),
         (lambda: GraphConfig(distance_weight=-2.0).validate(), r"graph\.distance_weight must be >= 0"),
         (lambda: GraphConfig(num_threads=1.5), "must be an integer"),
+        (lambda: GraphConfig(headings=12).validate(), r"graph\.headings must be one of 8, 16, 32, got 12"),
     ],
 )
 def test_bad_configs_raise_value_error(make, match: str) -> None:
@@ -145,7 +148,7 @@ def test_bad_config_reaches_plan_as_value_error() -> None:
 
 
 # ---------------------------------------------------------------- optimality
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=90, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.data())
 def test_heading_astar_equals_dijkstra_and_explicit_state_brute_force(data) -> None:
     g = random_graph(data)
@@ -251,7 +254,8 @@ def vertex_dijkstra(g: TraversabilityGraph, s: int, t: int) -> float:
         for n in g.neighbors[v]:
             if n < 0:
                 continue
-            nd = d + cost[n] + w * float(np.linalg.norm(P[n] - P[v]))
+            steps = round(float(np.max(np.abs(P[n, :2] - P[v, :2]))) / g.resolution)  # lattice steps of the move
+            nd = d + steps * cost[n] + w * float(np.linalg.norm(P[n] - P[v]))
             if nd < dist.get(int(n), math.inf):
                 dist[int(n)] = nd
                 heapq.heappush(pq, (nd, int(n)))

@@ -66,6 +66,19 @@ class FootprintChecker {
   std::uint32_t colliding_sweeps(double x, double y, double z_lo, double z_hi, const double* from, int n,
                                  double delta) const;
 
+  /// Does the box collide anywhere while it translates along its own axis:
+  /// for each i < n (<= 32), the box yawed by headings[i] [rad] moves from
+  /// (x, y) by lengths[i] [m] (> 0) along that heading while its vertical band
+  /// [z_lo, z_hi] [m] shifts linearly by rises[i] [m], ends included?  Bit i
+  /// of the result is set <=> motion i collides.  Closed form: a point's
+  /// body-frame offset gives the interval of motion parameters at which it
+  /// lies in the (margin-rounded) box in xy; over that interval the band
+  /// sweeps one z interval.  Exact for margin 0; with a margin the z test
+  /// grows the band by the margin separately from xy, which contains every
+  /// sphere contact, so the answer errs only towards "collides".
+  std::uint32_t colliding_translations(double x, double y, double z_lo, double z_hi, const double* headings,
+                                       const double* lengths, const double* rises, int n) const;
+
   /// Smallest xy distance [m] from (x, y) to an obstacle point whose z lies
   /// in [z_lo - margin, z_hi + margin], searching up to `radius` [m]; +inf if
   /// none is that close.

@@ -3,17 +3,20 @@
 // Two kinds share one layout:
 //  * Ground graph: one vertex per free level of the multi-level 2.5D map, at
 //    the map's grid resolution, so a bridge deck and the passage under it are
-//    separate vertices.  Each vertex has up to 8 neighbours (8-connected in
-//    xy, matched to the neighbouring cell's level).
+//    separate vertices.  Each vertex has up to H = GraphConfig::headings
+//    neighbours (8: the 8-neighbourhood; 16: plus knight moves; 32: plus the
+//    (3, 1) and (3, 2) moves), matched to the neighbouring cell's level.
 //  * Aerial graph (robot.aerial): one vertex per free voxel of a 3D lattice in
 //    an altitude band, obstacles inflated by the drone's radius, up to 26
 //    neighbours.
 //
 // The adjacency is implicit in a fixed-degree table: neighbors[v*D + d] is the
-// vertex reached from v in lattice direction d (D = 8 or 26), or -1.  Every
-// direction d has a fixed xy heading slot (k*45 deg), which is what makes the
-// heading-aware search state (vertex, arrival heading) exact (see
-// heading_astar.hpp and docs/planner.md).
+// vertex reached from v in lattice direction d (D = H ground, 26 aerial), or
+// -1.  Every direction d has a fixed xy heading slot (ground: slot d, the
+// heading atan2 of its cell offset; aerial: one of the 8 slots k*45 deg, or
+// none for vertical moves), which is what makes the heading-aware search
+// state (vertex, arrival heading) exact (see heading_astar.hpp and
+// docs/planner.md).
 //
 // Frames: world (map input) frame, ENU, metres; headings in radians, measured
 // from +x towards +y, in (-pi, pi].
@@ -68,6 +71,12 @@ struct GraphConfig {
   /// OpenMP threads for the build; 0 = library default.  The result does not
   /// depend on it.
   int num_threads = 0;
+  /// Ground graph: heading slots H, one of 8, 16, 32.  The lattice moves are
+  /// the 8-neighbourhood (8), plus the knight moves (+-1, +-2), (+-2, +-1)
+  /// (16), plus (+-1, +-3), (+-3, +-1), (+-2, +-3), (+-3, +-2) (32); every
+  /// move keeps the robot's heading along it, so the state (vertex, arrival
+  /// heading) stays exact.  The aerial graph ignores it (8 xy slots).
+  int headings = 8;
 
   /// Throws std::invalid_argument naming the field, the bound and the value,
   /// e.g. "graph.collision_decay must be > 0 [m], got -0.1".
@@ -75,7 +84,7 @@ struct GraphConfig {
 };
 
 enum class GraphKind : std::uint8_t {
-  Ground = 0,  ///< 8-connected multi-level surface graph
+  Ground = 0,  ///< H-connected multi-level surface graph (GraphConfig::headings)
   Aerial = 1,  ///< 26-connected free-voxel graph
 };
 
@@ -86,7 +95,7 @@ struct TraversabilityGraph {
   GraphKind kind = GraphKind::Ground;
   RobotProfile robot;  ///< profile the graph was built for
   GraphConfig config;  ///< config the graph was built with
-  int num_dirs = 8;    ///< D: 8 (ground) or 26 (aerial)
+  int num_dirs = 8;    ///< D: config.headings (ground) or 26 (aerial)
 
   // Lattice.  Ground: cells of the map grid (nz = 1, several vertices per
   // cell possible).  Aerial: voxels (at most one vertex each).
@@ -102,12 +111,17 @@ struct TraversabilityGraph {
   Eigen::VectorXd slope;      ///< (V,) [rad] theta of Eq. 3 (0 for aerial)
   Points3 normals;            ///< (V,3) unit upward surface normal ((0,0,1) for aerial)
   Eigen::VectorXd clearance;  ///< (V,) [m] distance to the nearest relevant obstacle minus the margin; +inf beyond the search radius
-  /// (V,) bit k set <=> the oriented footprint at heading k*pi/4 is free
-  /// (bits k and k+4 agree: the box is symmetric).  0xFF for aerial graphs.
-  std::vector<std::uint8_t> heading_mask;
+  /// (V,) bit k set <=> the oriented footprint at heading slot k
+  /// (slot_heading(k)) is free and supported (bits k and k + H/2 agree: the
+  /// box is symmetric).  All H bits set for aerial graphs.
+  std::vector<std::uint32_t> heading_mask;
   /// (V*D,) neighbour in lattice direction d, or -1.  An entry is set only if
-  /// the edge is feasible (step/slope limits, footprint free at both ends at
-  /// the edge heading; aerial: inflated segment clear).
+  /// the edge is feasible: step/slope limits; ground: the cells the segment
+  /// crosses carry a free level at the segment's height (within max_step),
+  /// and the footprint swept along the edge at the edge heading is free
+  /// (both end boxes, and with a height change every intermediate pose with
+  /// its body band interpolated; docs/planner.md); aerial: inflated segment
+  /// clear.
   std::vector<std::int32_t> neighbors;
 
   /// Obstacle points the footprint is checked against ((M,3) [m]); kept so
@@ -151,11 +165,12 @@ struct TraversabilityGraph {
   /// sufficient for the heading search, whose turns the masks restrict.
   std::vector<std::int32_t> component;
   /// Derived: (V,) bit k set <=> the robot can rotate in place at the vertex
-  /// from heading slot k to slot k+1 (mod 8): both end headings are valid
+  /// from heading slot k to slot k+1 (mod H): both end headings are valid
   /// (heading_mask) and the footprint stays clear at every heading between
-  /// (FootprintChecker::sweep_collides).  Bits k and k+4 agree.  0xFF for
-  /// aerial graphs and wherever the clearance exceeds r_robot.  The searches allow a turn only through free arcs.
-  std::vector<std::uint8_t> arc_mask;
+  /// (FootprintChecker::sweep_collides).  Bits k and k+H/2 agree.  All H bits
+  /// set for aerial graphs and wherever the clearance exceeds r_robot.  The
+  /// searches allow a turn only through free arcs.
+  std::vector<std::uint32_t> arc_mask;
 
   /// Recomputes the derived data (footprint, search_data, search_records,
   /// component) from the arrays;
@@ -170,9 +185,15 @@ struct TraversabilityGraph {
 
   /// Lattice direction table: unit lattice offsets (dx, dy, dz) of direction d.
   Eigen::Vector3i direction(int d) const;
-  /// xy heading slot k (heading k*pi/4) of direction d, or -1 for a vertical
+  /// xy heading slot k of direction d (ground: d), or -1 for a vertical
   /// (aerial) direction.
   int direction_slot(int d) const;
+  /// H: heading slots of the graph (config.headings ground, 8 aerial).
+  int num_headings() const;
+  /// Heading [rad] in (-pi, pi] of slot k in [0, H): ground, atan2 of
+  /// direction k's cell offset; aerial, k*pi/4.  Throws
+  /// std::invalid_argument for a k out of range.
+  double slot_heading(int k) const;
 
   /// Nearest vertex to `p` ((3,) [m]) by 3D Euclidean distance, searching the
   /// lattice cells within `radius` [m]; returns -1 when none lies within it.
@@ -187,7 +208,7 @@ struct TraversabilityGraph {
   /// clear of obstacles.  Thread-safe.  Throws std::invalid_argument for a bad v.
   bool footprint_free(int v, double heading) const;
   /// Can the robot rotate in place at vertex v from heading `from` to `to`
-  /// [rad], the shorter way round (either way for a half turn)?  The 45 deg
+  /// [rad], the shorter way round (either way for a half turn)?  The heading
   /// slots strictly inside the arc must be valid (heading_mask: clear and
   /// supported) and the footprint clear at every heading of the arc (exact
   /// sweep, FootprintChecker::sweep_collides).  The searches' turning rule.
