@@ -256,10 +256,6 @@ def _bench_executor(args: argparse.Namespace) -> Any:
 
     if args.num_cpus is not None and args.num_cpus < 1:
         raise ValueError(f"--num-cpus must be >= 1, got {args.num_cpus}")
-    if args.executor == "ray" and args.address is not None:
-        from .executors import parse_address
-
-        parse_address(args.address)  # a malformed address is bad input before Ray is imported
     return make_executor(args.executor, address=args.address, num_cpus=args.num_cpus)
 
 

@@ -144,9 +144,30 @@ def check_reachable(address: str, timeout: float = CONNECT_TIMEOUT) -> None:
         raise ConnectionError(f"no Ray cluster answers at {address}: {lines[-1] if lines else 'ray.init failed'}")
 
 
+def _usable_cpus() -> int:
+    """CPUs this process may run on (its affinity mask where the platform has one)."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
+
+
 def _call(fn: Callable[[T], R], task: T) -> R:
     """The body of every Ray task: ``fn(task)`` on the worker."""
     return fn(task)
+
+
+def _check_ray_options(address: str | None, num_cpus: int | None, retries: int, connect_timeout: float) -> None:
+    """ValueError naming the first bad option of :class:`RayExecutor`."""
+    if retries < 0:
+        raise ValueError(f"retries must be >= 0, got {retries}")
+    if num_cpus is not None and num_cpus < 1:
+        raise ValueError(f"num_cpus must be >= 1, got {num_cpus}")
+    if not (connect_timeout > 0 and math.isfinite(connect_timeout)):
+        raise ValueError(f"connect_timeout must be > 0 [s], got {connect_timeout}")
+    if address is not None:
+        parse_address(address)
+        if num_cpus is not None:
+            raise ValueError("num_cpus applies to a local Ray instance; a cluster at address has its own CPUs")
 
 
 class RayExecutor:
@@ -157,9 +178,10 @@ class RayExecutor:
     to one, which is then used and left running; ``"HOST:PORT"`` joins the
     cluster whose head listens there (``ray start --head --port PORT``), after
     checking within ``connect_timeout`` [s] that it answers (ConnectionError
-    otherwise; :func:`check_reachable`).  Every node of a cluster needs mmnav installed.  ``retries``:
-    attempts after the first for a task that raises or whose worker dies
-    (Ray's ``max_retries`` and ``retry_exceptions``).  :meth:`close` (or the
+    otherwise; :func:`check_reachable`).  Every node of a cluster needs mmnav
+    installed.  ``retries``: attempts after the first for a task that raises or whose worker dies
+    (Ray's ``max_retries`` and ``retry_exceptions``).  ``runtime_env``: passed to
+    ``ray.init`` (e.g. ``{"working_dir": ...}`` for a cluster).  :meth:`close` (or the
     ``with`` block's end) shuts down a local instance that this executor
     started and disconnects from a cluster.
     """
@@ -168,14 +190,7 @@ class RayExecutor:
 
     def __init__(self, address: str | None = None, num_cpus: int | None = None, retries: int = 1,
                  connect_timeout: float = CONNECT_TIMEOUT, runtime_env: dict[str, Any] | None = None) -> None:
-        if retries < 0:
-            raise ValueError(f"retries must be >= 0, got {retries}")
-        if num_cpus is not None and num_cpus < 1:
-            raise ValueError(f"num_cpus must be >= 1, got {num_cpus}")
-        if not (connect_timeout > 0 and math.isfinite(connect_timeout)):
-            raise ValueError(f"connect_timeout must be > 0 [s], got {connect_timeout}")
-        if address is not None and num_cpus is not None:
-            raise ValueError("num_cpus applies to a local Ray instance; a cluster at address has its own CPUs")
+        _check_ray_options(address, num_cpus, retries, connect_timeout)
         self.ray = require_ray()
         self.retries = retries
         self._owned = False
@@ -194,7 +209,7 @@ class RayExecutor:
             previous = os.environ.get(WORKER_NICENESS)
             os.environ[WORKER_NICENESS] = "0"  # the raylet reads it once, at its start
             try:
-                self.ray.init(address="local", num_cpus=num_cpus or os.cpu_count() or 1, **kwargs)
+                self.ray.init(address="local", num_cpus=num_cpus or _usable_cpus(), **kwargs)
             finally:
                 if previous is None:
                     del os.environ[WORKER_NICENESS]
