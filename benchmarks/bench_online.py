@@ -1,0 +1,157 @@
+"""Speed of OnlineMap.insert: a 30,000-point scan into a 100 m x 100 m map (issue 12 target: <= 15 ms median).
+
+World: a 100 m x 100 m floor with 200 boxes (0.3-1.5 m wide, 0.2-1.2 m
+tall), seeded.  The map is seeded with a survey of the whole world (floor
+and box faces, 30 points/m^2 of floor) through ``insert_prior``; then
+scans of exactly 30,000 returns, from a simulated 32-ring LiDAR 0.6 m above
+the floor (elevation -30..+10 deg, range 30 m, 5 mm noise), ray cast
+analytically against the floor and the boxes, are inserted at sensor
+positions along a line through the map.  Per scan: the wall-clock time of
+``insert`` and its phases (ray casting, stages 6-8 over the changed region,
+of which outliers and normals).  Peer, in the same run, interleaved: the
+same map rebuilt with ``build_map`` on every point inserted so far.
+
+Writes ``benchmarks/results/online.md``.
+Run: ``python benchmarks/bench_online.py [--scans 12] [--peer-repeats 3] [--seed 0]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import os
+import platform
+import statistics
+import time
+
+import numpy as np
+
+import mmnav
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+RESULTS = os.path.join(HERE, "results")
+TARGET_S = 0.015
+SIZE = 100.0  # [m] world edge
+SCAN_POINTS = 30_000
+
+
+def world_boxes(rng: np.random.Generator, n: int = 200) -> np.ndarray:
+    """(n, 5) boxes [x0, y0, x1, y1, height] [m]."""
+    c = rng.uniform(-0.45 * SIZE, 0.45 * SIZE, (n, 2))
+    s = rng.uniform(0.3, 1.5, (n, 2))
+    return np.c_[c - s / 2, c + s / 2, rng.uniform(0.2, 1.2, n)]
+
+
+def survey(rng: np.random.Generator, boxes: np.ndarray, density: float = 30.0) -> np.ndarray:
+    """Floor points (outside the boxes) and box tops and sides [m]."""
+    floor = np.c_[rng.uniform(-SIZE / 2, SIZE / 2, (int(SIZE * SIZE * density), 2)), np.zeros(int(SIZE * SIZE * density))]
+    inside = np.zeros(len(floor), bool)
+    parts = []
+    for x0, y0, x1, y1, h in boxes:
+        inside |= (floor[:, 0] >= x0) & (floor[:, 0] <= x1) & (floor[:, 1] >= y0) & (floor[:, 1] <= y1)
+        n_top = max(8, int((x1 - x0) * (y1 - y0) * 400))
+        parts.append(np.c_[rng.uniform(x0, x1, n_top), rng.uniform(y0, y1, n_top), np.full(n_top, h)])
+        for (ax, ay, bx, by) in ((x0, y0, x1, y0), (x1, y0, x1, y1), (x1, y1, x0, y1), (x0, y1, x0, y0)):
+            n = max(8, int(np.hypot(bx - ax, by - ay) * h * 400))
+            t = rng.uniform(0, 1, n)
+            parts.append(np.c_[ax + t * (bx - ax), ay + t * (by - ay), rng.uniform(0, h, n)])
+    pts = np.vstack([floor[~inside], *parts])
+    return pts + rng.normal(0.0, 0.003, pts.shape)
+
+
+def lidar_scan(rng: np.random.Generator, boxes: np.ndarray, sensor: np.ndarray) -> np.ndarray:
+    """SCAN_POINTS returns of a 32-ring LiDAR at `sensor` [m], world frame."""
+    az = np.linspace(-np.pi, np.pi, 1600, endpoint=False)
+    el = np.radians(np.linspace(-30.0, 10.0, 32))
+    A, E = np.meshgrid(az, el)
+    d = np.c_[(np.cos(E) * np.cos(A)).ravel(), (np.cos(E) * np.sin(A)).ravel(), np.sin(E).ravel()]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(d[:, 2] < 0, -sensor[2] / d[:, 2], np.inf)
+        for x0, y0, x1, y1, h in boxes:
+            lo = (np.array([x0, y0, 0.0]) - sensor) / d
+            hi = (np.array([x1, y1, h]) - sensor) / d
+            tn = np.nanmax(np.minimum(lo, hi), axis=1)
+            tx = np.nanmin(np.maximum(lo, hi), axis=1)
+            hit = (tn <= tx) & (tn > 0) & (tn < t)
+            t = np.where(hit, tn, t)
+    ok = np.flatnonzero(t < 30.0)
+    assert len(ok) >= SCAN_POINTS, len(ok)
+    ok = np.sort(rng.choice(ok, SCAN_POINTS, replace=False))
+    p = sensor + d[ok] * t[ok, None]
+    return np.ascontiguousarray(p + rng.normal(0.0, 0.005, p.shape))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scans", type=int, default=12)
+    ap.add_argument("--peer-repeats", type=int, default=3)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", default=os.path.join(RESULTS, "online.md"))
+    args = ap.parse_args()
+    rng = np.random.default_rng(args.seed)
+    boxes = world_boxes(rng)
+    prior = survey(rng, boxes)
+    om = mmnav.OnlineMap("artaban", mmnav.OnlineMapConfig(window_size=SIZE + 20.0))
+    t0 = time.perf_counter()
+    om.insert_prior(prior)
+    seed_s = time.perf_counter() - t0
+    inserted = [prior]
+    rows = []
+    peer = []
+    xs = np.linspace(-30.0, 30.0, args.scans)
+    for k, x in enumerate(xs):
+        sensor = np.array([x, 0.5 * x, 0.6])
+        scan = lidar_scan(rng, boxes, sensor)
+        st = om.insert(scan, np.r_[sensor, 1.0, 0.0, 0.0, 0.0], stamp=0.1 * k)
+        inserted.append(scan)
+        rows.append(st)
+        if k % max(1, args.scans // args.peer_repeats) == 0 and len(peer) < args.peer_repeats:
+            allpts = np.vstack(inserted)
+            t0 = time.perf_counter()
+            mmnav.build_map(allpts, "artaban")
+            peer.append(time.perf_counter() - t0)
+        print(f"scan {k}: insert {st.seconds * 1e3:.1f} ms (rays {st.seconds_clear * 1e3:.1f}, region "
+              f"{st.seconds_region * 1e3:.1f}, normals {st.seconds_normals * 1e3:.1f}); "
+              f"{st.num_cells_changed} cells changed, {st.num_cells_updated} updated, "
+              f"{st.num_voxels_cleared} voxels cleared", flush=True)
+    t0 = time.perf_counter()
+    snap = om.snapshot()
+    snap_s = time.perf_counter() - t0
+    med = statistics.median(r.seconds for r in rows)
+    peer_med = statistics.median(peer)
+    md = [
+        "# OnlineMap.insert speed (issue 12)",
+        "",
+        f"Measured {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC by `benchmarks/bench_online.py "
+        f"--scans {args.scans} --peer-repeats {args.peer_repeats} --seed {args.seed}` on {platform.machine()}, "
+        f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f} at the end (shared machine).",
+        "",
+        f"Map: 100 m x 100 m world, 200 boxes; seeded with a {len(prior):,}-point survey "
+        f"(`insert_prior`, {seed_s:.1f} s); window {SIZE + 20:.0f} m; then {args.scans} scans of "
+        f"{SCAN_POINTS:,} points each. Snapshot at the end: {len(snap.points):,} points, "
+        f"{snap.grid.num_levels:,} levels, {snap_s:.2f} s.",
+        "",
+        "| measure | median | min | max |",
+        "|---|---:|---:|---:|",
+        f"| insert, total [ms] | {med * 1e3:.1f} | {min(r.seconds for r in rows) * 1e3:.1f} | "
+        f"{max(r.seconds for r in rows) * 1e3:.1f} |",
+        f"| of which ray casting [ms] | {statistics.median(r.seconds_clear for r in rows) * 1e3:.1f} | | |",
+        f"| of which stages 6-8 over the region [ms] | {statistics.median(r.seconds_region for r in rows) * 1e3:.1f} | | |",
+        f"| (of which outliers and normals) [ms] | {statistics.median(r.seconds_normals for r in rows) * 1e3:.1f} | | |",
+        f"| cells changed per scan | {statistics.median(r.num_cells_changed for r in rows):.0f} | | |",
+        f"| cells recomputed per scan | {statistics.median(r.num_cells_updated for r in rows):.0f} | | |",
+        f"| peer: build_map on all points so far [ms] | {peer_med * 1e3:.0f} | {min(peer) * 1e3:.0f} | "
+        f"{max(peer) * 1e3:.0f} |",
+        "",
+        f"Ratio peer / insert (medians): {peer_med / med:.1f}x. Target <= {TARGET_S * 1e3:.0f} ms: "
+        f"{'met' if med <= TARGET_S else 'not met'}.",
+        "",
+    ]
+    os.makedirs(os.path.dirname(args.out), exist_ok=True)
+    with open(args.out, "w") as f:
+        f.write("\n".join(md))
+    print("\n".join(md))
+
+
+if __name__ == "__main__":
+    main()
