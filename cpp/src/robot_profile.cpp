@@ -79,8 +79,8 @@ RobotProfile RobotProfile::builtin(const std::string& name) {
     // steps; trunk top 0.36 m above the ground at the 0.30 m walking height.
     // Step/slope: 10 cm and 15 deg are what a feasibility run of such a
     // controller climbed with known terrain heights; mmnav's tests prove the
-    // 15 deg ramp up to its crest with heights from the robot's own map, not
-    // yet the crest or 10 cm stairs (docs/legged.md).  Speeds: the range the
+    // 15 deg ramp, crest included, with heights from the robot's own map, not
+    // yet 10 cm stairs (docs/legged.md).  Speeds: the range the
     // flat-ground benchmark tracks within 10% (0.5 m/s, 1 rad/s).
     r.name = "go2";
     r.length = 0.76;
