@@ -155,8 +155,9 @@ class TerrainSurface:
         m = self._blend_ring
         b = self._buckets
         px, py, pz, nx, ny, nz = self._px, self._py, self._pz, self._nx, self._ny, self._nz
-        out = [(px[k], py[k], pz[k], nx[k], ny[k], nz[k], 1.0 / max(nz[k], 1e-3))
-               for i in range(ci - m, ci + m + 1) for j in range(cj - m, cj + m + 1) for k in b.get((i, j), ())]
+        out: list[tuple[float, ...]] = [
+            (px[k], py[k], pz[k], nx[k], ny[k], nz[k], 1.0 / max(nz[k], 1e-3))
+            for i in range(ci - m, ci + m + 1) for j in range(cj - m, cj + m + 1) for k in b.get((i, j), ())]
         self._wide[(ci, cj)] = out
         return out
 
@@ -192,7 +193,8 @@ class TerrainSurface:
 
     def _plane_height(self, k: int, x: float, y: float) -> float:
         """[m] height at (x, y) of vertex ``k``'s tangent plane."""
-        return self._pz[k] - (self._nx[k] * (x - self._px[k]) + self._ny[k] * (y - self._py[k])) / max(self._nz[k], 1e-3)
+        dz = (self._nx[k] * (x - self._px[k]) + self._ny[k] * (y - self._py[k])) / max(self._nz[k], 1e-3)
+        return float(self._pz[k] - dz)
 
     def _blend_planes(self, x: float, y: float, z_level: float, k_level: int) -> tuple[float, float, float, float]:
         """Tangent planes of the vertices within one cell of (x, y) whose height there is within
