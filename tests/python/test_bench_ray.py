@@ -175,6 +175,19 @@ def test_a_port_that_is_not_a_ray_head_fails_after_the_bounded_wait(tmp_path: Pa
         assert time.perf_counter() - t0 < 6.0
 
 
+def _forget_head(port: int) -> None:
+    """Remove the record `ray start` leaves of this test's (stopped) head, so that a later plain
+    ``ray.init()`` on the machine does not try to join it."""
+    import tempfile
+
+    record = Path(tempfile.gettempdir()) / "ray" / "ray_current_cluster"
+    try:
+        if record.read_text().strip().endswith(f":{port}"):
+            record.unlink()
+    except OSError:
+        pass
+
+
 @pytest.mark.slow
 def test_joins_an_existing_cluster(tmp_path: Path) -> None:
     port = _closed_port()
@@ -201,6 +214,7 @@ def test_joins_an_existing_cluster(tmp_path: Path) -> None:
         except subprocess.TimeoutExpired:
             os.killpg(head.pid, signal.SIGKILL)
             head.wait()
+        _forget_head(port)
     assert done.returncode == 0, done.stderr
     joined, _ = bench.read_rows([str(tmp_path / "sim_experiments.csv")])
     serial = bench.run_experiments([0], scenes=["corridor"], drone=False,
