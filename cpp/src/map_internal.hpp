@@ -180,10 +180,14 @@ void cell_of_points(const std::vector<Eigen::Vector3f>& pts, double res, GridWor
 /// elevation, num_points, mean normal, lowest face and top-surface moments.
 void grid_levels(const ClassifiedPoints& cp, const RobotProfile& robot, int nthreads, CancelToken& cancel, GridWork& w);
 /// Stage 8, undersampled tops raised to their neighbours' (docs/traversability.md).
-void fill_undersampled_tops(const RobotProfile& robot, int nthreads, CancelToken& cancel, GridWork& w);
-/// Stage 8, per level: Eq. 3 slope and normal, roughness, step, clearance, label.
+/// With `only_cells` ((nx*ny,) flags), only the levels of flagged cells.
+void fill_undersampled_tops(const RobotProfile& robot, int nthreads, CancelToken& cancel, GridWork& w,
+                            const std::vector<std::uint8_t>* only_cells = nullptr);
+/// Stage 8, per level: Eq. 3 slope and normal, roughness, step, clearance,
+/// label.  With `only_cells`, only the levels of flagged cells (the others
+/// are left as they are).
 void fit_levels(const RobotProfile& robot, const TraversabilityConfig& cfg, int nthreads, CancelToken& cancel,
-                GridWork& w);
+                GridWork& w, const std::vector<std::uint8_t>* only_cells = nullptr);
 /// Stage 8, point labels from their level, their depth under its top and tall faces.
 void label_points(const ClassifiedPoints& cp, const RobotProfile& robot, GridWork& w);
 /// Stage 9a: tiny obstacle clusters enclosed by free ground become free.

@@ -388,7 +388,8 @@ void grid_levels(const ClassifiedPoints& cp, const RobotProfile& robot, int nthr
   cancel_token.throw_if_cancelled();
 }
 
-void fill_undersampled_tops(const RobotProfile& robot, int nthreads, CancelToken& cancel_token, GridWork& w) {
+void fill_undersampled_tops(const RobotProfile& robot, int nthreads, CancelToken& cancel_token, GridWork& w,
+                            const std::vector<std::uint8_t>* only_cells) {
   TraversabilityGrid& g = w.g;
   const int nx = g.nx, ny = g.ny;
   (void)ny;
@@ -413,6 +414,7 @@ void fill_undersampled_tops(const RobotProfile& robot, int nthreads, CancelToken
       for (int l = 0; l < L; ++l) {
         if (cancel_token.cancelled_at(l)) continue;
         const int cc = g.cell[l], ix = cc % nx, iy = cc / nx;
+        if (only_cells && !(*only_cells)[static_cast<std::size_t>(cc)]) continue;
         const double z0 = g.elevation[l], b0 = g.bottom[l];
         tops.clear();
         for (int dy = -1; dy <= 1; ++dy)
@@ -441,7 +443,7 @@ void fill_undersampled_tops(const RobotProfile& robot, int nthreads, CancelToken
 }
 
 void fit_levels(const RobotProfile& robot, const TraversabilityConfig& cfg, int nthreads, CancelToken& cancel_token,
-                GridWork& w) {
+                GridWork& w, const std::vector<std::uint8_t>* only_cells) {
   TraversabilityGrid& g = w.g;
   const int nx = g.nx, ny = g.ny;
   (void)ny;
@@ -486,6 +488,7 @@ void fit_levels(const RobotProfile& robot, const TraversabilityConfig& cfg, int 
     for (int l = 0; l < L; ++l) {
       if (cancel_token.cancelled_at(l)) continue;
       const int cc = g.cell[l], ix = cc % nx, iy = cc / nx;
+      if (only_cells && !(*only_cells)[static_cast<std::size_t>(cc)]) continue;
       const double z0 = g.elevation[l];
       // Eq. 3: least-squares plane z = a x + b y + c through the top-surface
       // points of the neighbourhood, translated so this level's cell centre

@@ -505,8 +505,18 @@ std::size_t OnlineMap::Impl::update_region(CancelToken& cancel_token) {
   w.pcell.resize(kept.size());
   for (std::size_t k = 0; k < kept.size(); ++k) w.pcell[k] = local_cell[static_cast<std::size_t>(kept[k])];
   detail::grid_levels(cp, robot, nthreads, cancel_token, w);
-  detail::fill_undersampled_tops(robot, nthreads, cancel_token, w);
-  detail::fit_levels(robot, cfg.map, nthreads, cancel_token, w);
+  // Only what the written cells need: their fits, and the tops filled within
+  // the reach of their Eq. 3 fit and step test.
+  const int rf = static_cast<int>(std::floor(cfg.map.slope_fit_radius / res));
+  const std::vector<std::uint8_t> fill_cells = dilate(written, bw, bh, std::max(rf, 2));
+  detail::fill_undersampled_tops(robot, nthreads, cancel_token, w, &fill_cells);
+  w.g.slope.setZero();
+  w.g.normal.setZero();
+  w.g.step.setZero();
+  w.g.roughness.setZero();
+  w.g.clearance.setZero();
+  w.g.label.setOnes();
+  detail::fit_levels(robot, cfg.map, nthreads, cancel_token, w, &written);
   detail::label_points(cp, robot, w);
   // Write back the cells whose results are exact.
   for (std::size_t k = 0; k < kept.size(); ++k) {
