@@ -64,11 +64,14 @@ def _robot_from_arg(value: str) -> Any:
 
 
 def _add_robot_option(p: argparse.ArgumentParser) -> None:
+    from .robot import RobotProfile
+
     p.add_argument(
         "--robot",
         default="artaban",
         metavar="NAME|YAML",
-        help="robot profile: a built-in name (artaban, x3) or a YAML file (default: artaban). "
+        help=f"robot profile: a built-in name ({', '.join(RobotProfile.builtin_names())}) or a YAML file "
+        "(default: artaban). "
         "Its length/width/height [m], max_step [m] and max_slope set the map's limits.",
     )
 
