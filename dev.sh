@@ -24,7 +24,7 @@ APT_PACKAGES=(
   libegl1 libgl1-mesa-dri libosmesa6
 )
 PY_PACKAGES=(numpy pyyaml matplotlib "pybind11>=2.11" "pybind11-stubgen>=2.5.5" "scikit-build-core>=0.10" pytest hypothesis "mujoco>=3"
-  "rosbags>=0.11" "laspy[lazrs]>=2.4" "mypy>=1.8" types-PyYAML "daqp>=0.11" "quadprog>=0.1.11")
+  "rosbags>=0.11" "laspy[lazrs]>=2.4" "mypy>=1.8" types-PyYAML "daqp>=0.11" "quadprog>=0.1.11" "ray>=2.61")
 
 install_apt() {
   local missing=()
