@@ -89,6 +89,19 @@ bool rotation_free_at(const TraversabilityGraph& G, int v, double x, double y, d
   return !tmp.sweep_collides(x, y, lo, hi, from, delta);
 }
 
+namespace {
+
+/// Lattice steps a segment a -> b [m] stands for on a ground graph with more
+/// than 8 headings: max(|dx|, |dy|) in cells, at least 1 (a knight move is 2,
+/// as the search charges it); 1 on 8-heading and aerial graphs.
+double lattice_steps(const TraversabilityGraph& G, const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
+  if (G.kind != GraphKind::Ground || G.num_headings() <= 8 || !(G.resolution > 0.0)) return 1.0;
+  const double cells = std::max(std::abs(b.x() - a.x()), std::abs(b.y() - a.y())) / G.resolution;
+  return std::max(1.0, std::round(cells));
+}
+
+}  // namespace
+
 PathCost evaluate_path(const TraversabilityGraph& G, const Points3& path, const Eigen::VectorXd& headings,
                        const PlannerConfig& cfg, std::optional<double> goal_heading) {
   cfg.validate();
@@ -137,7 +150,7 @@ PathCost evaluate_path(const TraversabilityGraph& G, const Points3& path, const 
     const double turn = std::abs(wrap_angle(headings[i] - headings[i - 1]));
     pc.total_turning += turn;
     const int vb = pc.vertices[i], va = pc.vertices[i - 1];
-    if (vb >= 0) pc.node_cost += G.cost[vb];
+    if (vb >= 0) pc.node_cost += lattice_steps(G, a, b) * G.cost[vb];
     if (va >= 0 && w_t != 0.0 && G.slope[va] != 0.0) {
       const double dx = b.x() - a.x(), dy = b.y() - a.y(), n = std::hypot(dx, dy);
       const double nx = G.normals(va, 0), ny = G.normals(va, 1), nxy = std::hypot(nx, ny);

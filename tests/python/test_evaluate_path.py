@@ -27,15 +27,15 @@ def wall(xa: float, ya: float, xb: float, yb: float) -> np.ndarray:
     return np.array([[xa + (xb - xa) * s, ya + (yb - ya) * s, z] for s in t for z in np.arange(0, 1.01, 0.1)])
 
 
-@pytest.fixture(scope="module")
-def bumpy_graph():
+@pytest.fixture(scope="module", params=[8, 16, 32])
+def bumpy_graph(request):
     x = np.arange(50) * 0.1
     y = np.arange(40) * 0.1
     z = 0.15 * np.sin(0.8 * x)[None, :] + 0.1 * np.cos(1.1 * y)[:, None]
     pts = np.vstack([wall(2.0, 0.0, 2.0, 2.5), wall(3.5, 1.5, 3.5, 4.0)])
     pts[:, 2] += 0.3
     m = heightmap_to_map(z, resolution=0.1, obstacle_points=pts)
-    return build_graph(m, robot(), GraphConfig(collision_penalty=1.5, collision_decay=0.3))
+    return build_graph(m, robot(), GraphConfig(collision_penalty=1.5, collision_decay=0.3, headings=request.param))
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
@@ -61,7 +61,10 @@ def test_total_equals_heading_astar_cost(bumpy_graph, sx, sy, gx, gy, sh, gh, w_
     assert e.length == pytest.approx(seg.sum(), rel=1e-12)
     turn = np.abs((np.diff(r.headings) + np.pi) % (2 * np.pi) - np.pi)
     assert e.total_turning == pytest.approx(turn.sum(), abs=1e-9)
-    assert e.node_cost == pytest.approx(g.cost[r.vertices[1:]].sum(), rel=1e-12, abs=1e-12)
+    # a knight (or longer) move stands for max(|dx|, |dy|) lattice steps, each charged c(v)
+    steps = np.maximum(1, np.rint(np.abs(np.diff(r.path[:, :2], axis=0)).max(axis=1) / 0.1)) \
+        if g.num_headings > 8 else np.ones(len(r.path) - 1)
+    assert e.node_cost == pytest.approx((steps * g.cost[r.vertices[1:]]).sum(), rel=1e-12, abs=1e-12)
     assert e.total == pytest.approx(e.base_cost + e.heading_cost + e.slope_cost, rel=1e-12)
     assert e.min_clearance <= np.min(g.clearance[e.vertices])  # the samples include every waypoint
 

@@ -52,7 +52,7 @@ namespace mmnav {
 struct PathCost {
   double length = 0.0;         ///< [m] 3D polyline length
   double total_turning = 0.0;  ///< [rad] sum of |wrap(psi_i - psi_{i-1})|
-  double node_cost = 0.0;      ///< sum over waypoints i >= 1 of c(v_i) (vertex part of Eq. 1)
+  double node_cost = 0.0;      ///< sum over waypoints i >= 1 of n_i c(v_i) (vertex part of Eq. 1); n_i = the lattice steps of segment i, max(|dx|, |dy|) in cells, on a ground graph of 16 or 32 headings, else 1
   double distance_cost = 0.0;  ///< w_dist * length (Eq. 2)
   double heading_cost = 0.0;   ///< w_psi * total_turning + soft goal-heading term (Eq. 4)
   double slope_cost = 0.0;     ///< sum of C_slope (non-negative Eq. 5)
