@@ -207,6 +207,10 @@ void assemble_map(const ClassifiedPoints& cp, GridWork& w, const Eigen::Vector3d
 /// out.ground_plane / out.ground_plane_found.
 void fit_ground_plane(const Cloud& cloud, const TraversabilityConfig& cfg, const Eigen::Vector3d& c,
                       TraversabilityMap& out);
+/// Stage 2's offset c [m] of the rows `finite` of `points`: the median point,
+/// shifted by half a grid cell `res` [m] in x and y (reasons at the definition).
+Eigen::Vector3d recentring_offset(const Eigen::Ref<const Points3>& points, const std::vector<Eigen::Index>& finite,
+                                  double res);
 /// Level of cell `cc` nearest in elevation to z, or -1 if the cell is empty.
 int nearest_level(const TraversabilityGrid& g, int cc, double z);
 

@@ -3,6 +3,7 @@
 // cloud, OnlineMap over the region a scan touched.  Definitions and their
 // reasons: docs/traversability.md.
 #include "map_internal.hpp"
+#include "mmnav/validation.hpp"
 
 #include <pcl/features/normal_3d_omp.h>
 #include <pcl/search/kdtree.h>
@@ -23,13 +24,6 @@ namespace mmnav::detail {
 namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
-
-std::string fmt(double v) {
-  std::ostringstream os;
-  os.precision(10);
-  os << v;
-  return os.str();
-}
 
 /// Union-find with path halving, for the free-region components of stage 9.
 struct DisjointSets {
@@ -252,8 +246,8 @@ void grid_frame(const std::vector<Eigen::Vector3f>& pts, const TraversabilityCon
   const double fx = std::floor((xmax - xmin) / res) + 1.0, fy = std::floor((ymax - ymin) / res) + 1.0;
   const double cells = fx * fy;
   if (cells > static_cast<double>(cfg.max_grid_cells) || cells > 2147483000.0)
-    throw std::invalid_argument("config.grid_resolution = " + fmt(res) + " m gives " + fmt(fx) + " x " + fmt(fy) +
-                                " cells over the cloud's " + fmt(xmax - xmin) + " m x " + fmt(ymax - ymin) +
+    throw std::invalid_argument("config.grid_resolution = " + validation::format_number(res) + " m gives " + validation::format_number(fx) + " x " + validation::format_number(fy) +
+                                " cells over the cloud's " + validation::format_number(xmax - xmin) + " m x " + validation::format_number(ymax - ymin) +
                                 " m extent, more than config.max_grid_cells = " + std::to_string(cfg.max_grid_cells) +
                                 "; use a coarser grid_resolution");
   g.nx = static_cast<int>(fx);

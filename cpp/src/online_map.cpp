@@ -30,13 +30,6 @@ using detail::Cloud;
 constexpr double kInf = std::numeric_limits<double>::infinity();
 constexpr int kNoCell = INT_MIN;
 
-std::string fmt(double v) {
-  std::ostringstream os;
-  os.precision(10);
-  os << v;
-  return os.str();
-}
-
 /// One stored voxel: the sum of the recentred float32 coordinates of its
 /// points, and what stages 6-8 last said about it.
 struct Voxel {
@@ -107,15 +100,15 @@ void OnlineMapConfig::validate() const {
   require_positive("config.map.voxel_size", map.voxel_size, "m");
   const double ratio = map.grid_resolution / map.voxel_size;
   if (!(std::fabs(ratio - std::round(ratio)) <= 1e-9 * ratio))
-    fail("config.map.grid_resolution must be an integer multiple of config.map.voxel_size (" + fmt(map.voxel_size) +
-         " m) for OnlineMap, got " + fmt(map.grid_resolution));
+    fail("config.map.grid_resolution must be an integer multiple of config.map.voxel_size (" + validation::format_number(map.voxel_size) +
+         " m) for OnlineMap, got " + validation::format_number(map.grid_resolution));
   require_positive("config.window_size", window_size, "m");
   require_non_negative("config.clear_tolerance", clear_tolerance, "m");
   require_non_negative("config.update_tolerance", update_tolerance, "m");
   if (has_anchor && !anchor.allFinite()) fail("config.anchor must be finite, got a NaN or Inf coordinate");
   const double cells = std::ceil(window_size / map.grid_resolution);
   if (cells * cells > static_cast<double>(map.max_grid_cells))
-    fail("config.window_size = " + fmt(window_size) + " m gives " + fmt(cells) + " x " + fmt(cells) +
+    fail("config.window_size = " + validation::format_number(window_size) + " m gives " + validation::format_number(cells) + " x " + validation::format_number(cells) +
          " cells, more than config.map.max_grid_cells = " + std::to_string(map.max_grid_cells));
 }
 
@@ -213,15 +206,7 @@ void OnlineMap::Impl::set_anchor(const Eigen::Ref<const Points3>& points, const 
   if (cfg.has_anchor) {
     c = cfg.anchor;
   } else {  // build_map's recentring rule on the first points
-    auto median = [&](int axis) {
-      std::vector<double> v;
-      v.reserve(finite.size());
-      for (Eigen::Index i : finite) v.push_back(points(i, axis));
-      const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
-      std::nth_element(v.begin(), mid, v.end());
-      return *mid;
-    };
-    c = Eigen::Vector3d(median(0) - 0.5 * res, median(1) - 0.5 * res, median(2));
+    c = detail::recentring_offset(points, finite, res);
   }
   anchored = true;
 }
@@ -326,9 +311,9 @@ InsertStats OnlineMap::Impl::insert(const Eigen::Ref<const Points3>& points, con
   const auto t0 = std::chrono::steady_clock::now();
   InsertStats st;
   if (!std::isnan(stamp)) {
-    if (!std::isfinite(stamp)) validation::fail("stamp must be finite or NaN (none), got " + fmt(stamp));
+    if (!std::isfinite(stamp)) validation::fail("stamp must be finite or NaN (none), got " + validation::format_number(stamp));
     if (!std::isnan(last_stamp) && stamp < last_stamp)
-      validation::fail("stamp goes backwards: " + fmt(stamp) + " s after " + fmt(last_stamp) + " s");
+      validation::fail("stamp goes backwards: " + validation::format_number(stamp) + " s after " + validation::format_number(last_stamp) + " s");
   }
   const Eigen::Index n = points.rows();
   st.num_points = static_cast<std::size_t>(n);

@@ -34,13 +34,6 @@ namespace {
 constexpr double kHalfPi = 1.5707963267948966;
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
-std::string fmt(double v) {
-  std::ostringstream os;
-  os.precision(10);
-  os << v;
-  return os.str();
-}
-
 using detail::Cloud;
 
 class StageTimer {
@@ -134,31 +127,6 @@ std::vector<int> height_filter(const Cloud& cloud, const TraversabilityConfig& c
 }
 
 
-/// The median of column `axis` over the rows `rows` (an element of it: the
-/// upper median for an even count).
-double median_of(const Eigen::Ref<const Points3>& points, const std::vector<Eigen::Index>& rows, int axis) {
-  std::vector<double> v;
-  v.reserve(rows.size());
-  for (Eigen::Index i : rows) v.push_back(points(i, axis));
-  const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
-  std::nth_element(v.begin(), mid, v.end());
-  return *mid;
-}
-
-/// Stage 2's offset c [m], subtracted from every point before the float32
-/// stages: the median point, shifted by half a grid cell in x and y.  Medians
-/// ignore far outliers (a mean would follow them); in x and y the median is a
-/// point of the cloud, so a cloud sampled on a lattice at the grid resolution
-/// has its points at cell centres (the grid's borders lie on multiples of res
-/// in the recentred frame), not on cell borders, and voxels (aligned by PCL
-/// on multiples of the leaf) nest in cells when res is a multiple of
-/// voxel_size, so a voxel's centroid never leaves the cell of its points.
-Eigen::Vector3d recentring_offset(const Eigen::Ref<const Points3>& points, const std::vector<Eigen::Index>& finite,
-                                  double res) {
-  return {median_of(points, finite, 0) - 0.5 * res, median_of(points, finite, 1) - 0.5 * res,
-          median_of(points, finite, 2)};
-}
-
 /// True when RANSAC cannot fit a plane to `cloud`: fewer than 3 points, or
 /// points that are (nearly) collinear or coincident, i.e. the second-largest
 /// eigenvalue of their covariance is below 1e-9 of the largest (or all are
@@ -225,6 +193,34 @@ Cloud::Ptr without_points(const Cloud& sub, const std::vector<int>& drop) {
 }  // namespace
 
 namespace detail {
+namespace {
+
+/// The median of column `axis` over the rows `rows` (an element of it: the
+/// upper median for an even count).
+double median_of(const Eigen::Ref<const Points3>& points, const std::vector<Eigen::Index>& rows, int axis) {
+  std::vector<double> v;
+  v.reserve(rows.size());
+  for (Eigen::Index i : rows) v.push_back(points(i, axis));
+  const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
+  std::nth_element(v.begin(), mid, v.end());
+  return *mid;
+}
+
+}  // namespace
+
+/// Stage 2's offset c [m], subtracted from every point before the float32
+/// stages: the median point, shifted by half a grid cell in x and y.  Medians
+/// ignore far outliers (a mean would follow them); in x and y the median is a
+/// point of the cloud, so a cloud sampled on a lattice at the grid resolution
+/// has its points at cell centres (the grid's borders lie on multiples of res
+/// in the recentred frame), not on cell borders, and voxels (aligned by PCL
+/// on multiples of the leaf) nest in cells when res is a multiple of
+/// voxel_size, so a voxel's centroid never leaves the cell of its points.
+Eigen::Vector3d recentring_offset(const Eigen::Ref<const Points3>& points, const std::vector<Eigen::Index>& finite,
+                                  double res) {
+  return {median_of(points, finite, 0) - 0.5 * res, median_of(points, finite, 1) - 0.5 * res,
+          median_of(points, finite, 2)};
+}
 
 /// Stage 5: the ground plane, the scene's height reference (labels nothing).
 /// RANSAC on an evenly strided subsample of at most ransac_max_points.  The
@@ -305,22 +301,22 @@ void TraversabilityConfig::validate() const {
   require_at_least("config.num_threads", num_threads, 0);
   // Contradictory combinations.
   if (!(normal_radius > voxel_size))
-    fail("config.normal_radius must be > config.voxel_size (" + fmt(voxel_size) + " m) so that a point has neighbours, got " +
-         fmt(normal_radius));
+    fail("config.normal_radius must be > config.voxel_size (" + validation::format_number(voxel_size) + " m) so that a point has neighbours, got " +
+         validation::format_number(normal_radius));
   if (!(voxel_size <= grid_resolution))
-    fail("config.voxel_size must be <= config.grid_resolution (" + fmt(grid_resolution) +
-         " m) or grid cells fall empty between voxels, got " + fmt(voxel_size));
+    fail("config.voxel_size must be <= config.grid_resolution (" + validation::format_number(grid_resolution) +
+         " m) or grid cells fall empty between voxels, got " + validation::format_number(voxel_size));
   if (!(slope_fit_radius >= grid_resolution))
-    fail("config.slope_fit_radius must be >= config.grid_resolution (" + fmt(grid_resolution) +
-         " m) so the Eq. 3 fit spans several cells, got " + fmt(slope_fit_radius));
+    fail("config.slope_fit_radius must be >= config.grid_resolution (" + validation::format_number(grid_resolution) +
+         " m) so the Eq. 3 fit spans several cells, got " + validation::format_number(slope_fit_radius));
 }
 
 void TraversabilityConfig::validate(const RobotProfile& robot) const {
   robot.validate();
   validate();
   if (!(obstacle_normal_tilt > robot.max_slope))
-    validation::fail("config.obstacle_normal_tilt must be > robot.max_slope (" + fmt(robot.max_slope) + " rad), got " +
-                     fmt(obstacle_normal_tilt));
+    validation::fail("config.obstacle_normal_tilt must be > robot.max_slope (" + validation::format_number(robot.max_slope) + " rad), got " +
+                     validation::format_number(obstacle_normal_tilt));
 }
 
 // ------------------------------------------------------------------ grid helpers
@@ -364,7 +360,7 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
   timer.lap("sanitise");
 
   // ---- 2. recentre (double), then float32 for PCL.
-  const Eigen::Vector3d c = recentring_offset(points, finite, cfg.grid_resolution);
+  const Eigen::Vector3d c = detail::recentring_offset(points, finite, cfg.grid_resolution);
   out.centroid = c;
   auto raw = std::make_shared<Cloud>();
   raw->reserve(finite.size());
@@ -431,7 +427,7 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
     kept = detail::non_isolated_points(*cloud, *search, columns.get(), cfg, nthreads, cancel_token);
     out.num_outliers_dropped = static_cast<std::size_t>(n) - kept.size();
     if (kept.size() < 3 || 2 * out.num_outliers_dropped > static_cast<std::size_t>(n))
-      fail("points are too sparse for config.normal_radius = " + fmt(cfg.normal_radius) + " m: " +
+      fail("points are too sparse for config.normal_radius = " + validation::format_number(cfg.normal_radius) + " m: " +
            std::to_string(out.num_outliers_dropped) + " of " + std::to_string(n) + " points have fewer than " +
            std::to_string(cfg.outlier_min_neighbors) + " neighbours (config.outlier_min_neighbors) within it; raise "
            "normal_radius (airborne LiDAR needs metres) or lower outlier_min_neighbors");

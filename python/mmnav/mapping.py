@@ -38,6 +38,14 @@ OBSTACLE = 1
 LAYERS = ("elevation", "bottom", "slope", "step", "roughness", "clearance", "num_points", "label")
 
 
+def _validate_core(core: Any, robot: RobotProfile | str | None) -> None:
+    """Run a core config's own checks; with ``robot``, also its robot-dependent ones."""
+    if robot is None:
+        core.validate()
+    else:
+        core.validate_for(robot_core(robot))
+
+
 @dataclass
 class TraversabilityConfig(ConfigMixin):
     """Parameters of each :func:`build_map` stage (mirrors C++ ``mmnav::TraversabilityConfig``).
@@ -132,11 +140,7 @@ class TraversabilityConfig(ConfigMixin):
 
     def validate(self, robot: RobotProfile | str | None = None) -> None:
         """Raise ``ValueError`` for a bad field; with ``robot``, also the robot-dependent checks."""
-        core = self.to_core()
-        if robot is None:
-            core.validate()
-        else:
-            core.validate_for(robot_core(robot))
+        _validate_core(self.to_core(), robot)
 
 
 @dataclass(frozen=True)
@@ -454,11 +458,7 @@ class OnlineMapConfig(ConfigMixin):
 
     def validate(self, robot: RobotProfile | str | None = None) -> None:
         """Raise ``ValueError`` for a bad field; with ``robot``, also the robot-dependent checks."""
-        core = self.to_core()
-        if robot is None:
-            core.validate()
-        else:
-            core.validate_for(robot_core(robot))
+        _validate_core(self.to_core(), robot)
 
 
 class OnlineMap:

@@ -342,22 +342,21 @@ def test_terrain_nearest_matches_brute_force():
         assert d2[k] == pytest.approx(d2.min(), abs=1e-12)
 
 
-def wavy_terrain(res=0.1, noise=0.0, seed=0):
+def wavy_terrain(res=0.1, noise=0.0, seed=0, blend_cells=2):
     """z = 0.3 sin(x) + 0.2 cos(0.7 y) on a ``res`` grid, vertex heights with N(0, noise) [m] added;
     exact normals.  |grad z| <= hypot(0.3, 0.14)."""
     gx, gy = np.meshgrid(np.arange(-1, 7, res), np.arange(-3, 3, res), indexing="ij")
     x, y = gx.ravel(), gy.ravel()
     z = 0.3 * np.sin(x) + 0.2 * np.cos(0.7 * y) + np.random.default_rng(seed).normal(0, noise, len(x))
     n = np.column_stack([-0.3 * np.cos(x), 0.14 * np.sin(0.7 * y), np.ones(len(x))])
-    return TerrainSurface(np.column_stack([x, y, z]), n, cell_size=res)
+    return TerrainSurface(np.column_stack([x, y, z]), n, cell_size=res, blend_cells=blend_cells)
 
 
 @pytest.mark.parametrize("blend_cells", [1, 2, 3])
 def test_terrain_height_and_normal_are_continuous(blend_cells):
     """Walking 1 mm at a time, the ground height changes by no more than the slope allows and the
     normal turns by no more than the curvature allows: no jumps where the nearest vertex changes."""
-    s = wavy_terrain()
-    s = TerrainSurface(s._p, np.column_stack([s._nx, s._ny, s._nz]), cell_size=0.1, blend_cells=blend_cells)
+    s = wavy_terrain(blend_cells=blend_cells)
     t = np.linspace(0, 1, 4001)
     xs, ys = 0.3 + 5.0 * t, -1.9 + 3.1 * t  # 5.9 m, 1.5 mm steps
     g = np.array([s.ground(x, y, 0.0) for x, y in zip(xs, ys)])
