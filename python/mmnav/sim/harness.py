@@ -39,6 +39,8 @@ from .scenes import MjData, MjModel
 
 PLANNERS = ("heading_astar", "astar")
 CONTROLLERS = ("multi", "unicycle", "omni")
+#: ``run(sensing=...)``: "survey" plans once on the static survey; "online" maps and replans while driving.
+SENSING = ("survey", "online")
 
 
 @dataclass
@@ -60,6 +62,14 @@ class SimConfig:
     fall_angle: float = 1.0  # [rad] |roll| or |pitch| beyond this ends the run as "fell"
     settle_at_goal: float = 1.5  # [s] inside the goal tolerance this long ends the run (if the controller has not)
     goal_heading_tolerance: float = 0.2  # [rad] heading tolerance of that check (ground robots with a goal heading)
+    # online sensing (run(..., sensing="online"); docs/simulation.md, "Online sensing")
+    scan_rate: float = 10.0  # [Hz] onboard LiDAR revolutions, each inserted into the online map
+    replan_check_period: float = 0.5  # [s] graph update and trigger query period (a multiple of 1/scan_rate)
+    replan_latency: float = 0.1  # [s] simulated time from a triggered replan to its plan taking over
+    onboard_lidar: lidar_mod.LidarConfig | None = None  # None: lidar.onboard_config(mount height of the robot)
+    online_map_config: Any = None  # mmnav.OnlineMapConfig; None = defaults with map_config as its map stages
+    replan_horizon: float = 3.0  # [m] arc length ahead checked by the "blocked" trigger
+    stray_tolerance: float = 0.5  # [m] horizontal distance to the path that triggers "strayed"
 
     def validate(self) -> None:
         if not self.control_rate > 0:
@@ -68,6 +78,16 @@ class SimConfig:
             raise ValueError(f"sim.settle_time must be >= 0 [s], got {self.settle_time}")
         if self.time_limit is not None and not self.time_limit > 0:
             raise ValueError(f"sim.time_limit must be > 0 [s] or None, got {self.time_limit}")
+        if not self.scan_rate > 0:
+            raise ValueError(f"sim.scan_rate must be > 0 [Hz], got {self.scan_rate}")
+        if not self.replan_check_period >= 1.0 / self.scan_rate - 1e-9:
+            raise ValueError(f"sim.replan_check_period must be >= 1/scan_rate = {1.0 / self.scan_rate} [s], "
+                             f"got {self.replan_check_period}")
+        if not self.replan_latency >= 0:
+            raise ValueError(f"sim.replan_latency must be >= 0 [s], got {self.replan_latency}")
+        for name in ("replan_horizon", "stray_tolerance"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"sim.{name} must be > 0 [m], got {getattr(self, name)}")
 
 
 @dataclass
@@ -130,6 +150,13 @@ class SimResult:
     goal_heading_error: float = math.nan  # [rad] final |yaw - goal heading| (nan without a goal heading)
     real_time_factor_cpu: float = math.nan  # sim_time / CPU time of the closed loop (robust to a busy machine)
     saturated_commands: int = 0  # control ticks whose command the robot clipped to its limits (log.saturated)
+    sensing: str = "survey"  # "survey" or "online"
+    replans: int = 0  # online: replans after the first plan (triggered searches, found or not)
+    replan_times: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (R,) [s] wall-clock of each search
+    replan_reasons: tuple[str, ...] = ()  # online: the trigger of each replan (mmnav.sim.online.TRIGGERS)
+    stale_distance: float = 0.0  # [m] online: distance driven on a stale plan (docs/simulation.md)
+    scans: int = 0  # online: onboard LiDAR scans inserted
+    snapshots: list[Any] = field(default_factory=list)  # online: (t [s], TraversabilityMap, path (K,3)) per replan
     extra: dict[str, Any] = field(default_factory=dict)
 
     def metrics(self) -> dict[str, Any]:
@@ -146,6 +173,10 @@ class SimResult:
             "energy_J": self.energy, "min_clearance_m": self.min_clearance, "contact_s": self.contact_time,
             "sim_time_s": self.sim_time, "real_time_factor": self.real_time_factor,
             "real_time_factor_cpu": self.real_time_factor_cpu, "saturated_commands": self.saturated_commands,
+            "sensing": self.sensing, "replans": self.replans,
+            "replan_time_median_s": float(np.median(self.replan_times)) if len(self.replan_times) else math.nan,
+            "replan_time_max_s": float(np.max(self.replan_times)) if len(self.replan_times) else math.nan,
+            "stale_distance_m": self.stale_distance, "scans": self.scans,
             **{f"t_{k}_s": v for k, v in self.stage_times.items()},
         }
 
@@ -226,17 +257,19 @@ def _controller_config(cfg: SimConfig, controller: str) -> Any:
 
 def closed_loop(scene: scenes_mod.Scene, profile: Any, path: Any, *, controller: str = "multi",
                 config: SimConfig | None = None, reference_duration: float | None = None,
-                progress: Callable[[float], None] | None = None, terrain: Any = None) -> tuple[SimLog, dict[str, Any]]:
+                progress: Callable[[float], None] | None = None, terrain: Any = None,
+                online: Any = None) -> tuple[SimLog, dict[str, Any]]:
     """Run pure pursuit on ``path`` (anything ``mmnav.MultiModelPurePursuit.step``
     accepts: a PlanResult, (K,3) points, a ReferencePath) with the simulated
     robot in ``scene``.  ``terrain``: the robot's own map surface (a graph or
     ``mmnav.TerrainSurface``) for robots that step on it (the Go2), never the
-    scene's truth.  Returns the log and a summary dict (status, energy, wall
-    time, goal time)."""
+    scene's truth.  ``online``: an :class:`OnlineSensing` that scans, replans
+    and swaps the path while the robot drives (``path`` is then ignored; a
+    failed first plan ends the run as ``"no_plan:<status>"``).  Returns the
+    log and a summary dict (status, energy, wall time, goal time)."""
     cfg = config or SimConfig()
     cfg.validate()
     ctrl = MultiModelPurePursuit(profile, _controller_config(cfg, controller))
-    ref_path = ReferencePath.from_any(path, goal_heading=scene.goal_heading)
     robot_state = RobotState
     robot = robots_mod.make_robot(profile, terrain=terrain)
     model, data = robots_mod.build_world(scene, robot)
@@ -249,6 +282,17 @@ def closed_loop(scene: scenes_mod.Scene, profile: Any, path: Any, *, controller:
     for _ in range(n_settle):
         robot.advance(dt)
     t_offset = float(data.time)
+    if online is not None:
+        first = online.start(model, data, robot, robot.geom_ids)
+        if first is None:
+            return _empty_log(), {"status": f"no_plan:{online.first_status}", "energy": 0.0,
+                                  "goal_heading_error": math.nan, "wall": 0.0, "cpu": 0.0, "sim_time": 0.0,
+                                  "goal_time": math.nan, "goal_error": math.nan, "model": model, "data": data,
+                                  "robot": robot}
+        reference_duration = online.reference_duration
+        ref_path = first
+    else:
+        ref_path = ReferencePath.from_any(path, goal_heading=scene.goal_heading)
     limit = cfg.time_limit or (2.0 * (reference_duration or 30.0) + 20.0)
     n_max = int(math.ceil(limit / dt))
     rows_t, rows_p, rows_rpy, rows_v, rows_w, rows_cmd, rows_model, rows_look, rows_clr, rows_con, rows_pow = (
@@ -268,7 +312,9 @@ def closed_loop(scene: scenes_mod.Scene, profile: Any, path: Any, *, controller:
         state = robot_state(position=ref_point, roll=float(s.rpy[0]), pitch=float(s.rpy[1]),
                                  yaw=float(s.rpy[2]), linear_velocity=s.velocity_body,
                                  angular_velocity=s.omega_body, t=t)
-        cmd = ctrl.step(state, ref_path)
+        if online is not None:
+            ref_path = online.tick(t, s.position, ref_point, float(s.rpy[2]))
+        cmd = ctrl.step(state, ref_path) if ref_path is not None else _hold_command(ref_point)
         clr = monitor.clearance(s.position)
         con = monitor.contact()
         rows_t.append(t)
@@ -332,6 +378,23 @@ def closed_loop(scene: scenes_mod.Scene, profile: Any, path: Any, *, controller:
     return log, summary
 
 
+def _empty_log() -> SimLog:
+    """The log of a run that never started (no first plan)."""
+    z3 = np.zeros((0, 3))
+    return SimLog(t=np.zeros(0), position=z3, rpy=z3, velocity_body=z3, omega_body=z3, command=np.zeros((0, 4)),
+                  model=np.zeros(0, dtype=str), lookahead=z3, clearance=np.zeros(0), contact=np.zeros(0, dtype=bool),
+                  power=np.zeros(0))
+
+
+def _hold_command(position: np.ndarray) -> Any:
+    """Stand still (online sensing while no collision-free plan is known)."""
+    from ..controller import Command
+
+    zero = np.zeros(3)
+    return Command("hold", 0.0, 0.0, 0.0, 0.0, np.asarray(position, dtype=np.float64), zero, 0.0, 0.0, 0.0, 0.0,
+                   False, False)
+
+
 def _rmse_vs_reference(log: SimLog, reference: Any) -> tuple[np.ndarray, np.ndarray]:
     """Per-axis position and roll/pitch/yaw RMSE at equal time stamps."""
     if reference is None or len(log.t) == 0:
@@ -389,7 +452,8 @@ def prepare(scene: str | scenes_mod.Scene, robot: Any = None, *, seed: int = 0, 
 
 def run(scene: str | scenes_mod.Scene, robot: Any = None, *, planner: str = "heading_astar",
         controller: str = "multi", seed: int = 0, config: SimConfig | None = None, cloud: np.ndarray | None = None,
-        progress: Callable[[str, float], None] | None = None, keep: bool = True) -> SimResult:
+        progress: Callable[[str, float], None] | None = None, keep: bool = True,
+        sensing: str = "survey") -> SimResult:
     """Run the whole chain on a simulated robot and measure it.
 
     ``scene``: a name from :data:`mmnav.sim.scenes.SCENE_NAMES` (built with
@@ -398,12 +462,221 @@ def run(scene: str | scenes_mod.Scene, robot: Any = None, *, planner: str = "hea
     "heading_astar" or "astar"; ``controller``: "multi" (Eq. 18 switching),
     "unicycle" or "omni" (forced baselines).  ``seed`` also seeds the LiDAR
     noise.  ``cloud`` (N,3) float64 [m] replaces the simulated scan.
+    ``sensing``: "survey" (default) plans once on the static survey (or
+    ``cloud``); "online" casts the onboard LiDAR from the robot at
+    ``config.scan_rate`` and replans while driving (:func:`run_online`),
+    with ``cloud`` as the prior that seeds its map.
     ``progress(stage, fraction)`` is called as the run advances.
     Deterministic for the same inputs and seed.
     """
     _check_choices(planner, controller)
+    if sensing not in SENSING:
+        raise ValueError(f"sensing must be one of {list(SENSING)}, got {sensing!r}")
+    if sensing == "online":
+        return run_online(scene, robot, planner=planner, controller=controller, seed=seed, config=config,
+                          prior=cloud, progress=progress, keep=keep)
     prep = prepare(scene, robot, seed=seed, config=config, cloud=cloud, progress=progress)
     return run_prepared(prep, planner=planner, controller=controller, config=config, progress=progress, keep=keep)
+
+
+def run_online(scene: str | scenes_mod.Scene, robot: Any = None, *, planner: str = "heading_astar",
+               controller: str = "multi", seed: int = 0, config: SimConfig | None = None,
+               prior: np.ndarray | None = None, progress: Callable[[str, float], None] | None = None,
+               keep: bool = True) -> SimResult:
+    """The closed loop with online sensing (``run(..., sensing="online")``): the map
+    starts from the first onboard scan, seeded by ``prior`` (N,3) [m] when given,
+    and is updated by every scan while the robot drives; the plan is replanned on
+    the triggers of :mod:`mmnav.sim.online`.  Position and orientation RMSEs are
+    NaN: there is no single reference to compare with (``reference`` is the
+    rollout of the first plan, which sets the time limit)."""
+    cfg = config or SimConfig()
+    cfg.validate()
+    _check_choices(planner, controller)
+    sc = scenes_mod.make_scene(scene, seed) if isinstance(scene, str) else scene
+    profile = as_robot(robot if robot is not None else sc.robot)
+    report = progress or (lambda stage, frac: None)
+    if prior is not None:
+        prior = np.asarray(prior, dtype=np.float64)
+        if prior.ndim != 2 or prior.shape[1] != 3:
+            raise ValueError(f"cloud (the online prior) must have shape (N, 3) [m], got {prior.shape}")
+    session = OnlineSensing(sc, profile, planner, controller, cfg, prior, seed, keep)
+    report("simulate", 0.05)
+    t0 = time.perf_counter()
+    log, summary = closed_loop(sc, profile, None, controller=controller, config=cfg, online=session,
+                               progress=lambda f: report("simulate", 0.05 + 0.9 * f))
+    times = {"first_plan": getattr(session, "first_plan_time", math.nan),
+             "map_updates": float(np.sum(session.map_times)), "checks": float(np.sum(session.check_times)),
+             "replans": float(np.sum(session.replan_times)),
+             "simulate": time.perf_counter() - t0}
+    report("done", 1.0)
+    plan = session.planner.current_plan if session.planner.current_plan is not None else session.first_plan
+    tmap = session.planner.map() if keep and session.scans else None
+    base = dict(scene=sc.name, robot=profile.name, planner=planner, controller=controller, seed=seed, plan=plan,
+                tmap=tmap, graph=session.planner.graph() if keep and session.scans else None,
+                cloud=prior if keep else None, scene_obj=sc, sensing="online",
+                replans=len(session.replan_times), replan_times=np.asarray(session.replan_times),
+                replan_reasons=tuple(session.replan_reasons), stale_distance=session.stale_distance,
+                scans=session.scans, snapshots=session.snapshots if keep else [])
+    if summary["status"].startswith("no_plan"):
+        return SimResult(status=summary["status"], success=False, time_to_goal=math.nan, path_length=math.nan,
+                         travelled_length=0.0, goal_error=math.nan, position_rmse=np.full(3, np.nan),
+                         orientation_rmse=np.full(3, np.nan), mode_switches=0, energy=0.0, min_clearance=math.nan,
+                         contact_time=0.0, stage_times=times, sim_time=0.0, real_time_factor=math.nan, **base)
+    status, success, contact_time, switches = _loop_outcome(log, summary, cfg)
+    return SimResult(
+        status=status, success=success,
+        time_to_goal=summary["goal_time"] if summary["status"] == "goal" else math.nan,
+        path_length=_polyline_length(np.asarray(plan.path)),
+        travelled_length=_polyline_length(log.position), goal_error=summary["goal_error"],
+        position_rmse=np.full(3, np.nan), orientation_rmse=np.full(3, np.nan), mode_switches=switches,
+        energy=summary["energy"], min_clearance=float(np.min(log.clearance)) if len(log.clearance) else math.nan,
+        contact_time=contact_time, stage_times=times, sim_time=summary["sim_time"],
+        real_time_factor=summary["sim_time"] / max(summary["wall"], 1e-9), log=log if keep else None,
+        reference=session.reference if keep else None, goal_heading_error=summary["goal_heading_error"],
+        real_time_factor_cpu=summary["sim_time"] / max(summary["cpu"], 1e-9),
+        saturated_commands=int(np.sum(log.saturated)),
+        extra={"model": summary["model"], "data": summary["data"]} if keep else {}, **base)
+
+
+def _polyline_length(p: np.ndarray) -> float:
+    """[m] length of a (K,3) polyline (0 for fewer than 2 points)."""
+    return float(np.sum(np.linalg.norm(np.diff(p, axis=0), axis=1))) if len(p) > 1 else 0.0
+
+
+def _loop_outcome(log: SimLog, summary: dict[str, Any], cfg: SimConfig) -> tuple[str, bool, float, int]:
+    """(status, success, contact time [s], mode switches) of a closed loop's log and summary."""
+    models = list(log.model)
+    switches = sum(1 for a, b in zip(models, models[1:]) if a != b)
+    contact_time = float(np.sum(log.contact)) / cfg.control_rate
+    status = summary["status"]
+    if contact_time > 0 and status == "goal":
+        status = "contact"
+    success = status == "goal" and contact_time == 0.0
+    return ("success" if success else status), success, contact_time, switches
+
+
+class OnlineSensing:
+    """Online sensing of one run: the onboard LiDAR at ``cfg.scan_rate``, the
+    online planner (:func:`mmnav.sim.online.make_online_planner`), its
+    triggers every ``cfg.replan_check_period``, and the swap of the followed
+    path ``cfg.replan_latency`` after a replan (the controller keeps driving
+    meanwhile).  ``prior``: a cloud (N,3) [m] that seeds the map.
+
+    Stale distance: the ground-truth distance driven while the followed
+    plan is known to be stale, i.e. from the check whose trigger was
+    ``"blocked"`` or ``"strayed"`` until a new plan takes over (the robot
+    holds still, and drives no distance, while no collision-free plan is
+    known)."""
+
+    def __init__(self, scene: scenes_mod.Scene, profile: Any, planner: str, controller: str, cfg: SimConfig,
+                 prior: np.ndarray | None, seed: int, keep: bool) -> None:
+        from .online import make_online_planner
+
+        self.scene, self.profile, self.controller, self.cfg, self.seed, self.keep = (
+            scene, profile, controller, cfg, seed, keep)
+        map_cfg = cfg.online_map_config
+        if map_cfg is None and cfg.map_config is not None:
+            from .. import OnlineMapConfig
+
+            map_cfg = OnlineMapConfig(map=cfg.map_config)
+        self.planner = make_online_planner(profile, map_cfg, cfg.graph_config, cfg.planner_config, planner)
+        self.planner.horizon, self.planner.stray_tolerance = cfg.replan_horizon, cfg.stray_tolerance
+        self.prior = prior
+        self.scan_period = 1.0 / cfg.scan_rate
+        self.check_every = max(1, round(cfg.replan_check_period * cfg.scan_rate))
+        self.first_status = ""
+        self.first_plan: Any = None
+        self.reference: Any = None
+        self.reference_duration: float | None = None
+        self.replan_times: list[float] = []
+        self.replan_reasons: list[str] = []
+        self.map_times: list[float] = []  # [s] wall-clock of each scan insert
+        self.check_times: list[float] = []  # [s] wall-clock of each trigger query (graph rebuild included)
+        self.snapshots: list[Any] = []
+        self.stale_distance = 0.0
+        self.scans = 0
+        self._stale = False
+        self._last: np.ndarray | None = None
+        self._pending: tuple[float, Any] | None = None
+        self._follow: Any = None
+
+    def start(self, model: MjModel, data: MjData, robot: robots_mod.SimRobot, robot_geoms: np.ndarray) -> Any:
+        """First scan (with the prior) and first plan, from the settled robot; the path to follow or None."""
+        offset = 0.15  # [m] sensor origin above the robot's base origin
+        st = robot.state()
+        mount = max(robot.reference_offset() + offset, 0.3)
+        lcfg = self.cfg.onboard_lidar or lidar_mod.onboard_config(mount)
+        self.lidar = lidar_mod.OnboardLidar(model, data, robot_geoms, lcfg, offset, seed=self.seed)
+        self.ref_offset = np.array([0.0, 0.0, robot.reference_offset()])
+        if self.prior is not None:
+            self.planner.insert_prior(np.ascontiguousarray(self.prior, dtype=np.float64))
+        self._scan(st.position, 0.0)
+        self.planner.set_goal(np.asarray(self.scene.goal, dtype=np.float64), self.scene.goal_heading)
+        ref_point = st.position - self.ref_offset
+        plan = self.planner.replan(ref_point, float(st.rpy[2]))
+        self.first_plan, self.first_status = plan, plan.status
+        self.first_plan_time = self.planner.last_plan_time
+        if not plan.found:
+            return None
+        self._follow = self._follow_path(plan)
+        ccfg = _controller_config(self.cfg, self.controller)
+        self.reference = rollout(self._follow, self.profile, config=ccfg, dt=1.0 / self.cfg.control_rate,
+                                 terrain=None if self.profile.aerial else self.planner.graph(),
+                                 goal_heading=self.scene.goal_heading)
+        self.reference_duration = float(self.reference.t[-1]) if len(self.reference.t) else None
+        self._snapshot(0.0, plan)
+        self._next_scan = self.scan_period
+        return self._follow
+
+    def _scan(self, base_position: np.ndarray, t: float) -> None:
+        origin = self.lidar.origin(base_position)
+        points = self.lidar.cast(origin).points
+        pose = np.array([*origin, 1.0, 0.0, 0.0, 0.0])
+        t0 = time.perf_counter()
+        self.planner.insert(points, pose, stamp=t)
+        self.map_times.append(time.perf_counter() - t0)
+        self.scans += 1
+
+    def _snapshot(self, t: float, plan: Any) -> None:
+        if self.keep:
+            self.snapshots.append((t, self.planner.map(), np.asarray(plan.path).copy()))
+
+    def _follow_path(self, plan: Any) -> Any:
+        ccfg = _controller_config(self.cfg, self.controller)
+        graph = self.planner.graph()
+        follow = _guarded(plan, self.profile, graph, ccfg, self.cfg) if self.controller == "multi" else plan
+        return ReferencePath.from_any(follow, goal_heading=self.scene.goal_heading)
+
+    def tick(self, t: float, base_position: np.ndarray, ref_point: np.ndarray, yaw: float) -> Any:
+        """One control tick at sim time ``t`` [s]: account, swap, scan, check; the path to follow (None: hold)."""
+        if self._stale and self._last is not None:
+            self.stale_distance += float(np.linalg.norm(ref_point - self._last))
+        self._last = ref_point
+        if self._pending is not None and t >= self._pending[0] - 1e-9:
+            self._follow, self._pending, self._stale = self._pending[1], None, False
+        if t >= self._next_scan - 1e-9:
+            self._next_scan += self.scan_period
+            self._scan(base_position, t)
+            if self.scans % self.check_every == 0 and self._pending is None:
+                self._check(t, ref_point, yaw)
+        return self._follow
+
+    def _check(self, t: float, ref_point: np.ndarray, yaw: float) -> None:
+        t0 = time.perf_counter()
+        reason = self.planner.replan_reason(ref_point)
+        self.check_times.append(time.perf_counter() - t0)
+        if reason is None:
+            return
+        t0 = time.perf_counter()
+        plan = self.planner.replan(ref_point, yaw)
+        self.replan_times.append(time.perf_counter() - t0)
+        self.replan_reasons.append(reason)
+        if plan.found:
+            self._pending = (t + self.cfg.replan_latency, self._follow_path(plan))
+            self._stale = reason != "new_goal"
+            self._snapshot(t, plan)
+        elif reason == "blocked":
+            self._follow, self._stale = None, False  # hold still until a collision-free plan is found
 
 
 def _guarded(plan: Any, profile: Any, graph: Any, ccfg: Any, cfg: SimConfig) -> Any:

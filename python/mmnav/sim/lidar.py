@@ -141,8 +141,76 @@ def scan(model: MjModel, poses: np.ndarray, config: LidarConfig | None = None, *
 def scan_scene(scene: Scene, config: LidarConfig | None = None, *, seed: int = 0) -> Scan:
     """Survey ``scene`` (a :class:`mmnav.sim.scenes.Scene`) from its sensor poses.
 
-    The rays see only the compiled scene (no robot in it).  The range limit
-    is the scene's ``lidar_max_range`` unless ``config`` is given.
+    The rays see only the compiled scene (no robot in it), as it was when
+    surveyed (:meth:`Scene.survey_world`: a changed world's survey predates
+    the change).  The range limit is the scene's ``lidar_max_range`` unless
+    ``config`` is given.
     """
     cfg = config or LidarConfig(max_range=scene.lidar_max_range)
-    return scan(scene.compile(), scene.sensor_poses, cfg, seed=seed)
+    return scan(scene.survey_world().compile(), scene.sensor_poses, cfg, seed=seed)
+
+
+def onboard_config(mount_height: float, max_range: float = 6.0) -> LidarConfig:
+    """The robot-mounted LiDAR of online sensing: 32 channels below the
+    horizon with ground rings from 0.5 m to ``max_range``, 12 above up to
+    30 deg, 360 azimuth samples (1 deg), ``mount_height`` [m] above the
+    ground it is laid out for."""
+    return LidarConfig(num_ground_beams=32, num_upper_beams=12, mount_height=mount_height,
+                       ground_range=(0.5, max_range), max_elevation=math.radians(30.0), num_azimuth=360,
+                       max_range=max_range, min_range=0.2)
+
+
+#: MuJoCo geom group the robot's geoms are moved to, so that the onboard rays skip them.
+ROBOT_GEOM_GROUP = 5
+
+
+class OnboardLidar:
+    """A LiDAR carried by the simulated robot: rays cast with ``mj_multiRay``
+    in the robot's own world model (so it sees the world as it is now),
+    skipping every geom of the robot.
+
+    ``robot_geoms``: the robot's geom ids; they are moved to
+    :data:`ROBOT_GEOM_GROUP` (a group nothing else uses; it only changes
+    what the viewer draws) and the rays' group mask leaves that group out.
+    ``offset`` [m]: sensor origin above the robot's base origin, world z.
+    The sensor frame is level (a gimballed spinning LiDAR); its yaw follows
+    the robot only in the returned pose.
+    """
+
+    def __init__(self, model: MjModel, data: MjData, robot_geoms: np.ndarray, config: LidarConfig,
+                 offset: float, seed: int = 0) -> None:
+        config.validate()
+        self.model, self.data, self.config, self.offset = model, data, config, float(offset)
+        self.robot_geoms = np.asarray(robot_geoms, dtype=np.int32)
+        model.geom_group[self.robot_geoms] = ROBOT_GEOM_GROUP
+        self.group_mask = np.ones(6, dtype=np.uint8)
+        self.group_mask[ROBOT_GEOM_GROUP] = 0
+        self.dirs = config.directions()
+        self._flat = np.ascontiguousarray(self.dirs.ravel())
+        self._geomid = np.zeros(len(self.dirs), dtype=np.int32)
+        self._dist = np.zeros(len(self.dirs), dtype=np.float64)
+        self.rng = np.random.default_rng(seed)
+
+    def origin(self, base_position: np.ndarray) -> np.ndarray:
+        """(3,) [m] world sensor origin for the robot base at ``base_position``."""
+        return np.asarray(np.asarray(base_position, dtype=np.float64) + np.array([0.0, 0.0, self.offset]),
+                          dtype=np.float64)
+
+    def cast(self, origin: np.ndarray) -> Scan:
+        """One revolution from ``origin`` (3,) [m] world: the noisy hits (N,3), the geoms hit."""
+        import time
+
+        import mujoco
+
+        t0 = time.perf_counter()
+        cfg, n = self.config, len(self.dirs)
+        p = np.ascontiguousarray(origin, dtype=np.float64)
+        mujoco.mj_multiRay(self.model, self.data, p, self._flat, self.group_mask, 1, -1, self._geomid, self._dist,
+                           None, n, cfg.max_range)
+        hit = (self._dist >= cfg.min_range) & (self._dist <= cfg.max_range) & (self._geomid >= 0)
+        r = self._dist[hit]
+        if cfg.range_noise_std > 0:
+            r = r + self.rng.normal(0.0, cfg.range_noise_std, size=len(r))
+        pts = np.ascontiguousarray(p + self.dirs[hit] * r[:, None], dtype=np.float64)
+        return Scan(points=pts, origin_index=np.zeros(len(pts), np.int32), geom=self._geomid[hit].copy(),
+                    rays_cast=n, time_s=time.perf_counter() - t0)

@@ -36,6 +36,20 @@ Scenes (``make_scene(name, seed)``):
   only way up.  From the foot of a riser the 0.6 m pure pursuit lookahead
   spans two risers on 0.28-0.34 m treads, at least 0.16 m, beyond Eq. 18's
   δ_z = 0.1 m.
+- ``"unknown_door"``: a hall crossed by a wall with two 1.0 m doors; the
+  nearer one, on the straight line to the goal, was open when the world was
+  surveyed and is closed now.  The door is beyond the onboard LiDAR's range
+  from the start, so the robot finds it closed on approach and detours
+  through the other door.
+- ``"boxes_dropped"``: a 5 m hall where 2-3 boxes were dropped across the
+  straight route after the survey (beyond the onboard range from the start),
+  and a crate the survey saw beside the route has been taken away.
+
+The last two are *changed worlds*: ``Scene.appeared`` names the boxes absent
+from the survey and ``Scene.vanished`` holds the boxes only the survey saw;
+:meth:`Scene.survey_world` is the world as it was surveyed, and
+:func:`mmnav.sim.lidar.scan_scene` scans it (a survey taken before the
+change).
 
 The seed moves obstacles and the door/window within fixed ranges; the layout
 families stay the same.  Nothing here is tuned to favour one planner.
@@ -58,7 +72,10 @@ GROUND = "ground"
 MjModel = Any
 MjData = Any
 
-SCENE_NAMES = ("doorway", "terrain", "multilevel", "drone", "corridor", "slalom", "bay", "stairs")
+SCENE_NAMES = ("doorway", "terrain", "multilevel", "drone", "corridor", "slalom", "bay", "stairs", "unknown_door",
+               "boxes_dropped")
+#: Scenes whose world changed after the survey (``Scene.appeared`` / ``Scene.vanished`` not empty).
+CHANGED_SCENES = ("unknown_door", "boxes_dropped")
 
 
 def _quat_yaw_pitch(yaw: float, pitch: float) -> np.ndarray:
@@ -154,6 +171,9 @@ class Scene:
     level) or in (drones) free space; ``start_heading`` / ``goal_heading``
     [rad] in (-pi, pi] (``goal_heading`` may be None).  ``sensor_poses`` are
     LiDAR origins (K,3) [m] of the survey that produces the input cloud.
+    ``appeared``: names of boxes that stand in the world now but not when
+    it was surveyed; ``vanished``: boxes the survey saw that are gone
+    (neither is in the physics).
     """
 
     name: str
@@ -172,6 +192,21 @@ class Scene:
     description: str = ""
     lidar_max_range: float = 12.0  # [m]
     extra: dict[str, Any] = field(default_factory=dict)
+    appeared: tuple[str, ...] = ()
+    vanished: tuple[Box, ...] = ()
+
+    def survey_world(self) -> Scene:
+        """The world as surveyed: without the ``appeared`` boxes, with the ``vanished`` ones
+        (``self`` when nothing changed)."""
+        if not self.appeared and not self.vanished:
+            return self
+        import dataclasses
+
+        unknown = set(self.appeared) - {b.name for b in self.boxes}
+        if unknown:
+            raise ValueError(f"scene.appeared names boxes the scene does not have: {sorted(unknown)}")
+        kept = [b for b in self.boxes if b.name not in self.appeared]
+        return dataclasses.replace(self, boxes=kept + list(self.vanished), appeared=(), vanished=())
 
     # ------------------------------------------------------------------ truth
     @property
@@ -624,8 +659,82 @@ def stairs(seed: int = 0) -> Scene:
     )
 
 
+# ------------------------------------------------------------- changed worlds
+#: [m] clear width of both doors of ``unknown_door``.
+UNKNOWN_DOOR_WIDTH = 1.0
+#: [m] range of the onboard LiDAR that the changed-world scenes are laid out for
+#: (``mmnav.sim.lidar.onboard_config``): the change is farther than this from the start.
+ONBOARD_RANGE = 6.0
+
+
+def unknown_door(seed: int = 0) -> Scene:
+    rng = np.random.default_rng(seed)
+    xmin, xmax, ymin, ymax, height = -1.0, 14.0, -4.5, 4.5, 1.2  # [m]
+    wall_x = float(rng.uniform(8.5, 9.5))
+    near_y = float(rng.uniform(-0.8, 0.8))
+    side = int(rng.choice([-1, 1]))  # the open door is on this side of the closed one
+    far_y = near_y + side * float(rng.uniform(2.6, 3.0))
+    h, t = 0.5 * UNKNOWN_DOOR_WIDTH, WALL_T
+    lo, hi = sorted((near_y, far_y))
+    boxes = [
+        _wall("wall_door_a", wall_x, ymin, wall_x, lo - h, height, t),
+        _wall("wall_door_mid", wall_x, lo + h, wall_x, hi - h, height, t),
+        _wall("wall_door_b", wall_x, hi + h, wall_x, ymax, height, t),
+        _wall("door_closed", wall_x, near_y - h, wall_x, near_y + h, height, t),
+        *_enclosure(xmin, xmax, ymin, ymax, height),
+    ]
+    start = np.array([0.0, float(rng.uniform(-0.5, 0.5)), 0.0])
+    goal = np.array([wall_x + 3.5, near_y + float(rng.uniform(-0.5, 0.5)), 0.0])
+    poses = _grid_poses([0.0, 4.0, wall_x - 1.5, wall_x + 2.0, xmax - 1.0], [-2.0, 2.0], 1.6)
+    return Scene(
+        name="unknown_door", seed=seed, boxes=boxes, start=start, goal=goal, start_heading=0.0, goal_heading=None,
+        sensor_poses=poses, **_floor_of(xmin, xmax, ymin, ymax), robot="artaban",
+        description=(f"hall with a wall at x={wall_x:.2f} m and two {UNKNOWN_DOOR_WIDTH} m doors: the nearer "
+                     f"(y={near_y:.2f} m) closed since the survey, the other open (y={far_y:.2f} m)"),
+        extra={"wall_x": wall_x, "closed_door_y": near_y, "open_door_y": far_y, "door_width": UNKNOWN_DOOR_WIDTH},
+        appeared=("door_closed",),
+    )
+
+
+def boxes_dropped(seed: int = 0) -> Scene:
+    rng = np.random.default_rng(seed)
+    xmin, xmax, ymin, ymax, height = -1.0, 15.0, -2.5, 2.5, 1.2  # [m]
+    start = np.array([0.0, float(rng.uniform(-0.5, 0.5)), 0.0])
+    goal = np.array([13.0, float(rng.uniform(-0.8, 0.8)), 0.0])
+    n = int(rng.integers(2, 4))
+    xs = np.sort(rng.uniform(ONBOARD_RANGE + 1.5, 11.0, size=n))
+    for k in range(1, n):  # at least 1.8 m between consecutive boxes along x
+        xs[k] = max(xs[k], xs[k - 1] + 1.8)
+    boxes = _enclosure(xmin, xmax, ymin, ymax, height)
+    names = []
+    for k, x in enumerate(xs):
+        if x > goal[0] - 1.2:
+            break
+        y_route = start[1] + (goal[1] - start[1]) * (x - start[0]) / (goal[0] - start[0])
+        hx, hy = (float(v) for v in rng.uniform(0.3, 0.45, size=2))
+        y = float(np.clip(y_route + rng.uniform(-0.3, 0.3), ymin + 1.6 + hy, ymax - 1.6 - hy))
+        hz = float(rng.uniform(0.25, 0.4))
+        names.append(f"dropped{k}")
+        boxes.append(Box(names[-1], (float(x), y, hz), (hx, hy, hz), OBSTACLE,
+                         yaw=float(rng.uniform(-0.4, 0.4)), rgba=(0.8, 0.55, 0.25, 1.0)))
+    gone_side = int(rng.choice([-1, 1]))
+    gone = Box("crate_gone", (float(rng.uniform(3.0, 5.0)), gone_side * (ymax - 0.6), 0.35), (0.35, 0.35, 0.35),
+               OBSTACLE, rgba=(0.5, 0.5, 0.8, 1.0))
+    poses = _grid_poses([0.0, 4.0, 8.0, 12.0], [-1.2, 1.2], 1.6)
+    return Scene(
+        name="boxes_dropped", seed=seed, boxes=boxes, start=start, goal=goal, start_heading=0.0, goal_heading=None,
+        sensor_poses=poses, **_floor_of(xmin, xmax, ymin, ymax), robot="artaban",
+        description=(f"{ymax - ymin:.0f} m hall; {len(names)} boxes dropped on the route at x = "
+                     + ", ".join(f"{b.center[0]:.2f}" for b in boxes if b.name in names)
+                     + f" m after the survey; a crate the survey saw at x={gone.center[0]:.2f} m is gone"),
+        extra={"dropped": names, "gone": gone.name, "gone_center": gone.center},
+        appeared=tuple(names), vanished=(gone,),
+    )
+
+
 _FACTORIES = {"doorway": doorway, "terrain": terrain, "multilevel": multilevel, "drone": drone,
-              "corridor": corridor, "slalom": slalom, "bay": bay, "stairs": stairs}
+              "corridor": corridor, "slalom": slalom, "bay": bay, "stairs": stairs,
+              "unknown_door": unknown_door, "boxes_dropped": boxes_dropped}
 
 
 def make_scene(name: str, seed: int = 0) -> Scene:

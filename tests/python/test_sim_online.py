@@ -1,0 +1,171 @@
+"""Online sensing in the MuJoCo harness: onboard LiDAR, replanning, the changed-world scenes."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+mujoco = pytest.importorskip("mujoco")
+
+import mmnav  # noqa: E402
+from mmnav.sim import harness, lidar, online, robots, scenes  # noqa: E402
+
+QUICK_LIDAR = {"num_azimuth": 360, "num_ground_beams": 64, "num_upper_beams": 24}
+QUICK = harness.SimConfig(lidar=lidar.LidarConfig(**QUICK_LIDAR))
+
+
+def _survey(scene: scenes.Scene, seed: int) -> np.ndarray:
+    cfg = lidar.LidarConfig(**QUICK_LIDAR, max_range=scene.lidar_max_range)
+    return lidar.scan_scene(scene, cfg, seed=seed).points
+
+
+@pytest.fixture(scope="module")
+def runs() -> dict[tuple[str, int], tuple[harness.SimResult, harness.SimResult]]:
+    """(online, static survey) results of each changed scene on two seeds, computed once."""
+    out = {}
+    for name in scenes.CHANGED_SCENES:
+        for seed in (0, 1):
+            sc = scenes.make_scene(name, seed)
+            prior = _survey(sc, seed)
+            on = harness.run(sc, sensing="online", cloud=prior, seed=seed, config=QUICK)
+            static = harness.run(sc, cloud=prior, seed=seed, config=QUICK)
+            out[(name, seed)] = (on, static)
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", scenes.CHANGED_SCENES)
+@pytest.mark.parametrize("seed", [0, 1])
+def test_online_run_reaches_the_goal_and_the_survey_run_does_not(runs, name: str, seed: int) -> None:  # noqa: ANN001
+    on, static = runs[(name, seed)]
+    assert on.success, (on.status, on.replan_reasons)
+    assert on.contact_time == 0.0 and on.min_clearance > 0.0
+    assert on.goal_error <= on.scene_obj.goal_tolerance
+    # the change was found while driving: replans happened, each timed
+    assert on.replans > 0 and "blocked" in on.replan_reasons
+    assert len(on.replan_times) == on.replans and np.all(on.replan_times > 0)
+    assert on.scans >= 10 * on.sim_time * 0.9  # the onboard LiDAR ran at 10 Hz
+    assert on.stale_distance >= 0.0 and on.stale_distance < on.travelled_length
+    # the static survey predates the change: its plan runs into it
+    assert not static.success
+    assert static.contact_time > 0.0 or static.status.startswith(("no_plan", "timeout"))
+
+
+@pytest.mark.slow
+def test_online_run_detours_through_the_open_door(runs) -> None:  # noqa: ANN001
+    on, static = runs[("unknown_door", 0)]
+    ex = on.scene_obj.extra
+    k = int(np.argmin(np.abs(on.log.position[:, 0] - ex["wall_x"])))
+    assert abs(on.log.position[k, 1] - ex["open_door_y"]) < 0.5 * ex["door_width"]
+    first = np.asarray(on.snapshots[0][2])  # the first plan went through the (then open) nearer door
+    k0 = int(np.argmin(np.abs(first[:, 0] - ex["wall_x"])))
+    assert abs(first[k0, 1] - ex["closed_door_y"]) < 0.5 * ex["door_width"]
+
+
+def test_start_cannot_see_the_change() -> None:
+    """No onboard ray from the start pose hits a box that appeared since the survey."""
+    for name in scenes.CHANGED_SCENES:
+        for seed in range(5):
+            sc = scenes.make_scene(name, seed)
+            robot = robots.make_robot(mmnav.RobotProfile.builtin(sc.robot))
+            model, data = robots.build_world(sc, robot)
+            sensor = lidar.OnboardLidar(model, data, robot.geom_ids, lidar.onboard_config(0.6), 0.15)
+            hits = sensor.cast(sensor.origin(robot.state().position)).geom
+            appeared = {mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n) for n in sc.appeared}
+            assert appeared and not appeared & set(hits.tolist()), (name, seed)
+
+
+def test_onboard_rays_exclude_the_robot_geoms() -> None:
+    sc = scenes.make_scene("boxes_dropped", 0)
+    robot = robots.make_robot(mmnav.RobotProfile.builtin("artaban"))
+    model, data = robots.build_world(sc, robot)
+    origin = robot.state().position + np.array([0.0, 0.0, 0.15])
+    cfg = lidar.onboard_config(0.6)
+    # without the exclusion the downward rays hit the trunk and the legs
+    dirs = cfg.directions()
+    gid, dist = np.zeros(len(dirs), np.int32), np.zeros(len(dirs))
+    mujoco.mj_multiRay(model, data, origin, np.ascontiguousarray(dirs.ravel()), None, 1, -1, gid, dist, None,
+                       len(dirs), cfg.max_range)
+    assert set(gid[gid >= 0].tolist()) & set(robot.geom_ids.tolist())
+    sensor = lidar.OnboardLidar(model, data, robot.geom_ids, cfg, 0.15)
+    scan = sensor.cast(origin)
+    assert len(scan.points) > 1000
+    assert not set(scan.geom.tolist()) & set(robot.geom_ids.tolist())
+    assert np.all(np.linalg.norm(scan.points - origin, axis=1) >= cfg.min_range - 0.05)
+
+
+def test_survey_world_drops_appeared_and_restores_vanished_boxes() -> None:
+    sc = scenes.make_scene("boxes_dropped", 3)
+    before = sc.survey_world()
+    names_now, names_before = {b.name for b in sc.boxes}, {b.name for b in before.boxes}
+    assert set(sc.appeared) <= names_now and not set(sc.appeared) & names_before
+    assert {b.name for b in sc.vanished} <= names_before - names_now
+    assert scenes.make_scene("doorway", 0).survey_world().boxes == scenes.make_scene("doorway", 0).boxes
+
+
+def test_changed_scenes_are_seeded() -> None:
+    for name in scenes.CHANGED_SCENES:
+        a, b = scenes.make_scene(name, 0), scenes.make_scene(name, 1)
+        assert scenes.make_scene(name, 0).extra == a.extra
+        assert a.extra != b.extra
+        assert name in scenes.SCENE_NAMES
+
+
+def _box_faces(edge: float, height: float, n: int = 3000) -> np.ndarray:
+    """Points on the four sides and the top of a box standing at the origin [m]."""
+    g = np.random.default_rng(0)
+    u, v = g.uniform(-0.5 * edge, 0.5 * edge, n), g.uniform(0.0, height, n)
+    h = 0.5 * edge
+    sides = [np.column_stack([np.full(n, s * h), u, v]) for s in (-1, 1)]
+    sides += [np.column_stack([u, np.full(n, s * h), v]) for s in (-1, 1)]
+    top = np.column_stack([u, g.uniform(-h, h, n), np.full(n, height)])
+    return np.ascontiguousarray(np.vstack([*sides, top]))
+
+
+def test_triggers() -> None:
+    """blocked, strayed and new_goal from the Python online planner, on a synthetic cloud."""
+    robot = mmnav.RobotProfile.builtin("artaban")
+    sc = mmnav.scenes.flat_boxes(size=(8.0, 6.0), n_boxes=0, seed=0)
+    planner = online.PyOnlinePlanner(robot)
+    planner.insert_prior(sc.points)
+    planner.set_goal([3.0, 0.0, 0.0])
+    assert planner.replan_reason([-3.0, 0.0, 0.0]) == "new_goal"
+    plan = planner.replan([-3.0, 0.0, 0.0], 0.0)
+    assert plan.found
+    assert planner.replan_reason([-3.0, 0.0, 0.0]) is None
+    assert planner.replan_reason([-1.0, 1.2, 0.0]) == "strayed"
+    # a box appears on the path 1 m ahead: blocked within the 3 m horizon, not from 5 m back
+    planner.insert(_box_faces(0.6, 0.6), np.array([-2.0, 0.0, 0.6, 1.0, 0.0, 0.0, 0.0]))
+    assert planner.replan_reason([-1.0, 0.0, 0.0]) == "blocked"
+    planner.horizon = 0.5
+    assert planner.replan_reason([-2.9, 0.0, 0.0]) is None
+    assert planner.replan([-1.0, 0.0, 0.0], 0.0).found
+    planner.set_goal([3.0, 1.0, 0.0])
+    assert planner.replan_reason([-1.0, 0.0, 0.0]) == "new_goal"
+
+
+def test_bad_input() -> None:
+    with pytest.raises(ValueError, match=r"sensing must be one of \['survey', 'online'\]"):
+        harness.run("doorway", sensing="bogus")
+    with pytest.raises(ValueError, match="scan_rate"):
+        harness.SimConfig(scan_rate=0.0).validate()
+    with pytest.raises(ValueError, match="replan_check_period"):
+        harness.SimConfig(replan_check_period=0.01).validate()
+    with pytest.raises(ValueError, match="online prior"):
+        harness.run("doorway", sensing="online", cloud=np.zeros((5, 2)))
+    with pytest.raises(ValueError, match="algorithm"):
+        online.PyOnlinePlanner("artaban", algorithm="dijkstra")
+    with pytest.raises(ValueError, match="set_goal"):
+        online.PyOnlinePlanner("artaban").replan([0.0, 0.0, 0.0], 0.0)
+    with pytest.raises(ValueError, match="goal"):
+        online.PyOnlinePlanner("artaban").set_goal([0.0, math.nan, 0.0])
+
+
+def test_path_progress() -> None:
+    path = np.array([[0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [2.0, 2.0, 0.0]])
+    s, d, cum = online.path_progress(path, np.array([1.0, 0.3, 0.0]))
+    assert s == pytest.approx(1.0) and d == pytest.approx(0.3) and cum[-1] == pytest.approx(4.0)
+    s, d, _ = online.path_progress(path, np.array([2.5, 1.0, 0.0]))
+    assert s == pytest.approx(3.0) and d == pytest.approx(0.5)
