@@ -181,12 +181,13 @@ def _demo_map(ctx: DemoContext) -> None:
 
 def demo_stages() -> tuple[Callable[[DemoContext], None], ...]:
     """The demo's stages, in order: the map picture, then (when the simulation
-    layer imports) the doorway scene end to end in MuJoCo."""
+    layer imports) the doorway scene end to end in MuJoCo and one online-sensing
+    run (``unknown_door``, replanning while it drives)."""
     try:
-        from .sim.cli_commands import demo_sim
+        from .sim.cli_commands import demo_sim, demo_sim_online
     except ImportError:  # the simulation layer is optional
         return (_demo_map,)
-    return (_demo_map, demo_sim)
+    return (_demo_map, demo_sim, demo_sim_online)
 
 
 def _add_demo(p: argparse.ArgumentParser) -> None:

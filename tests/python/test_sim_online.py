@@ -169,3 +169,43 @@ def test_path_progress() -> None:
     assert s == pytest.approx(1.0) and d == pytest.approx(0.3) and cum[-1] == pytest.approx(4.0)
     s, d, _ = online.path_progress(path, np.array([2.5, 1.0, 0.0]))
     assert s == pytest.approx(3.0) and d == pytest.approx(0.5)
+
+
+@pytest.mark.slow
+def test_demo_online_stage_writes_the_three_moments(tmp_path) -> None:  # noqa: ANN001
+    from mmnav.cli import DemoContext, demo_stages
+    from mmnav.sim.cli_commands import demo_sim_online
+
+    assert demo_sim_online in demo_stages()
+    ctx = DemoContext(out_dir=tmp_path, seed=0, robot=mmnav.RobotProfile.builtin("artaban"))
+    demo_sim_online(ctx)
+    png = tmp_path / "online_moments.png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert (tmp_path / "online" / "metrics.json").is_file()
+    report = "".join(ctx.report)
+    assert "unknown_door" in report and "replans (triggers)" in report and "online_moments.png" in report
+
+
+def test_cli_no_prior_needs_online(capsys: pytest.CaptureFixture[str]) -> None:
+    from mmnav import cli
+
+    assert cli.main(["sim", "boxes_dropped", "--no-prior"]) == 2
+    assert "--no-prior needs --online" in capsys.readouterr().err
+
+
+def test_bench_runs_changed_scenes_with_both_sensings() -> None:
+    from mmnav.sim import bench
+
+    assert set(scenes.CHANGED_SCENES) <= set(bench.BENCH_SCENES)
+    assert bench.configurations(["unknown_door"], drone=False) == [("unknown_door", "artaban", "heading_astar",
+                                                                    "multi")]
+    rows = [{"scene": "unknown_door", "planner": "heading_astar", "controller": "multi", "seed": s,
+             "sensing": sensing, "success": sensing == "online", "status": "success" if sensing == "online"
+             else "contact", "contact_s": 0.0 if sensing == "online" else 1.0, "replans": 1.0,
+             "stale_distance_m": 0.08, "replan_time_median_s": 0.01, "time_to_goal_s": 20.0, "path_length_m": 13.0,
+             "energy_J": 800.0, "rmse_x_m": math.nan, "rmse_y_m": math.nan, "rmse_z_m": math.nan,
+             "rmse_yaw_rad": math.nan, "rmse_roll_rad": math.nan, "rmse_pitch_rad": math.nan, "mode_switches": 0,
+             "min_clearance_m": 0.1, "real_time_factor": 0.3} for s in (0, 1) for sensing in ("survey", "online")]
+    summary = {r["sensing"]: r for r in bench.summarise(rows)}
+    assert summary["online"]["success_rate"] == 1.0 and summary["survey"]["success_rate"] == 0.0
+    assert summary["survey"]["contact_runs"] == 2 and summary["online"]["replans"] == 1.0

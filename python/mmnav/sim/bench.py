@@ -44,7 +44,11 @@ Executor = Union[SerialExecutor, RayExecutor]
 GROUND_SCENES = ("doorway", "terrain")
 #: Every scene ``--scenes`` may name: the quadruped scenes of :mod:`mmnav.sim.scenes`
 #: (the drone scene runs with the quadrotor, see ``drone=``).
-BENCH_SCENES = ("doorway", "terrain", "multilevel", "corridor", "slalom", "bay", "stairs")
+BENCH_SCENES = ("doorway", "terrain", "multilevel", "corridor", "slalom", "bay", "stairs", "unknown_door",
+                "boxes_dropped")
+#: Changed-world scenes: run with heading_astar x multi twice, on the static survey (which predates the
+#: change) and with online sensing seeded by that survey (``sensing`` column "survey" / "online").
+ONLINE_SCENES = ("unknown_door", "boxes_dropped")
 
 #: Seed-set labels written into the tables and the CSV's ``seed_set`` column.
 TUNING = "tuning seeds (not a result)"
@@ -118,9 +122,13 @@ def configurations(scenes: Sequence[str] = GROUND_SCENES, drone: bool = True,
     """(scene, robot, planner, controller) tuples of the experiment: per
     quadruped scene heading_astar x {multi, unicycle, omni} and astar x
     multi; with ``ablation`` also heading_astar x ``multi:<preset>`` for each
-    of :func:`ablation_presets`."""
+    of :func:`ablation_presets`.  A scene of :data:`ONLINE_SCENES` has
+    heading_astar x multi only (run with both sensings, :func:`run_scene_task`)."""
     out = []
     for sc in scenes:
+        if sc in ONLINE_SCENES:
+            out.append((sc, "artaban", "heading_astar", "multi"))
+            continue
         for ct in harness.CONTROLLERS:
             out.append((sc, "artaban", "heading_astar", ct))
         out.append((sc, "artaban", "astar", "multi"))
@@ -198,16 +206,22 @@ def run_scene_task(task: SceneTask) -> list[dict[str, Any]]:
         return [_error_row(task, pl, ct, f"error:{type(exc).__name__}: {exc}") for pl, ct in task.pairs]
     prep_time = time.perf_counter() - t0
     rows = []
+    sensings = harness.SENSING if task.scene in ONLINE_SCENES else ("survey",)
     for pl, ct in task.pairs:
-        seed_from_key(task.scene, task.seed, pl, ct)
-        try:
-            name, run_config = _run_config(task.config, ct)
-            res = harness.run_prepared(prep, planner=pl, controller=name, config=run_config, keep=False)
-            row = {**res.metrics(), "controller": ct}
-        except Exception as exc:
-            row = _error_row(task, pl, ct, f"error:{type(exc).__name__}: {exc}")
-        row["prepare_s"] = prep_time
-        rows.append(row)
+        for sensing in sensings:
+            seed_from_key(task.scene, task.seed, pl, ct, *(() if sensing == "survey" else (sensing,)))
+            try:
+                name, run_config = _run_config(task.config, ct)
+                if sensing == "online":
+                    res = harness.run(prep.scene, task.robot, planner=pl, controller=name, seed=task.seed,
+                                      config=run_config, cloud=prep.cloud, keep=False, sensing="online")
+                else:
+                    res = harness.run_prepared(prep, planner=pl, controller=name, config=run_config, keep=False)
+                row = {**res.metrics(), "controller": ct}
+            except Exception as exc:
+                row = {**_error_row(task, pl, ct, f"error:{type(exc).__name__}: {exc}"), "sensing": sensing}
+            row["prepare_s"] = prep_time
+            rows.append(row)
     return rows
 
 
@@ -244,14 +258,20 @@ def _median(values: list[float | None]) -> float:
 
 def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """One row per (scene, planner, controller): success rate and medians."""
-    keys: dict[tuple[str, str, str], list[dict[str, Any]]] = {}
+    keys: dict[tuple[str, str, str, str], list[dict[str, Any]]] = {}
     for r in rows:
-        keys.setdefault((r["scene"], r["planner"], r["controller"]), []).append(r)
+        keys.setdefault((r["scene"], r["planner"], r["controller"], r.get("sensing") or "survey"), []).append(r)
     out = []
-    for (sc, pl, ct), rs in keys.items():
+    for (sc, pl, ct, sensing), rs in keys.items():
         ok = [r for r in rs if r.get("success")]
         out.append({
-            "scene": sc, "planner": pl, "controller": ct, "runs": len(rs), "success_rate": _rate(rs),
+            "scene": sc, "planner": pl, "controller": ct, "sensing": sensing, "runs": len(rs),
+            "success_rate": _rate(rs),
+            "contact_runs": sum(1 for r in rs if (r.get("contact_s") or 0.0) > 0.0),
+            "replans": _median([r.get("replans") for r in rs if sensing == "online"]),
+            "stale_m": _median([r.get("stale_distance_m") for r in rs if sensing == "online"]),
+            "replan_ms": _median([1e3 * r["replan_time_median_s"] for r in rs
+                                  if sensing == "online" and r.get("replan_time_median_s") is not None]),
             "seeds": " ".join(str(r["seed"]) for r in rs),
             "failures": "; ".join(sorted({str(r["status"]) for r in rs if not r.get("success")})),
             # medians over successful runs only (a failed run has no time to goal)
@@ -338,6 +358,9 @@ def write_results(rows: list[dict[str, Any]], outdir: str, stem: str = "sim_expe
     cols = ["scene", "planner", "controller", "runs", "success_rate", "time_to_goal_s", "path_length_m", "energy_J",
             "rmse_xy_m", "rmse_z_m", "rmse_yaw_deg", "rmse_roll_pitch_deg", "mode_switches", "min_clearance_m",
             "failures"]
+    if any(r["sensing"] == "online" for r in summary):
+        cols[3:3] = ["sensing"]
+        cols[-1:-1] = ["contact_runs", "replans", "replan_ms", "stale_m"]
     md_path = os.path.join(outdir, f"{stem}.md")
     ver = versions()
     with open(md_path, "w", encoding="utf-8") as fh:

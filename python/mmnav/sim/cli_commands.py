@@ -36,21 +36,34 @@ def _print_summary(result: Any, written: list[str], wall: float) -> None:
               f"RMSE xyz {' '.join(f'{v:.3f}' for v in result.position_rmse)} m, "
               f"mode switches {result.mode_switches}, energy {result.energy:.0f} J, "
               f"min clearance {result.min_clearance:.3f} m, real-time factor {result.real_time_factor:.1f}x")
+    if result.sensing == "online":
+        print(f"  online: {result.scans} scans, {result.replans} replans ({', '.join(result.replan_reasons) or '-'}), "
+              f"stale {result.stale_distance:.2f} m")
     print("  stages [s]: " + ", ".join(f"{k} {v:.2f}" for k, v in result.stage_times.items())
           + f"; wall {wall:.1f} s")
     if written:
         print(f"  wrote {len(written)} files to {os.path.dirname(written[0]) or '.'}")
 
 
+def _online_prior(scene: str, seed: int, quick: bool) -> Any:
+    """The static survey of ``scene`` (of the world before any change) as the online map's prior cloud."""
+    from . import lidar, scenes
+
+    sc = scenes.make_scene(scene, seed)
+    cfg = lidar.LidarConfig(**QUICK_LIDAR, max_range=sc.lidar_max_range) if quick else None
+    return lidar.scan_scene(sc, cfg, seed=seed).points
+
+
 def _simulate(scene: str, robot: Any, planner: str, controller: str, seed: int, out: str, quick: bool,
-              progress: bool, figures: bool = True) -> int:
+              progress: bool, figures: bool = True, online: bool = False, prior: bool = True) -> int:
     from . import harness
     from .progress import ProgressBar
 
     bar = ProgressBar(enabled=progress)
     t0 = time.perf_counter()
+    cloud = _online_prior(scene, seed, quick) if online and prior else None
     result = harness.run(scene, robot, planner=planner, controller=controller, seed=seed, config=_config(quick),
-                         progress=bar.stage)
+                         progress=bar.stage, sensing="online" if online else "survey", cloud=cloud)
     written = harness.save_run(result, out, figures=figures)
     if figures and result.tmap is not None:
         try:  # the map picture of paper Fig. 2 style, from the map stage's plotting
@@ -90,6 +103,41 @@ def demo_sim(ctx: Any) -> None:
           f"{result.mode_switches} mode switches, real-time factor {result.real_time_factor:.1f}x")
 
 
+#: The scene of the demo's online run.
+DEMO_ONLINE_SCENE = "unknown_door"
+
+
+def demo_sim_online(ctx: Any) -> None:
+    """A stage of ``mmnav demo``: one online-sensing run of ``unknown_door`` (the
+    demo's seed; the reduced LiDAR for the prior survey), seeded by the survey
+    of the world before the door was closed.  Writes ``online/`` (the run's
+    files) and ``online_moments.png`` (the map and the plan at three moments)
+    and appends its metrics to the demo's report."""
+    import importlib.util
+
+    from . import figures as figures_mod
+    from . import harness
+    from .progress import ProgressBar
+
+    if importlib.util.find_spec("mujoco") is None:
+        ctx.report += ["## Online sensing in MuJoCo", "", "Skipped: the optional `mujoco` package is not installed.",
+                       ""]
+        return
+    bar = ProgressBar()
+    prior = _online_prior(DEMO_ONLINE_SCENE, ctx.seed, quick=True)
+    result = harness.run(DEMO_ONLINE_SCENE, ctx.robot, seed=ctx.seed, progress=bar.stage, sensing="online",
+                         cloud=prior)
+    out = os.path.join(str(ctx.out_dir), "online")
+    written = harness.save_run(result, out, figures=False, report=False)
+    fig = figures_mod.save_online_moments(result, os.path.join(str(ctx.out_dir), "online_moments.png"))
+    for w in written:
+        ctx.files["online/" + os.path.basename(w)] = w
+    ctx.files[os.path.basename(fig)] = fig
+    ctx.report += [harness.report_markdown(result, [fig], level=2)]
+    print(f"{DEMO_ONLINE_SCENE} online: {result.status}, {result.replans} replans, "
+          f"stale {result.stale_distance:.2f} m, time to goal {result.time_to_goal:.2f} s")
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     return _simulate("doorway", args.robot, "heading_astar", "multi", args.seed, args.out, args.quick,
                      not args.no_progress)
@@ -100,9 +148,13 @@ def cmd_sim(args: argparse.Namespace) -> int:
 
     scene_robot = scenes.make_scene(args.scene, args.seed).robot  # ValueError naming a bad scene or seed
     robot = args.robot if args.robot is not None else scene_robot
-    out = args.out or os.path.join("out", "sim", f"{args.scene}_{args.planner}_{args.controller}_s{args.seed}")
+    tag = "_online" if args.online else ""
+    out = args.out or os.path.join("out", "sim", f"{args.scene}_{args.planner}_{args.controller}{tag}_s{args.seed}")
+    if args.no_prior and not args.online:
+        raise ValueError("--no-prior needs --online")
     return _simulate(args.scene, _robot(robot), args.planner, args.controller,
-                     args.seed, out, args.quick, not args.no_progress, figures=not args.no_figures)
+                     args.seed, out, args.quick, not args.no_progress, figures=not args.no_figures,
+                     online=args.online, prior=not args.no_prior)
 
 
 def _plan_on_cloud(args: argparse.Namespace, bar: Any) -> tuple[Any, Any, Any, Any, Any]:
@@ -323,6 +375,11 @@ def add_sim_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--controller", choices=harness.CONTROLLERS, default="multi",
                    help="pure pursuit model: multi (Eq. 18 switching) or a forced baseline (default multi)")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--online", action="store_true",
+                   help="online sensing: the onboard LiDAR maps at 10 Hz while the robot drives and the plan is "
+                        "replanned; the map is seeded with the static survey (taken before any change)")
+    p.add_argument("--no-prior", action="store_true",
+                   help="with --online: no prior survey, the map starts from the first onboard scan only")
     _common(p, None)
 
 

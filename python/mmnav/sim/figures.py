@@ -4,7 +4,9 @@
   and the ground-truth trajectory coloured by the active kinematic model;
 - :func:`plot_position`: x, y, z of the ground truth against the reference;
 - :func:`plot_orientation`: roll, pitch, yaw against the reference;
-- :func:`plot_drone`: the drone's xyz tracking and a side view.
+- :func:`plot_drone`: the drone's xyz tracking and a side view;
+- :func:`plot_online_moments`: an online-sensing run's map and plan at three
+  moments (the first plan, the first replan, the end of the run).
 
 Every function takes a :class:`mmnav.sim.harness.SimResult` (run with
 ``keep=True``) and returns a matplotlib Figure; :func:`save_figures` writes
@@ -194,13 +196,91 @@ def render_final(result: Any, path: str, width: int = 960, height: int = 720) ->
     return path
 
 
+def _moments(snapshots: list[Any]) -> list[Any]:
+    """Up to three snapshots: the first plan, the first replan and the last (the end of the run)."""
+    idx = sorted({0, min(1, len(snapshots) - 1), len(snapshots) - 1})
+    return [snapshots[i] for i in idx]
+
+
+def _draw_moment(ax: Any, result: Any, t: float, tmap: Any, path: np.ndarray) -> None:
+    """One panel: the online map at ``t`` [s] (free grey, obstacle red), the plan, the truth so far."""
+    import mmnav
+
+    pts, labels = np.asarray(tmap.points), np.asarray(tmap.labels)
+    obstacle = labels == mmnav.OBSTACLE
+    for mask, colour, n in ((~obstacle, "0.72", 40000), (obstacle, "tab:red", 20000)):
+        step = max(1, int(np.count_nonzero(mask) // n))
+        ax.scatter(pts[mask][::step, 0], pts[mask][::step, 1], s=0.4, c=colour, alpha=0.6, rasterized=True)
+    ax.plot(path[:, 0], path[:, 1], "k--", lw=1.2, label="plan")
+    log = result.log
+    if log is not None and len(log.t):
+        k = int(np.searchsorted(log.t, t, side="right"))
+        ax.plot(log.position[:k, 0], log.position[:k, 1], color="tab:blue", lw=2.0, label="driven")
+        if k:
+            ax.plot(*log.position[k - 1, :2], "bo", ms=6)
+    sc = result.scene_obj
+    if sc is not None:
+        ax.plot(*sc.goal[:2], "r*", ms=12, label="goal")
+        for b in sc.boxes:
+            if b.name in sc.appeared:
+                c = np.asarray(b.center)
+                ax.add_patch(_box_patch(b, edge="tab:purple"))
+                ax.annotate("changed", c[:2], fontsize=6, color="tab:purple")
+    ax.set_title(f"t = {t:.1f} s")
+    ax.set_xlabel("x [m]")
+    ax.set_aspect("equal")
+
+
+def _box_patch(box: Any, edge: str) -> Any:
+    """A box's footprint outline (matplotlib Polygon)."""
+    from matplotlib.patches import Polygon
+
+    hx, hy = box.half_size[0], box.half_size[1]
+    corners = np.array([[-hx, -hy], [hx, -hy], [hx, hy], [-hx, hy]])
+    c, s_ = np.cos(box.yaw), np.sin(box.yaw)
+    xy = corners @ np.array([[c, s_], [-s_, c]]) + np.asarray(box.center[:2])
+    return Polygon(xy, closed=True, fill=False, edgecolor=edge, lw=1.2, ls=":")
+
+
+def plot_online_moments(result: Any) -> Any:
+    """The online map and the plan at three moments of an online-sensing run
+    (``result.snapshots``: first plan, first replan, end of the run), with the
+    ground truth driven until then; the boxes that changed since the survey
+    are outlined (truth, for the reader only)."""
+    plt = _plt()
+    moments = _moments(result.snapshots)
+    fig, axes = plt.subplots(1, len(moments), figsize=(5.2 * len(moments), 4.6), squeeze=False)
+    for ax, (t, tmap, path) in zip(axes[0], moments):
+        _draw_moment(ax, result, t, tmap, path)
+    axes[0][0].set_ylabel("y [m]")
+    axes[0][0].legend(loc="lower left", fontsize=7)
+    fig.suptitle(f"{result.scene} (seed {result.seed}), online sensing: {result.replans} replans, "
+                 f"{result.status}")
+    fig.tight_layout()
+    return fig
+
+
+def save_online_moments(result: Any, path: str) -> str:
+    """Write :func:`plot_online_moments` as PNG to ``path``; returns it."""
+    plt = _plt()
+    fig = plot_online_moments(result)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def save_figures(result: Any, outdir: str | os.PathLike[str], prefix: str = "") -> list[str]:
-    """Write every applicable figure of ``result`` as PNG; returns the paths."""
+    """Write every applicable figure of ``result`` as PNG; returns the paths.  An
+    online-sensing run gets the top-down view and its three moments (no tracking
+    figures: it has no single reference)."""
     plt = _plt()
     os.makedirs(outdir, exist_ok=True)
     out = []
     figs: list[tuple[str, Callable[[Any], Any]]] = [("topdown", plot_topdown)]
-    if result.log is not None and len(result.log.t):
+    if getattr(result, "sensing", "survey") == "online":
+        if result.snapshots:
+            figs.append(("online_moments", plot_online_moments))
+    elif result.log is not None and len(result.log.t):
         figs += [("position", plot_position), ("orientation", plot_orientation)]
         if result.scene == "drone" or (result.scene_obj is not None and result.scene_obj.robot == "x3"):
             figs.append(("drone_xyz", plot_drone))

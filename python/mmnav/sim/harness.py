@@ -156,7 +156,7 @@ class SimResult:
     replan_reasons: tuple[str, ...] = ()  # online: the trigger of each replan (mmnav.sim.online.TRIGGERS)
     stale_distance: float = 0.0  # [m] online: distance driven on a stale plan (docs/simulation.md)
     scans: int = 0  # online: onboard LiDAR scans inserted
-    snapshots: list[Any] = field(default_factory=list)  # online: (t [s], TraversabilityMap, path (K,3)) per replan
+    snapshots: list[Any] = field(default_factory=list)  # online: (t [s], map, path (K,3)): first plan, replans, end
     extra: dict[str, Any] = field(default_factory=dict)
 
     def metrics(self) -> dict[str, Any]:
@@ -511,6 +511,8 @@ def run_online(scene: str | scenes_mod.Scene, robot: Any = None, *, planner: str
     report("done", 1.0)
     plan = session.planner.current_plan if session.planner.current_plan is not None else session.first_plan
     tmap = session.planner.map() if keep and session.scans else None
+    if tmap is not None and plan is not None and plan.found and len(log.t):
+        session.snapshots.append((float(log.t[-1]), tmap, np.asarray(plan.path).copy()))  # the end of the run
     base = dict(scene=sc.name, robot=profile.name, planner=planner, controller=controller, seed=seed, plan=plan,
                 tmap=tmap, graph=session.planner.graph() if keep and session.scans else None,
                 cloud=prior if keep else None, scene_obj=sc, sensing="online",
@@ -805,6 +807,15 @@ def report_markdown(result: SimResult, figures: Sequence[str] = (), level: int =
         ("time in contact with obstacles [s]", result.contact_time),
         ("simulated time [s]", result.sim_time), ("closed-loop real-time factor", result.real_time_factor),
     ]
+    if result.sensing == "online":
+        times = result.replan_times
+        rows += [
+            ("sensing", "online (onboard LiDAR, replanning)"), ("onboard scans inserted", result.scans),
+            ("replans (triggers)", f"{result.replans} ({', '.join(result.replan_reasons) or '-'})"),
+            ("replan search time median / max [ms]",
+             f"{1e3 * np.median(times):.1f} / {1e3 * np.max(times):.1f}" if len(times) else "-"),
+            ("distance driven on stale plans [m]", result.stale_distance),
+        ]
     for k, v in rows:
         out.append(f"| {k} | {_fmt(v)} |\n")
     out.append(f"\n{h}# Wall-clock per stage [s]\n\n| stage | time |\n|---|---|\n")
@@ -815,6 +826,9 @@ def report_markdown(result: SimResult, figures: Sequence[str] = (), level: int =
         names, counts = np.unique(result.log.model, return_counts=True)
         share = ", ".join(f"{n} {100.0 * c / len(result.log.model):.0f}%" for n, c in zip(names, counts))
         out.append(f"\nActive model share of control ticks: {share}.\n")
+    if result.sensing == "online":
+        out.append("\nOnline sensing: RMSEs are not defined (the plan changes while driving); stale distance: "
+                   "driven from a blocked or strayed trigger until the new plan took over (docs/simulation.md).\n")
     out.append("\nRMSEs compare the ground truth with the kinematic reference rollout at equal time stamps; "
                "positions are the robot's reference point (ground contact point for the quadruped, body "
                "centre for the drone).\n")
