@@ -209,3 +209,32 @@ def test_bench_runs_changed_scenes_with_both_sensings() -> None:
     summary = {r["sensing"]: r for r in bench.summarise(rows)}
     assert summary["online"]["success_rate"] == 1.0 and summary["survey"]["success_rate"] == 0.0
     assert summary["survey"]["contact_runs"] == 2 and summary["online"]["replans"] == 1.0
+
+
+@pytest.mark.slow
+def test_online_map_adds_the_dropped_boxes_and_clears_the_gone_crate(runs) -> None:  # noqa: ANN001
+    on, static = runs[("boxes_dropped", 0)]
+    sc = on.scene_obj
+
+    def obstacle_points_in(tmap: mmnav.TraversabilityMap, box: scenes.Box) -> int:
+        pts = np.asarray(tmap.points)[np.asarray(tmap.labels) == mmnav.OBSTACLE]
+        inside = box.signed_distance(pts * [1.0, 1.0, 0.0] + [0.0, 0.0, box.center[2]]) < -0.05
+        return int(np.count_nonzero(inside))
+
+    gone = sc.vanished[0]
+    assert obstacle_points_in(static.tmap, gone) > 0  # the survey saw the crate
+    assert obstacle_points_in(on.tmap, gone) == 0  # the onboard scans cleared it
+    for name in sc.appeared:
+        box = next(b for b in sc.boxes if b.name == name)
+        assert obstacle_points_in(static.tmap, box) == 0 and obstacle_points_in(on.tmap, box) > 0
+
+
+def test_online_runs_are_deterministic() -> None:
+    sc = scenes.make_scene("boxes_dropped", 2)
+    prior = _survey(sc, 2)
+    cfg = harness.SimConfig(time_limit=3.0)
+    a = harness.run(sc, sensing="online", cloud=prior, seed=2, config=cfg)
+    b = harness.run(sc, sensing="online", cloud=prior, seed=2, config=cfg)
+    assert a.scans == b.scans == 30 and len(a.log.t) == len(b.log.t)  # t = 0, 0.1, ..., 2.9 s
+    np.testing.assert_array_equal(a.log.position, b.log.position)
+    assert a.replan_reasons == b.replan_reasons
