@@ -216,17 +216,22 @@ def test_online_map_adds_the_dropped_boxes_and_clears_the_gone_crate(runs) -> No
     on, static = runs[("boxes_dropped", 0)]
     sc = on.scene_obj
 
-    def obstacle_points_in(tmap: mmnav.TraversabilityMap, box: scenes.Box) -> int:
-        pts = np.asarray(tmap.points)[np.asarray(tmap.labels) == mmnav.OBSTACLE]
-        inside = box.signed_distance(pts * [1.0, 1.0, 0.0] + [0.0, 0.0, box.center[2]]) < -0.05
+    def points_in(tmap: mmnav.TraversabilityMap, box: scenes.Box, label: int, margin: float) -> int:
+        pts = np.asarray(tmap.points)[np.asarray(tmap.labels) == label]
+        inside = box.signed_distance(pts * [1.0, 1.0, 0.0] + [0.0, 0.0, box.center[2]]) < margin
         return int(np.count_nonzero(inside))
 
     gone = sc.vanished[0]
-    assert obstacle_points_in(static.tmap, gone) > 0  # the survey saw the crate
-    assert obstacle_points_in(on.tmap, gone) == 0  # the onboard scans cleared it
+    # the survey mapped the crate: obstacle, no free floor under it; the onboard scans saw the floor
+    # where it stood (free now) and cleared part of its faces (docs/simulation.md: the voxels that
+    # near-horizontal rays pass on their way to the wall behind stay, within the map's clear_tolerance)
+    assert points_in(static.tmap, gone, mmnav.FREE, -0.05) == 0
+    assert points_in(on.tmap, gone, mmnav.FREE, -0.05) > 100
+    assert points_in(on.tmap, gone, mmnav.OBSTACLE, 0.05) < 0.75 * points_in(static.tmap, gone, mmnav.OBSTACLE, 0.05)
     for name in sc.appeared:
         box = next(b for b in sc.boxes if b.name == name)
-        assert obstacle_points_in(static.tmap, box) == 0 and obstacle_points_in(on.tmap, box) > 0
+        assert points_in(static.tmap, box, mmnav.OBSTACLE, 0.05) == 0
+        assert points_in(on.tmap, box, mmnav.OBSTACLE, 0.05) > 50
 
 
 def test_online_runs_are_deterministic() -> None:
