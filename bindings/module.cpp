@@ -9,6 +9,7 @@ void bind_robot_profile(py::module_& m);
 void bind_cloud_io(py::module_& m);
 void bind_traversability_map(py::module_& m);
 void bind_online_map(py::module_& m);
+void bind_online_planner(py::module_& m);
 void bind_graph(py::module_& m);
 void bind_planner(py::module_& m);
 void bind_path_cost(py::module_& m);
@@ -25,4 +26,5 @@ PYBIND11_MODULE(_core, m) {
   bind_planner(m);
   bind_path_cost(m);
   bind_ompl_planner(m);  // after bind_planner: returns its PlanResult
+  bind_online_planner(m);  // after the map, graph and planner bindings: takes their configs, returns their results
 }

@@ -126,4 +126,40 @@ void validate_query(const Eigen::Vector3d& start, const Eigen::Vector3d& goal,
 std::string snap_failure_message(const char* which, const Eigen::Vector3d& p, double d, int num_vertices,
                                  double snap_tolerance);
 
+/// What patch_ground_graph() did.
+struct GraphPatchStats {
+  bool full_rebuild = false;        ///< the patch fell back to build_graph on the whole map
+  int num_cells_changed = 0;        ///< grid cells whose levels or obstacle points differ between the maps
+  int num_levels_recomputed = 0;    ///< levels of the new map inside the recomputed halo
+  int num_vertices_recomputed = 0;  ///< vertices of the new graph taken from the region build
+  /// [m] xy box (x_min, y_min, x_max, y_max) of the changed cells, world
+  /// frame; empty (min > max) when none changed.
+  Eigen::Vector4d changed_box{kInf, kInf, -kInf, -kInf};
+};
+
+/// (L,) level -> vertex of a ground graph `g` built from `map` (-1 where a
+/// level has no vertex).  Matches each cell's vertices to its levels by
+/// elevation, in order.
+std::vector<int> ground_level_vertices(const TraversabilityGraph& g, const TraversabilityMap& map);
+
+/// [cells] how far (Chebyshev, in grid cells) a change of one cell's levels
+/// or obstacle points can reach into the ground graph: clearance search,
+/// footprint, support window, the longest lattice move and its swept box.
+int ground_graph_reach(const RobotProfile& robot, const GraphConfig& config, double resolution, int headings);
+
+/// The ground graph of `new_map`, equal to build_graph(new_map, robot,
+/// old_graph.config) (vertex order, every per-vertex array and every edge;
+/// positions are recomputed from new_map's grid), computed by rebuilding
+/// only the cells within ground_graph_reach() of a cell that differs between
+/// `old_map` (which `old_graph` was built from, with `old_level_vertex` =
+/// ground_level_vertices(old_graph, old_map)) and `new_map`, and copying
+/// the rest from `old_graph`.  `level_vertex` receives
+/// ground_level_vertices() of the result.  Falls back to a full build where a
+/// patch cannot apply (different resolution or misaligned grids, or a change
+/// that covers most of the map).  Throws std::invalid_argument for an aerial
+/// graph.
+TraversabilityGraph patch_ground_graph(const TraversabilityGraph& old_graph, const std::vector<int>& old_level_vertex,
+                                       const TraversabilityMap& old_map, const TraversabilityMap& new_map,
+                                       std::vector<int>& level_vertex, GraphPatchStats& stats, CancelToken& cancel);
+
 }  // namespace mmnav::detail
