@@ -45,6 +45,8 @@ void bind_traversability_map(py::module_& m) {
                      "[points] smaller obstacle clusters inside free ground become free")
       .def_readwrite("min_free_region_area", &TraversabilityConfig::min_free_region_area,
                      "[m^2] smaller free regions become obstacles; 0 = robot footprint L*W")
+      .def_readwrite("max_island_area", &TraversabilityConfig::max_island_area,
+                     "[m^2] free levels on smaller elevated islands (drops all round) become obstacles; 0 = 10 L*W")
       .def_readwrite("num_threads", &TraversabilityConfig::num_threads, "OpenMP threads, 0 = default")
       .def_readwrite("kdtree_search", &TraversabilityConfig::kdtree_search,
                      "use PCL's FLANN kd-tree instead of the column index (reference, slower)")

@@ -680,70 +680,158 @@ std::size_t reclassify_noise_clusters(const ClassifiedPoints& cp, const RobotPro
   return reclassified;
 }
 
+namespace {
+
+constexpr std::uint8_t kFreeLabel = static_cast<std::uint8_t>(Label::Free);
+constexpr std::uint8_t kObstacleLabel = static_cast<std::uint8_t>(Label::Obstacle);
+
+/// Calls f(ml, jc) for the level ml nearest in elevation to level l in each
+/// of the 8 cells jc around l's cell; ml = -1 for an empty cell; off the
+/// grid, ml = jc = -1.
+template <class F>
+void for_each_neighbour_level(const TraversabilityGrid& g, int l, F&& f) {
+  const int cc = g.cell[l], ix = cc % g.nx, iy = cc / g.nx;
+  for (int dy = -1; dy <= 1; ++dy)
+    for (int dx = -1; dx <= 1; ++dx) {
+      const int jx = ix + dx, jy = iy + dy;
+      if (dx == 0 && dy == 0) continue;
+      if (jx < 0 || jy < 0 || jx >= g.nx || jy >= g.ny)
+        f(-1, -1);
+      else
+        f(nearest_level(g, jy * g.nx + jx, g.elevation[l]), jy * g.nx + jx);
+    }
+}
+
+/// Per cell, whether it is a hole: an empty cell of a 4-connected set of at
+/// most `max_cells` empty cells that does not touch the grid's border (a
+/// sampling gap, not unknown space).
+std::vector<char> sampling_holes(const TraversabilityGrid& g, int max_cells) {
+  const int n = g.nx * g.ny;
+  auto empty = [&](int c) { return g.cell_start[c] == g.cell_start[c + 1]; };
+  std::vector<char> hole(static_cast<std::size_t>(n), 0), seen(static_cast<std::size_t>(n), 0);
+  std::vector<int> set;
+  for (int c0 = 0; c0 < n; ++c0) {
+    if (!empty(c0) || seen[static_cast<std::size_t>(c0)]) continue;
+    set.assign(1, c0);
+    seen[static_cast<std::size_t>(c0)] = 1;
+    bool border = false;
+    for (std::size_t q = 0; q < set.size(); ++q) {
+      const int c = set[q], ix = c % g.nx, iy = c / g.nx;
+      border = border || ix == 0 || iy == 0 || ix == g.nx - 1 || iy == g.ny - 1;
+      const int nb[4] = {ix > 0 ? c - 1 : -1, ix + 1 < g.nx ? c + 1 : -1, iy > 0 ? c - g.nx : -1,
+                         iy + 1 < g.ny ? c + g.nx : -1};
+      for (int d : nb)
+        if (d >= 0 && empty(d) && !seen[static_cast<std::size_t>(d)]) {
+          seen[static_cast<std::size_t>(d)] = 1;
+          set.push_back(d);
+        }
+    }
+    if (!border && static_cast<int>(set.size()) <= max_cells)
+      for (int c : set) hole[static_cast<std::size_t>(c)] = 1;
+  }
+  return hole;
+}
+
+/// Stage 9b, regions: free levels joined across neighbour cells within
+/// robot.max_step in elevation.
+DisjointSets free_regions(const TraversabilityGrid& g, const RobotProfile& robot) {
+  DisjointSets ds(g.num_levels());
+  for (int l = 0; l < g.num_levels(); ++l) {
+    if (g.label[l] != kFreeLabel) continue;
+    for_each_neighbour_level(g, l, [&](int ml, int) {
+      if (ml >= 0 && g.label[ml] == kFreeLabel && std::fabs(g.elevation[ml] - g.elevation[l]) <= robot.max_step)
+        ds.unite(l, ml);
+    });
+  }
+  return ds;
+}
+
+/// Stage 9b, width: per region root, whether some level's (2k+1) x (2k+1)
+/// cell square, k = floor(inscribed radius / res), lies wholly in the region
+/// (the robot's width fits there).  A long 0.2 m wall top has the area of a
+/// footprint but no core.
+std::vector<char> regions_with_core(const TraversabilityGrid& g, const RobotProfile& robot, DisjointSets& ds) {
+  const int k_core = static_cast<int>(std::floor(robot.inscribed_radius() / g.resolution + 1e-9));
+  std::vector<char> has_core(static_cast<std::size_t>(g.num_levels()), 0);
+  for (int l = 0; l < g.num_levels(); ++l) {
+    if (g.label[l] != kFreeLabel) continue;
+    const int root = ds.find(l);
+    if (has_core[static_cast<std::size_t>(root)]) continue;
+    const int cc = g.cell[l], ix = cc % g.nx, iy = cc / g.nx;
+    bool core = ix - k_core >= 0 && iy - k_core >= 0 && ix + k_core < g.nx && iy + k_core < g.ny;
+    for (int dy = -k_core; dy <= k_core && core; ++dy)
+      for (int dx = -k_core; dx <= k_core && core; ++dx) {
+        const int ml = nearest_level(g, (iy + dy) * g.nx + ix + dx, g.elevation[l]);
+        core = ml >= 0 && g.label[ml] == kFreeLabel && ds.find(ml) == root;
+      }
+    if (core) has_core[static_cast<std::size_t>(root)] = 1;
+  }
+  return has_core;
+}
+
+/// Stage 9b, islands: per level, whether its plateau is an elevated island
+/// (a box or crate top) of at most `max_area` [m^2].  A plateau is a set of
+/// levels joined across neighbour cells within robot.max_step in elevation,
+/// whatever their labels; it is an island when every neighbour level outside
+/// it is more than robot.max_step lower.  One touching the grid's border, an
+/// empty cell other than a sampling hole no larger than the robot's core
+/// square (see regions_with_core), or a higher level of another plateau (a
+/// wall) is not an island.
+std::vector<char> elevated_islands(const TraversabilityGrid& g, const RobotProfile& robot, double max_area) {
+  const int L = g.num_levels();
+  DisjointSets plateau(L);
+  for (int l = 0; l < L; ++l)
+    for_each_neighbour_level(g, l, [&](int ml, int) {
+      if (ml >= 0 && std::fabs(g.elevation[ml] - g.elevation[l]) <= robot.max_step) plateau.unite(l, ml);
+    });
+  const int k_core = static_cast<int>(std::floor(robot.inscribed_radius() / g.resolution + 1e-9));
+  const std::vector<char> hole = sampling_holes(g, (2 * k_core + 1) * (2 * k_core + 1));
+  std::vector<char> root_open(static_cast<std::size_t>(L), 0);
+  std::vector<int> size(static_cast<std::size_t>(L), 0);
+  for (int l = 0; l < L; ++l) {
+    const int root = plateau.find(l);
+    ++size[static_cast<std::size_t>(root)];
+    for_each_neighbour_level(g, l, [&](int ml, int jc) {
+      const bool unknown = ml < 0 && (jc < 0 || !hole[static_cast<std::size_t>(jc)]);
+      const bool higher = ml >= 0 && g.elevation[ml] > g.elevation[l] + robot.max_step && plateau.find(ml) != root;
+      if (unknown || higher) root_open[static_cast<std::size_t>(root)] = 1;
+    });
+  }
+  const double cell_area = g.resolution * g.resolution;
+  std::vector<char> island(static_cast<std::size_t>(L), 0);
+  for (int l = 0; l < L; ++l) {
+    const auto root = static_cast<std::size_t>(plateau.find(l));
+    island[static_cast<std::size_t>(l)] = static_cast<char>(!root_open[root] && size[root] * cell_area <= max_area);
+  }
+  return island;
+}
+
+}  // namespace
+
 std::size_t block_small_regions(const RobotProfile& robot, const TraversabilityConfig& cfg, GridWork& w) {
   TraversabilityGrid& g = w.g;
-  const int nx = g.nx, ny = g.ny;
-  (void)ny;
-  const int L = g.num_levels(), m = static_cast<int>(w.plevel.size());
-  const double res = g.resolution;
-  const std::vector<int>& plevel = w.plevel;
-  std::vector<std::uint8_t>& plabel = w.plabel;
-  const Label kFree = Label::Free, kObs = Label::Obstacle;
+  const int L = g.num_levels();
+  const double min_area = cfg.min_free_region_area > 0.0 ? cfg.min_free_region_area : robot.length * robot.width;
+  DisjointSets ds = free_regions(g, robot);
+  std::vector<int> size(static_cast<std::size_t>(L), 0);
+  for (int l = 0; l < L; ++l)
+    if (g.label[l] == kFreeLabel) ++size[static_cast<std::size_t>(ds.find(l))];
+  const std::vector<char> has_core = regions_with_core(g, robot, ds);
+  const double island_area = cfg.max_island_area > 0.0 ? cfg.max_island_area : 10.0 * robot.length * robot.width;
+  const std::vector<char> island = elevated_islands(g, robot, island_area);
+  const double cell_area = g.resolution * g.resolution;
   std::size_t blocked = 0;
-  auto nearest_level = [&](int cc, double z) { return detail::nearest_level(g, cc, z); };
-  // ---- 9b. free regions smaller than the footprint become obstacles.
-  {
-    const double min_area = cfg.min_free_region_area > 0.0 ? cfg.min_free_region_area : robot.length * robot.width;
-    DisjointSets ds(L);
-    for (int l = 0; l < L; ++l) {
-      if (g.label[l] != static_cast<std::uint8_t>(kFree)) continue;
-      const int cc = g.cell[l], ix = cc % nx, iy = cc / nx;
-      for (int dy = -1; dy <= 1; ++dy)
-        for (int dx = -1; dx <= 1; ++dx) {
-          const int jx = ix + dx, jy = iy + dy;
-          if ((dx == 0 && dy == 0) || jx < 0 || jy < 0 || jx >= nx || jy >= ny) continue;
-          const int ml = nearest_level(jy * nx + jx, g.elevation[l]);
-          if (ml >= 0 && g.label[ml] == static_cast<std::uint8_t>(kFree) &&
-              std::fabs(g.elevation[ml] - g.elevation[l]) <= robot.max_step)
-            ds.unite(l, ml);
-        }
+  for (int l = 0; l < L; ++l) {
+    if (g.label[l] != kFreeLabel) continue;
+    const auto root = static_cast<std::size_t>(ds.find(l));
+    if (size[root] * cell_area < min_area || !has_core[root] || island[static_cast<std::size_t>(l)]) {
+      g.label[l] = kObstacleLabel;
+      ++blocked;
     }
-    std::vector<int> size(static_cast<std::size_t>(L), 0);
-    for (int l = 0; l < L; ++l)
-      if (g.label[l] == static_cast<std::uint8_t>(kFree)) ++size[static_cast<std::size_t>(ds.find(l))];
-    // A region must also be wide enough somewhere: it needs a "core" level
-    // whose (2k+1) x (2k+1) cell square, k = floor(inscribed radius / res),
-    // lies wholly in the region (the robot's width fits there).  A long
-    // 0.2 m wall top has the area of a footprint but no core.
-    const int k_core = static_cast<int>(std::floor(robot.inscribed_radius() / res + 1e-9));
-    std::vector<char> has_core(static_cast<std::size_t>(L), 0);
-    for (int l = 0; l < L; ++l) {
-      if (g.label[l] != static_cast<std::uint8_t>(kFree)) continue;
-      const int root = ds.find(l);
-      if (has_core[static_cast<std::size_t>(root)]) continue;
-      const int cc = g.cell[l], ix = cc % nx, iy = cc / nx;
-      bool core = ix - k_core >= 0 && iy - k_core >= 0 && ix + k_core < nx && iy + k_core < ny;
-      for (int dy = -k_core; dy <= k_core && core; ++dy)
-        for (int dx = -k_core; dx <= k_core && core; ++dx) {
-          const int ml = nearest_level((iy + dy) * nx + ix + dx, g.elevation[l]);
-          core = ml >= 0 && g.label[ml] == static_cast<std::uint8_t>(kFree) && ds.find(ml) == root;
-        }
-      if (core) has_core[static_cast<std::size_t>(root)] = 1;
-    }
-    const double cell_area = res * res;
-    for (int l = 0; l < L; ++l) {
-      if (g.label[l] != static_cast<std::uint8_t>(kFree)) continue;
-      const int root = ds.find(l);
-      if (size[static_cast<std::size_t>(root)] * cell_area < min_area || !has_core[static_cast<std::size_t>(root)]) {
-        g.label[l] = static_cast<std::uint8_t>(kObs);
-        ++blocked;
-      }
-    }
-    if (blocked > 0)
-      for (int k = 0; k < m; ++k)
-        if (g.label[plevel[static_cast<std::size_t>(k)]] == static_cast<std::uint8_t>(kObs))
-          plabel[static_cast<std::size_t>(k)] = static_cast<std::uint8_t>(kObs);
   }
+  if (blocked > 0)
+    for (std::size_t k = 0; k < w.plevel.size(); ++k)
+      if (g.label[w.plevel[k]] == kObstacleLabel) w.plabel[k] = kObstacleLabel;
   return blocked;
 }
 

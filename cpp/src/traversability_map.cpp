@@ -298,6 +298,7 @@ void TraversabilityConfig::validate() const {
   require_positive("config.cluster_tolerance", cluster_tolerance, "m");
   require_at_least("config.min_obstacle_cluster_size", min_obstacle_cluster_size, 1);
   require_non_negative("config.min_free_region_area", min_free_region_area, "m^2");
+  require_non_negative("config.max_island_area", max_island_area, "m^2");
   require_at_least("config.num_threads", num_threads, 0);
   // Contradictory combinations.
   if (!(normal_radius > voxel_size))

@@ -84,6 +84,7 @@ class TraversabilityConfig(ConfigMixin):
     cluster_tolerance: float = core_default(_C, "cluster_tolerance")  # [m] Euclidean cluster tolerance
     min_obstacle_cluster_size: int = core_default(_C, "min_obstacle_cluster_size")  # [points]
     min_free_region_area: float = core_default(_C, "min_free_region_area")  # [m^2] 0 = robot L*W
+    max_island_area: float = core_default(_C, "max_island_area")  # [m^2] box tops; 0 = 10 L*W
     num_threads: int = core_default(_C, "num_threads")  # OpenMP threads, 0 = default
     kdtree_search: bool = core_default(_C, "kdtree_search")  # PCL kd-tree instead of the column index
 

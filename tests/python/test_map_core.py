@@ -101,6 +101,7 @@ def test_too_sparse_cloud_names_normal_radius() -> None:
         ("height_reference_percentile", 150.0, "config.height_reference_percentile must be in [0, 100] [%], got 150"),
         ("min_obstacle_cluster_size", 0, "config.min_obstacle_cluster_size must be >= 1, got 0"),
         ("min_free_region_area", -1.0, "config.min_free_region_area must be >= 0 [m^2], got -1"),
+        ("max_island_area", -0.5, "config.max_island_area must be >= 0 [m^2], got -0.5"),
         ("num_threads", -2, "config.num_threads must be >= 0, got -2"),
     ],
 )

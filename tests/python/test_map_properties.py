@@ -142,14 +142,71 @@ def test_step_of_10cm_is_traversable_for_max_step_15cm() -> None:
 
 
 def test_step_of_30cm_is_not_traversable() -> None:
+    """The landing above three 30 cm steps is an elevated island: obstacle by
+    default; with the island rule off it is free but still unreachable."""
     scene = scenes.stairs(rise=0.30, n_steps=3)
-    m = mmnav.build_map(scene.points, ARTABAN)
     goal = tuple(scene.goal[:2])
-    assert m.layer("label")[int((goal[1] - m.grid.y0) // m.grid.resolution),
-                            int((goal[0] - m.grid.x0) // m.grid.resolution)] == mmnav.FREE
-    assert not free_path_exists(m, (-1.5, 0.0), goal)
+    for config, goal_label in ((None, mmnav.OBSTACLE), (mmnav.TraversabilityConfig(max_island_area=1e-6), mmnav.FREE)):
+        m = mmnav.build_map(scene.points, ARTABAN, config)
+        assert m.layer("label")[int((goal[1] - m.grid.y0) // m.grid.resolution),
+                                int((goal[0] - m.grid.x0) // m.grid.resolution)] == goal_label
+        if goal_label == mmnav.FREE:
+            assert not free_path_exists(m, (-1.5, 0.0), goal)
+        labels = labels_at(scene.points, m)
+        assert np.mean(labels[scene.mask(Part.RISER)] == mmnav.OBSTACLE) > 0.95
+
+
+def _raised_block_cloud(side: float, height: float, spacing: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
+    """A 12 m x 12 m floor with a side x side block of `height` [m] at its
+    centre (top and faces sampled): the points and the mask of the top's
+    points at least 0.3 m in from its edges."""
+    g = np.arange(-6.0, 6.0 + 1e-9, spacing)
+    fx, fy = np.meshgrid(g, g)
+    floor = np.column_stack([fx.ravel(), fy.ravel(), np.zeros(fx.size)])
+    floor = floor[np.max(np.abs(floor[:, :2]), axis=1) > 0.5 * side]
+    t = np.arange(-0.5 * side, 0.5 * side + 1e-9, spacing)
+    tx, ty = np.meshgrid(t, t)
+    top = np.column_stack([tx.ravel(), ty.ravel(), np.full(tx.size, height)])
+    z = np.arange(spacing, height, spacing)
+    faces = [np.column_stack([np.full(t.size * z.size, sx * 0.5 * side) if ax == 0 else np.repeat(t, z.size),
+                              np.repeat(t, z.size) if ax == 0 else np.full(t.size * z.size, sx * 0.5 * side),
+                              np.tile(z, t.size)]) for ax in (0, 1) for sx in (-1, 1)]
+    points = np.vstack([floor, top, *faces])
+    inner = np.zeros(len(points), dtype=bool)
+    k0 = len(floor)
+    inner[k0:k0 + len(top)] = np.max(np.abs(top[:, :2]), axis=1) < 0.5 * side - 0.3
+    return points, inner
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("family", ["doorway", "flat_boxes"])
+def test_box_tops_are_obstacles(seed: int, family: str) -> None:
+    """Box tops (issue 11, item 3: wall and box points >= 98% obstacle): a
+    top the robot cannot step onto is no place to stand, even where it is
+    flat and larger than the footprint."""
+    scene = scenes.doorway(seed=seed) if family == "doorway" else scenes.flat_boxes(seed=seed, n_boxes=10)
+    m = mmnav.build_map(scene.points, ARTABAN)
     labels = labels_at(scene.points, m)
-    assert np.mean(labels[scene.mask(Part.RISER)] == mmnav.OBSTACLE) > 0.95
+    obstacle = scene.mask(Part.OBSTACLE)
+    top = np.array([b.center[2] + 0.5 * b.size[2] for b in scene.boxes])
+    nearest = np.argmin([b.footprint_distance(scene.points[:, :2]) for b in scene.boxes], axis=0)
+    tops = obstacle & (scene.points[:, 2] >= top[nearest] - 0.02)
+    assert tops.sum() > 500
+    assert np.mean(labels[tops] == mmnav.OBSTACLE) >= 0.98
+    assert np.mean(labels[obstacle] == mmnav.OBSTACLE) >= 0.98
+
+
+def test_large_raised_deck_keeps_its_free_top() -> None:
+    """A 3 m x 3 m block 0.5 m high (9 m^2, over max_island_area's default
+    of 10 L*W = 4.05 m^2 for the artaban) keeps its free top, a 1.5 m one
+    (2.25 m^2) does not, and max_island_area moves the line."""
+    big, big_inner = _raised_block_cloud(3.0, 0.5)
+    small, small_inner = _raised_block_cloud(1.5, 0.5)
+    m = mmnav.build_map(big, ARTABAN)
+    assert np.mean(labels_at(big, m)[big_inner] == mmnav.FREE) >= 0.99
+    assert np.mean(labels_at(small, mmnav.build_map(small, ARTABAN))[small_inner] == mmnav.OBSTACLE) == 1.0
+    tight = mmnav.TraversabilityConfig(max_island_area=10.0)
+    assert np.mean(labels_at(big, mmnav.build_map(big, ARTABAN, tight))[big_inner] == mmnav.OBSTACLE) == 1.0
 
 
 # ---------------------------------------------------------------- obstacles and free floor

@@ -78,6 +78,12 @@ struct TraversabilityConfig {
   /// cliffs or unknown space) become obstacles; 0 means "the robot's
   /// footprint area L*W".
   double min_free_region_area = 0.0;
+  /// [m^2] free levels on an elevated island (a surface the robot cannot
+  /// step onto or off: a drop of more than max_step on every side) of at
+  /// most this area become obstacles, e.g. box and crate tops; 0 means
+  /// "10 times the footprint area L*W".  Larger islands (a roof, a deck) keep
+  /// their labels.
+  double max_island_area = 0.0;
   int num_threads = 0;  ///< OpenMP threads; 0 = library default
   /// Spatial index of the normal, outlier and clustering neighbour searches:
   /// false = mmnav's exact xy-column index (fast on 2.5D clouds), true =
