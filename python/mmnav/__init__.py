@@ -19,6 +19,7 @@ from .planning import (Algorithm, GoalHeadingMode, GraphConfig, PlannerConfig, P
                        build_graph, heightmap_to_map, plan)
 from .evaluation import PathCost, evaluate_path
 from .ompl import OmplConfig, plan_ompl
+from .online import OnlinePlanner, OnlinePlannerConfig
 
 __version__ = "0.1.0"
 
@@ -27,4 +28,5 @@ __all__ = ["OMNI", "UNICYCLE", "RobotProfile", "_core", "__version__", "load_clo
            "Command", "ControllerConfig", "ControllerModel", "MultiModelPurePursuit", "ReferencePath", "RobotState",
            "TerrainSurface", "Trajectory", "rollout",
            "Algorithm", "GoalHeadingMode", "GraphConfig", "PlannerConfig", "PlanResult", "TraversabilityGraph",
-           "build_graph", "heightmap_to_map", "plan", "PathCost", "evaluate_path", "OmplConfig", "plan_ompl"]
+           "build_graph", "heightmap_to_map", "plan", "PathCost", "evaluate_path", "OmplConfig", "plan_ompl",
+           "OnlinePlanner", "OnlinePlannerConfig"]
