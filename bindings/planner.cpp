@@ -1,6 +1,7 @@
 // Bindings of cpp/include/mmnav/plan_types.hpp (PlannerConfig, PlanResult)
 // and plan.hpp (plan).  The search releases the GIL; concurrent plans on one
 // graph from several Python threads are safe.
+#include "mmnav/path_smoothing.hpp"
 #include "mmnav/plan.hpp"
 #include "mmnav/plan_types.hpp"
 
@@ -32,6 +33,8 @@ void bind_planner(py::module_& m) {
       .def_readwrite("snap_tolerance", &PlannerConfig::snap_tolerance, "[m] endpoint snap distance")
       .def_readwrite("max_expansions", &PlannerConfig::max_expansions, "expansion limit -> status 'limit'")
       .def_readwrite("time_limit", &PlannerConfig::time_limit, "[s] time budget -> status 'limit'")
+      .def_readwrite("smoothing", &PlannerConfig::smoothing,
+                     "'arcs' (shortcuts, then arcs within the robot's turning limits), 'shortcut' or 'none'")
       .def("validate", &PlannerConfig::validate, "Raises ValueError naming the bad field, its bound and value.");
 
   py::class_<PlanResult>(m, "PlanResult", "Result of plan (C++ mmnav::PlanResult).")
@@ -39,10 +42,16 @@ void bind_planner(py::module_& m) {
                              "'found', 'no_path', 'start_invalid', 'goal_invalid' or 'limit'")
       .def_readonly("algorithm", &PlanResult::algorithm)
       .def_readonly("message", &PlanResult::message)
-      .def_readonly("path", &PlanResult::path, "float64 (K, 3) [m] vertex positions, start to goal")
-      .def_readonly("headings", &PlanResult::headings, "float64 (K,) [rad] heading at each path vertex")
-      .def_readonly("vertices", &PlanResult::vertices, "int32 (K,) vertex indices")
-      .def_readonly("cost", &PlanResult::cost, "total Eq. 6 cost = cost_base + cost_heading + cost_slope")
+      .def_readonly("path", &PlanResult::path, "float64 (K, 3) [m] the (smoothed) path, start to goal")
+      .def_readonly("headings", &PlanResult::headings, "float64 (K,) [rad] heading at each waypoint")
+      .def_readonly("vertices", &PlanResult::vertices, "int32 (K,) graph vertex under each waypoint (-1: none)")
+      .def_readonly("cost", &PlanResult::cost, "Eq. 6 cost of path = cost_base + cost_heading + cost_slope")
+      .def_readonly("lattice_path", &PlanResult::lattice_path, "float64 (L, 3) [m] the search's own path")
+      .def_readonly("lattice_headings", &PlanResult::lattice_headings, "float64 (L,) [rad] headings of lattice_path")
+      .def_readonly("lattice_vertices", &PlanResult::lattice_vertices, "int32 (L,) vertex indices of lattice_path")
+      .def_readonly("lattice_cost", &PlanResult::lattice_cost, "the search's cost of lattice_path (its optimum)")
+      .def_readonly("smoothing", &PlanResult::smoothing, "stage of path: 'arcs', 'shortcut' or 'none'")
+      .def_readonly("smoothing_time_s", &PlanResult::smoothing_time_s, "[s] smoothing wall time (not in time_s)")
       .def_readonly("cost_base", &PlanResult::cost_base, "sum of C_base = c(v_n) + w_dist*l")
       .def_readonly("cost_heading", &PlanResult::cost_heading, "sum of C_head (Eq. 4) plus the goal heading term")
       .def_readonly("cost_slope", &PlanResult::cost_slope, "sum of C_slope (non-negative Eq. 5)")
@@ -72,6 +81,9 @@ void bind_planner(py::module_& m) {
       "Heading-aware A* (paper Algorithm 1; step cost Eq. 6 = Eq. 1 + Eq. 4 + non-negative Eq. 5; heuristic Eq. 7) "
       "or a baseline ('astar', 'dijkstra'). start, goal: float64 (3,) [m]; headings [rad] or None. "
       "Releases the GIL; Ctrl-C raises KeyboardInterrupt within milliseconds.");
+  m.def("surface_height", &mmnav::surface_height, py::arg("graph"), py::arg("x"), py::arg("y"), py::arg("z_hint"),
+        "[m] ground surface z at (x, y) [m]: bilinear over the cell centres on the level of the surface vertex "
+        "near z_hint [m] (path_smoothing.hpp); z_hint off the surface and on aerial graphs");
   m.def("planner_algorithms", &mmnav::planner_algorithms);
   m.def("wrap_angle", &mmnav::wrap_angle, py::arg("angle"), "angle [rad] normalised to (-pi, pi]");
 }

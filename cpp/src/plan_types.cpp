@@ -59,6 +59,8 @@ void PlannerConfig::validate() const {
   require_finite("planner.snap_tolerance", snap_tolerance, "m");
   require_at_least("planner.max_expansions", max_expansions, 1);
   require_positive("planner.time_limit", time_limit, "s");
+  if (smoothing != "arcs" && smoothing != "shortcut" && smoothing != "none")
+    fail("planner.smoothing must be one of 'arcs', 'shortcut', 'none', got '" + smoothing + "'");
 }
 
 }  // namespace mmnav

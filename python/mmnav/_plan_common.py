@@ -28,6 +28,8 @@ Status = Literal["found", "no_path", "start_invalid", "goal_invalid", "limit"]
 GoalHeadingMode = Literal["soft", "hard", "ignore"]
 #: Distance terms of the heuristic (Eq. 7): lattice (octile) or straight-line distance.
 DistanceHeuristic = Literal["grid", "euclidean"]
+#: Post-processes of a graph search's path (:attr:`PlannerConfig.smoothing`).
+Smoothing = Literal["arcs", "shortcut", "none"]
 R = TypeVar("R", bound="PlanResult")
 
 
@@ -48,6 +50,11 @@ class PlannerConfig(ConfigMixin):
     * ``max_expansions`` and ``time_limit`` [s] end the search with status
       ``"limit"``; if it had reached the goal by then, the result also carries
       the best path found so far (see :class:`PlanResult`).
+    * ``smoothing``: the post-process of a graph search's path
+      (``docs/planner.md``, "Smoothing"): ``"arcs"`` (line-of-sight shortcuts
+      under evaluate_path's footprint check, then corners rounded by arcs
+      within the robot's turning limits), ``"shortcut"`` (shortcuts only) or
+      ``"none"`` (``path`` is the lattice path).  The OMPL planners ignore it.
     """
 
     heading_weight: float = core_default(_P, "heading_weight")  # w_psi [cost/rad]
@@ -62,6 +69,7 @@ class PlannerConfig(ConfigMixin):
     snap_tolerance: float = core_default(_P, "snap_tolerance")  # [m]
     max_expansions: int = core_default(_P, "max_expansions")
     time_limit: float = core_default(_P, "time_limit")  # [s]
+    smoothing: Smoothing = core_default(_P, "smoothing")  # "arcs", "shortcut" or "none"
 
     def __post_init__(self) -> None:
         check_field_types(self, "planner")
@@ -84,6 +92,15 @@ class PlanResult:
     ``cost == cost_base + cost_heading + cost_slope`` (Eq. 6 summed over the
     path, plus the goal heading term in ``cost_heading``), evaluated the same
     way for every algorithm.
+
+    ``path`` / ``headings`` / ``vertices`` are the path to follow: for a graph
+    search with ``PlannerConfig.smoothing`` on, the smoothed path (its
+    ``cost`` is :func:`~mmnav.evaluate_path`'s total, ``vertices`` the surface
+    vertex under each waypoint); ``lattice_path`` / ``lattice_headings`` /
+    ``lattice_vertices`` are the search's own path and ``lattice_cost`` its
+    cost, the optimum of ``"heading_astar"`` and ``"dijkstra"``.  Without
+    smoothing (``smoothing == "none"``: off, an OMPL planner, or no smoothed
+    path passed the checks) the two are equal.
 
     With ``"limit"`` the path is empty, unless the search had reached the
     goal before the limit: then ``path`` and the costs are those of the best
@@ -123,6 +140,13 @@ class PlanResult:
     # rollout() and the controller end by turning in place to it, except in mode "ignore".
     goal_heading: float | None = None
     goal_heading_mode: GoalHeadingMode = core_default(_P, "goal_heading_mode")
+    # the search's own path (lattice vertices; OMPL: its path), its headings, vertices and cost
+    lattice_path: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # float64 (L, 3) [m]
+    lattice_headings: np.ndarray = field(default_factory=lambda: np.zeros(0))  # float64 (L,) [rad]
+    lattice_vertices: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int32))  # int32 (L,)
+    lattice_cost: float = 0.0
+    smoothing: Smoothing = "none"  # stage ``path`` comes from: "arcs", "shortcut" or "none"
+    smoothing_time_s: float = 0.0  # [s] wall time of the smoothing (not in time_s)
 
     @property
     def found(self) -> bool:
@@ -200,13 +224,17 @@ def result_from_core(r: Any, core_graph: Any, goal_heading: float | None, goal_h
     Every field of ``cls`` that the core result carries is copied; the path
     clearance comes from ``core_graph``; ``extra`` gives the subclass's own fields.
     """
-    arrays = {"path": (-1, 3), "headings": (-1,), "vertices": (-1,)}
+    arrays = {"path": (-1, 3), "headings": (-1,), "vertices": (-1,), "lattice_path": (-1, 3),
+              "lattice_headings": (-1,), "lattice_vertices": (-1,)}
     values: dict[str, Any] = {}
     for f in fields(cls):
         if f.name in arrays:
             values[f.name] = np.asarray(getattr(r, f.name)).reshape(arrays[f.name])
         elif f.name not in ("clearance", "goal_heading", "goal_heading_mode") and hasattr(r, f.name):
             values[f.name] = type(getattr(r, f.name))(getattr(r, f.name))
+    if not hasattr(r, "lattice_path") or (len(values["lattice_path"]) == 0 and len(values["path"]) > 0):
+        for name in ("path", "headings", "vertices", "cost"):
+            values[f"lattice_{name}"] = values[name]
     values["clearance"] = path_clearance(core_graph, values["vertices"])
     values["goal_heading"] = wrap_heading(goal_heading)
     values["goal_heading_mode"] = str(goal_heading_mode)

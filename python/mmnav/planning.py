@@ -314,7 +314,10 @@ def plan(
 
     Returns:
         A :class:`PlanResult`; expected failures (no path, an endpoint off the
-        graph, limits) are statuses.  Runs without the GIL.
+        graph, limits) are statuses.  For the graph searches ``path`` is the
+        smoothed path (``config.smoothing``, default ``"arcs"``: shortcuts and
+        arcs checked like :func:`~mmnav.evaluate_path`) and ``lattice_path`` /
+        ``lattice_cost`` the search's own path and optimum.  Runs without the GIL.
 
     Raises:
         ValueError: non-finite or mis-shaped coordinates/headings, an unknown

@@ -1,9 +1,11 @@
 // Heading-aware A*: optimality against a brute-force Dijkstra written here
 // over the explicit (vertex, incoming edge) state graph, the documented cost
 // properties, goal-heading modes, the doorway scenario, statuses and threads.
+// These tests call the graph searches themselves (plan_graph), whose path is
+// the lattice path; plan()'s smoothing of it is tested in test_smoothing.cpp.
 #include "mmnav/footprint.hpp"
 #include "mmnav/graph.hpp"
-#include "mmnav/plan.hpp"
+#include "mmnav/heading_astar.hpp"
 #include "mmnav/path_cost.hpp"
 #include "support.hpp"
 
@@ -240,8 +242,8 @@ void compare_with_brute_force(int headings, int trials, unsigned seed, int min_c
     if (u01(rng) < 0.6) hs = uh(rng);
     if (u01(rng) < 0.7) hg = uh(rng);
     const Eigen::Vector3d ps = g.positions.row(s).transpose(), pt = g.positions.row(t).transpose();
-    const auto a = plan(g, ps, pt, hs, hg, "heading_astar", c);
-    const auto d = plan(g, ps, pt, hs, hg, "dijkstra", c);
+    const auto a = plan_graph(g, ps, pt, hs, hg, "heading_astar", c);
+    const auto d = plan_graph(g, ps, pt, hs, hg, "dijkstra", c);
     if (hs && !g.footprint_free(s, *hs)) {
       EXPECT_EQ(a.status, PlanStatus::StartInvalid);
       continue;
@@ -302,7 +304,7 @@ TEST(HeadingAstar, WithoutHeadingAndSlopeTermsEqualsPlainVertexDijkstra) {
     bool all_free = true;
     for (auto m : g.heading_mask) all_free &= m == 0xFF;
     for (const char* alg : {"heading_astar", "astar", "dijkstra"}) {
-      const auto r = plan(g, g.positions.row(s).transpose(), g.positions.row(t).transpose(), std::nullopt,
+      const auto r = plan_graph(g, g.positions.row(s).transpose(), g.positions.row(t).transpose(), std::nullopt,
                           std::nullopt, alg, c);
       const bool exact = all_free || std::string(alg) == "astar";
       if (std::isinf(ref)) {
@@ -344,7 +346,7 @@ TEST(HeadingAstar, DoorwayPassableOnlyAlignedAndWithLessTurningThanAstar) {
   PlannerConfig c;
   c.heading_weight = 0.3;
   const Eigen::Vector3d s(2.0, 2.0, 0.0), t(8.0, 8.5, 0.0);
-  const auto a = plan(g, s, t, 0.0, std::nullopt, "heading_astar", c);
+  const auto a = plan_graph(g, s, t, 0.0, std::nullopt, "heading_astar", c);
   ASSERT_TRUE(a.found()) << a.message;
   bool crossed = false;
   for (Eigen::Index i = 0; i < a.path.rows(); ++i) {
@@ -358,7 +360,7 @@ TEST(HeadingAstar, DoorwayPassableOnlyAlignedAndWithLessTurningThanAstar) {
     }
   }
   EXPECT_TRUE(crossed);
-  const auto b = plan(g, s, t, 0.0, std::nullopt, "astar", c);
+  const auto b = plan_graph(g, s, t, 0.0, std::nullopt, "astar", c);
   ASSERT_TRUE(b.found()) << b.message;
   EXPECT_LT(total_turning(a), total_turning(b));
   EXPECT_LE(a.cost, b.cost + 1e-9);  // heading_astar is optimal under the full Eq. 6 cost
@@ -366,7 +368,7 @@ TEST(HeadingAstar, DoorwayPassableOnlyAlignedAndWithLessTurningThanAstar) {
   RobotProfile wide = artaban;
   wide.width = 0.8;
   const auto gw = doorway_graph(wide);
-  const auto w = plan(gw, s, t, std::nullopt, std::nullopt, "heading_astar", c);
+  const auto w = plan_graph(gw, s, t, std::nullopt, std::nullopt, "heading_astar", c);
   EXPECT_EQ(w.status, PlanStatus::NoPath) << w.message;
 }
 
@@ -379,8 +381,8 @@ TEST(HeadingAstar, UphillCostsMoreThanTheSameRouteDownhill) {
   const auto g = build_graph(heightmap_to_map(z, Mask(), 0.1, 0.0, 0.0, Points3(0, 3)), small_robot());
   const Eigen::Vector3d lo(0.55, 0.45, z(4, 5)), hi(3.45, 0.45, z(4, 34));
   const PlannerConfig c;
-  const auto up = plan(g, lo, hi, std::nullopt, std::nullopt, "heading_astar", c);
-  const auto down = plan(g, hi, lo, std::nullopt, std::nullopt, "heading_astar", c);
+  const auto up = plan_graph(g, lo, hi, std::nullopt, std::nullopt, "heading_astar", c);
+  const auto down = plan_graph(g, hi, lo, std::nullopt, std::nullopt, "heading_astar", c);
   ASSERT_TRUE(up.found() && down.found());
   EXPECT_GT(up.cost_slope, down.cost_slope);
   EXPECT_GT(up.cost, down.cost);
@@ -402,7 +404,7 @@ TEST(HeadingAstar, HardGoalHeadingIsHonoured) {
     r.omnidirectional = omni;
     const auto g = build_graph(heightmap_to_map(z, Mask(), 0.1, 0.0, 0.0, Points3(0, 3)), r);
     for (double goal_heading : {M_PI / 2, M_PI, -3 * M_PI / 4}) {
-      const auto a = plan(g, s, t, 0.0, goal_heading, "heading_astar", c);
+      const auto a = plan_graph(g, s, t, 0.0, goal_heading, "heading_astar", c);
       ASSERT_TRUE(a.found()) << a.message;
       EXPECT_NEAR(wrap(a.headings[a.headings.size() - 1] - goal_heading), 0.0, c.goal_heading_tolerance + 1e-12);
       if (omni) {
@@ -456,14 +458,14 @@ TEST(HeadingAstar, UsesTheRampToReachTheBridgeDeck) {
   RobotProfile r = small_robot();
   r.max_step = 0.1;
   const auto g = build_graph(m, r);
-  const auto a = plan(g, {0.35, 0.35, 0.0}, {3.55, 0.95, 0.8}, std::nullopt, std::nullopt, "heading_astar", {});
+  const auto a = plan_graph(g, {0.35, 0.35, 0.0}, {3.55, 0.95, 0.8}, std::nullopt, std::nullopt, "heading_astar", {});
   ASSERT_TRUE(a.found()) << a.message;
   EXPECT_NEAR(a.path(a.path.rows() - 1, 2), 0.8, 1e-12);
   bool on_ramp = false;
   for (Eigen::Index i = 0; i < a.path.rows(); ++i) on_ramp |= a.path(i, 2) > 0.2 && a.path(i, 2) < 0.6;
   EXPECT_TRUE(on_ramp);
   // Under the deck is a different vertex, reached without the ramp.
-  const auto b = plan(g, {0.35, 0.35, 0.0}, {3.55, 0.95, 0.0}, std::nullopt, std::nullopt, "heading_astar", {});
+  const auto b = plan_graph(g, {0.35, 0.35, 0.0}, {3.55, 0.95, 0.0}, std::nullopt, std::nullopt, "heading_astar", {});
   ASSERT_TRUE(b.found());
   EXPECT_LT(b.path.col(2).maxCoeff(), 0.2);
 }
@@ -471,36 +473,36 @@ TEST(HeadingAstar, UsesTheRampToReachTheBridgeDeck) {
 TEST(Planner, BadQueriesGetStatusesAndBadInputThrows) {
   const Eigen::MatrixXd z = Eigen::MatrixXd::Zero(20, 20);
   const auto g = build_graph(heightmap_to_map(z, Mask(), 0.1, 0.0, 0.0, Points3(0, 3)), small_robot());
-  const auto out = plan(g, {10.0, 1.0, 0.0}, {1.0, 1.0, 0.0});
+  const auto out = plan_graph(g, {10.0, 1.0, 0.0}, {1.0, 1.0, 0.0});
   EXPECT_EQ(out.status, PlanStatus::StartInvalid);
   EXPECT_NE(out.message.find("start"), std::string::npos);
   EXPECT_NE(out.message.find("m from the nearest valid vertex"), std::string::npos) << out.message;
   EXPECT_NEAR(out.start_distance, std::hypot(10.0 - 1.95, 1.0 - 1.05), 1e-9);
-  const auto gi = plan(g, {1.0, 1.0, 0.0}, {1.0, 1.0, 3.0});
+  const auto gi = plan_graph(g, {1.0, 1.0, 0.0}, {1.0, 1.0, 3.0});
   EXPECT_EQ(gi.status, PlanStatus::GoalInvalid);
   EXPECT_NE(gi.message.find("goal"), std::string::npos);
-  EXPECT_THROW(plan(g, {NAN, 1.0, 0.0}, {1.0, 1.0, 0.0}), std::invalid_argument);
-  EXPECT_THROW(plan(g, {1.0, 1.0, 0.0}, {1.0, 1.0, 0.0}, NAN), std::invalid_argument);
-  EXPECT_THROW(plan(g, {1.0, 1.0, 0.0}, {1.0, 1.0, 0.0}, std::nullopt, std::nullopt, "rrt"), std::invalid_argument);
+  EXPECT_THROW(plan_graph(g, {NAN, 1.0, 0.0}, {1.0, 1.0, 0.0}), std::invalid_argument);
+  EXPECT_THROW(plan_graph(g, {1.0, 1.0, 0.0}, {1.0, 1.0, 0.0}, NAN), std::invalid_argument);
+  EXPECT_THROW(plan_graph(g, {1.0, 1.0, 0.0}, {1.0, 1.0, 0.0}, std::nullopt, std::nullopt, "rrt"), std::invalid_argument);
   PlannerConfig neg;
   neg.heading_weight = -1;
   try {
-    plan(g, {1.0, 1.0, 0.0}, {1.5, 1.0, 0.0}, std::nullopt, std::nullopt, "heading_astar", neg);
+    plan_graph(g, {1.0, 1.0, 0.0}, {1.5, 1.0, 0.0}, std::nullopt, std::nullopt, "heading_astar", neg);
     ADD_FAILURE();
   } catch (const std::invalid_argument& e) {
     EXPECT_NE(std::string(e.what()).find("planner.heading_weight must be >= 0"), std::string::npos) << e.what();
   }
   PlannerConfig lim;
   lim.max_expansions = 5;
-  const auto l = plan(g, {0.05, 0.05, 0.0}, {1.95, 1.95, 0.0}, std::nullopt, std::nullopt, "dijkstra", lim);
+  const auto l = plan_graph(g, {0.05, 0.05, 0.0}, {1.95, 1.95, 0.0}, std::nullopt, std::nullopt, "dijkstra", lim);
   EXPECT_EQ(l.status, PlanStatus::Limit);
   EXPECT_EQ(l.expansions, 5);
   const TraversabilityGraph empty = build_graph(TraversabilityMap{}, small_robot());
-  const auto e = plan(empty, {0.0, 0.0, 0.0}, {1.0, 0.0, 0.0});
+  const auto e = plan_graph(empty, {0.0, 0.0, 0.0}, {1.0, 0.0, 0.0});
   EXPECT_EQ(e.status, PlanStatus::StartInvalid);
   EXPECT_NE(e.message.find("empty"), std::string::npos);
   // Start == goal.
-  const auto same = plan(g, {1.04, 1.04, 0.0}, {1.02, 1.01, 0.0});
+  const auto same = plan_graph(g, {1.04, 1.04, 0.0}, {1.02, 1.01, 0.0});
   ASSERT_TRUE(same.found());
   EXPECT_EQ(same.path.rows(), 1);
   EXPECT_EQ(same.cost, 0.0);
@@ -519,7 +521,7 @@ TEST(Planner, ALimitAfterTheGoalWasReachedReturnsTheBestPathSoFar) {
   const auto g = doorway_graph(robot);
   const Eigen::Vector3d s(1.0, 2.0, 0.0), t(9.0, 8.0, 0.0);
   for (const std::string algo : {"heading_astar", "astar", "dijkstra"}) {
-    const auto full = plan(g, s, t, 0.0, std::nullopt, algo);
+    const auto full = plan_graph(g, s, t, 0.0, std::nullopt, algo);
     ASSERT_TRUE(full.found()) << algo << ": " << full.message;
     const long long E = full.expansions;
     ASSERT_GT(E, 100) << algo;
@@ -533,7 +535,7 @@ TEST(Planner, ALimitAfterTheGoalWasReachedReturnsTheBestPathSoFar) {
     for (const long long L : limits) {
       PlannerConfig cfg;
       cfg.max_expansions = L;
-      const auto r = plan(g, s, t, 0.0, std::nullopt, algo, cfg);
+      const auto r = plan_graph(g, s, t, 0.0, std::nullopt, algo, cfg);
       ASSERT_EQ(r.status, PlanStatus::Limit) << algo << " limit " << L << ": " << r.message;
       EXPECT_FALSE(r.found());
       EXPECT_EQ(r.expansions, L) << algo;
@@ -576,12 +578,12 @@ TEST(Planner, ConcurrentQueriesOnOneGraphAgreeWithSerialOnes) {
   std::vector<std::pair<Eigen::Vector3d, Eigen::Vector3d>> qs;
   for (int i = 0; i < 8; ++i) qs.push_back({{1.0 + 0.3 * i, 1.5, 0.0}, {8.5, 2.0 + 0.7 * i, 0.0}});
   std::vector<double> serial;
-  for (auto& q : qs) serial.push_back(plan(g, q.first, q.second).cost);
+  for (auto& q : qs) serial.push_back(plan_graph(g, q.first, q.second).cost);
   std::vector<double> par(qs.size());
   std::vector<std::thread> th;
   for (std::size_t i = 0; i < qs.size(); ++i)
     th.emplace_back([&, i] {
-      for (int rep = 0; rep < 3; ++rep) par[i] = plan(g, qs[i].first, qs[i].second).cost;
+      for (int rep = 0; rep < 3; ++rep) par[i] = plan_graph(g, qs[i].first, qs[i].second).cost;
     });
   for (auto& t : th) t.join();
   for (std::size_t i = 0; i < qs.size(); ++i) EXPECT_EQ(par[i], serial[i]);
@@ -600,10 +602,10 @@ TEST(Planner, AerialPathClimbsThroughTheWindow) {
   GraphConfig cfg;
   cfg.aerial_max_altitude = 2.8;
   const auto g = build_graph(m, RobotProfile::builtin("x3"), cfg);
-  const auto a = plan(g, {0.6, 1.0, 0.8}, {3.4, 1.0, 0.8}, std::nullopt, std::nullopt, "heading_astar", {});
+  const auto a = plan_graph(g, {0.6, 1.0, 0.8}, {3.4, 1.0, 0.8}, std::nullopt, std::nullopt, "heading_astar", {});
   ASSERT_TRUE(a.found()) << a.message;
   EXPECT_GT(a.path.col(2).maxCoeff(), 1.5);
-  const auto d = plan(g, {0.6, 1.0, 0.8}, {3.4, 1.0, 0.8}, std::nullopt, std::nullopt, "dijkstra", {});
+  const auto d = plan_graph(g, {0.6, 1.0, 0.8}, {3.4, 1.0, 0.8}, std::nullopt, std::nullopt, "dijkstra", {});
   EXPECT_NEAR(a.cost, d.cost, 1e-9 * (1 + d.cost));
 }
 
@@ -653,8 +655,8 @@ TEST(HeadingAstar, ForwardPhaseOnAsymmetricMultiLevelGraphsIsStillOptimal) {
     c.snap_tolerance = 1e-6;
     const std::optional<double> hs = uh(rng), hg = uh(rng);
     const Eigen::Vector3d ps = g.positions.row(s).transpose(), pt = g.positions.row(t).transpose();
-    const auto a = plan(g, ps, pt, hs, hg, "heading_astar", c);
-    const auto d = plan(g, ps, pt, hs, hg, "dijkstra", c);
+    const auto a = plan_graph(g, ps, pt, hs, hg, "heading_astar", c);
+    const auto d = plan_graph(g, ps, pt, hs, hg, "dijkstra", c);
     const auto ref = brute_force(g, s, t, hs, hg, c);
     ASSERT_EQ(a.found(), ref.found) << trial;
     ASSERT_EQ(d.found(), ref.found) << trial;
@@ -676,7 +678,7 @@ TEST(HeightmapMap, ObstacleCellsBlockTheBodyNotOnlyTheFeet) {
     for (int iy = 0; iy < 40; ++iy)
       if (iy < 20 || iy >= 20 + gap) obs(iy, 15) = 1;
     const auto g = build_graph(heightmap_to_map(z, obs, 0.1, 0.0, 0.0, Points3(0, 3)), RobotProfile::builtin("artaban"));
-    const auto r = plan(g, {0.55, 2.05, 0.0}, {2.55, 2.05, 0.0});
+    const auto r = plan_graph(g, {0.55, 2.05, 0.0}, {2.55, 2.05, 0.0});
     if (gap == 3) {
       EXPECT_EQ(r.status, PlanStatus::NoPath) << r.message;
     } else {
@@ -706,18 +708,18 @@ TEST(Planner, EndpointsSnapToAConnectedVertexWithinHalfACellDiagonal) {
   ASSERT_GE(island, 0);
   const Eigen::Vector3d start(0.25, 0.55, 0.0);
   // Goal 0.09 m from the island's centre, 0.11 m from cell (9, 5): snapped there.
-  const auto near = plan(g, start, {0.84, 0.55, 0.0});
+  const auto near = plan_graph(g, start, {0.84, 0.55, 0.0});
   ASSERT_EQ(near.status, PlanStatus::Found) << near.message;
   EXPECT_NE(near.goal_vertex, island);
   EXPECT_NEAR(near.goal_distance, 0.11, 1e-9);
   EXPECT_EQ(g.component[near.goal_vertex], g.component[near.start_vertex]);
   // Goal on the island's centre: the nearest connected vertex is 0.2 m away,
   // more than half a cell diagonal (0.071 m) beyond the island: no_path.
-  const auto on = plan(g, start, {0.75, 0.55, 0.0});
+  const auto on = plan_graph(g, start, {0.75, 0.55, 0.0});
   EXPECT_EQ(on.status, PlanStatus::NoPath);
   EXPECT_EQ(on.goal_vertex, island);
   // The start snaps the same way.
-  const auto from = plan(g, {0.84, 0.55, 0.0}, start);
+  const auto from = plan_graph(g, {0.84, 0.55, 0.0}, start);
   ASSERT_EQ(from.status, PlanStatus::Found) << from.message;
   EXPECT_NEAR(from.start_distance, 0.11, 1e-9);
 }
@@ -734,7 +736,7 @@ TEST(Graph, ComponentsSeparateWhatNoEdgeJoins) {
   }
   const int a = g.nearest_vertex({0.55, 0.55, 0.0}, 0.01, nullptr), b = g.nearest_vertex({1.55, 0.55, 0.0}, 0.01, nullptr);
   EXPECT_NE(g.component[a], g.component[b]);
-  EXPECT_EQ(plan(g, {0.55, 0.55, 0.0}, {1.55, 0.55, 0.0}).status, PlanStatus::NoPath);
+  EXPECT_EQ(plan_graph(g, {0.55, 0.55, 0.0}, {1.55, 0.55, 0.0}).status, PlanStatus::NoPath);
 }
 
 // The exact rotation sweep against FCL at 721 headings: where any sampled
@@ -781,7 +783,7 @@ TEST(HeadingAstar, NoInPlaceTurnThroughAnObstacleBetweenTheSlots) {
   EXPECT_FALSE(g.arc_mask[v] & 0x01u) << "the rotation from 0 to 45 deg sweeps the pole";
   const int diag = g.neighbors[static_cast<std::size_t>(v) * 8 + 1];
   ASSERT_GE(diag, 0);
-  const auto res = plan(g, {at.x(), at.y(), 0.0}, g.positions.row(diag).transpose(), 0.0);
+  const auto res = plan_graph(g, {at.x(), at.y(), 0.0}, g.positions.row(diag).transpose(), 0.0);
   ASSERT_TRUE(res.found()) << res.message;
   ASSERT_GE(res.vertices.size(), 2);
   EXPECT_NE(res.vertices[1], diag) << "turned 45 deg in place through the pole";

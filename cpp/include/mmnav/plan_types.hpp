@@ -31,6 +31,11 @@ struct PlannerConfig {
   double snap_tolerance = 0.5;       ///< [m] start/goal snap to a vertex within this 3D distance
   long long max_expansions = 200000000;  ///< stop with status Limit after this many expansions
   double time_limit = 10.0;          ///< [s] stop with status Limit after this wall time
+  /// Post-process of the graph searches' path (path_smoothing.hpp): "arcs"
+  /// (line-of-sight shortcuts, then corners rounded within the robot's
+  /// turning limits), "shortcut" (shortcuts only) or "none" (path = lattice
+  /// path).  The OMPL planners' paths are not smoothed.
+  std::string smoothing = "arcs";
 
   /// Throws std::invalid_argument naming the first bad field, its bound and value.
   void validate() const;
@@ -55,16 +60,39 @@ struct PlanResult {
   PlanStatus status = PlanStatus::NoPath;
   std::string algorithm;
   std::string message;          ///< human-readable outcome; names the invalid endpoint and its distance
-  Points3 path;                 ///< (K,3) [m] vertex positions, start to goal
-  Eigen::VectorXd headings;     ///< (K,) [rad] heading at each vertex (arrival; start: start heading or first edge's; last: after any in-place goal turn)
-  Eigen::VectorXi vertices;     ///< (K,) vertex indices
-  double cost = 0.0;            ///< total Eq. 6 cost (+ goal terminal cost) = base + heading + slope
-  double cost_base = 0.0;       ///< sum of C_base
-  double cost_heading = 0.0;    ///< sum of C_head, incl. the goal turn / soft goal term
-  double cost_slope = 0.0;      ///< sum of C_slope
+  /// (K,3) [m] the path to follow, start to goal: the smoothed path
+  /// (PlannerConfig::smoothing, path_smoothing.hpp) of a graph search, else
+  /// the planner's own path (= lattice_path).
+  Points3 path;
+  /// (K,) [rad] heading at each waypoint (the direction of travel; start:
+  /// start heading or first edge's; last: after any in-place goal turn)
+  Eigen::VectorXd headings;
+  /// (K,) the graph vertex under each waypoint (lattice path: its vertices;
+  /// smoothed: evaluate_path()'s surface vertex, -1 where none)
+  Eigen::VectorXi vertices;
+  /// Eq. 6 cost of `path` (+ goal terminal cost) = base + heading + slope:
+  /// evaluate_path()'s total for a smoothed path, the search's own cost
+  /// (= lattice_cost) otherwise.
+  double cost = 0.0;
+  double cost_base = 0.0;       ///< sum of C_base along `path`
+  double cost_heading = 0.0;    ///< sum of C_head along `path`, incl. the goal turn / soft goal term
+  double cost_slope = 0.0;      ///< sum of C_slope along `path`
+  /// (L,3) [m] the search's own path: lattice vertex positions (for the OMPL
+  /// planners, their path); equal to `path` when nothing was smoothed.
+  Points3 lattice_path;
+  Eigen::VectorXd lattice_headings;  ///< (L,) [rad] heading at each lattice_path vertex
+  Eigen::VectorXi lattice_vertices;  ///< (L,) vertex indices of lattice_path
+  /// The search's cost of lattice_path (Eq. 6 + goal terms): the optimum for
+  /// heading_astar / dijkstra at eps = 1, the quantity brute force checks.
+  double lattice_cost = 0.0;
+  /// Which smoothing stage `path` comes from: "arcs", "shortcut", or "none"
+  /// (path = lattice_path: smoothing off, an OMPL planner, fewer than 3
+  /// waypoints, or no smoothed path passed its checks).
+  std::string smoothing = "none";
+  double smoothing_time_s = 0.0;  ///< [s] wall time of the smoothing (not in time_s)
   double goal_turn = 0.0;       ///< [rad] signed in-place turn at the goal ("hard" mode), 0 otherwise
   long long expansions = 0;     ///< states popped and expanded
-  double time_s = 0.0;          ///< [s] wall time of the query (snapping included)
+  double time_s = 0.0;          ///< [s] wall time of the query (snapping included; the smoothing is smoothing_time_s)
   /// [s] time from the query's start to the first solution (OMPL planners,
   /// see ompl_planner.hpp); NaN for the graph searches, whose first solution is
   /// their answer (time_s).
