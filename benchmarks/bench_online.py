@@ -1,4 +1,4 @@
-"""Speed of OnlineMap.insert: a 30,000-point scan into a 100 m x 100 m map (issue 12 target: <= 15 ms median).
+"""Speed of the online map and planner on a 100 m x 100 m map (issue 12 targets: insert <= 15 ms, graph update plus replan <= 50 ms, medians).
 
 World: a 100 m x 100 m floor with 200 boxes (0.3-1.5 m wide, 0.2-1.2 m
 tall), seeded.  The map is seeded with a survey of the whole world (floor
@@ -11,8 +11,16 @@ positions along a line through the map.  Per scan: the wall-clock time of
 of which outliers and normals).  Peer, in the same run, interleaved: the
 same map rebuilt with ``build_map`` on every point inserted so far.
 
-Writes ``benchmarks/results/online.md``.
-Run: ``python benchmarks/bench_online.py [--scans 12] [--peer-repeats 3] [--seed 0]``.
+Part "replan": the same world surveyed densely enough for a connected
+ground graph (``--replan-density`` points/m^2 of floor), an
+``OnlinePlanner`` seeded with it and given a goal; then scans as above.
+Per scan: ``update_graph`` (snapshot + graph patch, timed apart) and
+``replan`` from the sensor's ground position.  Peer, in the same run on the
+same snapshot: ``build_graph`` followed by ``plan``; their costs are checked
+equal.
+
+Writes ``benchmarks/results/online.md`` (the section of each part run).
+Run: ``python benchmarks/bench_online.py [--part all|insert|replan] [--scans 12] [--peer-repeats 3] [--seed 0]``.
 """
 
 from __future__ import annotations
@@ -31,6 +39,8 @@ import mmnav
 HERE = os.path.dirname(os.path.abspath(__file__))
 RESULTS = os.path.join(HERE, "results")
 TARGET_S = 0.015
+REPLAN_TARGET_S = 0.050
+REPLAN_HEADING = "## Graph update plus replan after a scan"
 SIZE = 100.0  # [m] world edge
 SCAN_POINTS = 30_000
 
@@ -81,13 +91,8 @@ def lidar_scan(rng: np.random.Generator, boxes: np.ndarray, sensor: np.ndarray) 
     return np.ascontiguousarray(p + rng.normal(0.0, 0.005, p.shape))
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--scans", type=int, default=12)
-    ap.add_argument("--peer-repeats", type=int, default=3)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--out", default=os.path.join(RESULTS, "online.md"))
-    args = ap.parse_args()
+def bench_insert(args: argparse.Namespace) -> list[str]:
+    """The insert part: its markdown lines."""
     rng = np.random.default_rng(args.seed)
     boxes = world_boxes(rng)
     prior = survey(rng, boxes)
@@ -147,10 +152,118 @@ def main() -> None:
         f"{'met' if med <= TARGET_S else 'not met'}.",
         "",
     ]
+    return md
+
+
+def bench_replan(args: argparse.Namespace) -> list[str]:
+    """The replan part: its markdown lines."""
+    rng = np.random.default_rng(args.seed)
+    boxes = world_boxes(rng)
+    prior = survey(rng, boxes, density=args.replan_density)
+    op = mmnav.OnlinePlanner("artaban", mmnav.OnlineMapConfig(window_size=SIZE + 20.0))
+    t0 = time.perf_counter()
+    op.insert_prior(prior)
+    seed_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    first = op.update_graph()
+    first_s = time.perf_counter() - t0
+
+    def on_graph(p: np.ndarray) -> np.ndarray:
+        """The graph vertex nearest p [m] (3,): start and goal lie on the map."""
+        pos = op.graph().positions
+        return np.array(pos[int(np.argmin(np.linalg.norm(pos[:, :2] - p[:2], axis=1)))])
+
+    goal = on_graph(np.array([28.0, -30.0, 0.0]))  # inside the window at every sensor position
+    op.set_goal(goal)
+    rows = []
+    xs = np.linspace(-30.0, 30.0, args.replan_scans)
+    for k, x in enumerate(xs):
+        sensor = np.array([x, 0.5 * x, 0.6])
+        op.insert(lidar_scan(rng, boxes, sensor), np.r_[sensor, 1.0, 0.0, 0.0, 0.0], stamp=0.1 * k)
+        start = on_graph(np.array([x, 0.5 * x, 0.0]))
+        t0 = time.perf_counter()
+        st = op.update_graph()
+        t1 = time.perf_counter()
+        r = op.replan(start)
+        t2 = time.perf_counter()
+        snap = op.map()
+        t3 = time.perf_counter()
+        g = mmnav.build_graph(snap, "artaban")
+        t4 = time.perf_counter()
+        f = mmnav.plan(g, start, goal)
+        t5 = time.perf_counter()
+        same = r.status == f.status and (not f.found or abs(r.cost - f.cost) <= 1e-9 * max(1.0, abs(f.cost)))
+        rows.append(dict(update=t1 - t0, snapshot=st.seconds_snapshot, patch=st.seconds_graph, replan=t2 - t1,
+                         peer_build=t4 - t3, peer_plan=t5 - t4, changed=st.num_cells_changed,
+                         recomputed=st.num_vertices_recomputed, vertices=st.num_vertices, full=st.full_rebuild,
+                         status=r.status, same=same))
+        print(f"scan {k}: update {(t1 - t0) * 1e3:.0f} ms (snapshot {st.seconds_snapshot * 1e3:.0f}, graph "
+              f"{st.seconds_graph * 1e3:.0f}{', full rebuild' if st.full_rebuild else ''}), replan "
+              f"{(t2 - t1) * 1e3:.1f} ms ({r.status}); peer build_graph {(t4 - t3) * 1e3:.0f} ms + plan "
+              f"{(t5 - t4) * 1e3:.1f} ms; {st.num_cells_changed} cells changed, {st.num_vertices_recomputed} of "
+              f"{st.num_vertices} vertices recomputed; same result: {same}", flush=True)
+
+    def med(key: str) -> float:
+        return statistics.median(float(r[key]) for r in rows)
+
+    ours = statistics.median(r["update"] + r["replan"] for r in rows)
+    graph_only = statistics.median(r["patch"] + r["replan"] for r in rows)
+    peer = statistics.median(r["peer_build"] + r["peer_plan"] for r in rows)
+    return [
+        REPLAN_HEADING,
+        "",
+        f"Measured {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC by `benchmarks/bench_online.py "
+        f"--part replan --replan-scans {args.replan_scans} --replan-density {args.replan_density:g} --seed "
+        f"{args.seed}` on {platform.machine()}, {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f} at "
+        f"the end (shared machine).",
+        "",
+        f"Map: the world above surveyed at {args.replan_density:g} points/m^2 of floor ({len(prior):,} points, "
+        f"`insert_prior` {seed_s:.1f} s); first graph (full build) {first_s:.1f} s, {first.num_vertices:,} "
+        f"vertices; goal the vertex nearest (28, -30) m, each replan from the vertex nearest the sensor's ground position; {args.replan_scans} scans of "
+        f"{SCAN_POINTS:,} points.",
+        "",
+        "| measure, per scan | median [ms] |",
+        "|---|---:|",
+        f"| OnlinePlanner: update_graph + replan | {ours * 1e3:.0f} |",
+        f"| of which snapshot | {med('snapshot') * 1e3:.0f} |",
+        f"| of which graph patch | {med('patch') * 1e3:.0f} |",
+        f"| of which replan (plan on the patched graph) | {med('replan') * 1e3:.1f} |",
+        f"| graph patch + replan (without the snapshot) | {graph_only * 1e3:.0f} |",
+        f"| peer: build_graph + plan on the same snapshot | {peer * 1e3:.0f} |",
+        f"| (peer build_graph alone) | {med('peer_build') * 1e3:.0f} |",
+        "",
+        f"Cells changed per scan (median): {med('changed'):.0f}; vertices recomputed {med('recomputed'):.0f} of "
+        f"{med('vertices'):.0f}; full rebuilds: {sum(bool(r['full']) for r in rows)} of {len(rows)}; replan "
+        f"statuses: {', '.join(sorted(set(str(r['status']) for r in rows)))}; result equal to the peer's (status, "
+        f"cost to 1e-9): {sum(bool(r['same']) for r in rows)} of {len(rows)}.",
+        "",
+        f"Ratio peer / (graph patch + replan): {peer / graph_only:.1f}x; peer / (update_graph + replan): "
+        f"{peer / ours:.1f}x. Target <= {REPLAN_TARGET_S * 1e3:.0f} ms (update + replan): "
+        f"{'met' if ours <= REPLAN_TARGET_S else 'not met'}.",
+        "",
+    ]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--part", choices=("all", "insert", "replan"), default="all")
+    ap.add_argument("--scans", type=int, default=12)
+    ap.add_argument("--peer-repeats", type=int, default=3)
+    ap.add_argument("--replan-scans", type=int, default=6)
+    ap.add_argument("--replan-density", type=float, default=120.0)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", default=os.path.join(RESULTS, "online.md"))
+    args = ap.parse_args()
+    old = open(args.out).read() if os.path.exists(args.out) else ""
+    old_insert, _, old_replan = old.partition(REPLAN_HEADING)
+    insert_md = "\n".join(bench_insert(args)) if args.part in ("all", "insert") else old_insert.rstrip("\n") + "\n"
+    replan_md = "\n".join(bench_replan(args)) if args.part in ("all", "replan") else (
+        REPLAN_HEADING + old_replan if old_replan else "")
+    text = insert_md.rstrip("\n") + "\n\n" + replan_md if replan_md else insert_md
     os.makedirs(os.path.dirname(args.out), exist_ok=True)
     with open(args.out, "w") as f:
-        f.write("\n".join(md))
-    print("\n".join(md))
+        f.write(text)
+    print(text)
 
 
 if __name__ == "__main__":
