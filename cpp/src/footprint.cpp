@@ -55,39 +55,33 @@ struct FootprintChecker::Impl {
     return e;
   }
 
-  // Calls fn(c) for each column whose bucket intersects the xy square of
-  // half-size r around (x, y); stops early when fn returns true.
+  // Calls fn(j) for each entry j of the buckets that intersect the xy square
+  // of half-size r around (x, y), where bucket b holds the entries
+  // [offsets[b], offsets[b+1]) and a row's buckets are consecutive; stops
+  // early when fn returns true.
   template <class Fn>
-  bool any_column_in_square(double x, double y, double r, Fn&& fn) const {
+  bool any_entry_in_square(const std::vector<int>& offsets, double x, double y, double r, Fn&& fn) const {
     if (nbx == 0) return false;
     const int ix0 = std::max(0, static_cast<int>(std::floor((x - r - bx0) / bucket)));
     const int ix1 = std::min(nbx - 1, static_cast<int>(std::floor((x + r - bx0) / bucket)));
     const int iy0 = std::max(0, static_cast<int>(std::floor((y - r - by0) / bucket)));
     const int iy1 = std::min(nby - 1, static_cast<int>(std::floor((y + r - by0) / bucket)));
     for (int iy = iy0; iy <= iy1; ++iy)
-      for (int c = col_start[iy * nbx + ix0]; c < col_start[iy * nbx + ix1 + 1]; ++c)
-        if (fn(c)) return true;
+      for (int j = offsets[iy * nbx + ix0]; j < offsets[iy * nbx + ix1 + 1]; ++j)
+        if (fn(j)) return true;
     return false;
   }
 
-  // Calls fn(i) for each point index whose bucket intersects the xy square of
-  // half-size r around (x, y); stops early when fn returns true.
+  // fn(c) for each column c near (x, y) (any_entry_in_square).
+  template <class Fn>
+  bool any_column_in_square(double x, double y, double r, Fn&& fn) const {
+    return any_entry_in_square(col_start, x, y, r, fn);
+  }
+
+  // fn(i) for each point index i near (x, y) (any_entry_in_square).
   template <class Fn>
   bool any_in_square(double x, double y, double r, Fn&& fn) const {
-    if (nbx == 0) return false;
-    const int ix0 = std::max(0, static_cast<int>(std::floor((x - r - bx0) / bucket)));
-    const int ix1 = std::min(nbx - 1, static_cast<int>(std::floor((x + r - bx0) / bucket)));
-    const int iy0 = std::max(0, static_cast<int>(std::floor((y - r - by0) / bucket)));
-    const int iy1 = std::min(nby - 1, static_cast<int>(std::floor((y + r - by0) / bucket)));
-    for (int iy = iy0; iy <= iy1; ++iy) {
-      const int row = iy * nbx;
-      for (int ix = ix0; ix <= ix1; ++ix) {
-        const int b = row + ix;
-        for (int i = start[b]; i < start[b + 1]; ++i)
-          if (fn(i)) return true;
-      }
-    }
-    return false;
+    return any_entry_in_square(start, x, y, r, fn);
   }
 };
 
