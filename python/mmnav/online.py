@@ -13,6 +13,8 @@ Design and speed: ``docs/online.md``.  Frames: world ENU, metres, radians.
 
 from __future__ import annotations
 
+import math
+import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -73,6 +75,7 @@ class OnlinePlanner:
                                          self.config.to_core())
         self._last: PlanResult | None = None
         self._current: PlanResult | None = None
+        self.last_plan_time = math.nan  # [s] wall time of the last replan's search
 
     # ------------------------------------------------------------------ sensing
     def insert(self, points: np.ndarray, sensor_pose: npt.ArrayLike, stamp: float | None = None) -> Any:
@@ -99,7 +102,11 @@ class OnlinePlanner:
         with :func:`~mmnav.plan`'s statuses (a goal off the map is ``"goal_invalid"``).
 
         Raises ``ValueError`` before :meth:`set_goal` or for a non-finite start or heading."""
-        r = self._core.replan(as_point(start, "start"), as_heading(start_heading, "start_heading"))
+        s, h = as_point(start, "start"), as_heading(start_heading, "start_heading")
+        self._core.update_graph()
+        t0 = time.perf_counter()
+        r = self._core.replan(s, h)
+        self.last_plan_time = time.perf_counter() - t0
         self._last = result_from_core(r, self._core.graph(), self._core.goal_heading,
                                       self.planner_config.goal_heading_mode, PlanResult)
         if self._last.found:
@@ -143,6 +150,12 @@ class OnlinePlanner:
     def last_update(self) -> Any:
         """``GraphUpdateStats`` of the last graph update (snapshot and graph times, cells and vertices redone)."""
         return self._core.last_update
+
+    @property
+    def last_graph_time(self) -> float:
+        """[s] the last graph update: snapshot plus patch (or build)."""
+        st = self._core.last_update
+        return float(st.seconds_snapshot + st.seconds_graph)
 
     @property
     def num_replans(self) -> int:

@@ -51,6 +51,7 @@ def test_replan_equals_a_fresh_build_and_plan_and_a_new_box_blocks_the_path() ->
     assert op.needs_replan([-2.0, 0.0, 0.0]) == "blocked"
     second = op.replan(start, 0.0)
     assert not op.last_update.updated  # the graph was up to date already
+    assert 0.0 < op.last_plan_time < 60.0 and op.last_graph_time > 0.0
     assert second.found and second.cost > first.cost
     fresh = mmnav.plan(mmnav.build_graph(op.map(), "artaban"), start, [4.0, 0.0, 0.0], start_heading=0.0)
     assert fresh.status == second.status
