@@ -13,6 +13,10 @@
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#include <memory>
+#include <new>
+#include <cstdio>
+#include <cstdlib>
 #include <sstream>
 #include <type_traits>
 
@@ -49,6 +53,17 @@ int goal_class(int dx, int dy) {
   return ay > ax ? 13 : 15;
 }
 
+
+/// min over j < N of a[j] + b[j] (N fixed, so the loop unrolls).
+template <int N>
+double min_plus(const double* a, const double* b) {
+  double m0 = a[0] + b[0], m1 = a[1] + b[1];
+  for (int j = 2; j < N; j += 2) {
+    m0 = std::min(m0, a[j] + b[j]);
+    m1 = std::min(m1, a[j + 1] + b[j + 1]);
+  }
+  return std::min(m0, m1);
+}
 
 /// Is the in-place rotation from slot a to slot b free, given `arcs` (bit j:
 /// the rotation from slot j to slot j+1 is free, graph.hpp arc_mask)?  It
@@ -189,27 +204,39 @@ class BucketQueue {
 static_assert(sizeof(HeapEntry) == 16, "compact queue entries");
 
 /// Per-thread search buffers, reused across queries.  Invariant between
-/// queries: every g entry is +inf (reset via the touched list).
-#pragma pack(push, 4)
-struct SNode {  // one (vertex, heading) state: g and parent in 12 bytes, one cache line per relaxation
-  double g = kInf;               // best cost so far (+inf = unseen)
-  std::uint32_t parent = kNone;  // predecessor state
-};
-#pragma pack(pop)
-static_assert(sizeof(SNode) == 12, "12-byte state nodes");
+/// queries: every g entry is +inf (reset via the touched list).  State
+/// (v, k) of an edge slot k < H has index v * H + k, so a vertex's H labels
+/// share one 64-byte line (H = 8; two or four for 16, 32) that the
+/// dominance test reads whole; the start-heading slot H of vertex v is
+/// V * H + v, and V * (H + 1) the virtual goal state (Search::state_of).
+/// g and parent are separate arrays: a relaxation that does not improve
+/// reads g only.
 struct Workspace {
-  std::vector<SNode> node;
+  struct FreeDeleter {
+    void operator()(double* p) const { std::free(p); }
+  };
+  std::unique_ptr<double[], FreeDeleter> g;  // best cost so far per state (+inf = unseen), 64-byte aligned
+  std::size_t size = 0;
+  std::vector<std::uint32_t> parent;   // predecessor state
   std::vector<std::uint32_t> touched;  // states whose g was set, to reset them
   BucketQueue heap;                    // queue with lazy deletion
   void ensure(std::size_t n) {
-    if (node.size() < n) node.resize(n);
+    if (size >= n) return;
+    const std::size_t bytes = (n * sizeof(double) + 63) / 64 * 64;
+    g.reset(static_cast<double*>(std::aligned_alloc(64, bytes)));
+    if (!g) throw std::bad_alloc();
+    std::fill(g.get(), g.get() + n, kInf);
+    size = n;
+    parent.assign(n, kNone);
   }
   void reset() {
-    for (auto s : touched) node[s].g = kInf;
+    for (auto s : touched) g[s] = kInf;
     touched.clear();
     heap.clear();
   }
-  std::size_t bytes() const { return node.capacity() * sizeof(SNode) + touched.capacity() * 4 + heap.bytes(); }
+  std::size_t bytes() const {
+    return size * sizeof(double) + parent.capacity() * 4 + touched.capacity() * 4 + heap.bytes();
+  }
 };
 /// Vertex-search buffers: one 16-byte node per vertex, so a relaxation
 /// touches one cache line for g and parent.  A node belongs to the current
@@ -265,11 +292,16 @@ struct Query {
   bool grid_h;
   int H = 8;         // heading slots (graph.num_headings())
   int NS = kSlots8;  // states per vertex, H + 1; slot H is the start heading
+  int hshift = 3;    // log2(H)
+  std::uint32_t VH = 0;  // V * H: the first start-heading state (Search::state_of)
   std::uint32_t full = 0xFFu;  // every arc free
   std::array<double, kMaxSlots> angle{};  // [rad] heading of each slot (slot H: the start heading)
   std::array<int, kMaxDirs> slot{};
   std::array<double, kMaxDirs> ux{}, uy{};  // unit xy direction of each lattice direction (0 for vertical)
   std::array<std::array<double, kMaxSlots>, kMaxSlots> turn{};  // [rad] |turn| from slot a to slot b
+  /// w_psi * turn[j][k] at [k * H + j] for edge slots j != k, +inf at j = k
+  /// (Search::dominated).
+  std::array<double, 32 * 32> turn_into{};
   std::array<std::uint8_t, kMaxDirs> start_turn_ok{};
   std::array<double, kMaxSlots> h_head{};    // heuristic heading term per slot
   std::array<double, kMaxSlots> terminal{};  // goal terminal cost per arrival slot (inf = not a goal)
@@ -497,6 +529,7 @@ class Search {
   bool run_phase1();
   double eq7_heuristic(int v, int k, double dg, double ds, int cls) const;
   void relax_state(std::uint32_t st, double gnew, std::uint32_t parent, double f, double& best);
+  bool dominated(int v, int k, double g, bool strict) const;
   void test_goal(int n, int kn, double gnew, std::uint32_t sn, double& best);
   template <bool kFast> void state_astar(double& best);
   void expand_state_record(std::uint32_t cur, double gc, double& best);
@@ -515,6 +548,15 @@ class Search {
   double eq5_uphill(const StepFrom& s, int d) const { return q.ux[d] * s.bx + q.uy[d] * s.by; }
   /// Eq. 4: w_psi |wrap(psi(kn) - psi(k))|.
   double eq4_turn(int k, int kn) const { return q.w_psi * q.turn[k][kn]; }
+
+  /// Index of state (v, k) in the workspace (Workspace: v * H + k, the
+  /// start-heading slot k = H at V * H + v), and back.
+  std::uint32_t state_of(int v, int k) const {
+    return k < q.H ? (static_cast<std::uint32_t>(v) << q.hshift) + static_cast<std::uint32_t>(k)
+                   : q.VH + static_cast<std::uint32_t>(v);
+  }
+  int vertex_of(std::uint32_t s) const { return static_cast<int>(s < q.VH ? s >> q.hshift : s - q.VH); }
+  int slot_of(std::uint32_t s) const { return s < q.VH ? static_cast<int>(s & static_cast<std::uint32_t>(q.H - 1)) : q.H; }
 
   // Path reconstruction.
   void trace_states();
@@ -538,6 +580,7 @@ class Search {
   bool limit_hit_ = false;
   std::string limit_msg_;
   bool two_phase_ = false, backward_ = false;
+  bool prune_ = false;  // heading_astar on a ground graph: dominance pruning (dominated())
   double C0_ = 0.0;  // phase 1: the optimal cost without heading terms
   std::uint32_t goal_state_ = 0;  // the virtual goal state, V * (H + 1)
   std::vector<std::pair<int, int>> states_;  // the path as (vertex, slot), start first
@@ -617,6 +660,9 @@ void Search::set_query(std::optional<double> start_heading, std::optional<double
   q.grid_h = cfg.distance_heuristic == "grid";
   q.H = G.num_headings();
   q.NS = q.H + 1;
+  if (q.H & (q.H - 1)) validation::fail("heading slot count must be a power of 2, got " + std::to_string(q.H));
+  q.hshift = __builtin_ctz(static_cast<unsigned>(q.H));
+  q.VH = static_cast<std::uint32_t>(G.num_vertices()) * static_cast<std::uint32_t>(q.H);
   q.full = q.H >= 32 ? ~0u : (1u << q.H) - 1u;
   for (int k = 0; k < q.H; ++k) q.angle[static_cast<std::size_t>(k)] = G.slot_heading(k);
   q.angle[static_cast<std::size_t>(q.H)] = q.start_heading;
@@ -699,6 +745,9 @@ void Search::fill_turn_costs() {
       q.turn[a][b] = (a == b || !a_def || b == q.H) ? 0.0 : std::abs(wrap_angle(q.slot_angle(b) - q.slot_angle(a)));
     }
   for (int b = 0; b < q.H; ++b) q.start_turn_ok[b] = G.rotation_free(q.s, q.start_heading, q.slot_angle(b));
+  for (int k = 0; k < q.H; ++k)
+    for (int j = 0; j < q.H; ++j)
+      q.turn_into[static_cast<std::size_t>(k * q.H + j)] = j == k ? kInf : q.w_psi * q.turn[j][k];
 }
 
 /// The goal heading mode per arrival slot: the terminal cost ("soft": the
@@ -933,13 +982,30 @@ double Search::eq7_heuristic(int v, int k, double dg, double ds, int cls) const 
   return q.eps * (hd + turning);
 }
 
+/// Dominance between the states of one vertex v (heading_astar, ground
+/// graphs): (v, k) with cost g is dominated by a sibling (v, j) already
+/// labelled g_j when g_j + w_psi |turn(j, k)| <= g (< with `strict`).  Where
+/// every in-place turn at v is free (arc_mask full), each move from (v, k)
+/// is a move from (v, j) to the same state, and its Eq. 4 turn from j is at
+/// most the turn j -> k plus the turn from k (triangle inequality on the
+/// circle), so (v, k) leads to nothing (v, j) cannot reach at no greater
+/// cost.  Not at the goal vertex (the terminal cost depends on the slot)
+/// and not for slot H.  docs/planner.md, "Dominance between headings".
+inline bool Search::dominated(int v, int k, double g, bool strict) const {
+  if (v == q.t || k >= q.H || q.arcs[v] != q.full) return false;
+  const double* gv = &ws.g[static_cast<std::size_t>(v) << q.hshift];
+  const double* w = &q.turn_into[static_cast<std::size_t>(k * q.H)];
+  const double m = q.H == 8 ? min_plus<8>(gv, w) : q.H == 16 ? min_plus<16>(gv, w) : min_plus<32>(gv, w);
+  return strict ? m < g : m <= g;
+}
+
 /// The state search's relaxation; `best` tracks the virtual goal state's g.
 void Search::relax_state(std::uint32_t st, double gnew, std::uint32_t parent, double f, double& best) {
-  SNode& nd = ws.node[st];
-  if (gnew < nd.g) {
-    if (nd.g == kInf) ws.touched.push_back(st);
-    nd.g = gnew;
-    nd.parent = parent;
+  double& g = ws.g[st];
+  if (gnew < g) {
+    if (g == kInf) ws.touched.push_back(st);
+    g = gnew;
+    ws.parent[st] = parent;
     if (st == goal_state_) best = gnew;
     ws.heap.push({f, static_cast<float>(gnew), st});
   }
@@ -959,8 +1025,9 @@ void Search::state_astar(double& best) {
     if (best < kInf && ws.heap.all_above(best)) break;
     const HeapEntry top = ws.heap.pop();
     if (!(top.f < best)) continue;  // also the goal state itself
-    const double gc = ws.node[top.s].g;
+    const double gc = ws.g[top.s];
     if (static_cast<float>(gc) != top.g) continue;  // stale: g improved since the push
+    if (prune_ && dominated(vertex_of(top.s), slot_of(top.s), gc, true)) continue;  // a sibling's label improved since the push
     if (over_limit()) {
       limit_hit_ = true;
       break;
@@ -975,7 +1042,7 @@ void Search::state_astar(double& best) {
 /// SearchRecord): the Eq. 6 step along each edge whose in-place turn from k
 /// is free; h from the cell indices.
 void Search::expand_state_record(std::uint32_t cur, double gc, double& best) {
-  const int v = static_cast<int>(cur / kSlots8), k = static_cast<int>(cur % kSlots8);
+  const int v = vertex_of(cur), k = slot_of(cur);
   const std::uint32_t mv = q.arcs[v];  // 0xFF: every in-place turn is free
   const Record& r = q.rec[v];
   const StepFrom from = step_from(r, gc);
@@ -984,9 +1051,10 @@ void Search::expand_state_record(std::uint32_t cur, double gc, double& best) {
     if (n < 0) continue;
     const int kn = q.slot[d];
     if (mv != 0xFFu && !q.turn_allowed(v, k, kn)) continue;
-    const std::uint32_t sn = static_cast<std::uint32_t>(n) * kSlots8 + kn;
+    const std::uint32_t sn = state_of(n, kn);
     const double gnew = from.base + r.step[d] + eq4_turn(k, kn) + eq5_uphill(from, d);  // Eq. 6
-    if (!(gnew < ws.node[sn].g)) continue;
+    if (!(gnew < ws.g[sn])) continue;
+    if (prune_ && dominated(n, kn, gnew, false)) continue;
     double f = gnew;
     if (q.eps > 0) {
       const int cx = r.ix + detail::kDx8[d], cy = r.iy + detail::kDy8[d];
@@ -1002,8 +1070,7 @@ void Search::expand_state_record(std::uint32_t cur, double gc, double& best) {
 
 /// Successors of state (v, k) from search_data; vertical moves keep k.
 void Search::expand_state_generic(std::uint32_t cur, double gc, double& best) {
-  const std::uint32_t ns = static_cast<std::uint32_t>(q.NS);
-  const int v = static_cast<int>(cur / ns), k = static_cast<int>(cur % ns);
+  const int v = vertex_of(cur), k = slot_of(cur);
   const std::uint32_t mv = q.arcs[v];
   const double* pv = q.hot + static_cast<std::size_t>(v) * 8;
   const double tv = pv[4], wx = pv[5], wy = pv[6];
@@ -1013,14 +1080,15 @@ void Search::expand_state_generic(std::uint32_t cur, double gc, double& best) {
     if (n < 0) continue;
     const int kn = q.slot[d] >= 0 ? q.slot[d] : k;
     if (mv != q.full && !q.turn_allowed(v, k, kn)) continue;
-    const std::uint32_t sn = static_cast<std::uint32_t>(n) * ns + kn;
+    const std::uint32_t sn = state_of(n, kn);
     const double* pn = q.hot + static_cast<std::size_t>(n) * 8;
     const double dx = pn[0] - pv[0], dy = pn[1] - pv[1], dz = pn[2] - pv[2];
     const double len = std::sqrt(dx * dx + dy * dy + dz * dz);
     const double step = q.steps[d] * pn[3] + q.w_dist * len + eq4_turn(k, kn) +
                         q.w_terrain * (tv + q.beta * (q.ux[d] * wx + q.uy[d] * wy));  // Eq. 6
     const double gnew = gc + step;
-    if (!(gnew < ws.node[sn].g)) continue;
+    if (!(gnew < ws.g[sn])) continue;
+    if (prune_ && dominated(n, kn, gnew, false)) continue;
     relax_state(sn, gnew, cur, q.eps > 0 ? gnew + eq7_heuristic(n, kn, q.dist_h(n), q.dist_to(n, p_start_), 16) : gnew,
                 best);
     test_goal(n, kn, gnew, sn, best);
@@ -1032,12 +1100,13 @@ void Search::expand_state_generic(std::uint32_t cur, double gc, double& best) {
 /// arrival (with a limit: the best one so far).
 void Search::trace_states() {
   const bool vertex_path = run_phase1();
+  prune_ = algorithm_ == "heading_astar" && G.kind == GraphKind::Ground;
   const std::size_t S = static_cast<std::size_t>(G.num_vertices()) * q.NS;
   goal_state_ = static_cast<std::uint32_t>(S);
   double best = kInf;  // cost of the best goal arrival (the goal state's g)
   if (vertex_path && !limit_hit_) {
     ws.ensure(S + 1);
-    const std::uint32_t s0 = static_cast<std::uint32_t>(q.s) * q.NS + q.H;
+    const std::uint32_t s0 = state_of(q.s, q.H);
     const int start_class = q.rec ? goal_class(q.gx - sx_, q.gy - sy_) : 16;
     relax_state(s0, 0.0, kNone, q.eps > 0 ? eq7_heuristic(q.s, q.H, q.dist_h(q.s), 0.0, start_class) : 0.0, best);
     if (q.s == q.t && q.terminal[q.H] < kInf) relax_state(goal_state_, q.terminal[q.H], s0, q.terminal[q.H], best);
@@ -1047,11 +1116,9 @@ void Search::trace_states() {
   res.expansions = expansions_;
   res.scratch_bytes = ws.bytes() + wv.bytes();
   if (!(best < kInf)) return;
-  std::uint32_t st = ws.node[goal_state_].parent;
-  const std::uint32_t ns = static_cast<std::uint32_t>(q.NS);
-  goal_slot_ = static_cast<int>(st % ns);
-  for (; st != kNone; st = ws.node[st].parent)
-    states_.emplace_back(static_cast<int>(st / ns), static_cast<int>(st % ns));
+  std::uint32_t st = ws.parent[goal_state_];
+  goal_slot_ = slot_of(st);
+  for (; st != kNone; st = ws.parent[st]) states_.emplace_back(vertex_of(st), slot_of(st));
   std::reverse(states_.begin(), states_.end());
 }
 

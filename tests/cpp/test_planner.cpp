@@ -285,6 +285,59 @@ TEST(HeadingAstar, EqualsTheBruteForceWith16And32Headings) {
   compare_with_brute_force(32, 150, 2026, 100, 50);
 }
 
+// Open ground, where the dominance pruning between the headings of one
+// vertex (docs/planner.md, "Dominance between headings") applies almost
+// everywhere: a few obstacle points, soft penalties, long queries, every
+// goal heading mode.  heading_astar must still equal the brute force.
+TEST(HeadingAstar, DominancePruningOnOpenGroundKeepsTheOptimum) {
+  std::mt19937 rng(77);
+  std::uniform_real_distribution<double> u01(0.0, 1.0), uh(-M_PI, M_PI);
+  const char* modes[] = {"soft", "hard", "ignore"};
+  int found = 0;
+  for (int trial = 0; trial < 36; ++trial) {
+    const int headings = trial % 3 == 0 ? 8 : trial % 3 == 1 ? 16 : 32;
+    const int n = 14 + trial % 5;
+    Eigen::MatrixXd z(n, n);
+    for (int iy = 0; iy < n; ++iy)
+      for (int ix = 0; ix < n; ++ix) z(iy, ix) = 0.01 * std::sin(0.7 * ix + 0.4 * iy);
+    std::vector<Eigen::Vector3d> pts;
+    for (int i = 0; i < 3; ++i) pts.emplace_back(u01(rng) * n * 0.1, u01(rng) * n * 0.1, 0.25);
+    RobotProfile r = small_robot();
+    r.omnidirectional = trial % 2 == 0;
+    GraphConfig gc;
+    gc.headings = headings;
+    gc.collision_penalty = 1.0 + u01(rng);
+    gc.collision_decay = 0.1 + 0.3 * u01(rng);
+    gc.clearance_search_radius = 0.5;
+    const auto g = build_graph(heightmap_to_map(z, Mask(), 0.1, 0.0, 0.0, to_points(pts)), r, gc);
+    ASSERT_GT(g.num_vertices(), n * n / 2);
+    int full = 0;
+    for (int v = 0; v < g.num_vertices(); ++v) full += g.arc_mask[static_cast<std::size_t>(v)] == (headings >= 32 ? ~0u : (1u << headings) - 1u);
+    EXPECT_GT(full, g.num_vertices() / 2) << "most vertices turn freely, so the pruning applies";
+    PlannerConfig c;
+    c.heading_weight = trial % 4 == 0 ? 0.0 : 2.0 * u01(rng);
+    c.goal_heading_weight = 2.0 * u01(rng);
+    c.goal_heading_mode = modes[trial % 3];
+    c.snap_tolerance = 1e-6;
+    std::optional<double> hs, hg;
+    if (trial % 2) hs = uh(rng);
+    if (trial % 5) hg = uh(rng);
+    std::uniform_int_distribution<int> uv(0, g.num_vertices() - 1);
+    const int s = uv(rng), t = uv(rng);
+    if (hs && !g.footprint_free(s, *hs)) continue;
+    const Eigen::Vector3d ps = g.positions.row(s).transpose(), pt = g.positions.row(t).transpose();
+    const auto a = plan_graph(g, ps, pt, hs, hg, "heading_astar", c);
+    const auto ref = brute_force(g, s, t, hs, hg, c);
+    ASSERT_EQ(a.found(), ref.found) << "trial " << trial << " " << a.message;
+    if (!ref.found) continue;
+    ++found;
+    EXPECT_NEAR(a.cost, ref.cost, 1e-9 * (1 + ref.cost)) << "trial " << trial << " headings " << headings;
+    EXPECT_EQ(a.vertices[0], s);
+    EXPECT_EQ(a.vertices[a.vertices.size() - 1], t);
+  }
+  EXPECT_GT(found, 24);
+}
+
 TEST(HeadingAstar, WithoutHeadingAndSlopeTermsEqualsPlainVertexDijkstra) {
   std::mt19937 rng(99);
   int exact_cases = 0;
