@@ -158,7 +158,10 @@ def main() -> None:
     z, obstacles = make_open_world(args.boxes) if args.world == "open" else make_world(args.boxes)
     tmap = mmnav.heightmap_to_map(z, resolution=RES, obstacle_points=obstacles)
     robot = mmnav.RobotProfile.builtin("artaban")
-    cfg = mmnav.PlannerConfig(time_limit=60.0)
+    # The search itself is timed: the any-angle post-process (PlannerConfig.smoothing, when the
+    # build has it) is off, so the paths and costs are the lattice search's own.
+    no_smoothing = {"smoothing": "none"} if "smoothing" in mmnav.PlannerConfig.__dataclass_fields__ else {}
+    cfg = mmnav.PlannerConfig(time_limit=60.0, **no_smoothing)
     rows = []
     results: dict[str, list[float]] = {}
     cpu_results: dict[str, list[float]] = {}
