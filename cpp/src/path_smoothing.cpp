@@ -245,8 +245,10 @@ Polyline arc_waypoints(const TraversabilityGraph& G, const Eigen::Vector3d& t1, 
 
 /// Stage 2 at corner A[k] (legs A[k-1] -> A[k] at `d_in`, A[k] -> A[k+1] at
 /// `d_out`): the largest arc radius, from the robot's, shrunk to fit the
-/// legs, then halved down to the floor, whose arc is collision-free and no
-/// costlier than the corner it cuts.
+/// legs, then halved down to the floor, whose arc is collision-free, no
+/// costlier than the corner it cuts, and beyond r_robot of every obstacle
+/// (the footprint free at every heading, so a tracking error in heading
+/// cannot touch anything); else none: the corner keeps its in-place turn.
 Corner round_corner(const TraversabilityGraph& G, const std::vector<Eigen::Vector3d>& A, int k, double d_in, double d_out,
                     const PlannerConfig& cfg) {
   Corner c;
@@ -274,7 +276,8 @@ Corner round_corner(const TraversabilityGraph& G, const std::vector<Eigen::Vecto
     append_segment(G, s1, A[k], d_in, cut_corner);
     append_segment(G, A[k], s2, d_out, cut_corner);
     const PathCost a = score(G, with_arc, cfg);
-    if (a.collision_free && a.total <= score(G, cut_corner, cfg).total + 1e-9) {
+    if (a.collision_free && a.min_clearance > G.robot.circumscribed_radius() &&
+        a.total <= score(G, cut_corner, cfg).total + 1e-9) {
       c.rounded = true;
       c.t1 = s1;
       c.t2 = s2;
@@ -299,6 +302,12 @@ Polyline assemble(const TraversabilityGraph& G, const std::vector<Eigen::Vector3
       for (std::size_t q = 0; q < corners[k + 1].arc.p.size(); ++q)
         out.push(corners[k + 1].arc.p[q], corners[k + 1].arc.h[q]);
   }
+  // An arc that ends at the goal leaves no segment after it: its end point
+  // (surface z, rounded xy) gives way to the lattice path's exact goal.
+  if ((out.p.back() - A[m]).head<2>().norm() < 1e-6)
+    out.p.back() = A[m];
+  else if (out.p.back() != A[m])
+    out.push(A[m], out.h.back());
   out.h.back() = wrap_angle(out.h.back() + goal_turn);
   return out;
 }

@@ -24,6 +24,7 @@ from hypothesis import HealthCheck, assume, event, given, note, settings
 from hypothesis import strategies as st
 
 import mmnav
+from mmnav.evaluation import evaluate_path
 
 planning = pytest.importorskip("mmnav.planning", reason="graph and planner Python API not in this build")
 
@@ -159,18 +160,27 @@ def check_plan(graph: planning.TraversabilityGraph, r: planning.PlanResult, cfg:
     if not r.found and not (r.status == "limit" and r.has_path):
         assert r.path.shape == (0, 3) or len(r.path) == 0
         return
-    # "found", or "limit" with the best path so far: the same path properties.
-    k = len(r.vertices)
-    assert k >= 1 and r.path.shape == (k, 3) and r.headings.shape == (k,)
-    assert np.array_equal(r.path, graph.positions[r.vertices])
-    assert r.vertices[0] == r.start_vertex and r.vertices[-1] == r.goal_vertex
+    # "found", or "limit" with the best path so far: the same path properties, of the
+    # search's own path (lattice_*) and of the smoothed one (docs/planner.md, "Smoothing").
+    k = len(r.lattice_vertices)
+    assert k >= 1 and r.lattice_path.shape == (k, 3) and r.lattice_headings.shape == (k,)
+    assert np.array_equal(r.lattice_path, graph.positions[r.lattice_vertices])
+    assert r.lattice_vertices[0] == r.start_vertex and r.lattice_vertices[-1] == r.goal_vertex
     assert r.start_distance <= cfg.snap_tolerance + 1e-12 and r.goal_distance <= cfg.snap_tolerance + 1e-12
     nb = graph.neighbors
-    for a, b in zip(r.vertices[:-1], r.vertices[1:]):
+    for a, b in zip(r.lattice_vertices[:-1], r.lattice_vertices[1:]):
         assert b in nb[a], f"path step {a} -> {b} is not an edge"
-    assert np.isfinite(r.cost) and r.cost >= 0
+    assert np.array_equal(r.path[0], r.lattice_path[0]) and np.array_equal(r.path[-1], r.lattice_path[-1])
+    if r.smoothing == "none":
+        assert np.array_equal(r.path, r.lattice_path) and r.cost == r.lattice_cost
+    else:
+        pc = evaluate_path(graph, r.path, r.headings, config=cfg)
+        lattice_length = float(np.linalg.norm(np.diff(r.lattice_path, axis=0), axis=1).sum())
+        assert pc.collision_free and pc.length <= lattice_length + 1e-9, pc.message
+    assert np.isfinite(r.cost) and r.cost >= 0 and np.isfinite(r.lattice_cost) and r.lattice_cost >= 0
     assert math.isclose(r.cost, r.cost_base + r.cost_heading + r.cost_slope, rel_tol=1e-9, abs_tol=1e-9)
-    assert np.isfinite(r.headings).all() and (np.abs(r.headings) <= math.pi + 1e-12).all()
+    for h in (r.headings, r.lattice_headings):
+        assert np.isfinite(h).all() and (np.abs(h) <= math.pi + 1e-12).all()
     assert r.expansions <= cfg.max_expansions
 
 
@@ -233,7 +243,7 @@ def test_plan_returns_a_status_and_a_valid_path(data: st.DataObject, cloud: np.n
     heading = data.draw(st.none() | st.floats(-10.0, 10.0))  # any finite angle: wrapped by the planner
     goal_heading = data.draw(st.none() | st.floats(-math.pi, math.pi))
     mode = data.draw(st.sampled_from(["soft", "hard", "ignore"]))
-    cfg = planning.PlannerConfig(goal_heading_mode=mode)
+    cfg = planning.PlannerConfig(goal_heading_mode=mode, smoothing=data.draw(st.sampled_from(["arcs", "none"])))
     results = {}
     for algorithm in ("heading_astar", "dijkstra", "astar"):
         r = planning.plan(graph, start, goal, start_heading=heading, goal_heading=goal_heading,
@@ -250,10 +260,11 @@ def test_plan_returns_a_status_and_a_valid_path(data: st.DataObject, cloud: np.n
     ha, dj, va = results["heading_astar"], results["dijkstra"], results["astar"]
     assert ha.status == dj.status
     if ha.found:
-        assert math.isclose(ha.cost, dj.cost, rel_tol=1e-9, abs_tol=1e-9)
+        assert math.isclose(ha.lattice_cost, dj.lattice_cost, rel_tol=1e-9, abs_tol=1e-9)
         if mode == "ignore" or goal_heading is None:
             assert va.found
-            assert va.cost_base + va.cost_slope <= ha.cost_base + ha.cost_slope + 1e-9 * (1 + ha.cost)
+            if cfg.smoothing == "none":  # the breakdown is then the search's own
+                assert va.cost_base + va.cost_slope <= ha.cost_base + ha.cost_slope + 1e-9 * (1 + ha.cost)
     # Snapping is a pure function of the query: an invalid endpoint is reported as such.
     if ha.status == "start_invalid":
         assert ha.start_distance > cfg.snap_tolerance or heading is not None

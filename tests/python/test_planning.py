@@ -177,8 +177,8 @@ def test_heading_astar_equals_dijkstra_and_explicit_state_brute_force(data) -> N
     ref = brute_force(g, s, t, hs, hg, c)
     assert a.found == d.found == math.isfinite(ref), a.message
     if a.found:
-        assert a.cost == pytest.approx(ref, rel=1e-9, abs=1e-9)
-        assert d.cost == pytest.approx(ref, rel=1e-9, abs=1e-9)
+        assert a.lattice_cost == pytest.approx(ref, rel=1e-9, abs=1e-9)
+        assert d.lattice_cost == pytest.approx(ref, rel=1e-9, abs=1e-9)
         assert a.cost == pytest.approx(sum(a.breakdown.values()), rel=1e-12, abs=1e-12)
     else:
         assert a.status == "no_path"
@@ -210,10 +210,10 @@ def test_near_ties_finer_than_the_queue_resolution_are_still_exactly_optimal(dat
     ref = brute_force(g, s, t, None, None, c)
     for alg in ("heading_astar", "dijkstra"):
         r = plan(g, P[s], P[t], algorithm=alg, config=c)
-        assert r.cost == pytest.approx(ref, rel=1e-12), alg
+        assert r.lattice_cost == pytest.approx(ref, rel=1e-12), alg
     if c.heading_weight == 0.0 and c.terrain_weight == 0.0:
         r = plan(g, P[s], P[t], algorithm="astar", config=c)
-        assert r.cost == pytest.approx(vertex_dijkstra(g, s, t), rel=1e-12)
+        assert r.lattice_cost == pytest.approx(vertex_dijkstra(g, s, t), rel=1e-12)
 
 
 @pytest.mark.parametrize("direction", [k * math.pi / 4 for k in range(8)])
@@ -237,7 +237,7 @@ def test_steps_that_cancel_to_minus_zero_do_not_end_the_search_early(direction: 
         ref = brute_force(g, s, t, None, None, c)
         for alg in ("heading_astar", "dijkstra", "astar"):
             r = plan(g, P[s], P[t], algorithm=alg, config=c)
-            assert r.cost == pytest.approx(ref, rel=1e-9, abs=1e-12), (alg, s, t)
+            assert r.lattice_cost == pytest.approx(ref, rel=1e-9, abs=1e-12), (alg, s, t)
 
 
 def vertex_dijkstra(g: TraversabilityGraph, s: int, t: int) -> float:
@@ -278,9 +278,9 @@ def test_without_heading_and_slope_terms_cost_is_plain_vertex_dijkstra(data) -> 
         if not math.isfinite(ref):
             assert r.status == "no_path"
         elif all_free or alg == "astar":
-            assert r.cost == pytest.approx(ref, rel=1e-9, abs=1e-12), alg
+            assert r.lattice_cost == pytest.approx(ref, rel=1e-9, abs=1e-12), alg
         elif r.found:  # blocked headings only restrict turns: never cheaper than the vertex search
-            assert r.cost >= ref - 1e-9
+            assert r.lattice_cost >= ref - 1e-9
 
 
 # ---------------------------------------------------------------- scenes
@@ -294,7 +294,7 @@ def doorway_graphs():
 
 def test_doorway_quadruped_passes_aligned_with_less_turning_than_astar(doorway_graphs) -> None:
     sc, g, _ = doorway_graphs
-    cfg = PlannerConfig(heading_weight=0.3)
+    cfg = PlannerConfig(heading_weight=0.3, smoothing="none")  # the search's own path
     r = plan(g, sc.start, sc.goal, start_heading=0.0, config=cfg)
     assert r.found, r.message
     x0, x1 = sc.params["wall_x"]
@@ -330,6 +330,7 @@ def test_ramp_scene_path_climbs_the_ramp_and_uphill_costs_more() -> None:
     assert down.found
     assert up.cost_slope > down.cost_slope >= 0.0
     assert up.cost > down.cost
+    assert up.lattice_cost > down.lattice_cost
 
 
 def test_bridge_scene_deck_is_reached_over_a_ramp_and_the_passage_under_it() -> None:
@@ -374,9 +375,9 @@ def test_a_limit_after_the_goal_was_reached_returns_the_best_path_so_far(doorway
     costed (evaluate_path agrees), never cheaper than the optimum."""
     sc, g, _ = doorway_graphs
     s, t = sc.start, sc.goal
-    full = plan(g, s, t, algorithm="dijkstra")
+    full = plan(g, s, t, algorithm="dijkstra", config=PlannerConfig(smoothing="none"))
     assert full.found
-    r = plan(g, s, t, algorithm="dijkstra", config=PlannerConfig(max_expansions=full.expansions - 1))
+    r = plan(g, s, t, algorithm="dijkstra", config=PlannerConfig(max_expansions=full.expansions - 1, smoothing="none"))
     assert r.status == "limit" and not r.found and not r and r.has_path
     assert "best found so far, not proven optimal" in r.message
     assert r.vertices[0] == full.start_vertex and r.vertices[-1] == full.goal_vertex

@@ -17,7 +17,11 @@
 //     polyline is replaced by a circular arc tangent to both legs, of radius
 //     r = max(robot.min_turning_radius, robot.max_speed / robot.max_yaw_rate)
 //     (the radius the robot turns at full speed), shrunk to fit the legs and
-//     halved while the arc collides or costs more than the corner (and
+//     halved while the arc collides, costs more than the corner, or comes
+//     within r_robot of an obstacle (graph clearance; where it is larger
+//     the footprint is free at every heading, so a controller that lags in
+//     heading on the arc cannot touch anything; nearer, as in a door, the
+//     search's aligned approach and in-place turn are kept) (and
 //     while its tangent points lie at least half a cell from the corner:
 //     a smaller arc would not leave the lattice corner's cell); a robot
 //     with min_turning_radius > 0 never gets a radius below it, and a corner
