@@ -94,6 +94,11 @@ void squared_edt(std::vector<float>& grid, const std::vector<int>& dims, CancelT
 /// Throws std::invalid_argument if the map's arrays are inconsistent.
 void check_map(const TraversabilityMap& map);
 
+/// The obstacle geometry the ground graph checks footprints against, in this
+/// order: obstacle-labelled points, then obstacle (or too steep) levels as
+/// points at their cell centre and elevation [m, world frame].
+Points3 ground_obstacles(const TraversabilityMap& map, const RobotProfile& robot);
+
 /// The builders poll `cancel` between stages and inside their long loops
 /// (parallel loops skip their remaining iterations once it has fired, then
 /// throw Cancelled outside the parallel region).

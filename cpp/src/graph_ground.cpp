@@ -32,6 +32,24 @@
 
 namespace mmnav::detail {
 
+Points3 ground_obstacles(const TraversabilityMap& map, const RobotProfile& robot) {
+  const TraversabilityGrid& gr = map.grid;
+  std::vector<Eigen::Vector3d> obs;
+  obs.reserve(static_cast<std::size_t>(map.points.rows()));
+  for (Eigen::Index i = 0; i < map.points.rows(); ++i)
+    if (map.labels[i] == static_cast<std::uint8_t>(Label::Obstacle) && map.points.row(i).allFinite())
+      obs.emplace_back(map.points.row(i).transpose());
+  for (int l = 0; l < gr.num_levels(); ++l) {
+    if (!std::isfinite(gr.elevation[l])) continue;
+    if (!(gr.label[l] == static_cast<std::uint8_t>(Label::Obstacle) || !(gr.slope[l] <= robot.max_slope))) continue;
+    obs.emplace_back(gr.x0 + (gr.cell[l] % gr.nx + 0.5) * gr.resolution,
+                     gr.y0 + (gr.cell[l] / gr.nx + 0.5) * gr.resolution, gr.elevation[l]);
+  }
+  Points3 out(static_cast<Eigen::Index>(obs.size()), 3);
+  for (std::size_t i = 0; i < obs.size(); ++i) out.row(static_cast<Eigen::Index>(i)) = obs[i].transpose();
+  return out;
+}
+
 TraversabilityGraph build_ground_graph(const TraversabilityMap& map, const RobotProfile& robot,
                                        const GraphConfig& config, CancelToken& cancel) {
   const TraversabilityGrid& gr = map.grid;
@@ -59,28 +77,12 @@ TraversabilityGraph build_ground_graph(const TraversabilityMap& map, const Robot
                      std::to_string(hi) + " m)");
   const int nthreads = config.num_threads > 0 ? config.num_threads : omp_get_max_threads();
 
-  // 1. Obstacle geometry: obstacle-labelled points, plus obstacle (or too
-  //    steep) levels as points at their cell centre and elevation.
-  std::vector<Eigen::Vector3d> obs;
-  obs.reserve(static_cast<std::size_t>(map.points.rows()));
-  for (Eigen::Index i = 0; i < map.points.rows(); ++i)
-    if (map.labels[i] == static_cast<std::uint8_t>(Label::Obstacle) && map.points.row(i).allFinite())
-      obs.emplace_back(map.points.row(i).transpose());
+  // 1. Obstacle geometry.
+  g.obstacles = ground_obstacles(map, robot);
   auto cell_centre = [&](int c, double& x, double& y) {
     x = gr.x0 + (c % nx + 0.5) * res;
     y = gr.y0 + (c / nx + 0.5) * res;
   };
-  for (int l = 0; l < L; ++l) {
-    if (!std::isfinite(gr.elevation[l])) continue;
-    const bool obstacle = gr.label[l] == static_cast<std::uint8_t>(Label::Obstacle) ||
-                          !(gr.slope[l] <= robot.max_slope);
-    if (!obstacle) continue;
-    double x, y;
-    cell_centre(gr.cell[l], x, y);
-    obs.emplace_back(x, y, gr.elevation[l]);
-  }
-  g.obstacles.resize(static_cast<Eigen::Index>(obs.size()), 3);
-  for (std::size_t i = 0; i < obs.size(); ++i) g.obstacles.row(static_cast<Eigen::Index>(i)) = obs[i].transpose();
   cancel.throw_if_cancelled();
 
   // 2. Candidate levels.
@@ -100,8 +102,9 @@ TraversabilityGraph build_ground_graph(const TraversabilityMap& map, const Robot
   std::vector<float> raster;
   if (L > 0) {
     raster.assign(static_cast<std::size_t>(rx * ry), std::numeric_limits<float>::infinity());
-    for (const auto& p : obs) {
-      const double fx = std::floor((p.x() - gr.x0) / res) + P, fy = std::floor((p.y() - gr.y0) / res) + P;
+    for (Eigen::Index i = 0; i < g.obstacles.rows(); ++i) {
+      const double fx = std::floor((g.obstacles(i, 0) - gr.x0) / res) + P;
+      const double fy = std::floor((g.obstacles(i, 1) - gr.y0) / res) + P;
       if (fx < 0 || fy < 0 || fx >= rx || fy >= ry) continue;
       raster[static_cast<std::size_t>(static_cast<long long>(fy) * rx + static_cast<long long>(fx))] = 0.0f;
     }

@@ -217,27 +217,6 @@ TraversabilityMap region_map(const TraversabilityMap& map, const std::vector<std
   return r;
 }
 
-/// The obstacle geometry build_ground_graph checks the footprint against, in
-/// its order: obstacle-labelled points, then obstacle or too steep levels at
-/// their cell centre and elevation.
-Points3 ground_obstacles(const TraversabilityMap& map, const RobotProfile& robot) {
-  const TraversabilityGrid& gr = map.grid;
-  std::vector<Eigen::Vector3d> obs;
-  obs.reserve(static_cast<std::size_t>(map.points.rows()));
-  for (Eigen::Index i = 0; i < map.points.rows(); ++i)
-    if (map.labels[i] == static_cast<std::uint8_t>(Label::Obstacle) && map.points.row(i).allFinite())
-      obs.emplace_back(map.points.row(i).transpose());
-  for (int l = 0; l < gr.num_levels(); ++l) {
-    if (!std::isfinite(gr.elevation[l])) continue;
-    if (!(gr.label[l] == static_cast<std::uint8_t>(Label::Obstacle) || !(gr.slope[l] <= robot.max_slope))) continue;
-    obs.emplace_back(gr.x0 + (gr.cell[l] % gr.nx + 0.5) * gr.resolution,
-                     gr.y0 + (gr.cell[l] / gr.nx + 0.5) * gr.resolution, gr.elevation[l]);
-  }
-  Points3 out(static_cast<Eigen::Index>(obs.size()), 3);
-  for (std::size_t i = 0; i < obs.size(); ++i) out.row(static_cast<Eigen::Index>(i)) = obs[i].transpose();
-  return out;
-}
-
 TraversabilityGraph full_ground_graph(const TraversabilityMap& map, const RobotProfile& robot,
                                       const GraphConfig& config, std::vector<int>& level_vertex,
                                       GraphPatchStats& stats, CancelToken& cancel) {
