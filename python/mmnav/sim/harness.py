@@ -581,8 +581,8 @@ class OnlineSensing:
             from .. import OnlineMapConfig
 
             map_cfg = OnlineMapConfig(map=cfg.map_config)
-        self.planner = make_online_planner(profile, map_cfg, cfg.graph_config, cfg.planner_config, planner)
-        self.planner.horizon, self.planner.stray_tolerance = cfg.replan_horizon, cfg.stray_tolerance
+        self.planner = make_online_planner(profile, map_cfg, cfg.graph_config, cfg.planner_config, planner,
+                                           horizon=cfg.replan_horizon, stray_tolerance=cfg.stray_tolerance)
         self.prior = prior
         self.scan_period = 1.0 / cfg.scan_rate
         self.check_every = max(1, round(cfg.replan_check_period * cfg.scan_rate))

@@ -1,12 +1,13 @@
 """Online mapping and replanning on the Python API, for the harness's online sensing.
 
-:class:`PyOnlinePlanner` has the method names agreed for the C++
+:class:`PyOnlinePlanner` has the method names of the C++
 ``mmnav.OnlinePlanner`` (``insert``, ``insert_prior``, ``set_goal``,
 ``replan``, ``replan_reason``, ``graph``, ``map``) and builds them from
 ``mmnav.OnlineMap`` (insert, snapshot), ``mmnav.build_graph`` and
 ``mmnav.plan``: every graph update is a full rebuild of the snapshot's
-graph, and every replan a fresh search.  :func:`make_online_planner` is the
-one place the harness chooses the implementation.
+graph, and every replan a fresh search.  It is the peer the C++ planner
+is compared with; :func:`make_online_planner`, the one place the harness
+chooses the implementation, gives the C++ one.
 
 Replanning triggers (:meth:`PyOnlinePlanner.replan_reason`), in this order:
 
@@ -186,6 +187,11 @@ class PyOnlinePlanner:
 
 def make_online_planner(robot: Any, map_config: OnlineMapConfig | None = None,
                         graph_config: GraphConfig | None = None, planner_config: PlannerConfig | None = None,
-                        algorithm: str = "heading_astar") -> PyOnlinePlanner:
-    """The online planner the harness drives."""
-    return PyOnlinePlanner(robot, map_config, graph_config, planner_config, algorithm)
+                        algorithm: str = "heading_astar", *, horizon: float = 3.0,
+                        stray_tolerance: float = 0.5) -> Any:
+    """The online planner the harness drives: the C++ ``mmnav.OnlinePlanner`` (graph patched in the
+    changed region), with the triggers' ``horizon`` and ``stray_tolerance`` [m]."""
+    from .. import OnlinePlanner, OnlinePlannerConfig
+
+    return OnlinePlanner(robot, map_config, graph_config, planner_config, algorithm,
+                         config=OnlinePlannerConfig(horizon=horizon, stray_tolerance=stray_tolerance))
