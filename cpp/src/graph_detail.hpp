@@ -94,6 +94,11 @@ void squared_edt(std::vector<float>& grid, const std::vector<int>& dims, CancelT
 /// Throws std::invalid_argument if the map's arrays are inconsistent.
 void check_map(const TraversabilityMap& map);
 
+/// A ground graph with no vertices on `grid`'s frame (origin, cell size,
+/// extent), with `num_dirs` lattice directions.
+TraversabilityGraph empty_ground_graph(const TraversabilityGrid& grid, const RobotProfile& robot,
+                                       const GraphConfig& config, int num_dirs);
+
 /// The obstacle geometry the ground graph checks footprints against, in this
 /// order: obstacle-labelled points, then obstacle (or too steep) levels as
 /// points at their cell centre and elevation [m, world frame].

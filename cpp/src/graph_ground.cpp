@@ -50,24 +50,30 @@ Points3 ground_obstacles(const TraversabilityMap& map, const RobotProfile& robot
   return out;
 }
 
-TraversabilityGraph build_ground_graph(const TraversabilityMap& map, const RobotProfile& robot,
-                                       const GraphConfig& config, CancelToken& cancel) {
-  const TraversabilityGrid& gr = map.grid;
+TraversabilityGraph empty_ground_graph(const TraversabilityGrid& grid, const RobotProfile& robot,
+                                       const GraphConfig& config, int num_dirs) {
   TraversabilityGraph g;
   g.kind = GraphKind::Ground;
   g.robot = robot;
   g.config = config;
+  g.num_dirs = num_dirs;
+  g.resolution = grid.resolution;
+  g.x0 = grid.x0;
+  g.y0 = grid.y0;
+  g.z0 = 0.0;
+  g.nx = grid.nx;
+  g.ny = grid.ny;
+  g.nz = 1;
+  return g;
+}
+
+TraversabilityGraph build_ground_graph(const TraversabilityMap& map, const RobotProfile& robot,
+                                       const GraphConfig& config, CancelToken& cancel) {
+  const TraversabilityGrid& gr = map.grid;
   const detail::GroundLattice& lat = ground_lattice(config.headings);
   const int H = lat.H, H2 = H / 2;
   const std::uint32_t all_bits = H >= 32 ? ~0u : (1u << H) - 1u;
-  g.num_dirs = H;
-  g.resolution = gr.resolution;
-  g.x0 = gr.x0;
-  g.y0 = gr.y0;
-  g.z0 = 0.0;
-  g.nx = gr.nx;
-  g.ny = gr.ny;
-  g.nz = 1;
+  TraversabilityGraph g = empty_ground_graph(gr, robot, config, H);
   const int L = gr.num_levels();
   const double res = gr.resolution;
   const int nx = gr.nx, ny = gr.ny;

@@ -367,18 +367,7 @@ TraversabilityGraph patch_ground_graph(const TraversabilityGraph& old_graph, con
     from_region.push_back(in);
   }
   const int V = static_cast<int>(src.size()), H = old_graph.num_dirs;
-  TraversabilityGraph g;
-  g.kind = GraphKind::Ground;
-  g.robot = robot;
-  g.config = config;
-  g.num_dirs = H;
-  g.resolution = n.resolution;
-  g.x0 = n.x0;
-  g.y0 = n.y0;
-  g.z0 = 0.0;
-  g.nx = n.nx;
-  g.ny = n.ny;
-  g.nz = 1;
+  TraversabilityGraph g = empty_ground_graph(n, robot, config, H);
   g.positions.resize(V, 3);
   g.cost.resize(V);
   g.slope.resize(V);
