@@ -45,7 +45,10 @@ set_target_properties(mmnav_core PROPERTIES POSITION_INDEPENDENT_CODE ON EXPORT_
 target_include_directories(mmnav_core PUBLIC
   $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/cpp/include>
   $<INSTALL_INTERFACE:include>)
-target_compile_options(mmnav_core PRIVATE ${MMNAV_WARNINGS} ${MMNAV_SAN_FLAGS})
+target_compile_options(mmnav_core PRIVATE ${MMNAV_WARNINGS})
+# A sanitized core is only usable by code compiled the same way (Eigen's
+# allocator differs under ASan), so the flags are part of its interface.
+target_compile_options(mmnav_core PUBLIC ${MMNAV_SAN_FLAGS})
 target_link_options(mmnav_core PUBLIC ${MMNAV_SAN_FLAGS})
 # Public: only Eigen appears in public headers.  PCL, FCL and OMPL are private
 # implementation details, but a static library still needs them at link time.
@@ -102,7 +105,7 @@ if(MMNAV_BUILD_TESTS)
     get_filename_component(name ${src} NAME_WE)
     add_executable(${name} ${src})
     target_link_libraries(${name} PRIVATE mmnav_core GTest::gtest_main)
-    target_compile_options(${name} PRIVATE ${MMNAV_WARNINGS} ${MMNAV_SAN_FLAGS})
+    target_compile_options(${name} PRIVATE ${MMNAV_WARNINGS})
     target_compile_definitions(${name} PRIVATE MMNAV_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data")
     if(name IN_LIST MMNAV_TIMED_TESTS)
       gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES RUN_SERIAL TRUE)
