@@ -81,6 +81,15 @@ build() {
     -C cmake.define.MMNAV_BUILD_BENCHMARKS=ON
 }
 
+PREBUILD_LOG=$ROOT/build/prebuild-checks.log
+prebuild_checks() {  # the sanitized C++ tests and the fuzz targets, compiled on the core pytest leaves idle
+  mkdir -p "$ROOT/build"
+  {
+    MMNAV_SANITIZE_BUILD_ONLY=1 CMAKE_BUILD_PARALLEL_LEVEL=1 nice tests/sanitize.sh &&
+      nice fuzz/build.sh build/fuzz
+  } >"$PREBUILD_LOG" 2>&1
+}
+
 cmd=${1:-}
 case "$cmd" in
   build)
@@ -89,9 +98,23 @@ case "$cmd" in
     install_apt; setup_venv; build
     log "running the C++ tests (ctest)"
     ctest --test-dir "$BUILD_DIR" --output-on-failure --no-tests=error -j "$CMAKE_BUILD_PARALLEL_LEVEL"
+    full=1
+    [ "${2:-}" = "--quick" ] && full=0
+    if [ "$full" -eq 1 ]; then
+      log "compiling the sanitized tests and fuzz targets beside pytest ($PREBUILD_LOG)"
+      set -m  # the background job gets its own process group, so the trap stops its compilers too
+      prebuild_checks &
+      prebuild=$!
+      set +m
+      trap 'kill -- -"$prebuild" 2>/dev/null || true' EXIT
+    fi
     log "running the Python tests (pytest)"
-    MUJOCO_GL=${MUJOCO_GL:-egl} "$VENV/bin/python" -m pytest -q tests/python
-    if [ "${2:-}" != "--quick" ]; then
+    pytest_status=0
+    MUJOCO_GL=${MUJOCO_GL:-egl} "$VENV/bin/python" -m pytest -q tests/python || pytest_status=$?
+    [ "$pytest_status" -eq 0 ] || exit "$pytest_status"
+    if [ "$full" -eq 1 ]; then
+      wait "$prebuild" || { cat "$PREBUILD_LOG" >&2; log "building the sanitizer and fuzzing targets failed"; exit 1; }
+      trap - EXIT
       log "running the C++ tests under sanitizers (tests/sanitize.sh)"
       tests/sanitize.sh
       log "fuzzing the cloud loaders (tests/fuzz.sh)"

@@ -40,6 +40,9 @@ log "building (the gtest programs are listed under the sanitizers at build time 
 cmake --build "$BUILD"
 built=$(date +%s)
 log "build took $((built - start)) s"
+if [ -n "${MMNAV_SANITIZE_BUILD_ONLY:-}" ]; then
+  exit 0
+fi
 
 # Wall-clock bound tests are left out here (they still run unsanitized in
 # ./dev.sh test): ASan and UBSan slow every call 2-3x, so a "within 10% of
