@@ -16,7 +16,7 @@ from .robot import OMNI, UNICYCLE, RobotProfile
 from .controller import Command, ControllerConfig, ControllerModel, MultiModelPurePursuit, ReferencePath, RobotState
 from .trajectory import TerrainSurface, Trajectory, rollout
 from .planning import (Algorithm, GoalHeadingMode, GraphConfig, PlannerConfig, PlanResult, TraversabilityGraph,
-                       build_graph, heightmap_to_map, plan)
+                       build_graph, heightmap_to_map, plan, plan_refined)
 from .evaluation import PathCost, evaluate_path
 from .ompl import OmplConfig, plan_ompl
 from .online import OnlinePlanner, OnlinePlannerConfig
@@ -28,5 +28,5 @@ __all__ = ["OMNI", "UNICYCLE", "RobotProfile", "_core", "__version__", "load_clo
            "Command", "ControllerConfig", "ControllerModel", "MultiModelPurePursuit", "ReferencePath", "RobotState",
            "TerrainSurface", "Trajectory", "rollout",
            "Algorithm", "GoalHeadingMode", "GraphConfig", "PlannerConfig", "PlanResult", "TraversabilityGraph",
-           "build_graph", "heightmap_to_map", "plan", "PathCost", "evaluate_path", "OmplConfig", "plan_ompl",
+           "build_graph", "heightmap_to_map", "plan", "plan_refined", "PathCost", "evaluate_path", "OmplConfig", "plan_ompl",
            "OnlinePlanner", "OnlinePlannerConfig"]

@@ -37,7 +37,8 @@ _G = _core.GraphConfig
 Algorithm = Literal["heading_astar", "astar", "dijkstra", "ompl:rrtstar", "ompl:bitstar", "ompl:prmstar",
                     "ompl:rrtconnect"]
 __all__ = ["STATUSES", "Algorithm", "GoalHeadingMode", "GraphConfig", "PlannerConfig", "PlanResult", "Status",
-           "TraversabilityGraph", "build_graph", "heightmap_to_map", "path_clearance", "plan", "wrap_heading"]
+           "TraversabilityGraph", "build_graph", "heightmap_to_map", "path_clearance", "plan", "plan_refined",
+           "wrap_heading", "HEADING_REFINEMENT"]
 
 
 @dataclass
@@ -339,3 +340,52 @@ def plan(
     gh = as_heading(goal_heading, "goal_heading")
     r = _core.plan(core_graph, s, g, as_heading(start_heading, "start_heading"), gh, algorithm, cfg.to_core())
     return result_from_core(r, core_graph, gh, cfg.goal_heading_mode, PlanResult)
+
+
+#: Heading counts (``GraphConfig.headings``) that :func:`plan_refined` tries, coarse to fine.
+HEADING_REFINEMENT = (8, 16, 32)
+
+
+def _refinable(graph: TraversabilityGraph, result: PlanResult) -> bool:
+    """A ``no_path`` of the heading search on a ground graph below the finest heading count: finer slots
+    add moves and turns (a corner that only headings between the slots get round), so a path may exist."""
+    return (result.status == "no_path" and result.algorithm in ("heading_astar", "dijkstra")
+            and graph.kind == "ground" and graph.num_headings < HEADING_REFINEMENT[-1])
+
+
+def plan_refined(tmap: Any, robot: RobotProfile | str, graph: TraversabilityGraph | None, start: npt.ArrayLike,
+                 goal: npt.ArrayLike, *, graph_config: GraphConfig | None = None,
+                 start_heading: float | None = None, goal_heading: float | None = None,
+                 algorithm: Algorithm = "heading_astar",
+                 config: PlannerConfig | None = None) -> tuple[PlanResult, TraversabilityGraph]:
+    """:func:`plan`, refining the heading lattice where it is what blocks the path.
+
+    Plans on ``graph`` (built from ``tmap`` with ``graph_config`` when None).  When the heading search
+    reports ``no_path`` on a ground graph, a corner or door may need headings between the lattice's
+    slots: the graph is rebuilt at the next count of :data:`HEADING_REFINEMENT` (16, then 32; the rest of
+    ``graph_config`` unchanged) and the query is planned again.  A goal that no heading count reaches thus
+    costs up to two more graph builds and searches before ``no_path`` is final.  Other statuses, and
+    ``"astar"``, aerial or OMPL queries, are returned as :func:`plan` gives them.  A refined result's
+    ``message`` names the heading count it was planned at.
+
+    Returns:
+        ``(result, graph)``: the result and the graph it was planned on (``graph`` itself unless refined).
+
+    Raises:
+        ValueError: as :func:`build_graph` and :func:`plan`.
+    """
+    gcfg = coerce_config(graph_config, GraphConfig)
+    cfg = coerce_config(config, PlannerConfig)
+    g = graph if graph is not None else build_graph(tmap, robot, gcfg)
+    kwargs: dict[str, Any] = dict(start_heading=start_heading, goal_heading=goal_heading, algorithm=algorithm,
+                                  config=cfg)
+    result = plan(g, start, goal, **kwargs)
+    coarse = g.num_headings
+    while _refinable(g, result):
+        finer = next(h for h in HEADING_REFINEMENT if h > g.num_headings)
+        g = build_graph(tmap, robot, dataclasses.replace(gcfg, headings=finer))
+        result = plan(g, start, goal, **kwargs)
+    if g.num_headings != coarse:
+        note = f"planned with GraphConfig.headings={g.num_headings} after no path with {coarse} heading slots"
+        result = dataclasses.replace(result, message=f"{result.message}; {note}" if result.message else note)
+    return result, g

@@ -189,3 +189,40 @@ def test_with_a_margin_above_the_sampling_gap_the_path_clears_the_true_walls(wid
     r = _plan(width, 0.01, headings)
     assert r.status == "found", r.message
     _check_path(width, 0.01, r, 0.0, headings)
+
+
+# ------------------------------------------------------------------ the default graph with plan_refined
+def _plan_refined(width: float, algorithm: str = "heading_astar",
+                  seed: int = 0) -> tuple[mmnav.PlanResult, mmnav.TraversabilityGraph]:
+    c, cloud, _, graph = _scene(width, 0.0, mmnav.GraphConfig().headings, seed)
+    return mmnav.plan_refined(mmnav.build_map(cloud, ROBOT), ROBOT, graph, c.start, c.goal, start_heading=0.0,
+                              algorithm=algorithm)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("width", [0.75, 0.80, 0.85, 0.90, 0.95, 1.00, 1.20])
+def test_plan_refined_on_the_default_graph_finds_passable_corridors_from_075(width: float) -> None:
+    """From the default 8-slot graph, the corners that need finer headings are planned at 16."""
+    r, g = _plan_refined(width)
+    assert r.status == "found", r.message
+    assert (g.num_headings == 8) == (width >= 0.95)
+    assert ("headings=16" in r.message) == (g.num_headings == 16)
+    _check_path(width, 0.0, r, SAMPLING_TOLERANCE, g.num_headings)
+
+
+@pytest.mark.parametrize("width", [0.58, 0.62])
+def test_plan_refined_below_the_bound_is_no_path_at_the_finest_lattice(width: float) -> None:
+    r, g = _plan_refined(width)
+    assert r.status == "no_path"
+    assert g.num_headings == mmnav.planning.HEADING_REFINEMENT[-1]
+    assert "headings=32" in r.message
+
+
+def test_plan_refined_leaves_a_found_path_and_the_vertex_search_alone() -> None:
+    c, _, _, graph = _scene(1.10, 0.0, mmnav.GraphConfig().headings, 0)
+    r, g = _plan_refined(1.10)
+    direct = mmnav.plan(graph, c.start, c.goal, start_heading=0.0)
+    assert g is graph and r.cost == direct.cost and r.message == direct.message
+    np.testing.assert_array_equal(r.path, direct.path)
+    r, g = _plan_refined(0.85, algorithm="astar")
+    assert g.num_headings == 8
+    assert r.status == mmnav.plan(g, cr.LCorridor(0.85).start, cr.LCorridor(0.85).goal, algorithm="astar").status
