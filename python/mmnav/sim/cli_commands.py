@@ -175,10 +175,14 @@ def _plan_on_cloud(args: argparse.Namespace, bar: Any) -> tuple[Any, Any, Any, A
     graph = mmnav.build_graph(tmap, robot, chosen.config("graph"))
     bar(0.8, "plan")
     pcfg = chosen.config("planner")
-    config = mmnav.OmplConfig(planner=pcfg) if args.planner.startswith("ompl:") else pcfg
-    plan = mmnav.plan(graph, np.array(args.start, dtype=np.float64), np.array(args.goal, dtype=np.float64),
-                      start_heading=args.start_heading, goal_heading=args.goal_heading, algorithm=args.planner,
-                      config=config)
+    start, goal = np.array(args.start, dtype=np.float64), np.array(args.goal, dtype=np.float64)
+    if args.planner.startswith("ompl:"):
+        plan = mmnav.plan(graph, start, goal, start_heading=args.start_heading, goal_heading=args.goal_heading,
+                          algorithm=args.planner, config=mmnav.OmplConfig(planner=pcfg))
+    else:
+        plan, graph = mmnav.plan_refined(tmap, robot, graph, start, goal, graph_config=chosen.config("graph"),
+                                         start_heading=args.start_heading, goal_heading=args.goal_heading,
+                                         algorithm=args.planner, config=pcfg)
     return robot, chosen, tmap, graph, plan
 
 

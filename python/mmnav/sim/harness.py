@@ -5,7 +5,8 @@
 1. survey the scene with the simulated LiDAR (the only view of the scene);
 2. ``mmnav.build_map`` on that cloud;
 3. ``mmnav.build_graph``;
-4. ``mmnav.plan`` (heading-aware A* or a baseline);
+4. ``mmnav.plan_refined`` (heading-aware A* or a baseline; a heading search that
+   finds no path is retried on a graph of 16, then 32 heading slots);
 5. ``mmnav.MultiModelPurePursuit`` at 50 Hz on the simulated state, and the
    kinematic reference ``mmnav.rollout`` of the same controller on the same
    plan;
@@ -30,7 +31,7 @@ import numpy as np
 
 from .. import (ControllerConfig, MultiModelPurePursuit, ReferencePath, RobotState, build_graph, build_map, rollout,
                switching)
-from ..planning import plan as plan_query
+from ..planning import plan_refined
 from ..robot import as_robot
 from . import lidar as lidar_mod
 from . import robots as robots_mod
@@ -718,8 +719,8 @@ def run_prepared(prep: Prepared, *, planner: str = "heading_astar", controller: 
                                    "algorithm": planner}
     if cfg.planner_config is not None:
         plan_kwargs["config"] = cfg.planner_config
-    plan = plan_query(graph, np.asarray(sc.start, dtype=np.float64), np.asarray(sc.goal, dtype=np.float64),
-                        **plan_kwargs)
+    plan, graph = plan_refined(prep.tmap, profile, graph, np.asarray(sc.start, dtype=np.float64),
+                               np.asarray(sc.goal, dtype=np.float64), graph_config=cfg.graph_config, **plan_kwargs)
     t = tick("plan", t)
     base = dict(scene=sc.name, robot=profile.name, planner=planner, controller=controller, seed=prep.seed,
                 plan=plan, tmap=prep.tmap if keep else None, graph=graph if keep else None,
