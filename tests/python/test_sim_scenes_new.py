@@ -26,12 +26,12 @@ def _ground_height(scene: scenes.Scene, xy: np.ndarray) -> float:
     return z
 
 
-def _footprint_points(position: np.ndarray, heading: float) -> np.ndarray:
-    """(N,3) [m] points filling the artaban's body box at ``heading``, from 0.05 m above its feet
-    up to its height (the band an obstacle must stay out of)."""
-    u = np.linspace(-0.5 * ROBOT.length, 0.5 * ROBOT.length, 10)
-    v = np.linspace(-0.5 * ROBOT.width, 0.5 * ROBOT.width, 6)
-    h = np.linspace(0.05, ROBOT.height, 4)
+def _footprint_points(position: np.ndarray, heading: float, robot: mmnav.RobotProfile = ROBOT) -> np.ndarray:
+    """(N,3) [m] points filling the robot's (default: the artaban's) body box at ``heading``, from
+    0.05 m above its feet up to its height (the band an obstacle must stay out of)."""
+    u = np.linspace(-0.5 * robot.length, 0.5 * robot.length, 10)
+    v = np.linspace(-0.5 * robot.width, 0.5 * robot.width, 6)
+    h = np.linspace(0.05, robot.height, 4)
     uu, vv, hh = (a.ravel() for a in np.meshgrid(u, v, h))
     c, s = math.cos(heading), math.sin(heading)
     return np.column_stack([position[0] + c * uu - s * vv, position[1] + s * uu + c * vv, position[2] + hh])
@@ -186,3 +186,169 @@ def test_stairs_plan_climbs_the_flight_and_switches_on_delta_z() -> None:
     dz_branch = (np.abs(traj.z_disp) >= cfg.delta_z) & (np.abs(traj.delta_psi) < cfg.delta_psi)
     assert dz_branch.any()
     assert np.all(traj.model[dz_branch] == mmnav.OMNI)
+
+
+# ------------------------------------------------------------------ scenes sized to the robot
+#: sha256 (first 16 hex) of every scene's boxes, start, goal, survey poses and height field for seeds
+#: 0, 1 and 1000, as built before the sizes were derived from the robot (commit bb4dd48): the artaban's
+#: scenes, on which the published tables were run, must stay these exact boxes.
+PUBLISHED = {
+    "doorway": ("43b6bbcc943dcea4", "a4a47aedc41282a4", "c46f3656fca6dd31"),
+    "terrain": ("651d64f7dc322433", "861f9bb541750bb0", "e313f4c17c5be2ab"),
+    "multilevel": ("4346d7d4c3c21a73", "b3b7fb4de822b4b7", "a5c45fa00297b3f7"),
+    "drone": ("83e5a08f03350e01", "3c95582d007b5ba6", "91b5fa8b9e81191a"),
+    "corridor": ("91aec3100bce7112", "513efe4fb78658ad", "54428b1f1bf3ac0f"),
+    "slalom": ("76114e074aae0535", "5aa31d3a8e558b36", "5cdee610e8c89085"),
+    "bay": ("fd6c9309307ec4cd", "54472c08c524daa0", "64411e4d044074ae"),
+    "stairs": ("4d9965357d9027fd", "fda949a13388e503", "33178c1ab0160fbd"),
+    "unknown_door": ("498abd04e3949d96", "849f63a5a7e17b15", "43b84e76b2950484"),
+    "boxes_dropped": ("c8e177fae51a770e", "405956a01724e0ed", "e118857939f5c81f"),
+}
+GROUND_ROBOTS = ("artaban", "go2")
+
+
+def _digest(s: scenes.Scene) -> str:
+    import hashlib
+
+    h = hashlib.sha256()
+    for b in list(s.boxes) + list(s.vanished):
+        h.update(f"{b.name}|{b.kind}".encode())
+        h.update(np.array([*b.center, *b.half_size, b.yaw, b.pitch], dtype=np.float64).tobytes())
+    for a in (s.start, s.goal, s.sensor_poses):
+        h.update(np.asarray(a, dtype=np.float64).tobytes())
+    if s.heightfield is not None:
+        h.update(np.asarray(s.heightfield.heights, dtype=np.float64).tobytes())
+    return h.hexdigest()[:16]
+
+
+@pytest.mark.parametrize("name", scenes.SCENE_NAMES)
+def test_the_artabans_scenes_are_the_published_boxes(name: str) -> None:
+    own = "x3" if name == "drone" else "artaban"
+    for seed, want in zip((0, 1, 1000), PUBLISHED[name]):
+        default = scenes.make_scene(name, seed)
+        assert _digest(default) == want, (name, seed)
+        for robot in (own, mmnav.RobotProfile.builtin(own)):
+            same = scenes.make_scene(name, seed, robot=robot)
+            assert same.boxes == default.boxes and same.description == default.description
+            assert same.robot == own
+
+
+def _gap_between(a: scenes.Box, b: scenes.Box) -> float:
+    """[m] clear gap between two wall slabs along the same line (y faces of yaw = +-pi/2 walls)."""
+    lo, hi = sorted((a, b), key=lambda box: box.center[1])
+    return (hi.center[1] - hi.half_size[0]) - (lo.center[1] + lo.half_size[0])
+
+
+@pytest.mark.parametrize("robot", GROUND_ROBOTS)
+def test_doors_are_narrower_than_the_circumscribed_diameter_and_wider_than_the_body(robot: str) -> None:
+    p = mmnav.RobotProfile.builtin(robot)
+    d = 2 * p.circumscribed_radius
+    for seed in range(5):
+        s = scenes.make_scene("doorway", seed, robot=robot)
+        boxes = {b.name: b for b in s.boxes}
+        door = _gap_between(boxes["wall_door_a"], boxes["wall_door_b"])
+        assert door == pytest.approx(s.extra["door_width"], abs=1e-9)
+        assert p.width < door < d
+        assert s.robot == robot
+        u = scenes.make_scene("unknown_door", seed, robot=robot)
+        ub = {b.name: b for b in u.boxes}
+        closed = 2 * ub["door_closed"].half_size[0]
+        assert closed == pytest.approx(u.extra["door_width"], abs=1e-9)
+        assert p.width < closed <= d  # both doors let the body through; 0.99 of the way to D
+    # the same fraction of the way from the width to the diameter for every robot
+    a = scenes.RobotSizes.of("artaban")
+    f = (scenes.door_width(robot) - p.width) / (d - p.width)
+    assert f == pytest.approx((scenes.DOOR_WIDTH - a.width) / (a.diameter - a.width), rel=1e-12)
+
+
+@pytest.mark.parametrize("robot", GROUND_ROBOTS)
+def test_corridor_band_straddles_the_diameter_above_the_corner_bound(robot: str) -> None:
+    p = mmnav.RobotProfile.builtin(robot)
+    d = 2 * p.circumscribed_radius
+    corner = (0.5 * p.length + p.width) / math.sqrt(2)  # L <= 2 (sqrt(2) w - W): the box turns the corner
+    lo, hi = scenes.corridor_width_range(robot)
+    assert corner < lo < d < hi
+    widths = []
+    for seed in range(40):
+        s = scenes.make_scene("corridor", seed, robot=robot)
+        w = s.extra["width"]
+        assert lo <= w <= hi
+        mid1 = np.array([[0.5 * s.extra["leg1"], 0.0, 0.5]])
+        assert s.obstacle_distance(mid1)[0] == pytest.approx(0.5 * w, abs=1e-9)
+        widths.append(w)
+    assert min(widths) < d < max(widths)  # both sides of the diameter occur
+
+
+@pytest.mark.parametrize("robot", GROUND_ROBOTS)
+def test_slalom_gaps_and_bay_widths_lie_between_the_width_and_the_diameter(robot: str) -> None:
+    p = mmnav.RobotProfile.builtin(robot)
+    d = 2 * p.circumscribed_radius
+    for seed in range(20):
+        s = scenes.make_scene("slalom", seed, robot=robot)
+        half = 0.5 * s.extra["lane_width"]
+        for x, g, side in zip(s.extra["gate_x"], s.extra["gaps"], s.extra["gate_sides"]):
+            assert p.width < g < d
+            centre = np.array([[x, -side * (half - 0.5 * g), 0.5]])
+            assert s.obstacle_distance(centre)[0] == pytest.approx(0.5 * g, abs=1e-9)
+        b = scenes.make_scene("bay", seed, robot=robot)
+        w, side = b.extra["bay_width"], b.extra["side"]
+        assert p.width < w < d
+        mouth, back = 0.5 * b.extra["lane_width"], 0.5 * b.extra["lane_width"] + b.extra["bay_depth"]
+        # the whole body inside the bay, its front 0.15 m from the back wall
+        assert side * b.goal[1] - 0.5 * p.length > mouth
+        assert back - (side * b.goal[1] + 0.5 * p.length) == pytest.approx(0.15, abs=1e-9)
+
+
+@pytest.mark.parametrize("robot", GROUND_ROBOTS)
+def test_rises_and_slopes_lie_within_the_robots_limits(robot: str) -> None:
+    p = mmnav.RobotProfile.builtin(robot)
+    for seed in range(20):
+        s = scenes.make_scene("stairs", seed, robot=robot)
+        assert s.extra["rise"] <= p.max_step
+        steps = sorted(b.center[2] + b.half_size[2] for b in s.ground_boxes)
+        assert np.allclose(np.diff([0.0, *steps]), s.extra["rise"])
+        assert s.goal[2] > p.max_step  # the landing's front face: too high to step on
+    for seed in range(3):
+        t = scenes.make_scene("terrain", seed, robot=robot)
+        boxes = {b.name: b for b in t.boxes}
+        assert abs(boxes["ramp"].pitch) <= p.max_slope
+        tops = sorted(b.center[2] + b.half_size[2] for b in t.ground_boxes if b.name.startswith("stairs_ok"))
+        rises = np.diff([0.0, *tops, t.extra["platform_height"]])
+        assert np.allclose(rises, rises[0]) and rises[0] <= p.max_step  # 5 equal rises up to the platform
+        steep = boxes["stairs_steep0"].half_size[2] * 2
+        assert steep > p.max_step and t.extra["platform_height"] - steep > p.max_step  # both risers too high
+        assert t.heightfield is not None and t.heightfield.heights.max() < p.max_step
+        m = scenes.make_scene("multilevel", seed, robot=robot)
+        for b in m.ground_boxes:
+            assert abs(b.pitch) <= p.max_slope
+
+
+@pytest.mark.parametrize("name", NEW_SCENES + ("doorway", "unknown_door", "boxes_dropped"))
+def test_go2_scenes_start_and_goal_are_free(name: str) -> None:
+    go2 = mmnav.RobotProfile.builtin("go2")
+    for seed in range(6):
+        s = scenes.make_scene(name, seed, robot="go2")
+        for q, heading in ((s.start, s.start_heading), (s.goal, s.goal_heading)):
+            pts = _footprint_points(q, heading or 0.0, go2)
+            assert s.obstacle_distance(pts).min() > 0.05, (name, seed, q)
+
+
+def test_dropped_boxes_leave_a_diameter_free_beside_them() -> None:
+    for robot in GROUND_ROBOTS:
+        d = 2 * mmnav.RobotProfile.builtin(robot).circumscribed_radius
+        for seed in range(10):
+            s = scenes.make_scene("boxes_dropped", seed, robot=robot)
+            ymin, ymax = -2.5, 2.5
+            for b in s.boxes:
+                if b.name in s.appeared:
+                    reach = b.half_size[0] * abs(math.sin(b.yaw)) + b.half_size[1] * abs(math.cos(b.yaw))
+                    assert max(b.center[1] - reach - ymin, ymax - b.center[1] - reach) > d
+
+
+def test_a_bad_robot_raises_naming_it() -> None:
+    with pytest.raises(ValueError, match="'robodog'"):
+        scenes.make_scene("doorway", 0, robot="robodog")
+    with pytest.raises(ValueError, match="aerial.*'go2'"):
+        scenes.make_scene("drone", 0, robot="go2")
+    with pytest.raises(ValueError, match="scene robot"):
+        scenes.make_scene("corridor", 0, robot=3.5)

@@ -10,7 +10,13 @@ truth can never disagree.
 Frames: world ENU (x east/forward, y north/left, z up), metres, radians.
 Headings are yaw angles in (-pi, pi].
 
-Scenes (``make_scene(name, seed)``):
+Scenes (``make_scene(name, seed, robot=None)``), described below with the
+artaban's sizes.  The sizes that give a scene its meaning (a door narrower
+than the circumscribed diameter, a corridor near the corner bound, rises and
+slopes within the limits) are derived from the robot's profile
+(:class:`RobotSizes`, :func:`door_width`, :func:`corridor_width_range`, ...),
+so that every robot gets the same test; for the artaban (``robot=None``)
+they are exactly the numbers below.  Equations: docs/scenes.md, "Sizing".
 
 - ``"doorway"``: the paper's quadruped scenario.  A wall with a door of
   0.70 m, narrower than the artaban's circumscribed diameter (1.006 m) but
@@ -342,20 +348,138 @@ def _grid_poses(xs: Collection[float], ys: Collection[float], z: float) -> np.nd
     return np.array([[x, y, z] for x in xs for y in ys], dtype=np.float64)
 
 
+# ------------------------------------------------------------- robot sizing
+#: The robot whose scenes the seeded ranges of this module were laid out for.
+#: Every robot-dependent size is derived from the robot's profile so that it
+#: equals today's number exactly for this robot (docs/scenes.md, "Sizing").
+REFERENCE_ROBOT = "artaban"
+#: The drone scene's reference robot.
+REFERENCE_DRONE = "x3"
+
+
+@dataclass(frozen=True)
+class RobotSizes:
+    """The quantities of a :class:`mmnav.RobotProfile` that scene sizes derive from.
+
+    ``width`` W [m]; ``diameter`` D = 2 r_robot = sqrt(L^2 + W^2) [m];
+    ``corner`` w* = (L/2 + W) / sqrt(2) [m], the narrowest clear width of an
+    L-shaped corridor that an L x W box turns (L <= 2 (sqrt(2) w - W));
+    ``length`` L [m]; ``max_step`` [m]; ``max_slope`` [rad].
+    """
+
+    name: str
+    length: float
+    width: float
+    diameter: float
+    corner: float
+    max_step: float
+    max_slope: float
+    aerial: bool
+
+    @classmethod
+    def of(cls, robot: Any) -> RobotSizes:
+        """The sizes of ``robot``: a RobotProfile, a built-in name or a profile YAML path
+        (ValueError naming it otherwise)."""
+        from ..robot import as_robot
+
+        p = as_robot(robot, "scene robot")
+        return cls(name=p.name, length=p.length, width=p.width, diameter=2.0 * p.circumscribed_radius,
+                   corner=(0.5 * p.length + p.width) / math.sqrt(2.0), max_step=p.max_step,
+                   max_slope=p.max_slope, aerial=p.aerial)
+
+
+def _sizes(robot: Any, reference: str = REFERENCE_ROBOT) -> tuple[RobotSizes, RobotSizes]:
+    """(the robot's sizes, the reference robot's); ``robot=None`` is the reference robot."""
+    ref = RobotSizes.of(reference)
+    return (ref if robot is None else RobotSizes.of(robot)), ref
+
+
+def _between(value: float, low: tuple[float, float], high: tuple[float, float]) -> float:
+    """``value`` placed between the robot's bounds as it lies between the reference's:
+    (1 - f) lo + f hi with f = (value - lo_ref) / (hi_ref - lo_ref).  ``low`` and ``high``
+    are (robot, reference) pairs; written as value + (1 - f)(lo - lo_ref) + f (hi - hi_ref),
+    so the reference robot gets ``value`` exactly."""
+    (lo, lo_ref), (hi, hi_ref) = low, high
+    f = (value - lo_ref) / (hi_ref - lo_ref)
+    return value + (1.0 - f) * (lo - lo_ref) + f * (hi - hi_ref)
+
+
+def _scaled(value: float, quantity: tuple[float, float]) -> float:
+    """``value`` x robot / reference for a (robot, reference) pair of one quantity
+    (exactly ``value`` for the reference robot)."""
+    return value * (quantity[0] / quantity[1])
+
+
+def _robot_name(robot: Any) -> str:
+    """The profile name a scene built for ``robot`` records (the reference robot's for None)."""
+    return RobotSizes.of(robot).name if robot is not None else REFERENCE_ROBOT
+
+
+def door_width(robot: Any = None, reference_width: float = 0.70) -> float:
+    """[m] a door's clear width for ``robot``: W + f (D - W), f fixed by the
+    reference robot's ``reference_width`` (0.70 m: f = 0.449, between its width and
+    its circumscribed diameter)."""
+    r, a = _sizes(robot)
+    return _between(reference_width, (r.width, a.width), (r.diameter, a.diameter))
+
+
+def corridor_width_range(robot: Any = None) -> tuple[float, float]:
+    """[m] the corridor's seeded clear width band for ``robot``: w* + g (D - w*)
+    with g = 0.578 and 1.524 (the artaban's 0.85-1.2 m): from between the
+    corner bound w* and the diameter D to beyond D."""
+    r, a = _sizes(robot)
+    lo, hi = (_between(w, (r.corner, a.corner), (r.diameter, a.diameter)) for w in CORRIDOR_WIDTH)
+    return lo, hi
+
+
+def slalom_gap_range(robot: Any = None) -> tuple[float, float]:
+    """[m] the slalom's seeded gap band: W + f (D - W), f = 0.629 and 0.989 (the artaban's 0.8-1.0 m)."""
+    r, a = _sizes(robot)
+    lo, hi = (_between(g, (r.width, a.width), (r.diameter, a.diameter)) for g in SLALOM_GAP)
+    return lo, hi
+
+
+def bay_width_range(robot: Any = None) -> tuple[float, float]:
+    """[m] the bay's seeded width band: W + f (D - W), f = 0.539 and 0.809 (the artaban's 0.75-0.9 m)."""
+    r, a = _sizes(robot)
+    lo, hi = (_between(w, (r.width, a.width), (r.diameter, a.diameter)) for w in BAY_WIDTH)
+    return lo, hi
+
+
+def stair_rise_range(robot: Any = None) -> tuple[float, float]:
+    """[m] the stairs scene's seeded rise band: (0.08, 0.12) x max_step / 0.15 m."""
+    r, a = _sizes(robot)
+    lo, hi = (_scaled(h, (r.max_step, a.max_step)) for h in STAIR_RISE)
+    return lo, hi
+
+
+def ramp_slope(reference_slope: float, robot: Any = None) -> float:
+    """[rad] a ramp's slope for ``robot``: ``reference_slope`` x max_slope / the reference's (25 deg)."""
+    r, a = _sizes(robot)
+    return _scaled(reference_slope, (r.max_slope, a.max_slope))
+
+
+def step_height(reference_height: float, robot: Any = None) -> float:
+    """[m] a step's rise for ``robot``: ``reference_height`` x max_step / the reference's (0.15 m)."""
+    r, a = _sizes(robot)
+    return _scaled(reference_height, (r.max_step, a.max_step))
+
+
 # ---------------------------------------------------------------------- scenes
-#: [m] the doorway's clear width: between the artaban width (0.45 m) and its
-#: circumscribed diameter (1.006 m).
+#: [m] the doorway's clear width for the artaban: between its width (0.45 m) and
+#: its circumscribed diameter (1.006 m); other robots get :func:`door_width`.
 DOOR_WIDTH = 0.70
 
 
-def doorway(seed: int = 0) -> Scene:
+def doorway(seed: int = 0, robot: Any = None) -> Scene:
     rng = np.random.default_rng(seed)
+    door = door_width(robot, DOOR_WIDTH)
     wall_x, height = 3.0, 1.2
     door_y = float(rng.uniform(-1.0, 1.0))
     ymin, ymax, xmin, xmax = -3.5, 3.5, -1.0, 9.0
     boxes = [
-        _wall("wall_door_a", wall_x, ymin, wall_x, door_y - 0.5 * DOOR_WIDTH, height),
-        _wall("wall_door_b", wall_x, door_y + 0.5 * DOOR_WIDTH, wall_x, ymax, height),
+        _wall("wall_door_a", wall_x, ymin, wall_x, door_y - 0.5 * door, height),
+        _wall("wall_door_b", wall_x, door_y + 0.5 * door, wall_x, ymax, height),
         _wall("wall_south", xmin, ymin - 0.1, xmax, ymin - 0.1, 1.0),
         _wall("wall_north", xmin, ymax + 0.1, xmax, ymax + 0.1, 1.0),
         _wall("wall_west", xmin - 0.1, ymin, xmin - 0.1, ymax, 1.0),
@@ -373,17 +497,19 @@ def doorway(seed: int = 0) -> Scene:
         goal_heading=float(rng.uniform(-math.pi / 2, math.pi / 2)),
         sensor_poses=_grid_poses([0.0, 3.0, 6.0, 8.5], [-2.0, 2.0], 1.6),
         floor_half_extent=(0.5 * (xmax - xmin) + 0.5, 0.5 * (ymax - ymin) + 0.5),
-        floor_center=(0.5 * (xmin + xmax), 0.0), robot="artaban",
-        description=f"wall at x={wall_x} m with a {DOOR_WIDTH:.2f} m door at y={door_y:.2f} m, then scattered boxes",
-        extra={"door_y": door_y, "wall_x": wall_x},
+        floor_center=(0.5 * (xmin + xmax), 0.0), robot=_robot_name(robot),
+        description=f"wall at x={wall_x} m with a {door:.2f} m door at y={door_y:.2f} m, then scattered boxes",
+        extra={"door_y": door_y, "wall_x": wall_x, "door_width": door},
     )
 
 
-def terrain(seed: int = 0) -> Scene:
+def terrain(seed: int = 0, robot: Any = None) -> Scene:
     rng = np.random.default_rng(seed)
-    plat_h, plat_x0, plat_x1 = 0.5, 5.0, 7.0
+    # the artaban's 0.10 m rise (5 risers) and 0.25 m step (2 rises) reach its 0.5 m platform
+    rise, steep = step_height(0.10, robot), step_height(0.25, robot)
+    plat_h, plat_x0, plat_x1 = step_height(0.5, robot), 5.0, 7.0
     ymin, ymax, xmin, xmax = -4.0, 4.0, -1.0, 8.0
-    slope = math.radians(15.0)
+    slope = ramp_slope(math.radians(15.0), robot)
     ramp_run = plat_h / math.tan(slope)
     # The three approaches, in a seeded order along y (never tuned per planner).
     lanes = [-2.6, 0.0, 2.6]
@@ -393,23 +519,23 @@ def terrain(seed: int = 0) -> Scene:
         Box("platform", (0.5 * (plat_x0 + plat_x1), 0.0, 0.5 * plat_h), (0.5 * (plat_x1 - plat_x0), 3.8, 0.5 * plat_h),
             GROUND, rgba=(0.6, 0.62, 0.66, 1.0)),
         _ramp("ramp", plat_x0 - ramp_run, plat_x0, y_ramp, 1.6, 0.0, plat_h),
-        # 0.10 m rise: within the artaban's 0.15 m step limit.
-        *_stairs("stairs_ok", plat_x0 - 4 * 0.30, y_easy, 1.6, 0.10, 0.30, 4),
-        # 0.25 m rise: beyond the step limit (only 1 step below the platform).
-        *_stairs("stairs_steep", plat_x0 - 0.4, y_steep, 1.6, 0.25, 0.4, 1),
+        # 2/3 of the step limit (0.10 m for the artaban): within it
+        *_stairs("stairs_ok", plat_x0 - 4 * 0.30, y_easy, 1.6, rise, 0.30, 4),
+        # 5/3 of the step limit (0.25 m): beyond it (only 1 step below the platform)
+        *_stairs("stairs_steep", plat_x0 - 0.4, y_steep, 1.6, steep, 0.4, 1),
         _wall("wall_south", xmin, ymin - 0.1, xmax, ymin - 0.1, 1.0),
         _wall("wall_north", xmin, ymax + 0.1, xmax, ymax + 0.1, 1.0),
         _wall("wall_west", xmin - 0.1, ymin, xmin - 0.1, ymax, 1.0),
         _wall("wall_east", xmax + 0.1, ymin, xmax + 0.1, ymax, 1.0),
     ]
-    # Rough ground: smooth random bumps, 0..6 cm, in front of the approaches.
+    # Rough ground: smooth random bumps, 0..6 cm for the artaban (0.4 of its step limit), before the approaches.
     nr, nc = 41, 41
     raw = rng.normal(size=(nr, nc))
     k = np.ones(5) / 5.0
     sm = np.apply_along_axis(lambda r: np.convolve(r, k, mode="same"), 1, raw)
     sm = np.apply_along_axis(lambda c: np.convolve(c, k, mode="same"), 0, sm)
     sm -= sm.min()
-    sm *= 0.06 / max(sm.max(), 1e-9)
+    sm *= step_height(0.06, robot) / max(sm.max(), 1e-9)
     sm[[0, -1], :] = 0.0
     sm[:, [0, -1]] = 0.0
     hf = HeightField("rough", (0.6, 0.0), (1.4, 3.5), sm)
@@ -419,17 +545,18 @@ def terrain(seed: int = 0) -> Scene:
         name="terrain", seed=seed, boxes=boxes, heightfield=hf, start=start, goal=goal, start_heading=0.0,
         goal_heading=0.0, sensor_poses=_grid_poses([-0.5, 2.5, 6.0], [-2.5, 0.0, 2.5], 1.8),
         floor_half_extent=(0.5 * (xmax - xmin) + 0.5, 0.5 * (ymax - ymin) + 0.5),
-        floor_center=(0.5 * (xmin + xmax), 0.0), robot="artaban",
-        description=(f"rough ground, a 15 deg ramp (y={y_ramp}), 0.10 m stairs (y={y_easy}) and a 0.25 m step "
-                     f"(y={y_steep}) up to a {plat_h} m platform"),
-        extra={"y_ramp": y_ramp, "y_easy": y_easy, "y_steep": y_steep, "platform_height": plat_h},
+        floor_center=(0.5 * (xmin + xmax), 0.0), robot=_robot_name(robot),
+        description=(f"rough ground, a {math.degrees(slope):.3g} deg ramp (y={y_ramp}), {rise:.2f} m stairs "
+                     f"(y={y_easy}) and a {steep:.2f} m step (y={y_steep}) up to a {plat_h:.3g} m platform"),
+        extra={"y_ramp": y_ramp, "y_easy": y_easy, "y_steep": y_steep, "platform_height": plat_h,
+               "ramp_slope": slope, "rise": rise, "steep_rise": steep},
     )
 
 
-def multilevel(seed: int = 0) -> Scene:
+def multilevel(seed: int = 0, robot: Any = None) -> Scene:
     rng = np.random.default_rng(seed)
     deck_h, deck_half_x, deck_half_y = 0.9, 1.5, 0.8
-    slope = math.radians(14.0)
+    slope = ramp_slope(math.radians(14.0), robot)
     run = deck_h / math.tan(slope)
     ymin, ymax = -4.0, 4.0
     xmin, xmax = -deck_half_x - run - 1.0, deck_half_x + run + 1.0
@@ -456,18 +583,23 @@ def multilevel(seed: int = 0) -> Scene:
         name="multilevel", seed=seed, boxes=boxes, start=start, goal=goal, start_heading=math.pi / 2,
         goal_heading=None, sensor_poses=np.vstack([_grid_poses([xmin + 1, 0.0, xmax - 1], [-2.5, 2.5], 1.6),
                                                     _grid_poses([-1.0, 1.0], [0.0], deck_h + 1.0)]),
-        floor_half_extent=(0.5 * (xmax - xmin) + 0.5, 0.5 * (ymax - ymin) + 0.5), robot="artaban",
-        description=f"a {deck_h} m bridge deck with 14 deg ramps over a 2.0 m passage; goal on the deck",
-        extra={"deck_height": deck_h},
+        floor_half_extent=(0.5 * (xmax - xmin) + 0.5, 0.5 * (ymax - ymin) + 0.5), robot=_robot_name(robot),
+        description=(f"a {deck_h} m bridge deck with {math.degrees(slope):.3g} deg ramps over a 2.0 m passage; "
+                     "goal on the deck"),
+        extra={"deck_height": deck_h, "ramp_slope": slope},
     )
 
 
-def drone(seed: int = 0) -> Scene:
+def drone(seed: int = 0, robot: Any = None) -> Scene:
+    r, ref = _sizes(robot, REFERENCE_DRONE)
+    if not r.aerial:
+        raise ValueError(f"the drone scene needs an aerial robot profile, got {r.name!r}")
     rng = np.random.default_rng(seed)
     xmin, xmax, ymin, ymax, ceil = -1.0, 11.0, -3.0, 3.0, 4.0
     cross_x = 5.0
     win_y = float(rng.uniform(-1.5, 1.5))
-    win_z0, win_z1, win_w = 2.1, 3.3, 1.4  # [m] wide enough for the x3 (0.66 m diameter) with margin
+    # [m] 1.4 m for the x3 (0.66 m diameter): 2.1 diameters
+    win_z0, win_z1, win_w = 2.1, 3.3, _scaled(1.4, (r.diameter, ref.diameter))
     boxes = [
         _wall("wall_south", xmin, ymin - 0.1, xmax, ymin - 0.1, ceil),
         _wall("wall_north", xmin, ymax + 0.1, xmax, ymax + 0.1, ceil),
@@ -495,17 +627,19 @@ def drone(seed: int = 0) -> Scene:
         name="drone", seed=seed, boxes=boxes, start=start, goal=goal, start_heading=0.0, goal_heading=None,
         sensor_poses=_grid_poses([0.5, 3.0, 7.0, 9.5], [-1.5, 1.5], 2.0),
         floor_half_extent=(0.5 * (xmax - xmin) + 0.5, 0.5 * (ymax - ymin) + 0.5),
-        floor_center=(0.5 * (xmin + xmax), 0.0), robot="x3", goal_tolerance=0.4,
+        floor_center=(0.5 * (xmin + xmax), 0.0), robot=r.name, goal_tolerance=0.4,
         description=f"room with columns and beams; cross wall at x={cross_x} m with a window "
                     f"z in [{win_z0}, {win_z1}] m at y={win_y:.2f} m",
-        extra={"window_y": win_y, "window_z": (win_z0, win_z1), "cross_x": cross_x},
+        extra={"window_y": win_y, "window_z": (win_z0, win_z1), "cross_x": cross_x, "window_width": win_w},
     )
 
 
 # ------------------------------------------------------------- narrow passages
 #: [m] the slabs' thickness in the scenes below; the clear widths are between faces.
 WALL_T = 0.2
-#: Seeded ranges [m] of the scenes below (inclusive).
+#: Seeded ranges [m] of the scenes below (inclusive), for the artaban; other robots get
+#: :func:`corridor_width_range`, :func:`slalom_gap_range`, :func:`bay_width_range` and
+#: :func:`stair_rise_range`.
 CORRIDOR_WIDTH = (0.85, 1.2)
 SLALOM_GAP = (0.8, 1.0)
 SLALOM_SPACING = (1.8, 2.2)
@@ -552,9 +686,9 @@ def _l_corridor_walls(width: float, leg1: float, leg2: float, side: int, height:
     ]
 
 
-def corridor(seed: int = 0) -> Scene:
+def corridor(seed: int = 0, robot: Any = None) -> Scene:
     rng = np.random.default_rng(seed)
-    width = float(rng.uniform(*CORRIDOR_WIDTH))
+    width = float(rng.uniform(*corridor_width_range(robot)))
     side = int(rng.choice([-1, 1]))  # +1: the corridor turns left, -1: right
     leg1, leg2 = float(rng.uniform(4.0, 5.0)), float(rng.uniform(3.0, 4.0))
     height = 1.2
@@ -565,18 +699,18 @@ def corridor(seed: int = 0) -> Scene:
         name="corridor", seed=seed, boxes=boxes, start=np.zeros(3), goal=np.array([leg1, side * leg2, 0.0]),
         start_heading=0.0, goal_heading=side * math.pi / 2, sensor_poses=np.array(poses),
         **_floor_of(-1.5, leg1 + 1.0, min(-1.0, side * (leg2 + 1.0)), max(1.0, side * (leg2 + 1.0))),
-        robot="artaban", lidar_max_range=10.0,
+        robot=_robot_name(robot), lidar_max_range=10.0,
         description=(f"L-shaped corridor {width:.2f} m wide, {leg1:.1f} m then {leg2:.1f} m turning "
                      f"{'left' if side > 0 else 'right'}"),
         extra={"width": width, "side": side, "leg1": leg1, "leg2": leg2},
     )
 
 
-def slalom(seed: int = 0) -> Scene:
+def slalom(seed: int = 0, robot: Any = None) -> Scene:
     rng = np.random.default_rng(seed)
     lane, height, n = 2.0, 1.2, 4  # [m] clear lane width, wall height; gate count
     side0 = int(rng.choice([-1, 1]))
-    gaps = rng.uniform(*SLALOM_GAP, size=n)
+    gaps = rng.uniform(*slalom_gap_range(robot), size=n)
     gate_x = 2.0 + np.concatenate([[0.0], np.cumsum(rng.uniform(*SLALOM_SPACING, size=n - 1))])
     xmax = float(gate_x[-1]) + 2.5
     boxes = _enclosure(-1.0, xmax, -0.5 * lane, 0.5 * lane, height)
@@ -589,7 +723,7 @@ def slalom(seed: int = 0) -> Scene:
     return Scene(
         name="slalom", seed=seed, boxes=boxes, start=np.zeros(3), goal=goal, start_heading=0.0, goal_heading=0.0,
         sensor_poses=_grid_poses(np.linspace(0.0, xmax - 0.5, 6), [0.0], 1.7),
-        **_floor_of(-1.0, xmax, -0.5 * lane, 0.5 * lane), robot="artaban",
+        **_floor_of(-1.0, xmax, -0.5 * lane, 0.5 * lane), robot=_robot_name(robot),
         description=(f"{lane} m lane, {n} walls from alternating sides at x = "
                      + ", ".join(f"{x:.2f}" for x in gate_x) + " m with gaps "
                      + ", ".join(f"{g:.2f}" for g in gaps) + " m"),
@@ -609,11 +743,13 @@ def _bay_walls(xb: float, width: float, depth: float, lane: float, side: int, he
     ]
 
 
-def bay(seed: int = 0) -> Scene:
+def bay(seed: int = 0, robot: Any = None) -> Scene:
     rng = np.random.default_rng(seed)
+    r, ref = _sizes(robot)
     lane, height, xmin, xmax = 2.2, 1.2, -1.0, 8.0  # [m]
     side = int(rng.choice([-1, 1]))  # +1: the bay opens off the lane's +y side
-    xb, width, depth = float(rng.uniform(4.0, 5.5)), float(rng.uniform(*BAY_WIDTH)), float(rng.uniform(1.2, 1.5))
+    xb, width = float(rng.uniform(4.0, 5.5)), float(rng.uniform(*bay_width_range(robot)))
+    depth = float(rng.uniform(1.2, 1.5))
     h, t, y0 = 0.5 * width, WALL_T, 0.5 * lane
     near = _mirrored_wall("wall_bay_side", xmin - t, y0 + 0.5 * t, xb - h, y0 + 0.5 * t, side, height)
     far = _mirrored_wall("wall_bay_side_far", xb + h, y0 + 0.5 * t, xmax + t, y0 + 0.5 * t, side, height)
@@ -621,22 +757,24 @@ def bay(seed: int = 0) -> Scene:
     ends = [_wall("wall_west", xmin - 0.5 * t, -y0, xmin - 0.5 * t, y0, height, WALL_T),
             _wall("wall_east", xmax + 0.5 * t, -y0, xmax + 0.5 * t, y0, height, WALL_T)]
     boxes = [near, far, other, *ends, *_bay_walls(xb, width, depth, lane, side, height)]
-    goal = np.array([xb, side * (y0 + depth - 0.6), 0.0])  # body front 0.15 m from the back wall
+    back = 0.6 + 0.5 * (r.length - ref.length)  # [m] goal to back wall: the body's front 0.15 m from it
+    goal = np.array([xb, side * (y0 + depth - back), 0.0])
     # the lane from three poses; the bay, whose walls hide it from the lane, from two above it
     poses = [[x, 0.0, 1.6] for x in (0.0, 3.0, 6.0)] + [[xb, side * (y0 + f * depth), 1.6] for f in (0.25, 0.75)]
     return Scene(
         name="bay", seed=seed, boxes=boxes, start=np.array([0.0, float(rng.uniform(-0.5, 0.5)), 0.0]), goal=goal,
         start_heading=0.0, goal_heading=side * math.pi / 2, sensor_poses=np.array(poses),
-        **_floor_of(xmin, xmax, min(-y0, side * (y0 + depth)), max(y0, side * (y0 + depth))), robot="artaban",
+        **_floor_of(xmin, xmax, min(-y0, side * (y0 + depth)), max(y0, side * (y0 + depth))),
+        robot=_robot_name(robot),
         description=(f"{lane} m lane with a {width:.2f} m x {depth:.2f} m bay at x={xb:.2f} m on the "
                      f"{'left' if side > 0 else 'right'}; goal inside, heading into the bay"),
         extra={"bay_width": width, "bay_depth": depth, "bay_x": xb, "side": side, "lane_width": lane},
     )
 
 
-def stairs(seed: int = 0) -> Scene:
+def stairs(seed: int = 0, robot: Any = None) -> Scene:
     rng = np.random.default_rng(seed)
-    rise, tread = float(rng.uniform(*STAIR_RISE)), float(rng.uniform(*STAIR_TREAD))
+    rise, tread = float(rng.uniform(*stair_rise_range(robot))), float(rng.uniform(*STAIR_TREAD))
     n = int(rng.integers(4, 7))  # risers, the last onto the landing
     x0, y_flight, width = float(rng.uniform(2.0, 3.0)), float(rng.uniform(-0.6, 0.6)), 1.6  # [m]
     top = n * rise
@@ -651,7 +789,7 @@ def stairs(seed: int = 0) -> Scene:
     return Scene(
         name="stairs", seed=seed, boxes=boxes, start=np.array([0.0, float(rng.uniform(-0.8, 0.8)), 0.0]), goal=goal,
         start_heading=0.0, goal_heading=0.0, sensor_poses=poses, **_floor_of(xmin, xmax, ymin, ymax),
-        robot="artaban",
+        robot=_robot_name(robot),
         description=(f"{n} risers of {rise:.3f} m on {tread:.2f} m treads (y={y_flight:.2f} m, {width} m wide) "
                      f"up to a {top:.2f} m landing that holds the goal"),
         extra={"rise": rise, "tread": tread, "risers": n, "flight_y": y_flight, "flight_x": x0,
@@ -667,14 +805,15 @@ UNKNOWN_DOOR_WIDTH = 1.0
 ONBOARD_RANGE = 6.0
 
 
-def unknown_door(seed: int = 0) -> Scene:
+def unknown_door(seed: int = 0, robot: Any = None) -> Scene:
     rng = np.random.default_rng(seed)
+    door = door_width(robot, UNKNOWN_DOOR_WIDTH)
     xmin, xmax, ymin, ymax, height = -1.0, 14.0, -4.5, 4.5, 1.2  # [m]
     wall_x = float(rng.uniform(8.5, 9.5))
     near_y = float(rng.uniform(-0.8, 0.8))
     side = int(rng.choice([-1, 1]))  # the open door is on this side of the closed one
     far_y = near_y + side * float(rng.uniform(2.6, 3.0))
-    h, t = 0.5 * UNKNOWN_DOOR_WIDTH, WALL_T
+    h, t = 0.5 * door, WALL_T
     lo, hi = sorted((near_y, far_y))
     boxes = [
         _wall("wall_door_a", wall_x, ymin, wall_x, lo - h, height, t),
@@ -688,16 +827,18 @@ def unknown_door(seed: int = 0) -> Scene:
     poses = _grid_poses([0.0, 4.0, wall_x - 1.5, wall_x + 2.0, xmax - 1.0], [-2.0, 2.0], 1.6)
     return Scene(
         name="unknown_door", seed=seed, boxes=boxes, start=start, goal=goal, start_heading=0.0, goal_heading=None,
-        sensor_poses=poses, **_floor_of(xmin, xmax, ymin, ymax), robot="artaban",
-        description=(f"hall with a wall at x={wall_x:.2f} m and two {UNKNOWN_DOOR_WIDTH} m doors: the nearer "
+        sensor_poses=poses, **_floor_of(xmin, xmax, ymin, ymax), robot=_robot_name(robot),
+        description=(f"hall with a wall at x={wall_x:.2f} m and two {round(door, 3)} m doors: the nearer "
                      f"(y={near_y:.2f} m) closed since the survey, the other open (y={far_y:.2f} m)"),
-        extra={"wall_x": wall_x, "closed_door_y": near_y, "open_door_y": far_y, "door_width": UNKNOWN_DOOR_WIDTH},
+        extra={"wall_x": wall_x, "closed_door_y": near_y, "open_door_y": far_y, "door_width": door},
         appeared=("door_closed",),
     )
 
 
-def boxes_dropped(seed: int = 0) -> Scene:
+def boxes_dropped(seed: int = 0, robot: Any = None) -> Scene:
     rng = np.random.default_rng(seed)
+    r, ref = _sizes(robot)
+    free_side = _scaled(1.6, (r.diameter, ref.diameter))  # [m] at least this much free beside each dropped box
     xmin, xmax, ymin, ymax, height = -1.0, 15.0, -2.5, 2.5, 1.2  # [m]
     start = np.array([0.0, float(rng.uniform(-0.5, 0.5)), 0.0])
     goal = np.array([13.0, float(rng.uniform(-0.8, 0.8)), 0.0])
@@ -712,7 +853,7 @@ def boxes_dropped(seed: int = 0) -> Scene:
             break
         y_route = start[1] + (goal[1] - start[1]) * (x - start[0]) / (goal[0] - start[0])
         hx, hy = (float(v) for v in rng.uniform(0.3, 0.45, size=2))
-        y = float(np.clip(y_route + rng.uniform(-0.3, 0.3), ymin + 1.6 + hy, ymax - 1.6 - hy))
+        y = float(np.clip(y_route + rng.uniform(-0.3, 0.3), ymin + free_side + hy, ymax - free_side - hy))
         hz = float(rng.uniform(0.25, 0.4))
         names.append(f"dropped{k}")
         boxes.append(Box(names[-1], (float(x), y, hz), (hx, hy, hz), OBSTACLE,
@@ -723,7 +864,7 @@ def boxes_dropped(seed: int = 0) -> Scene:
     poses = _grid_poses([0.0, 4.0, 8.0, 12.0], [-1.2, 1.2], 1.6)
     return Scene(
         name="boxes_dropped", seed=seed, boxes=boxes, start=start, goal=goal, start_heading=0.0, goal_heading=None,
-        sensor_poses=poses, **_floor_of(xmin, xmax, ymin, ymax), robot="artaban",
+        sensor_poses=poses, **_floor_of(xmin, xmax, ymin, ymax), robot=_robot_name(robot),
         description=(f"{ymax - ymin:.0f} m hall; {len(names)} boxes dropped on the route at x = "
                      + ", ".join(f"{b.center[0]:.2f}" for b in boxes if b.name in names)
                      + f" m after the survey; a crate the survey saw at x={gone.center[0]:.2f} m is gone"),
@@ -737,10 +878,19 @@ _FACTORIES = {"doorway": doorway, "terrain": terrain, "multilevel": multilevel, 
               "unknown_door": unknown_door, "boxes_dropped": boxes_dropped}
 
 
-def make_scene(name: str, seed: int = 0) -> Scene:
-    """The scene ``name`` (one of :data:`SCENE_NAMES`) for ``seed``."""
+def make_scene(name: str, seed: int = 0, robot: Any = None) -> Scene:
+    """The scene ``name`` (one of :data:`SCENE_NAMES`) for ``seed``, sized for ``robot``.
+
+    ``robot``: an ``mmnav.RobotProfile``, a built-in profile name or a profile
+    YAML path; None is the scene's own robot (the artaban; the x3 for
+    ``"drone"``), whose scenes are the ones of the published tables.  The
+    sizes that give a scene its meaning (doors, gaps, widths, rises, slopes)
+    follow the robot (docs/scenes.md, "Sizing"); the layout and the seeded
+    draws do not.  An unknown name, a negative seed or a bad robot raises
+    ``ValueError`` naming it; so does a ground robot for ``"drone"``.
+    """
     if name not in _FACTORIES:
         raise ValueError(f"scene must be one of {list(SCENE_NAMES)}, got {name!r}")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
-    return _FACTORIES[name](int(seed))
+    return _FACTORIES[name](int(seed), robot)
