@@ -557,3 +557,23 @@ def _drive(cfg: ControllerConfig, ref: ReferencePath, dt: float = 0.02) -> list[
             break
         state = _advance(state, out[-1], dt)
     return out
+
+
+# --------------------------------------------------------------------------- recorded regression
+def test_rollout_reproduces_the_recorded_doorway_commands() -> None:
+    """The controller and the rollout give the commands and poses recorded on the doorway
+    reference (guarded plan of seed 0, ``data/record_controller_doorway.py``) to 1e-12: the
+    speed work on the per-step path changes no arithmetic.  Rerun the recorder only when the
+    control law changes on purpose."""
+    import os
+
+    rec = np.load(os.path.join(os.path.dirname(__file__), "data", "controller_doorway.npz"))
+    ref = ReferencePath(rec["points"], rec["headings"], float(rec["goal_heading"][0]), rec["clearance"],
+                        [tuple(g) for g in rec["guard"]])
+    tr = mmnav.rollout(ref, ARTABAN, config=ControllerConfig(), dt=0.02)
+    assert tr.status == str(rec["status"][0])
+    assert len(tr.t) == len(rec["t"])
+    assert tr.model.tolist() == rec["model"].tolist()
+    assert {"unicycle", "omni"} <= set(tr.model.tolist()) and ref.guard  # every law and the guard ran
+    for name in ("position", "yaw", "body_velocity", "yaw_rate", "progress", "lookahead", "error"):
+        np.testing.assert_allclose(getattr(tr, name), rec[name], rtol=0.0, atol=1e-12, err_msg=name)

@@ -206,6 +206,9 @@ class _ContactMonitor:
         self.radius = float(np.max(np.linalg.norm(data.geom_xpos[self.robot_geoms] - centre, axis=1)
                                    + model.geom_rbound[self.robot_geoms]))
         self.margin = margin
+        self._obstacle_geom_ids = self.obstacle_geoms.tolist()
+        self._is_obstacle, self._is_robot = self.is_obstacle.tolist(), self.is_robot.tolist()
+        self._robot_geom_ids = self.robot_geoms.tolist()
         # obstacle boxes stacked for one vectorised coarse distance query
         if self.obstacles:
             self._centres = np.array([b.center for b in self.obstacles])  # (B,3)
@@ -213,32 +216,44 @@ class _ContactMonitor:
             self._half = np.array([b.half_size for b in self.obstacles])  # (B,3)
 
     def contact(self) -> bool:
+        """Whether a robot collision geom touches (distance <= 0) an obstacle geom now."""
         d = self.data
         n = d.ncon
         if n == 0:
             return False
-        g1 = d.contact.geom1[:n]
-        g2 = d.contact.geom2[:n]
-        dist = d.contact.dist[:n]
-        hit = ((self.is_robot[g1] & self.is_obstacle[g2]) | (self.is_robot[g2] & self.is_obstacle[g1])) & (dist <= 0)
-        return bool(np.any(hit))
+        contact = d.contact
+        dist = contact.dist[:n].tolist()
+        touching = [i for i in range(n) if dist[i] <= 0]
+        if not touching:
+            return False
+        g1 = contact.geom1[:n].tolist()
+        g2 = contact.geom2[:n].tolist()
+        robot, obstacle = self._is_robot, self._is_obstacle
+        return any((robot[g1[i]] and obstacle[g2[i]]) or (robot[g2[i]] and obstacle[g1[i]]) for i in touching)
 
     def clearance(self, centre: np.ndarray) -> float:
+        """[m] smallest distance between the robot's collision geoms and the obstacle geoms: exact
+        (``mj_geomDistance``) for the boxes within ``margin`` of the robot's bounding ball around the
+        base origin ``centre`` (3,) [m], else the ball's signed distance to the nearest box (a lower bound)."""
         if len(self.obstacles) == 0:
             return math.inf
         local = np.einsum("bji,bj->bi", self._rot, centre[None, :] - self._centres)  # world -> box frames
         q = np.abs(local) - self._half
-        sd = np.linalg.norm(np.maximum(q, 0.0), axis=1) + np.minimum(q.max(axis=1), 0.0)
+        outside = np.maximum(q, 0.0)
+        sd = np.sqrt(np.add.reduce(outside * outside, axis=1)) + np.minimum(q.max(axis=1), 0.0)
         coarse = sd - self.radius
-        near = np.nonzero(coarse < self.margin)[0]
-        if len(near) == 0:
+        near = np.flatnonzero(coarse < self.margin).tolist()
+        if not near:
             return float(coarse.min())  # a lower bound: every obstacle is farther than the margin
         best = math.inf
         cap = self.margin + self.radius
+        distance, model, data = self.mujoco.mj_geomDistance, self.model, self.data
         for k in near:
-            og = int(self.obstacle_geoms[k])
-            for rg in self.robot_geoms:
-                best = min(best, self.mujoco.mj_geomDistance(self.model, self.data, int(rg), og, cap, None))
+            og = self._obstacle_geom_ids[k]
+            for rg in self._robot_geom_ids:
+                dk = distance(model, data, rg, og, cap, None)
+                if dk < best:
+                    best = dk
         return float(best)
 
 
@@ -340,7 +355,8 @@ def closed_loop(scene: scenes_mod.Scene, profile: Any, path: Any, *, controller:
             rows_sat.append(False)
             break
         # within the scene's tolerance (and facing the goal heading, if any) for settle_at_goal: done
-        near = float(np.linalg.norm(ref_point - goal)) <= scene.goal_tolerance
+        to_goal = ref_point - goal
+        near = math.sqrt(to_goal.dot(to_goal)) <= scene.goal_tolerance
         if near and scene.goal_heading is not None and not profile.aerial:
             near = abs(float(robots_mod.wrap_angle(s.rpy[2] - scene.goal_heading))) <= cfg.goal_heading_tolerance
         parked = parked + 1 if near else 0

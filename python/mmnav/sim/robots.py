@@ -70,10 +70,22 @@ def quat_to_matrix(q: np.ndarray) -> np.ndarray:
 
 def matrix_to_rpy(r: np.ndarray) -> np.ndarray:
     """ZYX Euler angles (roll, pitch, yaw) [rad] of a rotation matrix."""
-    pitch = -math.asin(max(-1.0, min(1.0, r[2, 0])))
-    roll = math.atan2(r[2, 1], r[2, 2])
-    yaw = math.atan2(r[1, 0], r[0, 0])
+    (r00, _, _), (r10, _, _), (r20, r21, r22) = np.asarray(r).tolist()
+    pitch = -math.asin(max(-1.0, min(1.0, r20)))
+    roll = math.atan2(r21, r22)
+    yaw = math.atan2(r10, r00)
     return np.array([roll, pitch, yaw])
+
+
+def _cross(ax: float, ay: float, az: float, bx: float, by: float, bz: float) -> tuple[float, float, float]:
+    """a x b on floats."""
+    return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+
+
+def _clamp_magnitude(v: float, limit: float) -> float:
+    """min(|v|, limit) sign(v), with sign(0) = 0 (as numpy's)."""
+    m = min(abs(v), limit)
+    return m if v > 0 else -m if v < 0 else 0.0 * m
 
 
 def _cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -116,16 +128,28 @@ class SimRobot:
         self.qadr = model.jnt_qposadr[model.body_jntadr[root]]
         self.vadr = model.jnt_dofadr[model.body_jntadr[root]]
 
-    def state(self) -> SimState:
+    def _base_motion(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(position [m], unit quaternion w,x,y,z, R_WB (3,3), world velocity [m/s], body angular velocity
+        [rad/s]) of the base, read from the free joint; R_WB from the quaternion in Python floats."""
         d = self.data
-        pos = d.qpos[self.qadr:self.qadr + 3].copy()
-        quat = d.qpos[self.qadr + 3:self.qadr + 7].copy()
-        quat /= np.linalg.norm(quat)
-        r = quat_to_matrix(quat)
-        v_world = d.qvel[self.vadr:self.vadr + 3].copy()  # free joint: world-frame linear velocity
-        omega = d.qvel[self.vadr + 3:self.vadr + 6].copy()  # free joint: body-frame angular velocity
-        return SimState(t=float(d.time), position=pos, quat=quat, rpy=matrix_to_rpy(r), velocity_world=v_world,
-                        velocity_body=r.T @ v_world, omega_body=omega)
+        a, v = self.qadr, self.vadr
+        pos = d.qpos[a:a + 3].copy()
+        quat = d.qpos[a + 3:a + 7].copy()
+        quat /= math.sqrt(quat.dot(quat))
+        w, x, y, z = quat.tolist()
+        r = np.array([
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ])
+        v_world = d.qvel[v:v + 3].copy()  # free joint: world-frame linear velocity
+        omega = d.qvel[v + 3:v + 6].copy()  # free joint: body-frame angular velocity
+        return pos, quat, r, v_world, omega
+
+    def state(self) -> SimState:
+        pos, quat, r, v_world, omega = self._base_motion()
+        return SimState(t=float(self.data.time), position=pos, quat=quat, rpy=matrix_to_rpy(r), velocity_world=v_world,
+                        velocity_body=r.T.dot(v_world), omega_body=omega)
 
     def set_command(self, vx: float, vy: float, vz: float, yaw_rate: float) -> None:
         """Body-frame velocity command: vx, vy, vz [m/s], yaw rate [rad/s]."""
@@ -143,7 +167,8 @@ class SimRobot:
 
     def power(self) -> float:
         """[W] sum over actuators of |force * velocity| (the energy-proxy integrand)."""
-        return float(np.sum(np.abs(self.data.actuator_force * self.data.actuator_velocity)))
+        d = self.data
+        return float(np.abs(d.actuator_force * d.actuator_velocity).sum())
 
     def advance(self, duration: float) -> float:  # pragma: no cover - abstract
         """Run physics (and the inner loops) for ``duration`` [s]; returns the
@@ -211,7 +236,8 @@ class QuadrupedProxy(SimRobot):
         super().__init__()
         self.profile = profile
         self.cfg = config or QuadrupedConfig()
-        self._integral = np.zeros(3)
+        self._integral = [0.0, 0.0, 0.0]  # [m/s, m/s, rad/s] integral of the x, y, yaw velocity servo errors
+        self._moving = False  # the last command exceeds moving_threshold
         self.cfg.validate()
         self._gait_phase = 0.0
         self._gait_amp = 0.0
@@ -275,30 +301,65 @@ class QuadrupedProxy(SimRobot):
         super().set_command(vx, vy, 0.0, yaw_rate)
 
     def _update_control(self, dt: float) -> None:
+        """The 10 ms low-level loop: velocity servos with integral action, leg lifts (gait, stumble
+        reflex) and the balance torques, written into ``data.ctrl``."""
+        _, _, r, v_world, omega = self._base_motion()
+        velocity_body = r.T.dot(v_world).tolist()
+        servo = self._servo_targets(dt, velocity_body[0], velocity_body[1], float(omega[2]))
+        lifts = self._leg_lifts(dt)
+        preload = self._preload
+        e0, e1 = self._balance_error(r, lifts)
+        k = self.cfg.balance_stiffness
+        self.data.ctrl[0:9] = [*servo, lifts[0] - preload, lifts[1] - preload, lifts[2] - preload,
+                               lifts[3] - preload, k * e0, k * e1]
+
+    def _servo_targets(self, dt: float, vx: float, vy: float, yaw_rate: float) -> tuple[float, float, float]:
+        """The x, y, yaw velocity servo set-points [m/s, m/s, rad/s]: the command (scaled down while a
+        foot swings) plus the integral of its error against the measured body velocity ``vx, vy``
+        [m/s] and ``yaw_rate`` [rad/s]; updates that integral and ``self._moving``."""
+        c = self.cfg
+        cx, cy, _, cw = self.command.tolist()
+        thr = c.moving_threshold
+        moving = abs(cx) > thr or abs(cy) > thr or abs(cw) > thr
+        swinging = self._swing_leg >= 0
+        if swinging:  # stepping up: push gently, or the jammed foot tips the trunk forward
+            cx *= c.swing_speed_scale
+            cy *= c.swing_speed_scale
+        ix, iy, iw = self._integral
+        ix += (cx - vx) * dt
+        iy += (cy - vy) * dt
+        iw += (cw - yaw_rate) * dt
+        if moving:
+            ix = min(max(ix, -0.4), 0.4)
+            iy = min(max(iy, -0.4), 0.4)
+            iw = min(max(iw, -0.6), 0.6)
+        else:
+            ix *= 0.9
+            iy *= 0.9
+            iw *= 0.9
+        if swinging:
+            ix = _clamp_magnitude(ix, 0.05)
+            iy = _clamp_magnitude(iy, 0.05)
+        self._integral = [ix, iy, iw]
+        g = c.integral_gain
+        self._moving = moving
+        return cx + g * ix, cy + g * iy, cw + g * iw
+
+    def _leg_lifts(self, dt: float) -> list[float]:
+        """[m] lift of each leg (LF, RH, RF, LH): the optional crawl gait (amplitude fading in and out
+        over ~0.25 s) and the stumble reflex, which swings a stance foot pushing against a
+        near-vertical face (the direction of its contact force), one foot at a time."""
         c, d = self.cfg, self.data
-        s = self.state()
-        cmd = self.command[[0, 1, 3]]
-        meas = np.array([s.velocity_body[0], s.velocity_body[1], s.omega_body[2]])
-        moving = np.any(np.abs(cmd) > c.moving_threshold)
-        if self._swing_leg >= 0:  # stepping up: push gently, or the jammed foot tips the trunk forward
-            cmd = cmd * np.array([c.swing_speed_scale, c.swing_speed_scale, 1.0])
-        self._integral += (cmd - meas) * dt
-        lim = np.array([0.4, 0.4, 0.6])
-        self._integral = np.clip(self._integral, -lim, lim) if moving else self._integral * 0.9
-        if self._swing_leg >= 0:
-            self._integral[:2] = np.minimum(np.abs(self._integral[:2]), 0.05) * np.sign(self._integral[:2])
-        d.ctrl[0:3] = cmd + c.integral_gain * self._integral
-        # Crawl gait (optional): amplitude fades in/out over ~0.25 s so starting and stopping is smooth.
+        moving = self._moving
         target_amp = c.step_height if (moving and c.gait == "crawl") else 0.0
-        self._gait_amp += float(np.clip(target_amp - self._gait_amp, -dt * c.step_height * 4, dt * c.step_height * 4))
+        rate = dt * c.step_height * 4
+        self._gait_amp += min(max(target_amp - self._gait_amp, -rate), rate)
         self._gait_phase = (self._gait_phase + dt / c.gait_period) % 1.0
-        lifts = np.zeros(4)
+        lifts = [0.0, 0.0, 0.0, 0.0]
         if self._gait_amp > 0:
             for k in range(4):
                 ph = (self._gait_phase - 0.25 * k) % 1.0
                 lifts[k] = self._gait_amp * (math.sin(math.pi * ph / 0.25) ** 2 if ph < 0.25 else 0.0)
-        # Stumble reflex (proprioceptive: the direction of a foot's contact force): a stance foot pushing
-        # against a near-vertical face swings now, one foot at a time.
         if self._swing_leg >= 0:
             self._swing_t += dt
             if self._swing_t >= c.swing_time:
@@ -316,38 +377,51 @@ class QuadrupedProxy(SimRobot):
             tau = self._swing_t / c.swing_time
             shape = min(1.0, tau / 0.3, (1.0 - tau) / 0.3)
             lifts[k] = max(lifts[k], c.step_height * math.sin(0.5 * math.pi * max(shape, 0.0)) ** 2)
-        d.ctrl[3:7] = lifts - self._preload
-        # balance: torque about body x, y towards the stance-feet plane normal
-        feet = d.geom_xpos[self.foot_geoms]  # LF, RH, RF, LH
+        return lifts
+
+    def _balance_error(self, r: np.ndarray, lifts: list[float]) -> tuple[float, float]:
+        """Body-frame x, y components [rad] of the rotation vector taking the trunk's z axis (column 2
+        of R_WB ``r``) to the normal of the plane through the stance feet (kept from the last tick
+        when fewer than three feet stand)."""
+        f = self.data.geom_xpos[self.foot_geoms].tolist()  # LF, RH, RF, LH
         stance = [k for k in range(4) if k != self._swing_leg and lifts[k] < 0.02]
         if len(stance) == 4:  # the diagonals span the feet's mean plane
-            n = _cross3(feet[0] - feet[1], feet[2] - feet[3])
+            n = _cross(f[0][0] - f[1][0], f[0][1] - f[1][1], f[0][2] - f[1][2],
+                       f[2][0] - f[3][0], f[2][1] - f[3][1], f[2][2] - f[3][2])
         elif len(stance) == 3:
-            a, b, cc = feet[stance[0]], feet[stance[1]], feet[stance[2]]
-            n = _cross3(b - a, cc - a)
+            a, b, cc = f[stance[0]], f[stance[1]], f[stance[2]]
+            n = _cross(b[0] - a[0], b[1] - a[1], b[2] - a[2], cc[0] - a[0], cc[1] - a[1], cc[2] - a[2])
         else:
             n = None
         if n is not None:
             norm = math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
             if norm > 1e-9:
-                self._feet_normal = (n if n[2] > 0 else -n) / norm
-        normal = self._feet_normal
-        r = s.rotation
-        err = r.T @ _cross3(r[:, 2], normal)  # body-frame rotation vector taking the trunk z to the normal
-        d.ctrl[7] = c.balance_stiffness * err[0]
-        d.ctrl[8] = c.balance_stiffness * err[1]
+                if n[2] > 0:
+                    self._feet_normal = (n[0] / norm, n[1] / norm, n[2] / norm)
+                else:
+                    self._feet_normal = (-n[0] / norm, -n[1] / norm, -n[2] / norm)
+        nx, ny, nz = self._feet_normal
+        (_, _, zx), (_, _, zy), (_, _, zz) = r.tolist()
+        err = r.T.dot(np.array(_cross(zx, zy, zz, nx, ny, nz)))
+        return float(err[0]), float(err[1])
 
     def _riser_foot(self) -> int | None:
-        """Index of a foot touching a near-vertical surface, or None."""
+        """Index of a foot touching a near-vertical surface (the one that swung longest ago), or None."""
         d = self.data
         n = d.ncon
         if n == 0:
             return None
-        side = (np.abs(d.contact.frame[:n, 2]) < self.cfg.stumble_normal_z) & (d.contact.dist[:n] <= 0.002)
-        if not side.any():
+        contact = d.contact
+        normal_z = contact.frame[:n, 2].tolist()
+        dist = contact.dist[:n].tolist()
+        threshold = self.cfg.stumble_normal_z
+        side = [i for i in range(n) if abs(normal_z[i]) < threshold and dist[i] <= 0.002]
+        if not side:
             return None
-        idx = np.concatenate([self._foot_of_geom[d.contact.geom1[:n][side]], self._foot_of_geom[d.contact.geom2[:n][side]]])
-        jammed = sorted(set(int(k) for k in idx if k >= 0))
+        foot_of_geom = self._foot_of_geom
+        g1 = contact.geom1[:n].tolist()
+        g2 = contact.geom2[:n].tolist()
+        jammed = sorted({k for i in side for k in (foot_of_geom[g1[i]], foot_of_geom[g2[i]]) if k >= 0})
         if not jammed:
             return None
         # the jammed foot that swung longest ago goes first, so no foot is starved
@@ -358,9 +432,11 @@ class QuadrupedProxy(SimRobot):
 
         super().attach(model, data)
         self.foot_geoms = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"foot{k}") for k in range(4)])
-        self._foot_of_geom = np.full(model.ngeom, -1, dtype=np.int64)
-        self._foot_of_geom[self.foot_geoms] = np.arange(4)
-        self._feet_normal = np.array([0.0, 0.0, 1.0])
+        foot_of_geom = [-1] * model.ngeom
+        for k, g in enumerate(self.foot_geoms.tolist()):
+            foot_of_geom[g] = k
+        self._foot_of_geom = foot_of_geom  # foot index of each geom, -1 for the others
+        self._feet_normal = (0.0, 0.0, 1.0)
 
     def advance(self, duration: float) -> float:
         """Physics for ``duration`` [s]; the servo set-points and the gait are
@@ -370,13 +446,17 @@ class QuadrupedProxy(SimRobot):
         m, d = self.model, self.data
         inner = 0.01
         n_inner = max(1, round(duration / inner))
-        sub = max(1, round(inner / m.opt.timestep))
+        h = m.opt.timestep
+        sub = max(1, round(inner / h))
         energy = 0.0
+        # the actuator forces and velocities change only in mj_step: one step's end power is the next's start
+        p0 = self.power()
         for _ in range(n_inner):
             self._update_control(inner)
-            p0 = self.power()
             mujoco.mj_step(m, d, sub)
-            energy += 0.5 * (p0 + self.power()) * sub * m.opt.timestep
+            p1 = self.power()
+            energy += 0.5 * (p0 + p1) * sub * h
+            p0 = p1
         return energy
 
 
