@@ -320,3 +320,103 @@ def test_a_fall_ends_the_closed_loop_with_status_fell(monkeypatch: pytest.Monkey
                                        config=harness.SimConfig(time_limit=5.0))
     assert summary["status"] == "fell"
     assert 1.0 <= log.t[-1] + 0.5 <= 1.1  # the tick after the fall, settle time (0.5 s) excluded from log.t
+
+
+# ------------------------------------------------------- legged figures
+@pytest.fixture(scope="module")
+def straight_walk() -> harness.SimResult:
+    """A 1.6 m straight walk on flat ground (about 5 s of sim), as a SimResult holding the robot."""
+    path = np.column_stack([np.linspace(0.0, 1.6, 17), np.zeros(17), np.zeros(17)])
+    scene = _flat((1.6, 0.0))
+    log, summary = harness.closed_loop(scene, mmnav.RobotProfile.builtin("go2"), path, controller="unicycle",
+                                       config=harness.SimConfig(time_limit=8.0))
+    assert summary["status"] == "goal", summary["status"]
+    nan3 = np.full(3, np.nan)
+    return harness.SimResult(scene="flat", robot="go2", planner="given", controller="unicycle", seed=0,
+                             status=summary["status"], success=True, time_to_goal=summary["goal_time"],
+                             path_length=1.6, travelled_length=1.6, goal_error=summary["goal_error"],
+                             position_rmse=nan3, orientation_rmse=nan3, mode_switches=0, energy=summary["energy"],
+                             min_clearance=math.inf, contact_time=0.0, stage_times={}, sim_time=summary["sim_time"],
+                             real_time_factor=math.nan, log=log, scene_obj=scene,
+                             extra={"model": summary["model"], "data": summary["data"], "robot": summary["robot"]})
+
+
+def test_the_gait_trace_holds_every_control_cycle_on_the_logs_clock(straight_walk: harness.SimResult) -> None:
+    from mmnav.sim import figures
+
+    robot = straight_walk.extra["robot"]
+    trace, offset = figures.gait_trace(straight_walk)
+    assert np.allclose(np.diff(trace.t), 1.0 / robot.cfg.control_rate)
+    assert offset == pytest.approx(harness.SimConfig().settle_time, abs=1e-9)
+    # the trace holds the 50 Hz log's own samples: same trunk pose at the same instants
+    log = straight_walk.log
+    inside = log.t + offset <= trace.t[-1] + 1e-9  # the last log sample may follow the last control cycle
+    assert inside.sum() >= len(log.t) - 1
+    k = np.searchsorted(trace.t, log.t[inside] + offset - 1e-9)
+    assert np.allclose(trace.t[k], log.t[inside] + offset, atol=1e-9)
+    assert np.allclose(trace.position[k] - [0.0, 0.0, robot.reference_offset()], log.position[inside], atol=1e-12)
+    assert np.allclose(trace.rpy[k], log.rpy[inside], atol=1e-9)
+
+
+def test_the_gait_trace_resolves_the_trot(straight_walk: harness.SimResult) -> None:
+    """While walking, the trunk's roll oscillates at the trot's frequency (1 / 0.4 s): the strongest
+    frequency of the 250 Hz trace, and the stance pattern alternates diagonal pairs."""
+    from mmnav.sim import figures
+
+    trace, _ = figures.gait_trace(straight_walk)
+    walking = ~trace.stance.all(axis=1)
+    idx = np.nonzero(walking)[0]
+    roll = trace.rpy[idx[0]:idx[-1], 0]
+    roll = roll - roll.mean()
+    freq = np.fft.rfftfreq(len(roll), np.median(np.diff(trace.t)))
+    power = np.abs(np.fft.rfft(roll)) ** 2
+    band = freq > 0.8  # above the turn-in and the ramp-up
+    peak = freq[band][np.argmax(power[band])]
+    assert peak == pytest.approx(1.0 / GaitConfig().period, abs=0.35)
+    swinging = trace.stance[walking & (trace.stance.sum(axis=1) == 2)]
+    assert np.all(swinging[:, 0] == swinging[:, 3]) and np.all(swinging[:, 1] == swinging[:, 2])
+
+
+def test_tracking_figures_of_a_legged_run_add_a_close_up(straight_walk: harness.SimResult) -> None:
+    from mmnav.sim import figures
+
+    for fn in (figures.plot_position, figures.plot_orientation):
+        fig = fn(straight_walk)
+        assert len(fig.axes) == 6  # x/y/z or roll/pitch/yaw, each over the run and over 2 s
+        lo, hi = fig.axes[1].get_xlim()
+        assert hi - lo == pytest.approx(2.0)
+        line = fig.axes[0].get_lines()[-1]
+        assert len(line.get_xdata()) > 4 * len(straight_walk.log.t)  # the 250 Hz series, not the 50 Hz log
+
+
+def test_mid_stride_moment_and_its_render(straight_walk: harness.SimResult, tmp_path: object) -> None:
+    import os
+
+    from mmnav.sim import figures
+
+    t = figures.mid_stride_time(straight_walk)
+    assert t is not None and 0.0 < t < straight_walk.log.t[-1] + 0.1
+    trace, offset = figures.gait_trace(straight_walk)
+    k = int(np.argmin(np.abs(trace.t - offset - t)))
+    assert trace.stance[k].sum() == 2 and np.all(np.abs(trace.swing_phase[k][~trace.stance[k]] - 0.5) < 0.1)
+    with pytest.raises(ValueError, match="t must lie in the run"):
+        figures.render_moment(straight_walk, -1.0, "x.png")
+    with pytest.raises(ValueError, match="gait trace"):
+        figures.render_moment(dataclasses.replace(straight_walk, extra={}), t, "x.png")
+    if not os.environ.get("MUJOCO_GL"):
+        pytest.skip("rendering needs MUJOCO_GL (egl or osmesa)")
+    out = figures.render_moment(straight_walk, t, os.path.join(str(tmp_path), "mid_stride.png"), 320, 240)
+    if out is None:
+        pytest.skip("no OpenGL context")
+    import matplotlib.image
+
+    image = matplotlib.image.imread(out)
+    assert image.shape[:2] == (240, 320) and image[..., :3].std() > 0.02  # a picture, not a blank frame
+
+
+def test_go2_gets_scenes_sized_for_it() -> None:
+    """The go2's doorway is narrower than the artaban's, in the same place between width and diameter."""
+    go2 = mmnav.RobotProfile.builtin("go2")
+    s = scenes.make_scene("doorway", 0, robot="go2")
+    assert s.robot == "go2" and go2.width < s.extra["door_width"] < 2 * go2.circumscribed_radius
+    assert s.extra["door_width"] < scenes.DOOR_WIDTH

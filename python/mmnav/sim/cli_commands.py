@@ -45,24 +45,26 @@ def _print_summary(result: Any, written: list[str], wall: float) -> None:
         print(f"  wrote {len(written)} files to {os.path.dirname(written[0]) or '.'}")
 
 
-def _online_prior(scene: str, seed: int, quick: bool) -> Any:
-    """The static survey of ``scene`` (of the world before any change) as the online map's prior cloud."""
+def _online_prior(scene: str, seed: int, quick: bool, robot: Any = None) -> Any:
+    """The static survey of ``scene`` sized for ``robot`` (of the world before any change) as the
+    online map's prior cloud."""
     from . import lidar, scenes
 
-    sc = scenes.make_scene(scene, seed)
+    sc = scenes.make_scene(scene, seed, robot=robot)
     cfg = lidar.LidarConfig(**QUICK_LIDAR, max_range=sc.lidar_max_range) if quick else None
     return lidar.scan_scene(sc, cfg, seed=seed).points
 
 
 def _simulate(scene: str, robot: Any, planner: str, controller: str, seed: int, out: str, quick: bool,
               progress: bool, figures: bool = True, online: bool = False, prior: bool = True) -> int:
-    from . import harness
+    from . import harness, scenes
     from .progress import ProgressBar
 
     bar = ProgressBar(enabled=progress)
     t0 = time.perf_counter()
-    cloud = _online_prior(scene, seed, quick) if online and prior else None
-    result = harness.run(scene, robot, planner=planner, controller=controller, seed=seed, config=_config(quick),
+    cloud = _online_prior(scene, seed, quick, robot) if online and prior else None
+    sized = scenes.make_scene(scene, seed, robot=robot)  # the scene sized for the robot being run
+    result = harness.run(sized, robot, planner=planner, controller=controller, seed=seed, config=_config(quick),
                          progress=bar.stage, sensing="online" if online else "survey", cloud=cloud)
     written = harness.save_run(result, out, figures=figures)
     if figures and result.tmap is not None:
@@ -85,7 +87,7 @@ def demo_sim(ctx: Any) -> None:
     ``ctx.out_dir`` and appends its metrics to the demo's report."""
     import importlib.util
 
-    from . import harness
+    from . import harness, scenes
     from .progress import ProgressBar
 
     if importlib.util.find_spec("mujoco") is None:
@@ -93,7 +95,8 @@ def demo_sim(ctx: Any) -> None:
                        "(`pip install mmnav[sim]`).", ""]
         return
     bar = ProgressBar()
-    result = harness.run("doorway", ctx.robot, seed=ctx.seed, progress=bar.stage)
+    result = harness.run(scenes.make_scene("doorway", ctx.seed, robot=ctx.robot), ctx.robot, seed=ctx.seed,
+                         progress=bar.stage)
     written = harness.save_run(result, str(ctx.out_dir), figures=True, report=False)
     for w in written:
         ctx.files[os.path.basename(w)] = w
@@ -116,7 +119,7 @@ def demo_sim_online(ctx: Any) -> None:
     import importlib.util
 
     from . import figures as figures_mod
-    from . import harness
+    from . import harness, scenes
     from .progress import ProgressBar
 
     if importlib.util.find_spec("mujoco") is None:
@@ -124,9 +127,9 @@ def demo_sim_online(ctx: Any) -> None:
                        ""]
         return
     bar = ProgressBar()
-    prior = _online_prior(DEMO_ONLINE_SCENE, ctx.seed, quick=True)
-    result = harness.run(DEMO_ONLINE_SCENE, ctx.robot, seed=ctx.seed, progress=bar.stage, sensing="online",
-                         cloud=prior)
+    prior = _online_prior(DEMO_ONLINE_SCENE, ctx.seed, quick=True, robot=ctx.robot)
+    result = harness.run(scenes.make_scene(DEMO_ONLINE_SCENE, ctx.seed, robot=ctx.robot), ctx.robot, seed=ctx.seed,
+                         progress=bar.stage, sensing="online", cloud=prior)
     out = os.path.join(str(ctx.out_dir), "online")
     written = harness.save_run(result, out, figures=False, report=False)
     fig = figures_mod.save_online_moments(result, os.path.join(str(ctx.out_dir), "online_moments.png"))

@@ -6,7 +6,15 @@
 - :func:`plot_orientation`: roll, pitch, yaw against the reference;
 - :func:`plot_drone`: the drone's xyz tracking and a side view;
 - :func:`plot_online_moments`: an online-sensing run's map and plan at three
-  moments (the first plan, the first replan, the end of the run).
+  moments (the first plan, the first replan, the end of the run);
+- :func:`render_final` and :func:`render_moment`: MuJoCo pictures of the
+  final state and of the legged robot mid-stride.
+
+A legged run (the Go2) also holds its state at every control cycle
+(:class:`mmnav.sim.legged.GaitTrace`, 250 Hz, reached as
+``result.extra["robot"].trace()``); the tracking figures then draw the
+ground truth from it and add a 2 s close-up, where the trot's oscillation
+shows, and :func:`save_figures` renders the robot mid-stride.
 
 Every function takes a :class:`mmnav.sim.harness.SimResult` (run with
 ``keep=True``) and returns a matplotlib Figure; :func:`save_figures` writes
@@ -91,10 +99,59 @@ def plot_topdown(result: Any, ax: Any = None) -> Any:
     return fig if fig is not None else ax.figure
 
 
+def gait_trace(result: Any) -> tuple[Any, float] | None:
+    """(the run's :class:`mmnav.sim.legged.GaitTrace`, its clock's offset [s] from the
+    log's) for a legged run, else None.  The log starts after the harness's
+    settle; the offset is the trace time that lays the trace's trunk xy and
+    yaw best over the log's (least squares over the whole run; for control
+    rates that divide the 50 Hz log's the trace holds the log's own samples)."""
+    robot = result.extra.get("robot") if result.extra else None
+    if robot is None or not callable(getattr(robot, "trace", None)) or result.log is None or len(result.log.t) < 2:
+        return None
+    trace = robot.trace()
+    if len(trace.t) < 2:
+        return None
+    log = result.log
+    xy = trace.position[:, :2]
+    yaw = np.unwrap(trace.rpy[:, 2])
+    log_yaw = np.unwrap(log.rpy[:, 2])
+    best, offset = np.inf, 0.0
+    for c in trace.t[trace.t + log.t[-1] <= trace.t[-1] + 0.1]:  # the trace may end a control period early
+        tt = log.t + c
+        err = (np.sum((np.interp(tt, trace.t, xy[:, 0]) - log.position[:, 0]) ** 2)
+               + np.sum((np.interp(tt, trace.t, xy[:, 1]) - log.position[:, 1]) ** 2)
+               + 0.1 * np.sum((np.interp(tt, trace.t, yaw) - log_yaw) ** 2))
+        if err < best:
+            best, offset = err, float(c)
+    return trace, offset
+
+
+def _trace_series(result: Any, series: str) -> tuple[np.ndarray, np.ndarray] | None:
+    """(t [s] on the log's clock, (N, 3) reference-point position [m] or roll/pitch/yaw [rad]) of the
+    run's gait trace, or None."""
+    found = gait_trace(result)
+    if found is None:
+        return None
+    trace, offset = found
+    keep = trace.t >= offset - 1e-9
+    t = trace.t[keep] - offset
+    if series == "position":
+        drop = float(result.extra["robot"].reference_offset())
+        return t, trace.position[keep] - np.array([0.0, 0.0, drop])
+    rpy = trace.rpy[keep]
+    rpy[:, 2] = np.unwrap(rpy[:, 2])
+    return t, rpy
+
+
 def _tracking(result: Any, series: str) -> Any:
     plt = _plt()
     log, ref = result.log, result.reference
-    fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    fine = _trace_series(result, series)
+    if fine is None:
+        fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True, squeeze=False)
+    else:
+        fig, axes = plt.subplots(3, 2, figsize=(11, 7), sharex="col", squeeze=False,
+                                 gridspec_kw={"width_ratios": [3, 1]})
     if series == "position":
         truth = log.position
         reference = np.asarray(ref.position) if ref is not None else None
@@ -103,18 +160,52 @@ def _tracking(result: Any, series: str) -> Any:
         truth = log.rpy
         reference = np.column_stack([ref.roll, ref.pitch, ref.yaw]) if ref is not None else None
         labels, unit, scale = ("roll", "pitch", "yaw"), "deg", 180.0 / np.pi
-    for i, ax in enumerate(axes):
-        if reference is not None:
-            ax.plot(ref.t, reference[:, i] * scale, "k--", lw=1.2, label="reference")
-        ax.plot(log.t, truth[:, i] * scale, color="tab:blue", lw=1.2, label="ground truth")
-        ax.set_ylabel(f"{labels[i]} [{unit}]")
-        ax.grid(alpha=0.3)
-    axes[0].legend(loc="best", fontsize=8)
-    axes[-1].set_xlabel("t [s]")
+    t_truth, truth_label = log.t, "ground truth"
+    if fine is not None:
+        t_truth, truth = fine
+        truth_label = f"ground truth ({1.0 / float(np.median(np.diff(t_truth))):.0f} Hz)"
+    window = _close_up_window(t_truth)
+    for i in range(3):
+        for j, ax in enumerate(axes[i]):
+            if reference is not None:
+                ax.plot(ref.t, reference[:, i] * scale, "k--", lw=1.2, label="reference")
+            ax.plot(t_truth, truth[:, i] * scale, color="tab:blue", lw=0.9 if fine is not None else 1.2,
+                    label=truth_label)
+            ax.grid(alpha=0.3)
+            if j == 1:
+                shown = [(t_truth, truth[:, i] * scale)]
+                if reference is not None:
+                    shown.append((np.asarray(ref.t), reference[:, i] * scale))
+                _zoom(ax, shown, window)
+        axes[i][0].set_ylabel(f"{labels[i]} [{unit}]")
+    axes[0][0].legend(loc="best", fontsize=8)
+    for ax in axes[-1]:
+        ax.set_xlabel("t [s]")
+    if fine is not None:
+        axes[0][1].set_title(f"close-up: {window[1] - window[0]:.0f} s of trot", fontsize=9)
     what = "Body position" if series == "position" else "Body orientation"
     fig.suptitle(f"{what} tracking vs. reference ({result.scene}, {result.robot}, {result.controller})")
     fig.tight_layout()
     return fig
+
+
+def _close_up_window(t: np.ndarray, length: float = 2.0) -> tuple[float, float]:
+    """[s] a ``length`` window centred in the run (the whole run if shorter)."""
+    if len(t) == 0 or t[-1] - t[0] <= length:
+        return (float(t[0]), float(t[-1])) if len(t) else (0.0, length)
+    mid = 0.5 * (t[0] + t[-1])
+    return float(mid - 0.5 * length), float(mid + 0.5 * length)
+
+
+def _zoom(ax: Any, series: list[tuple[np.ndarray, np.ndarray]], window: tuple[float, float]) -> None:
+    """Limit ``ax`` to ``window`` and to the y range of the (t, y) ``series`` in it (5% margins)."""
+    ax.set_xlim(*window)
+    values = [y[(t >= window[0]) & (t <= window[1])] for t, y in series]
+    values = [v for v in values if len(v)]
+    if values:
+        lo, hi = float(min(v.min() for v in values)), float(max(v.max() for v in values))
+        pad = 0.05 * max(hi - lo, 1e-6)
+        ax.set_ylim(lo - pad, hi + pad)
 
 
 def plot_position(result: Any) -> Any:
@@ -187,6 +278,64 @@ def render_final(result: Any, path: str, width: int = 960, height: int = 720) ->
         cam.elevation = -50.0
         cam.azimuth = 235.0
         renderer.update_scene(data, cam)
+        image = renderer.render()
+        renderer.close()
+    except Exception:  # no GL context on this machine: the picture is optional
+        return None
+    plt = _plt()
+    plt.imsave(path, image)
+    return path
+
+
+def mid_stride_time(result: Any) -> float | None:
+    """[s, the log's clock] a moment of a legged run with two feet half way through their
+    swing, nearest the middle of the run; None without a gait trace or a swing."""
+    found = gait_trace(result)
+    if found is None:
+        return None
+    trace, offset = found
+    t = trace.t - offset
+    swinging = (~trace.stance).sum(axis=1) == 2
+    phase = np.where(trace.stance, 0.0, trace.swing_phase).max(axis=1)
+    ok = np.nonzero(swinging & (t >= 0.0) & (np.abs(phase - 0.5) < 0.1))[0]
+    if not len(ok):
+        return None
+    k = ok[np.argmin(np.abs(t[ok] - 0.5 * t[-1]))]
+    return float(t[k])
+
+
+def render_moment(result: Any, t: float, path: str, width: int = 960, height: int = 720) -> str | None:
+    """Render a legged run's robot at time ``t`` [s, the log's clock] to ``path`` (PNG):
+    the state of its gait trace nearest ``t`` (``result.extra["robot"].trace()``), a
+    camera beside the trunk, the collision geometry shown (the vendored Go2 has no
+    visual meshes).  Needs an OpenGL context (``MUJOCO_GL=egl`` or ``osmesa``);
+    returns None, rendering nothing, where none is available.  ``ValueError`` for a
+    run without a gait trace or a ``t`` outside the run."""
+    found = gait_trace(result)
+    if found is None:
+        raise ValueError("render_moment needs a legged run with a gait trace (result.extra['robot'].trace())")
+    trace, offset = found
+    end = float(trace.t[-1] - offset)
+    if not 0.0 <= t <= end + 1e-9:
+        raise ValueError(f"t must lie in the run, [0, {end:.3f}] s, got {t}")
+    model = result.extra.get("model")
+    if model is None or not os.environ.get("MUJOCO_GL"):
+        return None
+    k = int(np.argmin(np.abs(trace.t - (t + offset))))
+    try:
+        import mujoco
+
+        data = mujoco.MjData(model)
+        data.qpos[:] = trace.qpos[k]
+        mujoco.mj_forward(model, data)
+        option = mujoco.MjvOption()
+        option.geomgroup[3] = 1  # the collision geoms: the robot's only geometry
+        cam = mujoco.MjvCamera()
+        cam.lookat[:] = trace.position[k]
+        cam.distance, cam.elevation = 1.6, -15.0
+        cam.azimuth = float(np.degrees(trace.rpy[k, 2])) + 120.0
+        renderer = mujoco.Renderer(model, height, width)
+        renderer.update_scene(data, cam, scene_option=option)
         image = renderer.render()
         renderer.close()
     except Exception:  # no GL context on this machine: the picture is optional
@@ -293,4 +442,9 @@ def save_figures(result: Any, outdir: str | os.PathLike[str], prefix: str = "") 
     rendered = render_final(result, os.path.join(os.fspath(outdir), f"{prefix}final_state.png"))
     if rendered:
         out.append(rendered)
+    moment = mid_stride_time(result)
+    if moment is not None:
+        rendered = render_moment(result, moment, os.path.join(os.fspath(outdir), f"{prefix}mid_stride.png"))
+        if rendered:
+            out.append(rendered)
     return out

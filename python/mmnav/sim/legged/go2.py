@@ -72,6 +72,7 @@ class Go2Config:
     swing_kd: float = 20.0  # [N s/m]
     fall_tilt: float = 0.8  # [rad] roll or pitch beyond this is a fall
     control_rate: float = 250.0  # [Hz] torque updates; the physics runs at 500 Hz, torques are held in between
+    trace: bool = True  # record the state at every control cycle (Go2.trace: the gait resolved)
     gait: GaitConfig = field(default_factory=GaitConfig)
     stance_qp: StanceQPConfig = field(default_factory=StanceQPConfig)
 
@@ -83,6 +84,42 @@ class Go2Config:
                 raise ValueError(f"go2.{name} must be > 0, got {getattr(self, name)}")
         self.gait.validate()
         self.stance_qp.validate()
+
+
+@dataclass
+class GaitTrace:
+    """The Go2's state at every control cycle (``control_rate``, default 250 Hz),
+    fine enough to resolve the 0.4 s trot that the 50 Hz harness log samples
+    only 20 times a cycle.
+
+    ``t`` (N,) [s] simulator time (``MjData.time``: it includes the harness's
+    settle before its log starts); ``qpos`` (N, nq) the model's generalised
+    positions (the trunk's free joint at ``qadr``: x, y, z [m] world, quaternion
+    w, x, y, z); ``stance`` (N, 4) bool, FL FR RL RR on the ground by the
+    schedule; ``swing_phase`` (N, 4) in [0, 1] for the swinging legs.
+    """
+
+    t: np.ndarray
+    qpos: np.ndarray
+    stance: np.ndarray
+    swing_phase: np.ndarray
+    qadr: int = 0
+
+    @property
+    def position(self) -> np.ndarray:
+        """(N, 3) [m] trunk origin, world."""
+        return self.qpos[:, self.qadr:self.qadr + 3]
+
+    @property
+    def rpy(self) -> np.ndarray:
+        """(N, 3) [rad] trunk roll, pitch, yaw (ZYX), as :class:`mmnav.sim.robots.SimState`'s."""
+        q = self.qpos[:, self.qadr + 3:self.qadr + 7]
+        q = q / np.linalg.norm(q, axis=1, keepdims=True)
+        w, x, y, z = q.T
+        roll = np.arctan2(2 * (y * z + x * w), 1 - 2 * (x * x + y * y))
+        pitch = -np.arcsin(np.clip(2 * (x * z - y * w), -1.0, 1.0))
+        yaw = np.arctan2(2 * (x * y + z * w), 1 - 2 * (y * y + z * z))
+        return np.column_stack([roll, pitch, yaw])
 
 
 class Go2(SimRobot):
@@ -114,6 +151,7 @@ class Go2(SimRobot):
         self.saturated_commands = 0
         self.command_saturated = False  # the last command was clipped
         self.forces = np.zeros((4, 3))  # [N, world] last stance forces (zero for swing legs)
+        self._trace: list[tuple[float, np.ndarray, np.ndarray, np.ndarray]] = []
 
     # ----------------------------------------------------------------- MJCF
     def xml(self, position: np.ndarray, yaw: float) -> tuple[str, str]:
@@ -166,6 +204,14 @@ class Go2(SimRobot):
         self._was_swing = np.zeros(4, dtype=bool)
         self._touchdown = self._liftoff.copy()
         self._normals = np.array([self.ground(float(p[0]), float(p[1]), float(p[2]))[1] for p in self._liftoff])
+
+    def trace(self) -> GaitTrace:
+        """The state recorded at every control cycle so far (empty with ``trace=False``)."""
+        nq = self.model.nq if self.model is not None else 0
+        rows = self._trace
+        return GaitTrace(t=np.array([r[0] for r in rows]), qpos=np.array([r[1] for r in rows]).reshape(-1, nq),
+                         stance=np.array([r[2] for r in rows], dtype=bool).reshape(-1, 4),
+                         swing_phase=np.array([r[3] for r in rows]).reshape(-1, 4), qadr=int(self.qadr))
 
     def _stand_up(self) -> None:
         """Legs to the home pose, feet on the ground below the start."""
@@ -356,6 +402,9 @@ class Go2(SimRobot):
             for i, k in enumerate(legs):
                 tau[k] = jac[k].T @ force[i] + d.qfrc_bias[self.leg_dofs[k]]
         d.ctrl[self.leg_act] = np.clip(tau, -self.torque_limit, self.torque_limit)
+        if self.cfg.trace:
+            self._trace.append((float(d.time), d.qpos.copy(), self.gait.stance.copy(),
+                                np.where(self.gait.stance, 0.0, self.gait.swing_phase)))
 
     def advance(self, duration: float) -> float:
         """Physics (500 Hz) for ``duration`` [s], the controller every
