@@ -38,6 +38,7 @@ import numpy as np
 
 from . import harness
 from .executors import RayExecutor, SerialExecutor, TaskFailure
+from .scenes import make_scene
 
 Executor = Union[SerialExecutor, RayExecutor]
 
@@ -201,7 +202,8 @@ def run_scene_task(task: SceneTask) -> list[dict[str, Any]]:
     seed_from_key(task.scene, task.robot, task.seed)
     t0 = time.perf_counter()
     try:
-        prep = harness.prepare(task.scene, task.robot, seed=task.seed, config=task.config)
+        prep = harness.prepare(make_scene(task.scene, task.seed, robot=task.robot), task.robot,
+                               seed=task.seed, config=task.config)  # the scene sized for the robot run
     except Exception as exc:  # a stage failing is a result to report, not a reason to stop the table
         return [_error_row(task, pl, ct, f"error:{type(exc).__name__}: {exc}") for pl, ct in task.pairs]
     prep_time = time.perf_counter() - t0

@@ -9,7 +9,7 @@ vendored MJCF) and :mod:`.go2` (the :class:`Go2` SimRobot).  See docs/legged.md.
 from __future__ import annotations
 
 from .gait import GaitConfig, TrotGait
-from .go2 import Go2, Go2Config
+from .go2 import GaitTrace, Go2, Go2Config
 from .stance_qp import StanceQP, StanceQPConfig
 
-__all__ = ["GaitConfig", "Go2", "Go2Config", "StanceQP", "StanceQPConfig", "TrotGait"]
+__all__ = ["GaitConfig", "GaitTrace", "Go2", "Go2Config", "StanceQP", "StanceQPConfig", "TrotGait"]
