@@ -137,11 +137,9 @@ class SimRobot:
         quat = d.qpos[a + 3:a + 7].copy()
         quat /= math.sqrt(quat.dot(quat))
         w, x, y, z = quat.tolist()
-        r = np.array([
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ])
+        r = np.array([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),
+                      2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w),
+                      2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]).reshape(3, 3)
         v_world = d.qvel[v:v + 3].copy()  # free joint: world-frame linear velocity
         omega = d.qvel[v + 3:v + 6].copy()  # free joint: body-frame angular velocity
         return pos, quat, r, v_world, omega
@@ -383,7 +381,7 @@ class QuadrupedProxy(SimRobot):
         """Body-frame x, y components [rad] of the rotation vector taking the trunk's z axis (column 2
         of R_WB ``r``) to the normal of the plane through the stance feet (kept from the last tick
         when fewer than three feet stand)."""
-        f = self.data.geom_xpos[self.foot_geoms].tolist()  # LF, RH, RF, LH
+        f = self.data.geom_xpos[self._feet_index].tolist()  # LF, RH, RF, LH
         stance = [k for k in range(4) if k != self._swing_leg and lifts[k] < 0.02]
         if len(stance) == 4:  # the diagonals span the feet's mean plane
             n = _cross(f[0][0] - f[1][0], f[0][1] - f[1][1], f[0][2] - f[1][2],
@@ -436,6 +434,10 @@ class QuadrupedProxy(SimRobot):
         for k, g in enumerate(self.foot_geoms.tolist()):
             foot_of_geom[g] = k
         self._foot_of_geom = foot_of_geom  # foot index of each geom, -1 for the others
+        first, step = int(self.foot_geoms[0]), int(self.foot_geoms[1] - self.foot_geoms[0])
+        evenly = step > 0 and self.foot_geoms.tolist() == list(range(first, first + 4 * step, step))
+        # the feet rows of data.geom_xpos: a strided slice (a view) when the ids are evenly spaced
+        self._feet_index: Any = slice(first, first + 3 * step + 1, step) if evenly else self.foot_geoms
         self._feet_normal = (0.0, 0.0, 1.0)
 
     def advance(self, duration: float) -> float:
@@ -542,6 +544,7 @@ class Quadrotor(SimRobot):
         wn = np.array([c.attitude_natural_frequency, c.attitude_natural_frequency, c.yaw_natural_frequency])
         self.k_r = self.inertia * wn ** 2
         self.k_w = self.inertia * 2 * c.attitude_damping_ratio * wn
+        self._gains = (tuple(self.k_r.tolist()), tuple(self.k_w.tolist()))
         self._yaw_des = float(self.state().rpy[2])
         # hover thrust in the motor filters from the start
         hover = self.mass * GRAVITY / 4
@@ -568,26 +571,42 @@ class Quadrotor(SimRobot):
         # yaw set-point integrates the yaw-rate command, kept within 0.5 rad of the yaw
         self._yaw_des = float(yaw + np.clip(wrap_angle(self._yaw_des + wz * dt - yaw), -0.5, 0.5))
         self._yaw_rate_des = float(wz)
+        self._attitude_target = self._desired_attitude()
+
+    def _desired_attitude(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(f_des [N] world (3,), R_d (3,3), (0, 0, yaw rate) [rad/s]): the thrust vector and the
+        attitude that the geometric loop tracks, fixed between two velocity-loop updates."""
+        f_des = self.mass * (self._acc_des + np.array([0.0, 0.0, GRAVITY]))
+        b3 = f_des / math.sqrt(f_des.dot(f_des))
+        b1c = np.array([math.cos(self._yaw_des), math.sin(self._yaw_des), 0.0])
+        b3x, b3y, b3z = b3.tolist()
+        b1x, b1y, b1z = b1c.tolist()
+        b2 = np.array(_cross(b3x, b3y, b3z, b1x, b1y, b1z))
+        b2 /= math.sqrt(b2.dot(b2))
+        b2x, b2y, b2z = b2.tolist()
+        b1 = _cross(b2x, b2y, b2z, b3x, b3y, b3z)
+        rd = np.array([b1[0], b2x, b3x, b1[1], b2y, b3y, b1[2], b2z, b3z]).reshape(3, 3)
+        return f_des, rd, np.array([0.0, 0.0, self._yaw_rate_des])
 
     def _attitude_loop(self) -> None:
-        """Inner geometric attitude loop on SO(3) (physics rate)."""
-        s = self.state()
-        r = s.rotation
-        f_des = self.mass * (self._acc_des + np.array([0.0, 0.0, GRAVITY]))
-        b3 = f_des / np.linalg.norm(f_des)
-        b1c = np.array([math.cos(self._yaw_des), math.sin(self._yaw_des), 0.0])
-        b2 = np.cross(b3, b1c)
-        b2 /= np.linalg.norm(b2)
-        rd = np.column_stack([np.cross(b2, b3), b2, b3])
-        e = 0.5 * (rd.T @ r - r.T @ rd)
-        e_r = np.array([e[2, 1], e[0, 2], e[1, 0]])
-        w = s.omega_body
-        w_des = r.T @ rd @ np.array([0.0, 0.0, self._yaw_rate_des])
-        e_w = w - w_des
-        moment = -self.k_r * e_r - self.k_w * e_w + np.cross(w, self.inertia * w)
+        """Inner geometric attitude loop on SO(3) (physics rate): M = -k_R e_R - k_W e_W + W x J W
+        towards the target of the last velocity-loop update, allocated to the four rotors."""
+        _, _, r, _, w = self._base_motion()
+        f_des, rd, yaw_rate = self._attitude_target
+        r_rd = r.T @ rd
+        e = 0.5 * (rd.T @ r - r_rd)
+        (_, _, e02), (e10, _, _), (_, e21, _) = e.tolist()
+        w_des = (r_rd @ yaw_rate).tolist()
+        wx, wy, wz = w.tolist()
+        jx, jy, jz = self.inertia.tolist()
+        gx, gy, gz = _cross(wx, wy, wz, jx * wx, jy * wy, jz * wz)
+        (krx, kry, krz), (kwx, kwy, kwz) = self._gains
         thrust = float(f_des @ r[:, 2])
-        t = self.allocation_inv @ np.concatenate([[thrust], moment])
-        self.data.ctrl[:] = np.clip(t, 0.0, self.cfg.max_thrust)
+        wrench = np.array([thrust,
+                           -krx * e21 - kwx * (wx - w_des[0]) + gx,
+                           -kry * e02 - kwy * (wy - w_des[1]) + gy,
+                           -krz * e10 - kwz * (wz - w_des[2]) + gz])  # total thrust [N], moment [N m]
+        self.data.ctrl[:] = (self.allocation_inv @ wrench).clip(0.0, self.cfg.max_thrust)
 
     def advance(self, duration: float) -> float:
         """Velocity loop once per call (at the control rate), then the attitude
@@ -598,12 +617,13 @@ class Quadrotor(SimRobot):
         if not hasattr(self, "_yaw_rate_des"):
             self._yaw_rate_des = 0.0
         self._velocity_loop(duration)
-        n = max(1, round(duration / m.opt.timestep))
+        h = m.opt.timestep
+        n = max(1, round(duration / h))
         energy = 0.0
         for _ in range(n):
             self._attitude_loop()
             mujoco.mj_step(m, d)
-            energy += self.power() * m.opt.timestep
+            energy += self.power() * h
         return energy
 
 
