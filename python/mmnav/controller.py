@@ -32,9 +32,10 @@ from __future__ import annotations
 
 import math
 import sys
+from bisect import bisect_right
 from math import atan2, cos, sin, sqrt
 from dataclasses import dataclass, field
-from typing import Any, Literal, Optional, Union
+from typing import Any, Literal, Optional, Union, cast
 
 import numpy as np
 
@@ -244,7 +245,6 @@ CommandFields = tuple[str, float, float, float, float, tuple[float, float, float
                        float, float, float, float, bool, bool]
 
 
-@dataclass(**_SLOTS)
 class Command:
     """One controller output.  Velocities are in the robot (body) frame.
 
@@ -256,21 +256,68 @@ class Command:
     robot's projection on the path; ``goal_phase``: the robot is at the goal
     position (stopped, possibly turning to the goal heading); ``goal_reached``:
     position and, if given, heading within tolerance: the run is over.
+
+    Built from the fields in order (:data:`CommandFields`); ``lookahead`` and
+    ``error`` may be given as 3-sequences and become float64 arrays when first
+    read (a control loop that reads neither pays for no array).
     """
 
-    model: str
-    vx: float
-    vy: float
-    vz: float
-    yaw_rate: float
-    lookahead: np.ndarray
-    error: np.ndarray
-    d: float
-    delta_psi: float
-    z_disp: float
-    progress: float
-    goal_phase: bool
-    goal_reached: bool
+    __slots__ = ("model", "vx", "vy", "vz", "yaw_rate", "_lookahead", "_error", "d", "delta_psi", "z_disp",
+                 "progress", "goal_phase", "goal_reached")
+    _FIELDS = ("model", "vx", "vy", "vz", "yaw_rate", "lookahead", "error", "d", "delta_psi", "z_disp", "progress",
+               "goal_phase", "goal_reached")
+
+    def __init__(self, model: str, vx: float, vy: float, vz: float, yaw_rate: float, lookahead: Any, error: Any,
+                 d: float, delta_psi: float, z_disp: float, progress: float, goal_phase: bool,
+                 goal_reached: bool) -> None:
+        self.model = model
+        self.vx = vx
+        self.vy = vy
+        self.vz = vz
+        self.yaw_rate = yaw_rate
+        self._lookahead = lookahead
+        self._error = error
+        self.d = d
+        self.delta_psi = delta_psi
+        self.z_disp = z_disp
+        self.progress = progress
+        self.goal_phase = goal_phase
+        self.goal_reached = goal_reached
+
+    @property
+    def lookahead(self) -> np.ndarray:
+        """[m] float64 (3,): the lookahead point p_l (world frame)."""
+        a = self._lookahead
+        if type(a) is not np.ndarray:
+            a = self._lookahead = np.array(a, dtype=np.float64)
+        return cast(np.ndarray, a)
+
+    @lookahead.setter
+    def lookahead(self, value: Any) -> None:
+        self._lookahead = value
+
+    @property
+    def error(self) -> np.ndarray:
+        """[m] float64 (3,): e_R of Eq. 14 (robot frame)."""
+        a = self._error
+        if type(a) is not np.ndarray:
+            a = self._error = np.array(a, dtype=np.float64)
+        return cast(np.ndarray, a)
+
+    @error.setter
+    def error(self, value: Any) -> None:
+        self._error = value
+
+    def __repr__(self) -> str:
+        return "Command(" + ", ".join(f"{name}={getattr(self, name)!r}" for name in self._FIELDS) + ")"
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Command):
+            return NotImplemented
+        return all(np.array_equal(getattr(self, name), getattr(other, name)) if name in ("lookahead", "error")
+                   else getattr(self, name) == getattr(other, name) for name in self._FIELDS)
+
+    __hash__ = None  # type: ignore[assignment]  # mutable, like the dataclass it replaces
 
     @property
     def v(self) -> float:
@@ -755,10 +802,7 @@ class MultiModelPurePursuit:
             roll, pitch, yaw, t = float(state.roll), float(state.pitch), float(state.yaw), float(state.t)
         except (AttributeError, TypeError, ValueError):
             x, y, z, roll, pitch, yaw, t = _parse_state(state)
-        model, vx, vy, vz, yaw_rate, lookahead, error, d, delta_psi, z_disp, progress, goal_phase, reached = \
-            self.command_fields(x, y, z, roll, pitch, yaw, t)
-        return Command(model, vx, vy, vz, yaw_rate, np.array(lookahead), np.array(error), d, delta_psi, z_disp,
-                       progress, goal_phase, reached)
+        return Command(*self.command_fields(x, y, z, roll, pitch, yaw, t))
 
     def check_state(self, x: float, y: float, z: float, roll: float, pitch: float, yaw: float, t: float) -> None:
         """Raise ``ValueError`` naming the first non-finite value of a pose [m, rad] and time [s]."""
@@ -958,17 +1002,11 @@ class MultiModelPurePursuit:
         path falls from r + ``lookahead_clearance`` to the circumscribed radius r."""
         clearance = path._merged_clearance
         assert clearance is not None
-        S = path._merged_arc_length
-        n = path._segment_count
         distance = self._lookahead_distance
-        c = clearance[self._segment]
-        j = self._segment + 1
-        while j <= n:
-            if clearance[j] < c:
-                c = clearance[j]
-            if S[j] > progress + distance:
-                break
-            j += 1
+        segment = self._segment
+        # merged points from the segment's start to the first one past progress + L_d (or the last)
+        end = bisect_right(path._merged_arc_length, progress + distance, segment + 1)
+        c = min(clearance[segment:end + 1])
         f = (c - self._circumscribed_radius) / self._lookahead_clearance
         if f < 1.0:
             shortest = self._lookahead_min
@@ -1129,18 +1167,18 @@ class MultiModelPurePursuit:
         ω = sat(k_ω e_ψ) to the planned heading ψ_j of segment j (the next one once the projection is
         within 1 cm of the segment's end); body (vx, vy) [m/s] and ω [rad/s]."""
         j = self._segment
-        tau = self._progress - path.merged_arc_length[j]
-        if tau > path.segment_length[j] - 0.01 and j + 1 < path.segment_count:
+        tau = self._progress - path._merged_arc_length[j]
+        if tau > path._segment_length[j] - 0.01 and j + 1 < path._segment_count:
             j += 1
             tau = 0.0
-        qx = path.merged_x[j] + tau * path.direction_x[j]
-        qy = path.merged_y[j] + tau * path.direction_y[j]
-        horizontal = path.segment_horizontal_length[j]
+        qx = path._merged_x[j] + tau * path._direction_x[j]
+        qy = path._merged_y[j] + tau * path._direction_y[j]
+        horizontal = path._segment_horizontal_length[j]
         tx = ty = 0.0
         if horizontal > 1e-9:
-            tx = path.direction_x[j] * path.segment_length[j] / horizontal
-            ty = path.direction_y[j] * path.segment_length[j] / horizontal
-        heading_error = wrap_angle(path.segment_plan_heading[j] - yaw)
+            tx = path._direction_x[j] * path._segment_length[j] / horizontal
+            ty = path._direction_y[j] * path._segment_length[j] / horizontal
+        heading_error = wrap_angle(path._segment_plan_heading[j] - yaw)
         speed = self._turn_factor(heading_error) * self._guarded_speed(path, j)
         vwx = speed * tx + self._k_v * (qx - x)
         vwy = speed * ty + self._k_v * (qy - y)
@@ -1155,14 +1193,14 @@ class MultiModelPurePursuit:
     def _guarded_speed(self, path: ReferencePath, j: int) -> float:
         """u_j [m/s]: u_max^omni, braking at a_g for the path's end and for every merged point ahead
         within braking distance by the turn in place it needs; at least 0.05 m/s."""
-        S = path.merged_arc_length
+        S = path._merged_arc_length
         s_p = self._progress
         a2 = 2.0 * self._guard_deceleration
         umax = self._u_max_omni
-        speed = min(umax, math.sqrt(a2 * max(path.length - s_p, 0.0)))
+        speed = min(umax, math.sqrt(a2 * max(path._length - s_p, 0.0)))
         reach = s_p + umax * umax / a2
         i = j + 1
-        while i < path.segment_count and S[i] <= reach:
+        while i < path._segment_count and S[i] <= reach:
             allowed = math.sqrt(self._vertex_speed2[i] + a2 * max(S[i] - s_p, 0.0))
             if allowed < speed:
                 speed = allowed

@@ -103,6 +103,10 @@ class TerrainSurface:
         self._p = p
         self._px, self._py, self._pz = p[:, 0].tolist(), p[:, 1].tolist(), p[:, 2].tolist()
         self._nx, self._ny, self._nz = nrm[:, 0].tolist(), nrm[:, 1].tolist(), nrm[:, 2].tolist()
+        # per vertex (x, y, z, nx, ny, nz, 1 / max(nz, 1e-3)): the tangent plane, as the blend reads it
+        self._planes = list(zip(self._px, self._py, self._pz, self._nx, self._ny, self._nz,
+                                (1.0 / np.maximum(nrm[:, 2], 1e-3)).tolist()))
+        self._points = list(zip(self._px, self._py, self._pz, range(p.shape[0])))
         self._max_ring = 4
         self._near: dict[tuple[int, int], list[tuple[float, float, float, int]]] = {}
 
@@ -140,12 +144,9 @@ class TerrainSurface:
 
     def _block(self, ci: int, cj: int) -> list[tuple[float, float, float, int]]:
         """Vertices of the 3x3 cells around (ci, cj), cached per cell."""
-        out = []
         b = self._buckets
-        for i in (ci - 1, ci, ci + 1):
-            for j in (cj - 1, cj, cj + 1):
-                for k in b.get((i, j), ()):
-                    out.append((self._px[k], self._py[k], self._pz[k], k))
+        points = self._points
+        out = [points[k] for i in (ci - 1, ci, ci + 1) for j in (cj - 1, cj, cj + 1) for k in b.get((i, j), ())]
         self._near[(ci, cj)] = out
         return out
 
@@ -154,10 +155,9 @@ class TerrainSurface:
         ring around (ci, cj), cached per cell."""
         m = self._blend_ring
         b = self._buckets
-        px, py, pz, nx, ny, nz = self._px, self._py, self._pz, self._nx, self._ny, self._nz
+        planes = self._planes
         out: list[tuple[float, ...]] = [
-            (px[k], py[k], pz[k], nx[k], ny[k], nz[k], 1.0 / max(nz[k], 1e-3))
-            for i in range(ci - m, ci + m + 1) for j in range(cj - m, cj + m + 1) for k in b.get((i, j), ())]
+            planes[k] for i in range(ci - m, ci + m + 1) for j in range(cj - m, cj + m + 1) for k in b.get((i, j), ())]
         self._wide[(ci, cj)] = out
         return out
 

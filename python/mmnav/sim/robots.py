@@ -423,7 +423,7 @@ class QuadrupedProxy(SimRobot):
         if not jammed:
             return None
         # the jammed foot that swung longest ago goes first, so no foot is starved
-        return min(jammed, key=lambda k: self._last_swing[k])
+        return int(min(jammed, key=lambda k: self._last_swing[k]))
 
     def attach(self, model: MjModel, data: MjData) -> None:
         import mujoco
