@@ -20,6 +20,7 @@ from .planning import (Algorithm, GoalHeadingMode, GraphConfig, PlannerConfig, P
 from .evaluation import PathCost, evaluate_path
 from .ompl import OmplConfig, plan_ompl
 from .online import OnlinePlanner, OnlinePlannerConfig
+from .tiled import TiledMap, build_map_tiled
 
 __version__ = "0.1.0"
 
@@ -29,4 +30,4 @@ __all__ = ["OMNI", "UNICYCLE", "RobotProfile", "_core", "__version__", "load_clo
            "TerrainSurface", "Trajectory", "rollout",
            "Algorithm", "GoalHeadingMode", "GraphConfig", "PlannerConfig", "PlanResult", "TraversabilityGraph",
            "build_graph", "heightmap_to_map", "plan", "plan_refined", "PathCost", "evaluate_path", "OmplConfig", "plan_ompl",
-           "OnlinePlanner", "OnlinePlannerConfig"]
+           "OnlinePlanner", "OnlinePlannerConfig", "TiledMap", "build_map_tiled"]

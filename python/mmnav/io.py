@@ -586,3 +586,234 @@ def save_cloud(
         np.savetxt(p, arr, fmt="%.17g", delimiter=",", header="x,y,z", comments="")
     else:  # the comment line keeps an empty cloud's file non-empty, so it loads back
         np.savetxt(p, arr, fmt="%.17g", delimiter=" ", header="x y z [m]", comments="# ")
+
+
+# ----------------------------------------------------------------- chunked reading
+
+#: Extensions iter_cloud_chunks streams.
+CHUNK_EXTENSIONS = (".pcd", ".ply", ".npy", ".las", ".laz")
+_PCD_TYPES = {("F", 4): "f4", ("F", 8): "f8", ("I", 1): "i1", ("I", 2): "i2", ("I", 4): "i4", ("I", 8): "i8",
+              ("U", 1): "u1", ("U", 2): "u2", ("U", 4): "u4", ("U", 8): "u8"}
+_PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
+              "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
+              "float": "f4", "float32": "f4", "double": "f8", "float64": "f8"}
+
+
+def iter_cloud_chunks(path: PathLike, chunk_points: int = 1 << 20) -> Iterator[np.ndarray]:
+    """The points of a cloud file as consecutive (n, 3) float64 blocks of at
+    most ``chunk_points`` rows, never holding the whole cloud.
+
+    Concatenated, the blocks equal :func:`load_cloud` of the file (NaN rows
+    kept).  Formats: PCD ascii and binary (not binary_compressed, whose
+    columns are compressed as one block: convert it with :func:`save_cloud`
+    first), PLY ascii and binary (little or big endian, the vertex element
+    first), ``.npy`` (memory-mapped) and LAS/LAZ (laspy's chunk iterator).
+
+    Raises:
+        FileNotFoundError: ``path`` does not exist.
+        ValueError: an unsupported format or encoding, a malformed header, or
+            an unreadable chunk; the message names the file and, for a chunk,
+            the byte offset where it starts.
+    """
+    if isinstance(chunk_points, bool) or not isinstance(chunk_points, (int, np.integer)) or chunk_points < 1:
+        raise ValueError(f"chunk_points must be an integer >= 1, got {chunk_points!r}")
+    p = _fspath(path)
+    ext = _check_input_file(p)
+    if ext not in CHUNK_EXTENSIONS:
+        raise _fail(p, f"cannot be read in chunks (extension '{ext}'; chunked formats: "
+                       f"{', '.join(CHUNK_EXTENSIONS)}); load it with load_cloud or convert it")
+    n = int(chunk_points)
+    if ext == ".npy":
+        yield from _npy_chunks(p, n)
+    elif ext == ".pcd":
+        yield from _pcd_chunks(p, n)
+    elif ext == ".ply":
+        yield from _ply_chunks(p, n)
+    else:
+        yield from _las_chunks(p, n)
+
+
+def _npy_chunks(path: str, n: int) -> Iterator[np.ndarray]:
+    try:
+        arr = np.load(path, mmap_mode="r", allow_pickle=False)
+    except Exception as exc:
+        raise _library_failure(path, ".npy file", exc) from None
+    for i in range(0, max(len(arr), 1), n):
+        block = arr[i:i + n]
+        if len(block) == 0:
+            return
+        yield _as_float64(np.array(block))
+
+
+def _read_header_lines(path: str, end: Any, limit: int = 1 << 16) -> tuple[list[str], int]:
+    """The text lines of a header up to and including the one ``end(line)``
+    accepts, and the byte offset just after it."""
+    lines: list[str] = []
+    offset = 0
+    with open(path, "rb") as f:
+        while offset < limit:
+            raw = f.readline()
+            if not raw:
+                break
+            offset += len(raw)
+            line = raw.decode("ascii", errors="replace").strip()
+            lines.append(line)
+            if end(line):
+                return lines, offset
+    raise _fail(path, f"header has no end line within its first {offset} bytes")
+
+
+def _pcd_chunks(path: str, n: int) -> Iterator[np.ndarray]:
+    lines, offset = _read_header_lines(path, lambda s: s.upper().startswith("DATA"))
+    head: dict[str, list[str]] = {}
+    for line in lines:
+        if line and not line.startswith("#"):
+            key, *vals = line.split()
+            head[key.upper()] = vals
+    try:
+        fields = head["FIELDS"]
+        sizes = [int(s) for s in head["SIZE"]]
+        types = head["TYPE"]
+        counts = [int(c) for c in head.get("COUNT", ["1"] * len(fields))]
+        npts = int(head["POINTS"][0])
+        encoding = head["DATA"][0].lower()
+    except (KeyError, IndexError, ValueError):
+        raise _fail(path, "PCD header lacks or garbles FIELDS, SIZE, TYPE, COUNT, POINTS or DATA") from None
+    if not all(f in fields for f in "xyz"):
+        raise _fail(path, f"PCD has no x, y, z fields (fields: {' '.join(fields)})")
+    if not len(fields) == len(sizes) == len(types) == len(counts):
+        raise _fail(path, "PCD header's FIELDS, SIZE, TYPE and COUNT differ in length")
+    if encoding == "binary_compressed":
+        raise _fail(path, "binary_compressed PCD cannot be read in chunks (its columns are one compressed "
+                          "block); convert it to binary PCD with save_cloud(..., encoding='binary')")
+    if encoding == "ascii":
+        cols = {}
+        col = 0
+        for f, c in zip(fields, counts):
+            cols[f] = col
+            col += c
+        yield from _ascii_chunks(path, offset, npts, n, [cols["x"], cols["y"], cols["z"]])
+        return
+    if encoding != "binary":
+        raise _fail(path, f"unknown PCD DATA encoding '{encoding}'")
+    dtype_fields = []
+    for i, (f, s, t, c) in enumerate(zip(fields, sizes, types, counts)):
+        code = _PCD_TYPES.get((t.upper(), s))
+        if code is None:
+            raise _fail(path, f"PCD field '{f}' has an unsupported TYPE {t} SIZE {s}")
+        name = f if f in "xyz" and f not in [d[0] for d in dtype_fields] else f"_f{i}"
+        dtype_fields.append((name, "<" + code, (c,)) if c > 1 else (name, "<" + code))
+    yield from _binary_chunks(path, offset, npts, n, np.dtype(dtype_fields))
+
+
+def _ply_chunks(path: str, n: int) -> Iterator[np.ndarray]:
+    lines, offset = _read_header_lines(path, lambda s: s == "end_header")
+    if not lines or lines[0] != "ply":
+        raise _fail(path, "is not a PLY file (no 'ply' on its first line)")
+    fmt = ""
+    npts = -1
+    props: list[tuple[str, str]] = []
+    element = ""
+    for line in lines[1:]:
+        tok = line.split()
+        if not tok:
+            continue
+        if tok[0] == "format" and len(tok) >= 2:
+            fmt = tok[1]
+        elif tok[0] == "element" and len(tok) >= 3:
+            if element == "" and tok[1] != "vertex":
+                raise _fail(path, f"PLY's first element is '{tok[1]}', chunked reading needs 'vertex' first")
+            element = tok[1]
+            if element == "vertex":
+                npts = int(tok[2]) if tok[2].isdigit() else -1
+        elif tok[0] == "property" and element == "vertex":
+            if len(tok) != 3 or tok[1] not in _PLY_TYPES:
+                raise _fail(path, f"PLY vertex property '{line}' is not a scalar of a known type")
+            props.append((tok[2], _PLY_TYPES[tok[1]]))
+    names = [p for p, _ in props]
+    if npts < 0 or not all(c in names for c in "xyz"):
+        raise _fail(path, "PLY header has no vertex element with x, y, z properties")
+    if fmt == "ascii":
+        yield from _ascii_chunks(path, offset, npts, n, [names.index(c) for c in "xyz"])
+        return
+    order = {"binary_little_endian": "<", "binary_big_endian": ">"}.get(fmt)
+    if order is None:
+        raise _fail(path, f"unknown PLY format '{fmt}'")
+    dtype = np.dtype([(name if name in "xyz" else f"_p{i}", order + code) for i, (name, code) in enumerate(props)])
+    yield from _binary_chunks(path, offset, npts, n, dtype)
+
+
+def _binary_chunks(path: str, offset: int, npts: int, n: int, dtype: np.dtype) -> Iterator[np.ndarray]:
+    """Records of `dtype` from byte `offset`, `n` at a time (memory-mapped)."""
+    size = os.path.getsize(path)
+    need = offset + npts * dtype.itemsize
+    if size < need:
+        first_bad = offset + ((size - offset) // dtype.itemsize) * dtype.itemsize
+        raise _fail(path, f"is truncated: {npts} points of {dtype.itemsize} bytes from byte {offset} need "
+                          f"{need} bytes, the file has {size}; the chunk at byte offset {first_bad} is unreadable")
+    if npts == 0:
+        return
+    mm = np.memmap(path, dtype=dtype, mode="r", offset=offset, shape=(npts,))
+    for i in range(0, npts, n):
+        rec = mm[i:i + n]
+        out = np.empty((len(rec), 3), dtype=np.float64)
+        for j, c in enumerate("xyz"):
+            out[:, j] = rec[c]
+        yield out
+
+
+def _ascii_chunks(path: str, offset: int, npts: int, n: int, cols: list[int]) -> Iterator[np.ndarray]:
+    """Whitespace-separated rows from byte `offset`, columns `cols`, `n` at a time."""
+    done = 0
+    with open(path, "rb") as f:
+        f.seek(offset)
+        pos = offset
+        while done < npts:
+            want = min(n, npts - done)
+            start = pos
+            raw_lines = []
+            while len(raw_lines) < want:
+                raw = f.readline()
+                if not raw:
+                    break
+                pos += len(raw)
+                if raw.strip():
+                    raw_lines.append(raw)
+            if len(raw_lines) < want:
+                raise _fail(path, f"holds {done + len(raw_lines)} of the {npts} points its header announces; "
+                                  f"the chunk at byte offset {start} is short")
+            try:
+                table = np.loadtxt(raw_lines, dtype=np.float64, ndmin=2, usecols=cols)
+            except ValueError as exc:
+                raise _fail(path, f"unreadable chunk at byte offset {start}: {exc}") from None
+            done += len(table)
+            yield np.ascontiguousarray(table)
+
+
+def _las_chunks(path: str, n: int) -> Iterator[np.ndarray]:
+    laspy = _laspy(path)
+    _check_las_header(path)
+    xyz_only = laspy.DecompressionSelection.base().decompress_z()
+    backend = laspy.LazBackend.Lazrs
+    done = 0
+    try:
+        with _quiet_logger("laspy"), laspy.open(path, read_evlrs=False, decompression_selection=xyz_only,
+                                                laz_backend=backend) as reader:
+            header = reader.header
+            if header.are_points_compressed and not backend.is_available():
+                raise _fail(path, "reading LAZ needs the 'lazrs' package: pip install 'laspy[lazrs]'")
+            if not header.are_points_compressed:
+                _check_las_size(path, header)
+            for pts in reader.chunk_iterator(n):
+                block = _las_xyz(header, pts)
+                done += len(block)
+                yield block
+    except _CloudFileError:
+        raise
+    except Exception as exc:
+        where = ""
+        with contextlib.suppress(Exception):
+            where = f" (the chunk after point {done}, from byte offset ~{header.offset_to_point_data + done * header.point_format.size})"
+        raise _library_failure(path, "LAS/LAZ file" + where, exc) from None
+    if done != header.point_count:
+        raise _fail(path, f"holds {done} of the {header.point_count} points its header announces")

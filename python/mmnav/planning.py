@@ -30,6 +30,7 @@ from ._plan_common import (STATUSES, GoalHeadingMode, PlannerConfig, PlanResult,
                            path_clearance, result_from_core, wrap_heading)
 from .ompl import OmplConfig, plan_ompl
 from .robot import RobotProfile, robot_core
+from .tiled import TiledMap
 
 _G = _core.GraphConfig
 
@@ -236,7 +237,9 @@ def build_graph(tmap: Any, robot: RobotProfile | str, config: GraphConfig | None
 
     Args:
         tmap: a :class:`~mmnav.TraversabilityMap` (from :func:`~mmnav.build_map`
-            or :func:`heightmap_to_map`), or its C++ core object.
+            or :func:`heightmap_to_map`), or its C++ core object, or a
+            :class:`~mmnav.TiledMap` (stitched whole by ``to_map()`` first:
+            the graph and the stitched map must fit in memory).
         robot: a :class:`RobotProfile` or a built-in name.  An aerial robot
             (``robot.aerial``) gets the 3D free-voxel graph of the map's points
             (26-connected, obstacles inflated by its circumscribed radius,
@@ -248,6 +251,8 @@ def build_graph(tmap: Any, robot: RobotProfile | str, config: GraphConfig | None
     Raises:
         ValueError: a bad config or profile, or a map with inconsistent arrays.
     """
+    if isinstance(tmap, TiledMap):
+        tmap = tmap.to_map()
     core_map = getattr(tmap, "_core", tmap)
     if not isinstance(core_map, _core.TraversabilityMap):
         raise ValueError(f"tmap must be a TraversabilityMap, got {type(tmap).__name__}")
