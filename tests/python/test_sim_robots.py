@@ -148,3 +148,59 @@ def test_quadruped_climbs_steps_within_its_limit_only(rise: float, climbs: bool)
     assert max(max(abs(s.rpy[0]), abs(s.rpy[1])) for s in states) < 0.6  # never near tipping over
     if climbs:
         assert robot.stumbles >= 4  # the feet stepped up by the stumble reflex
+
+
+def _random_pose(robot: robots.SimRobot, rng: np.random.Generator) -> None:
+    """A random base orientation (unnormalised quaternion, as integration leaves it) and velocity."""
+    d = robot.data
+    d.qpos[robot.qadr + 3:robot.qadr + 7] = rng.normal(size=4) * rng.uniform(0.9, 1.1)
+    d.qvel[robot.vadr:robot.vadr + 6] = rng.normal(size=6)
+
+
+def test_quadrotor_attitude_loop_matches_the_matrix_form() -> None:
+    """The attitude loop on floats gives the rotor commands of the geometric controller written with
+    numpy matrices (M = -k_R e_R - k_W e_W + W x J W, e_R = vee((R_d^T R - R^T R_d) / 2))."""
+    rng = np.random.default_rng(3)
+    robot = robots.Quadrotor(mmnav.RobotProfile.builtin("x3"))
+    robots.build_world(_flat(1.5), robot)
+    for _ in range(50):
+        _random_pose(robot, rng)
+        robot.set_command(*rng.uniform(-1.0, 1.0, size=4))
+        robot._velocity_loop(0.02)
+        robot._attitude_loop()
+        s = robot.state()
+        r = robots.quat_to_matrix(s.quat)
+        f_des = robot.mass * (robot._acc_des + np.array([0.0, 0.0, robots.GRAVITY]))
+        b3 = f_des / np.linalg.norm(f_des)
+        b2 = np.cross(b3, [math.cos(robot._yaw_des), math.sin(robot._yaw_des), 0.0])
+        b2 /= np.linalg.norm(b2)
+        rd = np.column_stack([np.cross(b2, b3), b2, b3])
+        e = 0.5 * (rd.T @ r - r.T @ rd)
+        w = s.omega_body
+        e_w = w - r.T @ rd @ np.array([0.0, 0.0, robot._yaw_rate_des])
+        moment = -robot.k_r * np.array([e[2, 1], e[0, 2], e[1, 0]]) - robot.k_w * e_w + np.cross(w, robot.inertia * w)
+        thrust = np.linalg.solve(robot.allocation, np.concatenate([[f_des @ r[:, 2]], moment]))
+        np.testing.assert_allclose(robot.data.ctrl, np.clip(thrust, 0.0, robot.cfg.max_thrust), rtol=1e-12, atol=1e-12)
+
+
+def test_quadruped_servo_and_balance_inputs_match_the_matrix_form() -> None:
+    """The proxy's velocity servos see v_body = R^T v_world and its balance torque is k R^T (z_B x n)
+    (n the stance-feet normal), as written with numpy matrices."""
+    rng = np.random.default_rng(4)
+    robot = robots.QuadrupedProxy(mmnav.RobotProfile.builtin("artaban"))
+    robots.build_world(_flat(), robot)
+    robot.set_command(0.4, 0.1, 0.0, 0.2)
+    for _ in range(50):
+        _random_pose(robot, rng)
+        before = list(robot._integral)
+        robot._update_control(0.01)
+        s = robot.state()
+        r = robots.quat_to_matrix(s.quat)
+        v_body = r.T @ s.velocity_world
+        measured = np.array([v_body[0], v_body[1], s.omega_body[2]])
+        scale = robot.cfg.swing_speed_scale if robot._swing_leg >= 0 else 1.0
+        command = np.array([0.4 * scale, 0.1 * scale, 0.2])
+        raw = np.array(before) + (command - measured) * 0.01
+        np.testing.assert_allclose(np.array(robot._integral)[2], np.clip(raw[2], -0.6, 0.6), rtol=0, atol=1e-12)
+        err = r.T @ np.cross(r[:, 2], robot._feet_normal)
+        np.testing.assert_allclose(robot.data.ctrl[7:9], robot.cfg.balance_stiffness * err[:2], rtol=0, atol=1e-9)

@@ -82,6 +82,19 @@ def _cross(ax: float, ay: float, az: float, bx: float, by: float, bz: float) -> 
     return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
 
 
+def _rotation(quat: np.ndarray) -> tuple[float, float, float, float, float, float, float, float, float]:
+    """R (row-major, 9 floats) of the quaternion ``quat`` (w, x, y, z), normalised on floats."""
+    qw, qx, qy, qz = quat.tolist()
+    inv = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    qw *= inv
+    qx *= inv
+    qy *= inv
+    qz *= inv
+    return (1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw), 2 * (qx * qz + qy * qw),
+            2 * (qx * qy + qz * qw), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qx * qw),
+            2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw), 1 - 2 * (qx * qx + qy * qy))
+
+
 def _clamp_magnitude(v: float, limit: float) -> float:
     """min(|v|, limit) sign(v), with sign(0) = 0 (as numpy's)."""
     m = min(abs(v), limit)
@@ -301,9 +314,11 @@ class QuadrupedProxy(SimRobot):
     def _update_control(self, dt: float) -> None:
         """The 10 ms low-level loop: velocity servos with integral action, leg lifts (gait, stumble
         reflex) and the balance torques, written into ``data.ctrl``."""
-        _, _, r, v_world, omega = self._base_motion()
-        velocity_body = r.T.dot(v_world).tolist()
-        servo = self._servo_targets(dt, velocity_body[0], velocity_body[1], float(omega[2]))
+        d = self.data
+        r = _rotation(d.qpos[self.qadr + 3:self.qadr + 7])
+        vx, vy, vz, _, _, yaw_rate = d.qvel[self.vadr:self.vadr + 6].tolist()  # world linear, body angular
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = r
+        servo = self._servo_targets(dt, r00 * vx + r10 * vy + r20 * vz, r01 * vx + r11 * vy + r21 * vz, yaw_rate)
         lifts = self._leg_lifts(dt)
         preload = self._preload
         e0, e1 = self._balance_error(r, lifts)
@@ -377,10 +392,10 @@ class QuadrupedProxy(SimRobot):
             lifts[k] = max(lifts[k], c.step_height * math.sin(0.5 * math.pi * max(shape, 0.0)) ** 2)
         return lifts
 
-    def _balance_error(self, r: np.ndarray, lifts: list[float]) -> tuple[float, float]:
+    def _balance_error(self, r: tuple[float, ...], lifts: list[float]) -> tuple[float, float]:
         """Body-frame x, y components [rad] of the rotation vector taking the trunk's z axis (column 2
-        of R_WB ``r``) to the normal of the plane through the stance feet (kept from the last tick
-        when fewer than three feet stand)."""
+        of R_WB, ``r`` row-major) to the normal of the plane through the stance feet (kept from the
+        last tick when fewer than three feet stand)."""
         f = self.data.geom_xpos[self._feet_index].tolist()  # LF, RH, RF, LH
         stance = [k for k in range(4) if k != self._swing_leg and lifts[k] < 0.02]
         if len(stance) == 4:  # the diagonals span the feet's mean plane
@@ -399,9 +414,9 @@ class QuadrupedProxy(SimRobot):
                 else:
                     self._feet_normal = (-n[0] / norm, -n[1] / norm, -n[2] / norm)
         nx, ny, nz = self._feet_normal
-        (_, _, zx), (_, _, zy), (_, _, zz) = r.tolist()
-        err = r.T.dot(np.array(_cross(zx, zy, zz, nx, ny, nz)))
-        return float(err[0]), float(err[1])
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = r
+        cx, cy, cz = _cross(r02, r12, r22, nx, ny, nz)
+        return r00 * cx + r10 * cy + r20 * cz, r01 * cx + r11 * cy + r21 * cz
 
     def _riser_foot(self) -> int | None:
         """Index of a foot touching a near-vertical surface (the one that swung longest ago), or None."""
@@ -545,6 +560,8 @@ class Quadrotor(SimRobot):
         self.k_r = self.inertia * wn ** 2
         self.k_w = self.inertia * 2 * c.attitude_damping_ratio * wn
         self._gains = (tuple(self.k_r.tolist()), tuple(self.k_w.tolist()))
+        self._inertia = tuple(self.inertia.tolist())
+        self._allocation_rows = tuple(tuple(row) for row in self.allocation_inv.tolist())
         self._yaw_des = float(self.state().rpy[2])
         # hover thrust in the motor filters from the start
         hover = self.mass * GRAVITY / 4
@@ -573,9 +590,9 @@ class Quadrotor(SimRobot):
         self._yaw_rate_des = float(wz)
         self._attitude_target = self._desired_attitude()
 
-    def _desired_attitude(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(f_des [N] world (3,), R_d (3,3), (0, 0, yaw rate) [rad/s]): the thrust vector and the
-        attitude that the geometric loop tracks, fixed between two velocity-loop updates."""
+    def _desired_attitude(self) -> tuple[tuple[float, float, float], tuple[tuple[float, float, float], ...]]:
+        """(f_des [N] world, R_d rows): the thrust vector and the attitude that the geometric loop
+        tracks, fixed between two velocity-loop updates."""
         f_des = self.mass * (self._acc_des + np.array([0.0, 0.0, GRAVITY]))
         b3 = f_des / math.sqrt(f_des.dot(f_des))
         b1c = np.array([math.cos(self._yaw_des), math.sin(self._yaw_des), 0.0])
@@ -585,28 +602,36 @@ class Quadrotor(SimRobot):
         b2 /= math.sqrt(b2.dot(b2))
         b2x, b2y, b2z = b2.tolist()
         b1 = _cross(b2x, b2y, b2z, b3x, b3y, b3z)
-        rd = np.array([b1[0], b2x, b3x, b1[1], b2y, b3y, b1[2], b2z, b3z]).reshape(3, 3)
-        return f_des, rd, np.array([0.0, 0.0, self._yaw_rate_des])
+        fx, fy, fz = f_des.tolist()
+        return (fx, fy, fz), ((b1[0], b2x, b3x), (b1[1], b2y, b3y), (b1[2], b2z, b3z))
 
     def _attitude_loop(self) -> None:
         """Inner geometric attitude loop on SO(3) (physics rate): M = -k_R e_R - k_W e_W + W x J W
-        towards the target of the last velocity-loop update, allocated to the four rotors."""
-        _, _, r, _, w = self._base_motion()
-        f_des, rd, yaw_rate = self._attitude_target
-        r_rd = r.T @ rd
-        e = 0.5 * (rd.T @ r - r_rd)
-        (_, _, e02), (e10, _, _), (_, e21, _) = e.tolist()
-        w_des = (r_rd @ yaw_rate).tolist()
-        wx, wy, wz = w.tolist()
-        jx, jy, jz = self.inertia.tolist()
+        towards the target of the last velocity-loop update, with e_R the vee map of
+        (R_d^T R - R^T R_d) / 2 and W_d = R^T R_d (0, 0, yaw rate); allocated to the four rotors."""
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = _rotation(self.data.qpos[self.qadr + 3:self.qadr + 7])
+        wx, wy, wz = self.data.qvel[self.vadr + 3:self.vadr + 6].tolist()
+        (f0, f1, f2), ((d00, d01, d02), (d10, d11, d12), (d20, d21, d22)) = self._attitude_target
+        # the entries of M = R^T R_d that e_R (M^T - M antisymmetric part) and W_d (M's last column) use
+        m21 = r02 * d01 + r12 * d11 + r22 * d21
+        m12 = r01 * d02 + r11 * d12 + r21 * d22
+        m20 = r02 * d00 + r12 * d10 + r22 * d20
+        m02 = r00 * d02 + r10 * d12 + r20 * d22
+        m01 = r00 * d01 + r10 * d11 + r20 * d21
+        m10 = r01 * d00 + r11 * d10 + r21 * d20
+        m22 = r02 * d02 + r12 * d12 + r22 * d22
+        e_x, e_y, e_z = 0.5 * (m12 - m21), 0.5 * (m20 - m02), 0.5 * (m01 - m10)
+        yaw_rate = self._yaw_rate_des
+        jx, jy, jz = self._inertia
         gx, gy, gz = _cross(wx, wy, wz, jx * wx, jy * wy, jz * wz)
         (krx, kry, krz), (kwx, kwy, kwz) = self._gains
-        thrust = float(f_des @ r[:, 2])
-        wrench = np.array([thrust,
-                           -krx * e21 - kwx * (wx - w_des[0]) + gx,
-                           -kry * e02 - kwy * (wy - w_des[1]) + gy,
-                           -krz * e10 - kwz * (wz - w_des[2]) + gz])  # total thrust [N], moment [N m]
-        self.data.ctrl[:] = (self.allocation_inv @ wrench).clip(0.0, self.cfg.max_thrust)
+        wrench = (f0 * r02 + f1 * r12 + f2 * r22,  # total thrust [N] along the body z
+                  -krx * e_x - kwx * (wx - m02 * yaw_rate) + gx,
+                  -kry * e_y - kwy * (wy - m12 * yaw_rate) + gy,
+                  -krz * e_z - kwz * (wz - m22 * yaw_rate) + gz)  # moment [N m]
+        top = self.cfg.max_thrust
+        self.data.ctrl[:] = [min(max(sum(c * u for c, u in zip(row, wrench)), 0.0), top)
+                             for row in self._allocation_rows]
 
     def advance(self, duration: float) -> float:
         """Velocity loop once per call (at the control rate), then the attitude
