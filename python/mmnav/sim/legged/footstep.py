@@ -20,33 +20,32 @@ def rot_z3(yaw: float) -> np.ndarray:
 def raibert_foothold(base_xy: np.ndarray, yaw: float, v: np.ndarray, v_des: np.ndarray, yaw_rate_des: float,
                      hip_offsets: np.ndarray, time_to_touchdown: np.ndarray, stance_time: float, height: float,
                      gain: float, max_reach: float) -> np.ndarray:
-    """Touchdown points (4, 2) [m] of the feet.
+    """Touchdown points (n, 2) [m] of the feet.
 
     The hip is carried to where it will be at touchdown by the desired motion
     (``v_des`` (2,) [m/s, world], ``yaw_rate_des`` [rad/s]) over
-    ``time_to_touchdown`` (4,) [s]; the foot lands ahead of it by half a
+    ``time_to_touchdown`` (n,) [s]; the foot lands ahead of it by half a
     stance of the measured velocity ``v`` (2,) (the neutral point), plus the
     velocity feedback ``gain * (v - v_des)`` [s] and the centrifugal term
     ``height / (2 g) * v x omega_des``.  The offset from the hip is clipped to
-    ``max_reach`` [m].  ``hip_offsets`` (4, 2) [m] body frame.
+    ``max_reach`` [m].  ``hip_offsets`` (n, 2) [m] body frame.
     """
-    t = time_to_touchdown[:, None]
-    yaw_td = yaw + yaw_rate_des * time_to_touchdown
-    c, s = np.cos(yaw_td), np.sin(yaw_td)
-    hx, hy = hip_offsets[:, 0], hip_offsets[:, 1]
-    hips = base_xy[None, :] + v_des[None, :] * t + np.column_stack([c * hx - s * hy, s * hx + c * hy])
-    centrifugal = 0.5 * height / GRAVITY * np.array([v[1] * yaw_rate_des, -v[0] * yaw_rate_des])
-    offset = 0.5 * stance_time * v + gain * (v - v_des) + centrifugal
-    norm = float(np.hypot(offset[0], offset[1]))
+    bx, by = float(base_xy[0]), float(base_xy[1])
+    vx, vy = float(v[0]), float(v[1])
+    dx, dy = float(v_des[0]), float(v_des[1])
+    k = 0.5 * height / GRAVITY
+    ox = 0.5 * stance_time * vx + gain * (vx - dx) + k * (vy * yaw_rate_des)
+    oy = 0.5 * stance_time * vy + gain * (vy - dy) + k * -(vx * yaw_rate_des)
+    norm = float(np.hypot(ox, oy))
     if norm > max_reach:
-        offset = offset * (max_reach / norm)
-    out: np.ndarray = hips + offset[None, :]
-    return out
-
-
-def _smoothstep(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """b(s) = 3 s^2 - 2 s^3 and db/ds."""
-    return s * s * (3.0 - 2.0 * s), 6.0 * s * (1.0 - s)
+        ox, oy = ox * (max_reach / norm), oy * (max_reach / norm)
+    rows = []
+    for (hx, hy), t in zip(np.asarray(hip_offsets, dtype=np.float64).tolist(),
+                           np.asarray(time_to_touchdown, dtype=np.float64).tolist()):
+        yaw_td = yaw + yaw_rate_des * t
+        c, s = math.cos(yaw_td), math.sin(yaw_td)
+        rows.append((bx + dx * t + (c * hx - s * hy) + ox, by + dy * t + (s * hx + c * hy) + oy))
+    return np.array(rows, dtype=np.float64).reshape(-1, 2)
 
 
 def swing_reference(p0: np.ndarray, p1: np.ndarray, s: np.ndarray, swing_time: float, clearance: float,
@@ -61,20 +60,20 @@ def swing_reference(p0: np.ndarray, p1: np.ndarray, s: np.ndarray, swing_time: f
     ``xy_window`` of the swing, so a foot lifts before it moves (it does not
     push into a riser or an edge it stands against) and is down before it stops.
     """
-    s = np.clip(s, 0.0, 1.0)
     w0, w1 = xy_window
-    sxy = np.clip((s - w0) / (w1 - w0), 0.0, 1.0)
-    b, db = _smoothstep(sxy)
-    inside = (s > w0) & (s < w1)
-    pos = p0 + (p1 - p0) * b[:, None]
-    vel = (p1 - p0) * (np.where(inside, db, 0.0) / ((w1 - w0) * swing_time))[:, None]
-    apex = np.maximum(p0[:, 2], p1[:, 2]) + clearance
-    rising = s < apex_phase
-    u = np.where(rising, s / apex_phase, (s - apex_phase) / (1.0 - apex_phase))
-    span = np.where(rising, apex_phase, 1.0 - apex_phase)
-    bu, dbu = _smoothstep(u)
-    z_from = np.where(rising, p0[:, 2], apex)
-    z_to = np.where(rising, apex, p1[:, 2])
-    pos[:, 2] = z_from + (z_to - z_from) * bu
-    vel[:, 2] = (z_to - z_from) * dbu / (span * swing_time)
-    return pos, vel
+    pos, vel = [], []
+    for a, b, si in zip(np.asarray(p0, dtype=np.float64).tolist(), np.asarray(p1, dtype=np.float64).tolist(),
+                        np.asarray(s, dtype=np.float64).tolist()):
+        si = min(max(si, 0.0), 1.0)
+        sxy = min(max((si - w0) / (w1 - w0), 0.0), 1.0)
+        bxy = sxy * sxy * (3.0 - 2.0 * sxy)
+        rate = 6.0 * sxy * (1.0 - sxy) / ((w1 - w0) * swing_time) if w0 < si < w1 else 0.0
+        apex = max(a[2], b[2]) + clearance
+        if si < apex_phase:
+            u, span, z_from, z_to = si / apex_phase, apex_phase, a[2], apex
+        else:
+            u, span, z_from, z_to = (si - apex_phase) / (1.0 - apex_phase), 1.0 - apex_phase, apex, b[2]
+        bu, dbu = u * u * (3.0 - 2.0 * u), 6.0 * u * (1.0 - u)
+        pos.append((a[0] + (b[0] - a[0]) * bxy, a[1] + (b[1] - a[1]) * bxy, z_from + (z_to - z_from) * bu))
+        vel.append(((b[0] - a[0]) * rate, (b[1] - a[1]) * rate, (z_to - z_from) * dbu / (span * swing_time)))
+    return np.array(pos, dtype=np.float64).reshape(-1, 3), np.array(vel, dtype=np.float64).reshape(-1, 3)

@@ -11,11 +11,13 @@ end of a half cycle), so the robot stops in place on four feet.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 TROT_OFFSETS = np.array([0.0, 0.5, 0.5, 0.0])  # FL, FR, RL, RR
+_OFFSETS = TROT_OFFSETS.tolist()
 
 
 @dataclass
@@ -74,16 +76,22 @@ class TrotGait:
                 self.walking = False
                 self._set_stand()
                 return
-        leg_phase = (self.phase + TROT_OFFSETS) % 1.0
-        in_swing = leg_phase < self.cfg.swing_fraction
-        s = leg_phase / self.cfg.swing_fraction
-        self.touched &= in_swing
-        self.touched |= in_swing & foot_contact & (s > self.cfg.early_touchdown)
-        s = np.where(in_swing, s, np.nan)
-        self.swing_phase = np.where(self.touched, np.nan, s)
-        self.stance = ~in_swing | self.touched
+        sf, early = self.cfg.swing_fraction, self.cfg.early_touchdown
+        touched, swing_phase, stance = [], [], []
+        for offset, was_touched, contact in zip(_OFFSETS, self.touched.tolist(), np.asarray(foot_contact).tolist()):
+            leg_phase = (self.phase + offset) % 1.0
+            in_swing = leg_phase < sf
+            s = leg_phase / sf
+            now = in_swing and (was_touched or (bool(contact) and s > early))  # early touchdown, latched
+            touched.append(now)
+            swing_phase.append(s if in_swing and not now else math.nan)
+            stance.append(not in_swing or now)
+        # new arrays every update: a caller may keep the previous ones
+        self.touched = np.array(touched)
+        self.swing_phase = np.array(swing_phase)
+        self.stance = np.array(stance)
 
     def _set_stand(self) -> None:
-        self.touched[:] = False
+        self.touched = np.zeros(4, dtype=bool)
         self.swing_phase = np.full(4, np.nan)
         self.stance = np.ones(4, dtype=bool)

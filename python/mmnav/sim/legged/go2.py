@@ -32,7 +32,7 @@ import numpy as np
 from ...trajectory import TerrainSurface
 from ..robots import GRAVITY, SimRobot
 from . import model as go2_model
-from .footstep import raibert_foothold, rot_z3, swing_reference
+from .footstep import raibert_foothold, swing_reference
 from .gait import GaitConfig, TrotGait
 from .stance_qp import StanceQP, StanceQPConfig
 
@@ -180,9 +180,17 @@ class Go2(SimRobot):
         self._foot_of_geom[self.foot_geoms] = np.arange(4)
         self._is_robot = np.zeros(model.ngeom, dtype=bool)
         self._is_robot[self.geom_ids] = True
+        self._foot_list, self._robot_list = self._foot_of_geom.tolist(), self._is_robot.tolist()
         self._is_trunk = np.zeros(model.ngeom, dtype=bool)
         self._is_trunk[self.trunk_geoms] = True
-        self._jacp = np.zeros((3, model.nv))
+        self._jacp = np.zeros((4, 3, model.nv))  # the feet's position Jacobians, filled per cycle
+        # views of MjData's fixed-size arrays (each attribute access makes a new view)
+        self._qpos, self._qvel, self._ctrl = data.qpos, data.qvel, data.ctrl
+        self._geom_xpos, self._com, self._bias = data.geom_xpos, data.subtree_com[self.body_id], data.qfrc_bias
+        self._actuator_force, self._actuator_velocity = data.actuator_force, data.actuator_velocity
+        self._quat = np.empty(4)
+        self._rot = np.empty(9)
+        self._leg_cols = (np.arange(4)[:, None, None], np.arange(3)[None, :, None], self.leg_dofs[:, None, :])
         self._stand_up()
         self.mass = float(model.body_subtreemass[self.body_id])
         full = np.zeros((model.nv, model.nv))
@@ -197,6 +205,8 @@ class Go2(SimRobot):
         self._gains = {name: np.asarray(getattr(c, name), dtype=np.float64)
                        for name in ("kp_position", "kd_velocity", "kp_attitude", "kd_attitude", "ki_attitude")}
         self._gains["gravity"] = np.array([0.0, 0.0, GRAVITY])
+        self._attitude_gains = tuple(self._gains[k].tolist() for k in ("kp_attitude", "ki_attitude", "kd_attitude"))
+        self._inertia_rows = self.inertia_body.tolist()
         self._gains["max_acceleration"] = np.array([c.max_acceleration, c.max_acceleration, c.max_yaw_acceleration])
         self._e_rot_integral = np.zeros(3)  # [rad s] body-frame attitude error, integrated
         self._dt = 1.0 / self.cfg.control_rate
@@ -209,9 +219,10 @@ class Go2(SimRobot):
         """The state recorded at every control cycle so far (empty with ``trace=False``)."""
         nq = self.model.nq if self.model is not None else 0
         rows = self._trace
+        stance = np.array([r[2] for r in rows], dtype=bool).reshape(-1, 4)
+        phase = np.array([r[3] for r in rows], dtype=np.float64).reshape(-1, 4)
         return GaitTrace(t=np.array([r[0] for r in rows]), qpos=np.array([r[1] for r in rows]).reshape(-1, nq),
-                         stance=np.array([r[2] for r in rows], dtype=bool).reshape(-1, 4),
-                         swing_phase=np.array([r[3] for r in rows]).reshape(-1, 4), qadr=int(self.qadr))
+                         stance=stance, swing_phase=np.where(stance, 0.0, phase), qadr=int(self.qadr))
 
     def _stand_up(self) -> None:
         """Legs to the home pose, feet on the ground below the start."""
@@ -251,14 +262,16 @@ class Go2(SimRobot):
     def foot_contacts(self) -> np.ndarray:
         """(4,) bool: feet touching something that is not the robot."""
         d = self.data
-        out = np.zeros(4, dtype=bool)
+        out = [False, False, False, False]
         n = d.ncon
         if n:
-            g1, g2 = d.contact.geom1[:n], d.contact.geom2[:n]
-            f1, f2 = self._foot_of_geom[g1], self._foot_of_geom[g2]
-            out[f1[(f1 >= 0) & ~self._is_robot[g2]]] = True
-            out[f2[(f2 >= 0) & ~self._is_robot[g1]]] = True
-        return out
+            foot, robot = self._foot_list, self._robot_list
+            for a, b in zip(d.contact.geom1[:n].tolist(), d.contact.geom2[:n].tolist()):
+                if foot[a] >= 0 and not robot[b]:
+                    out[foot[a]] = True
+                if foot[b] >= 0 and not robot[a]:
+                    out[foot[b]] = True
+        return np.array(out)
 
     def fallen(self) -> bool:
         """Trunk roll or pitch beyond ``fall_tilt``, or a trunk geom touching anything."""
@@ -276,9 +289,13 @@ class Go2(SimRobot):
     # -------------------------------------------------------- control cycle
     def _ramp_command(self, dt: float) -> np.ndarray:
         """The command, rate-limited by the acceleration limits: (vx, vy, yaw rate)."""
-        target = self.command[[0, 1, 3]]
-        step = self._gains["max_acceleration"] * dt
-        self._cmd_ramped = self._cmd_ramped + np.clip(target - self._cmd_ramped, -step, step)
+        c = self.command
+        ramped = []
+        for target, now, limit in zip((float(c[0]), float(c[1]), float(c[3])), self._cmd_ramped.tolist(),
+                                      self._gains["max_acceleration"].tolist()):
+            step = limit * dt
+            ramped.append(now + min(max(target - now, -step), step))
+        self._cmd_ramped = np.array(ramped)
         return self._cmd_ramped
 
     def _desired_motion(self, cmd: np.ndarray, yaw: float, pos: np.ndarray,
@@ -286,23 +303,24 @@ class Go2(SimRobot):
         """Desired trunk position (3,), velocity (3,), rotation (3, 3) and
         angular velocity (3,), world frame, for the ramped command ``cmd``."""
         c = self.cfg
-        self._yaw_des += cmd[2] * dt
-        self._yaw_des = yaw + float(np.clip(math.remainder(self._yaw_des - yaw, 2 * math.pi),
-                                            -c.yaw_error_limit, c.yaw_error_limit))
-        heading = rot_z3(self._yaw_des)
-        v_des = heading @ np.array([cmd[0], cmd[1], 0.0])
+        vx, vy, wz = cmd.tolist()
+        self._yaw_des += wz * dt
+        self._yaw_des = yaw + min(max(math.remainder(self._yaw_des - yaw, 2 * math.pi), -c.yaw_error_limit),
+                                  c.yaw_error_limit)
+        ch, sh = math.cos(self._yaw_des), math.sin(self._yaw_des)
+        v_des = np.array([ch * vx - sh * vy, sh * vx + ch * vy, 0.0])  # Rz(yaw_des) (vx, vy, 0)
         self._xy_des = self._xy_des + v_des[:2] * dt
         err = self._xy_des - pos[:2]
         norm = float(np.hypot(err[0], err[1]))
         if norm > c.position_error_limit:
             self._xy_des = pos[:2] + err * (c.position_error_limit / norm)
-        z_ground, pitch = self._terrain_under_body(pos, heading[:, 0])
+        z_ground, pitch = self._terrain_under_body(pos, (ch, sh))
         cp, sp = math.cos(pitch), math.sin(pitch)
-        r_des = heading @ np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
+        r_des = np.array([[ch * cp, -sh, ch * sp], [sh * cp, ch, sh * sp], [-sp, 0.0, cp]])  # Rz(yaw_des) Ry(pitch)
         p_des = np.array([self._xy_des[0], self._xy_des[1], z_ground + c.body_height])
-        return p_des, v_des, r_des, np.array([0.0, 0.0, cmd[2]])
+        return p_des, v_des, r_des, np.array([0.0, 0.0, wz])
 
-    def _terrain_under_body(self, pos: np.ndarray, forward: np.ndarray) -> tuple[float, float]:
+    def _terrain_under_body(self, pos: np.ndarray, forward: tuple[float, float]) -> tuple[float, float]:
         """(ground height [m], desired pitch [rad]) from the map at ``terrain_probe`` ahead of and behind
         the trunk along the heading: their mean, and the pitch of the line through them (nose up uphill)."""
         if self.terrain is None:
@@ -313,33 +331,33 @@ class Go2(SimRobot):
         z_rear = self.ground(float(pos[0] - a * forward[0]), float(pos[1] - a * forward[1]), hint)[0]
         return 0.5 * (z_front + z_rear), -math.atan2(z_front - z_rear, 2.0 * a)
 
-    def _body_wrench(self, pos: np.ndarray, vel: np.ndarray, rot: np.ndarray, omega: np.ndarray,
-                     p_des: np.ndarray, v_des: np.ndarray, r_des: np.ndarray, w_des: np.ndarray) -> np.ndarray:
+    def _body_wrench(self, pos: np.ndarray, vel: np.ndarray, rot: np.ndarray, omega: list[float],
+                     p_des: np.ndarray, v_des: np.ndarray, r_des: np.ndarray, w_des: list[float]) -> np.ndarray:
         """Desired wrench (6,) on the trunk [N, N m, world]: PD on position, PID
         on attitude (the SO(3) error of R_des^T R, integral on roll and pitch), plus gravity."""
         g = self._gains
         acc = g["kp_position"] * (p_des - pos) + g["kd_velocity"] * (v_des - vel)
-        force = self.mass * (acc + g["gravity"])
-        e = 0.5 * (r_des.T @ rot - rot.T @ r_des)
-        e_rot = np.array([e[2, 1], e[0, 2], e[1, 0]])  # body frame
-        self._e_rot_integral = np.clip(self._e_rot_integral + e_rot * self._dt, -0.2, 0.2)
-        w_body = rot.T @ omega
-        alpha_body = (-g["kp_attitude"] * e_rot - g["ki_attitude"] * self._e_rot_integral
-                      + g["kd_attitude"] * (rot.T @ w_des - w_body))
-        torque = rot @ (self.inertia_body @ alpha_body)
-        return np.concatenate([force, torque])
+        force = (self.mass * (acc + g["gravity"])).tolist()
+        (_, m01, m02), (m10, _, m12), (m20, m21, _) = (r_des.T @ rot).tolist()
+        e_rot = [0.5 * (m21 - m12), 0.5 * (m02 - m20), 0.5 * (m10 - m01)]  # vee of R_des^T R - R^T R_des, body
+        self._e_rot_integral = np.array([min(max(i + e * self._dt, -0.2), 0.2)
+                                         for i, e in zip(self._e_rot_integral.tolist(), e_rot)])
+        r = rot.tolist()
+        w_err = [sum(r[j][i] * (w_des[j] - omega[j]) for j in range(3)) for i in range(3)]  # R^T (w_des - w)
+        kp, ki, kd = self._attitude_gains
+        alpha = [-kp[i] * e_rot[i] - ki[i] * float(self._e_rot_integral[i]) + kd[i] * w_err[i] for i in range(3)]
+        inertia = self._inertia_rows
+        ia = [sum(inertia[i][j] * alpha[j] for j in range(3)) for i in range(3)]
+        torque = [sum(r[i][j] * ia[j] for j in range(3)) for i in range(3)]
+        return np.array(force + torque)
 
     def _jacobians(self) -> tuple[np.ndarray, np.ndarray]:
         """(4, 3, 3) foot-position Jacobians w.r.t. each leg's own joints [m/rad], world frame,
         and (4, 3) foot velocities [m/s]."""
-        mj, m, d = self._mj, self.model, self.data
-        jac = np.zeros((4, 3, 3))
-        vel = np.zeros((4, 3))
-        for k in range(4):
-            mj.mj_jacGeom(m, d, self._jacp, None, int(self.foot_geoms[k]))
-            jac[k] = self._jacp[:, self.leg_dofs[k]]
-            vel[k] = self._jacp @ d.qvel
-        return jac, vel
+        mj, m, d, full = self._mj, self.model, self.data, self._jacp
+        for k, geom in enumerate(self.foot_geoms.tolist()):
+            mj.mj_jacGeom(m, d, full[k], None, geom)
+        return full[self._leg_cols], full @ d.qvel
 
     def _footholds(self, legs: np.ndarray, pos: np.ndarray, yaw: float, vel: np.ndarray, cmd: np.ndarray,
                    v_des: np.ndarray) -> np.ndarray:
@@ -348,63 +366,66 @@ class Go2(SimRobot):
         remaining = (1.0 - g.swing_phase[legs]) * g.swing_time
         xy = raibert_foothold(pos[:2], yaw, vel[:2], v_des[:2], float(cmd[2]), HIP_OFFSETS[legs], remaining,
                               g.stance_time, self.cfg.body_height, self.cfg.raibert_gain, self.cfg.max_reach)
+        out = np.empty((len(legs), 3))
+        out[:, :2] = xy
         if self.terrain is None:
-            z = np.full(len(legs), self._ground_z)
+            out[:, 2] = self._ground_z + FOOT_RADIUS - 0.005
         else:
-            z = np.array([self.ground(float(x), float(y), float(self._liftoff[k, 2]))[0]
-                          for (x, y), k in zip(xy, legs)])
-        return np.column_stack([xy, z + FOOT_RADIUS - 0.005])
+            out[:, 2] = [self.ground(x, y, float(self._liftoff[k, 2]))[0] + FOOT_RADIUS - 0.005
+                         for (x, y), k in zip(xy.tolist(), legs.tolist())]
+        return out
 
     def _update_gait(self, dt: float, cmd: np.ndarray, feet: np.ndarray) -> np.ndarray:
         """Advance the trot; note lift-off points and touchdown normals. Returns the swinging legs."""
-        c = self.cfg
-        want_walk = bool(np.abs(self.command[[0, 1, 3]]).max() > c.walk_threshold
-                         or np.abs(cmd).max() > c.walk_threshold)
+        c, asked = self.cfg, self.command
+        want_walk = (max(abs(float(asked[0])), abs(float(asked[1])), abs(float(asked[3]))) > c.walk_threshold
+                     or max(abs(v) for v in cmd.tolist()) > c.walk_threshold)
         self.gait.update(dt, want_walk, self.foot_contacts())
         swing = ~self.gait.stance
         lifted = swing & ~self._was_swing
-        self._liftoff[lifted] = feet[lifted]
-        for k in np.nonzero(self._was_swing & ~swing)[0]:  # touchdown: the ground normal under that foot
+        if lifted.any():
+            self._liftoff[lifted] = feet[lifted]
+        for k in np.flatnonzero(self._was_swing & ~swing).tolist():  # touchdown: the ground normal under that foot
             self._normals[k] = self.ground(float(feet[k, 0]), float(feet[k, 1]), float(feet[k, 2]))[1]
         self._was_swing = swing
         return np.nonzero(swing)[0]
 
     def _control(self, dt: float) -> None:
         """One control cycle: gait, desired motion, stance QP (tau = -J^T f), swing PD (tau = J^T F + bias)."""
-        d = self.data
-        pos = d.qpos[self.qadr:self.qadr + 3]
-        quat = d.qpos[self.qadr + 3:self.qadr + 7]
-        flat = np.empty(9)
-        self._mj.mju_quat2Mat(flat, quat / math.sqrt(float(quat @ quat)))
-        rot = flat.reshape(3, 3)
-        yaw = math.atan2(rot[1, 0], rot[0, 0])
-        vel = d.qvel[self.vadr:self.vadr + 3]
-        omega = rot @ d.qvel[self.vadr + 3:self.vadr + 6]
+        qpos, qvel, a, v = self._qpos, self._qvel, self.qadr, self.vadr
+        pos = qpos[a:a + 3]
+        quat = qpos[a + 3:a + 7]
+        np.multiply(quat, 1.0 / math.sqrt(float(quat @ quat)), out=self._quat)
+        self._mj.mju_quat2Mat(self._rot, self._quat)
+        rot = self._rot.reshape(3, 3)
+        yaw = math.atan2(float(self._rot[3]), float(self._rot[0]))
+        vel = qvel[v:v + 3]
+        omega = rot @ qvel[v + 3:v + 6]
         cmd = self._ramp_command(dt)
-        feet = d.geom_xpos[self.foot_geoms]
+        feet = self._geom_xpos[self.foot_geoms]
         legs = self._update_gait(dt, cmd, feet)
         p_des, v_des, r_des, w_des = self._desired_motion(cmd, yaw, pos, dt)
-        wrench = self._body_wrench(pos, vel, rot, omega, p_des, v_des, r_des, w_des)
+        wrench = self._body_wrench(pos, vel, rot, omega.tolist(), p_des, v_des, r_des, w_des.tolist())
         jac, foot_vel = self._jacobians()
         tau = np.zeros((4, 3))
         stance = np.nonzero(self.gait.stance)[0]
-        f = self.qp.solve(feet[stance] - d.subtree_com[self.body_id], self._normals[stance], wrench,
-                          self.forces[stance])
+        f = self.qp.solve(feet[stance] - self._com, self._normals[stance], wrench, self.forces[stance])
         self.forces[:] = 0.0
         self.forces[stance] = f
-        for i, k in enumerate(stance):
-            tau[k] = -jac[k].T @ f[i]
+        tau[stance] = -np.einsum("kji,kj->ki", jac[stance], f)  # -J^T f per stance leg
         if len(legs):
             self._touchdown[legs] = self._footholds(legs, pos, yaw, vel, cmd, v_des)
             ref_p, ref_v = swing_reference(self._liftoff[legs], self._touchdown[legs], self.gait.swing_phase[legs],
                                            self.gait.swing_time, self.cfg.step_clearance)
             force = self.cfg.swing_kp * (ref_p - feet[legs]) + self.cfg.swing_kd * (ref_v - foot_vel[legs])
-            for i, k in enumerate(legs):
-                tau[k] = jac[k].T @ force[i] + d.qfrc_bias[self.leg_dofs[k]]
-        d.ctrl[self.leg_act] = np.clip(tau, -self.torque_limit, self.torque_limit)
-        if self.cfg.trace:
-            self._trace.append((float(d.time), d.qpos.copy(), self.gait.stance.copy(),
-                                np.where(self.gait.stance, 0.0, self.gait.swing_phase)))
+            tau[legs] = np.einsum("kji,kj->ki", jac[legs], force) + self._bias[self.leg_dofs[legs]]
+        self._ctrl[self.leg_act] = np.minimum(np.maximum(tau, -self.torque_limit), self.torque_limit)
+        if self.cfg.trace:  # the gait makes new stance and phase arrays every cycle: no copies needed
+            self._trace.append((float(self.data.time), qpos.copy(), self.gait.stance, self.gait.swing_phase))
+
+    def power(self) -> float:
+        """[W] sum over actuators of |force * velocity| (the energy-proxy integrand)."""
+        return float(np.abs(self._actuator_force * self._actuator_velocity).sum())
 
     def advance(self, duration: float) -> float:
         """Physics (500 Hz) for ``duration`` [s], the controller every

@@ -96,6 +96,13 @@ def cone_constraints(normals: np.ndarray, mu: float, f_min: float, f_max: float)
     return cm, lo, hi
 
 
+#: The entries of [r]x in A's rows 3-5 and a foot's 3 columns: [r]x[row, col] = sign * r[component].
+_SKEW_ROWS = np.array([3, 3, 4, 4, 5, 5])
+_SKEW_COLS = np.array([1, 2, 0, 2, 0, 1])
+_SKEW_COMPONENTS = np.array([2, 1, 2, 0, 1, 0])
+_SKEW_SIGNS = np.array([-1.0, 1.0, 1.0, -1.0, -1.0, 1.0])
+
+
 class StanceQP:
     """Solves the stance-force QP; one instance per robot (keeps f_prev)."""
 
@@ -103,12 +110,17 @@ class StanceQP:
         self.cfg = config or StanceQPConfig()
         self.cfg.validate()
         self._daqp = _require_daqp()
-        self._s = np.diag(self.cfg.weights)
-        self._blocks: dict[tuple[float, float, float], np.ndarray] = {}  # cone rows per ground normal
+        self._w = np.asarray(self.cfg.weights, dtype=np.float64)[:, None]  # S's diagonal, as a column
+        self._a = {n: wrench_matrix(np.zeros((n, 3))) for n in range(1, 5)}  # A per stance count, r filled per solve
+        self._skew_index = {n: (np.tile(_SKEW_ROWS, n), (3 * np.arange(n)[:, None] + _SKEW_COLS).ravel())
+                            for n in range(1, 5)}
+        self._cones: dict[bytes, np.ndarray] = {}  # the constraint matrix per set of ground normals
         self._lo = np.tile([self.cfg.f_min, 0.0, 0.0, 0.0, 0.0], 4)
         self._hi = np.tile([self.cfg.f_max, 1e30, 1e30, 1e30, 1e30], 4)
         self._sense = np.zeros(20, dtype=np.int32)
         self._eye = (self.cfg.alpha + self.cfg.beta) * np.eye(12)
+        self._per_count = {n: (self._eye[:3 * n, :3 * n].copy(), self._hi[:5 * n].copy(), self._lo[:5 * n].copy(),
+                               self._sense[:5 * n].copy()) for n in range(1, 5)}  # slices per stance count
         self.failures = 0  # solves that did not return an optimum (the fallback was used)
 
     def solve(self, r: np.ndarray, normals: np.ndarray, wrench: np.ndarray,
@@ -119,21 +131,14 @@ class StanceQP:
         if n == 0:
             return np.zeros((0, 3))
         c = self.cfg
-        a = wrench_matrix(r)
-        sa = self._s @ a
-        h = a.T @ sa + self._eye[:3 * n, :3 * n]
+        a = self._wrench_matrix(r)
+        sa = self._w * a
+        eye, hi, lo, sense = self._per_count[n]
+        h = a.T @ sa + eye
         g = -(sa.T @ wrench)
         if f_prev is not None and f_prev.shape == (n, 3):
             g -= c.beta * f_prev.ravel()
-        cm = np.zeros((5 * n, 3 * n))
-        for i, nrm in enumerate(normals):
-            key = (float(nrm[0]), float(nrm[1]), float(nrm[2]))
-            block = self._blocks.get(key)
-            if block is None:
-                block = self._blocks.setdefault(key, cone_block(nrm, c.mu)) if len(self._blocks) < 4096 \
-                    else cone_block(nrm, c.mu)
-            cm[5 * i:5 * i + 5, 3 * i:3 * i + 3] = block
-        x, _, flag, _ = self._daqp.solve(h, g, cm, self._hi[:5 * n], self._lo[:5 * n], self._sense[:5 * n])
+        x, _, flag, _ = self._daqp.solve(h, g, self._cone_matrix(normals), hi, lo, sense)
         if flag < 1:
             self.failures += 1
             share = max(wrench[2], n * c.f_min) / n  # fallback: the weight shared along the normals
@@ -141,3 +146,24 @@ class StanceQP:
             return fallback
         forces: np.ndarray = np.asarray(x, dtype=np.float64).reshape(n, 3)
         return forces
+
+    def _wrench_matrix(self, r: np.ndarray) -> np.ndarray:
+        """:func:`wrench_matrix` of ``r`` (n, 3), written into this solver's A for n feet (reused)."""
+        n = len(r)
+        if n not in self._a:
+            return wrench_matrix(r)
+        a = self._a[n]
+        rows, cols = self._skew_index[n]
+        a[rows, cols] = (r[:, _SKEW_COMPONENTS] * _SKEW_SIGNS).ravel()
+        return a
+
+    def _cone_matrix(self, normals: np.ndarray) -> np.ndarray:
+        """C (5n, 3n) of :func:`cone_constraints` for unit ``normals`` (n, 3), cached per set of normals."""
+        normals = np.ascontiguousarray(normals, dtype=np.float64)
+        key = normals.tobytes()
+        cm = self._cones.get(key)
+        if cm is None:
+            cm = cone_constraints(normals, self.cfg.mu, self.cfg.f_min, self.cfg.f_max)[0]
+            if len(self._cones) < 4096:
+                self._cones[key] = cm
+        return cm
