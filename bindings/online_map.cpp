@@ -109,6 +109,8 @@ void bind_online_map(py::module_& m) {
       .def_readonly("num_voxels_cleared", &InsertStats::num_voxels_cleared, "stored voxels removed by ray casting")
       .def_readonly("num_cells_changed", &InsertStats::num_cells_changed, "cells whose voxels changed")
       .def_readonly("num_cells_updated", &InsertStats::num_cells_updated, "cells whose levels were recomputed")
+      .def_readonly("num_cells_replaced", &InsertStats::num_cells_replaced,
+                    "cells whose stored levels the recomputation replaced (moved by more than update_tolerance)")
       .def_readonly("seconds", &InsertStats::seconds, "[s] wall-clock time of the call")
       .def_readonly("seconds_clear", &InsertStats::seconds_clear, "[s] of which ray casting")
       .def_readonly("seconds_region", &InsertStats::seconds_region, "[s] of which stages 6-8 over the changed region")

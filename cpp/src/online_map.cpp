@@ -141,6 +141,7 @@ struct OnlineMap::Impl {
   std::uint32_t tick = 0;
   std::size_t total_nonfinite = 0, total_cleared = 0, total_input = 0, scans = 0;
   std::vector<std::pair<int, int>> dirty;
+  std::size_t levels_replaced = 0;  ///< cells of the current insert whose stored levels were replaced
 
   Impl(const RobotProfile& r, const OnlineMapConfig& config) : robot(r), cfg(config) {
     cfg.validate(robot);
@@ -199,7 +200,9 @@ struct OnlineMap::Impl {
                                 const detail::ColumnSearch* columns, const std::vector<int>& candidates,
                                 CancelToken& cancel) const;
   void refresh_z_range(Slot& s);
+  bool levels_moved(const std::vector<Level>& stored, const std::vector<Level>& fresh) const;
   TraversabilityMap snapshot(const CancelCheck& cancel) const;
+  std::vector<std::pair<const Slot*, const Voxel*>> voxels_in_grid_order() const;
 };
 
 void OnlineMap::Impl::set_anchor(const Eigen::Ref<const Points3>& points, const std::vector<Eigen::Index>& finite) {
@@ -337,6 +340,7 @@ InsertStats OnlineMap::Impl::insert(const Eigen::Ref<const Points3>& points, con
   if (!std::isnan(stamp)) last_stamp = stamp;
   ++tick;
   dirty.clear();
+  levels_replaced = 0;
   std::vector<Eigen::Vector3f> q;
   q.reserve(finite.size());
   for (Eigen::Index i : finite) {
@@ -373,6 +377,7 @@ InsertStats OnlineMap::Impl::insert(const Eigen::Ref<const Points3>& points, con
   for (const auto& [gx, gy] : dirty) refresh_z_range(*find(gx, gy));
   const auto t_region = std::chrono::steady_clock::now();
   st.num_cells_updated = update_region(cancel_token);
+  st.num_cells_replaced = levels_replaced;
   st.seconds_region = elapsed(t_region);
   st.seconds_normals = seconds_normals;
   st.seconds = elapsed(t0);
@@ -406,6 +411,28 @@ std::vector<int> OnlineMap::Impl::non_isolated(const Cloud& cloud, const pcl::se
   for (int j = 0; j < n; ++j)
     if (ok[static_cast<std::size_t>(j)]) kept.push_back(candidates[static_cast<std::size_t>(j)]);
   return kept;
+}
+
+/// The level change rule: a cell's recomputed levels replace its stored ones
+/// when their number, a label or a top-filled flag differs, when a height
+/// (elevation, bottom, step, roughness, clearance) moved by more than
+/// update_tolerance [m], or when the Eq. 3 slope or a normal component moved
+/// by more than update_tolerance / slope_fit_radius [rad]; otherwise the
+/// stored levels stay (docs/traversability.md, "Online map").
+bool OnlineMap::Impl::levels_moved(const std::vector<Level>& stored, const std::vector<Level>& fresh) const {
+  if (stored.size() != fresh.size()) return true;
+  const double tol = cfg.update_tolerance, tol_angle = cfg.update_tolerance / cfg.map.slope_fit_radius;
+  auto far = [](double a, double b, double t) { return !(a == b || std::fabs(a - b) <= t); };
+  for (std::size_t k = 0; k < stored.size(); ++k) {
+    const Level &a = stored[k], &b = fresh[k];
+    if (a.label != b.label || a.top_filled != b.top_filled) return true;
+    if (far(a.elevation, b.elevation, tol) || far(a.bottom, b.bottom, tol) || far(a.step, b.step, tol) ||
+        far(a.roughness, b.roughness, tol) || far(a.clearance, b.clearance, tol) || far(a.slope, b.slope, tol_angle))
+      return true;
+    for (int d = 0; d < 3; ++d)
+      if (far(a.normal[d], b.normal[d], tol_angle)) return true;
+  }
+  return false;
 }
 
 /// Stages 6-8 over the changed cells' neighbourhood.  A cell's stage-8
@@ -512,6 +539,7 @@ std::size_t OnlineMap::Impl::update_region(CancelToken& cancel_token) {
     v.level = w.plevel[k] - w.g.cell_start[lc];
   }
   const TraversabilityGrid& g = w.g;
+  std::vector<Level> fresh;
   for (int y = 0; y < bh; ++y)
     for (int x = 0; x < bw; ++x) {
       const int lc = y * bw + x;
@@ -519,7 +547,7 @@ std::size_t OnlineMap::Impl::update_region(CancelToken& cancel_token) {
       Slot* sl = find(x0 + x, y0 + y);
       if (!sl) continue;
       ++updated;
-      sl->lev.clear();
+      fresh.clear();
       for (int l = g.cell_start[lc]; l < g.cell_start[lc + 1]; ++l) {
         Level lv;
         lv.elevation = g.elevation[l];
@@ -532,13 +560,56 @@ std::size_t OnlineMap::Impl::update_region(CancelToken& cancel_token) {
         lv.num_points = g.num_points[l];
         lv.label = g.label[l];
         lv.top_filled = w.moments[static_cast<std::size_t>(l)].n == 0;
-        sl->lev.push_back(lv);
+        fresh.push_back(lv);
+      }
+      if (levels_moved(sl->lev, fresh)) {
+        sl->lev.swap(fresh);
+        ++levels_replaced;
       }
     }
   return updated;
 }
 
 // ------------------------------------------------------------------ snapshot
+
+/// Every voxel of the window, in pcl::VoxelGrid's output order (z, y, x
+/// key): sorted by the three keys packed into 64 bits (21 bits each, offset
+/// by their minimum), or by the key tuple where a range does not fit.
+std::vector<std::pair<const Slot*, const Voxel*>> OnlineMap::Impl::voxels_in_grid_order() const {
+  std::vector<std::pair<const Slot*, const Voxel*>> all;
+  int lo[3] = {INT_MAX, INT_MAX, INT_MAX}, hi[3] = {INT_MIN, INT_MIN, INT_MIN};
+  for (const Slot& s : slots) {
+    if (s.gx == kNoCell || s.vox.empty() || !in_window(s.gx, s.gy)) continue;
+    for (const Voxel& v : s.vox) {
+      all.emplace_back(&s, &v);
+      const int k[3] = {v.kx, v.ky, v.kz};
+      for (int d = 0; d < 3; ++d) {
+        lo[d] = std::min(lo[d], k[d]);
+        hi[d] = std::max(hi[d], k[d]);
+      }
+    }
+  }
+  constexpr long long kSpan = 1LL << 21;
+  bool packs = true;
+  for (int d = 0; d < 3; ++d) packs = packs && (all.empty() || static_cast<long long>(hi[d]) - lo[d] < kSpan);
+  if (!packs) {
+    std::sort(all.begin(), all.end(), [](const auto& a, const auto& b) {
+      const Voxel &u = *a.second, &v = *b.second;
+      return std::tie(u.kz, u.ky, u.kx) < std::tie(v.kz, v.ky, v.kx);
+    });
+    return all;
+  }
+  std::vector<std::pair<std::uint64_t, std::uint32_t>> keys(all.size());
+  for (std::size_t i = 0; i < all.size(); ++i) {
+    const Voxel& v = *all[i].second;
+    const auto bits = [&](int k, int d) { return static_cast<std::uint64_t>(static_cast<long long>(k) - lo[d]); };
+    keys[i] = {(bits(v.kz, 2) << 42) | (bits(v.ky, 1) << 21) | bits(v.kx, 0), static_cast<std::uint32_t>(i)};
+  }
+  std::sort(keys.begin(), keys.end());
+  std::vector<std::pair<const Slot*, const Voxel*>> sorted(all.size());
+  for (std::size_t i = 0; i < keys.size(); ++i) sorted[i] = all[keys[i].second];
+  return sorted;
+}
 
 TraversabilityMap OnlineMap::Impl::snapshot(const CancelCheck& cancel) const {
   const detail::QuietPcl quiet_pcl;
@@ -550,15 +621,7 @@ TraversabilityMap OnlineMap::Impl::snapshot(const CancelCheck& cancel) const {
     t0 = std::chrono::steady_clock::now();
     cancel_token.throw_if_cancelled();
   };
-  // Every voxel of the window, in pcl::VoxelGrid's output order (z, y, x key).
-  std::vector<std::pair<const Slot*, const Voxel*>> all;
-  for (const Slot& s : slots)
-    if (s.gx != kNoCell && in_window(s.gx, s.gy))
-      for (const Voxel& v : s.vox) all.emplace_back(&s, &v);
-  std::sort(all.begin(), all.end(), [](const auto& a, const auto& b) {
-    const Voxel &u = *a.second, &v = *b.second;
-    return std::tie(u.kz, u.ky, u.kx) < std::tie(v.kz, v.ky, v.kx);
-  });
+  const std::vector<std::pair<const Slot*, const Voxel*>> all = voxels_in_grid_order();
   out.num_input = total_input;
   out.num_nonfinite_dropped = total_nonfinite;
   out.num_after_downsample = all.size();

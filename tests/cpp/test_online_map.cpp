@@ -293,3 +293,64 @@ TEST(OnlineMap, DeterministicForTheSameScans) {
   EXPECT_TRUE(a.grid.elevation == b.grid.elevation);
   EXPECT_TRUE(a.grid.label == b.grid.label);
 }
+
+// The level change rule: with update_tolerance > 0 a re-observed cell keeps
+// its stored levels unless the recomputation moved them by more than the
+// tolerance.  So every stored level is within that tolerance of an exact
+// recomputation from the same stored voxels (a fresh map seeded with the
+// snapshot's points, update_tolerance 0), and a re-observation leaves most
+// recomputed cells as they were.
+TEST(OnlineMap, StoredLevelsStayWithinTheUpdateToleranceOfAnExactRecomputation) {
+  const Cloud scene = boxes_scene(11);
+  const Points3 all = scene.matrix();
+  OnlineMapConfig cfg;
+  cfg.clear_seen_through = false;
+  cfg.has_anchor = true;
+  cfg.anchor = mmnav::build_map(all, artaban()).centroid;
+  ASSERT_GT(cfg.update_tolerance, 0.0);
+  OnlineMap om(artaban(), cfg);
+  std::size_t updated = 0, replaced = 0;
+  for (std::size_t k = 0; k < 4; ++k) {
+    const InsertStats st = om.insert(rows(all, k, 4), pose_at(-3.0 + 2.0 * k, 0.0, 0.6), 0.1 * k);
+    EXPECT_LE(st.num_cells_replaced, st.num_cells_updated);
+    if (k > 0) {
+      updated += st.num_cells_updated;
+      replaced += st.num_cells_replaced;
+    }
+  }
+  EXPECT_LT(replaced, updated / 2) << replaced << " of " << updated << " recomputed cells replaced";
+  const TraversabilityMap snap = om.snapshot();
+  OnlineMapConfig exact = cfg;
+  exact.update_tolerance = 0.0;
+  OnlineMap fresh(artaban(), exact);
+  fresh.insert_prior(snap);
+  const TraversabilityMap ref = fresh.snapshot();
+  const auto& g = snap.grid;
+  const auto& h = ref.grid;
+  ASSERT_EQ(g.nx, h.nx);
+  ASSERT_EQ(g.ny, h.ny);
+  const double tol = cfg.update_tolerance, tol_angle = tol / cfg.map.slope_fit_radius;
+  int compared = 0, count_diff = 0, label_diff = 0, moved = 0;
+  for (int c = 0; c < g.num_cells(); ++c) {
+    const int n = g.cell_start[c + 1] - g.cell_start[c];
+    if (n != h.cell_start[c + 1] - h.cell_start[c]) {
+      ++count_diff;
+      continue;
+    }
+    for (int k = 0; k < n; ++k) {
+      const int a = g.cell_start[c] + k, b = h.cell_start[c] + k;
+      ++compared;
+      label_diff += g.label[a] != h.label[b];
+      if (g.label[a] != h.label[b]) continue;
+      EXPECT_NEAR(g.elevation[a], h.elevation[b], tol + 1e-5);
+      EXPECT_NEAR(g.bottom[a], h.bottom[b], tol + 1e-5);
+      EXPECT_NEAR(g.step[a], h.step[b], tol + 1e-5);
+      EXPECT_NEAR(g.slope[a], h.slope[b], tol_angle + 1e-3);
+      moved += g.elevation[a] != h.elevation[b] || g.slope[a] != h.slope[b];
+    }
+  }
+  EXPECT_GT(compared, 5000);
+  EXPECT_LE(count_diff, g.num_cells() / 1000);
+  EXPECT_LE(label_diff, compared / 1000) << label_diff << " of " << compared << " level labels differ";
+  EXPECT_GT(moved, 0) << "the rule kept nothing stale: the test does not exercise it";
+}

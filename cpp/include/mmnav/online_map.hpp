@@ -65,6 +65,9 @@ struct InsertStats {
   std::size_t num_voxels_cleared = 0;     ///< stored voxels removed by ray casting
   std::size_t num_cells_changed = 0;      ///< cells whose voxels changed
   std::size_t num_cells_updated = 0;      ///< cells whose levels were recomputed (changed cells and their halo)
+  /// cells whose stored levels the recomputation replaced (it moved them by
+  /// more than update_tolerance; the others keep their levels bit for bit)
+  std::size_t num_cells_replaced = 0;
   double seconds = 0.0;                   ///< [s] wall-clock time of the call
   double seconds_clear = 0.0;             ///< [s] of which ray casting
   double seconds_region = 0.0;            ///< [s] of which stages 6-8 over the changed region
