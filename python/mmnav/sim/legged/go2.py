@@ -407,18 +407,19 @@ class Go2(SimRobot):
         p_des, v_des, r_des, w_des = self._desired_motion(cmd, yaw, pos, dt)
         wrench = self._body_wrench(pos, vel, rot, omega.tolist(), p_des, v_des, r_des, w_des.tolist())
         jac, foot_vel = self._jacobians()
-        tau = np.zeros((4, 3))
-        stance = np.nonzero(self.gait.stance)[0]
+        stance = np.flatnonzero(self.gait.stance)
         f = self.qp.solve(feet[stance] - self._com, self._normals[stance], wrench, self.forces[stance])
         self.forces[:] = 0.0
         self.forces[stance] = f
-        tau[stance] = -np.einsum("kji,kj->ki", jac[stance], f)  # -J^T f per stance leg
+        push = -self.forces  # [N] what each foot applies: -f in stance, the swing PD's force in swing
+        tau_bias = 0.0
         if len(legs):
             self._touchdown[legs] = self._footholds(legs, pos, yaw, vel, cmd, v_des)
             ref_p, ref_v = swing_reference(self._liftoff[legs], self._touchdown[legs], self.gait.swing_phase[legs],
                                            self.gait.swing_time, self.cfg.step_clearance)
-            force = self.cfg.swing_kp * (ref_p - feet[legs]) + self.cfg.swing_kd * (ref_v - foot_vel[legs])
-            tau[legs] = np.einsum("kji,kj->ki", jac[legs], force) + self._bias[self.leg_dofs[legs]]
+            push[legs] = self.cfg.swing_kp * (ref_p - feet[legs]) + self.cfg.swing_kd * (ref_v - foot_vel[legs])
+            tau_bias = self._bias[self.leg_dofs] * (~self.gait.stance)[:, None]  # gravity and Coriolis, swing legs
+        tau = np.einsum("kji,kj->ki", jac, push) + tau_bias  # J^T per leg
         self._ctrl[self.leg_act] = np.minimum(np.maximum(tau, -self.torque_limit), self.torque_limit)
         if self.cfg.trace:  # the gait makes new stance and phase arrays every cycle: no copies needed
             self._trace.append((float(self.data.time), qpos.copy(), self.gait.stance, self.gait.swing_phase))
