@@ -87,7 +87,12 @@ void bind_online_planner(py::module_& m) {
       .def_readonly("halo", &GraphUpdateStats::halo, "[m] reach of a change into the graph")
       .def_readonly("changed_box", &GraphUpdateStats::changed_box, "[m] (x_min, y_min, x_max, y_max) of the changed cells")
       .def_readonly("seconds_snapshot", &GraphUpdateStats::seconds_snapshot, "[s] OnlineMap snapshot")
-      .def_readonly("seconds_graph", &GraphUpdateStats::seconds_graph, "[s] graph patch or build");
+      .def_readonly("seconds_graph", &GraphUpdateStats::seconds_graph, "[s] graph patch or build")
+      .def_readonly("seconds_diff", &GraphUpdateStats::seconds_diff, "[s] of the patch: diff of the two snapshots")
+      .def_readonly("seconds_region", &GraphUpdateStats::seconds_region, "[s] of the patch: region map and its build")
+      .def_readonly("seconds_splice", &GraphUpdateStats::seconds_splice, "[s] of the patch: splice of the vertices")
+      .def_readonly("seconds_finish", &GraphUpdateStats::seconds_finish,
+                    "[s] of the patch: obstacles, footprint checker, derived arrays");
 
   py::class_<OnlinePlanner>(m, "OnlinePlanner",
                             "OnlineMap + incrementally patched graph + replanning (C++ mmnav::OnlinePlanner); "

@@ -145,6 +145,10 @@ struct GraphPatchStats {
   /// [m] xy box (x_min, y_min, x_max, y_max) of the changed cells, world
   /// frame; empty (min > max) when none changed.
   Eigen::Vector4d changed_box{kInf, kInf, -kInf, -kInf};
+  double seconds_diff = 0.0;    ///< [s] stages 1-3: align, diff of the two maps, dilations
+  double seconds_region = 0.0;  ///< [s] stage 4: the region map and its graph build
+  double seconds_splice = 0.0;  ///< [s] stage 5: the splice of region and old vertices
+  double seconds_finish = 0.0;  ///< [s] stage 6: obstacles, footprint checker, finalize()
 };
 
 /// (L,) level -> vertex of a ground graph `g` built from `map` (-1 where a
@@ -171,5 +175,16 @@ int ground_graph_reach(const RobotProfile& robot, const GraphConfig& config, dou
 TraversabilityGraph patch_ground_graph(const TraversabilityGraph& old_graph, const std::vector<int>& old_level_vertex,
                                        const TraversabilityMap& old_map, const TraversabilityMap& new_map,
                                        std::vector<int>& level_vertex, GraphPatchStats& stats, CancelToken& cancel);
+
+/// Asks the kernel to back [p, p + bytes) with transparent huge pages
+/// (Linux madvise MADV_HUGEPAGE on the 2 MB pages wholly inside the range;
+/// a no-op elsewhere or for ranges under 2 MB).  Call it before the memory
+/// is first written: the searches touch their 100+ MB arrays at random, and
+/// with 4 KB pages most of those accesses miss the TLB.
+void advise_huge_pages(const void* p, std::size_t bytes);
+
+/// `bytes` rounded up to whole 2 MB pages, 2 MB aligned, advised as above;
+/// free with std::free.  Throws std::bad_alloc.
+void* alloc_huge_pages(std::size_t bytes);
 
 }  // namespace mmnav::detail

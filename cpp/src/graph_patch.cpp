@@ -16,6 +16,7 @@
 #include "mmnav/validation.hpp"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
@@ -24,6 +25,13 @@
 namespace mmnav::detail {
 
 namespace {
+
+double lap_seconds(std::chrono::steady_clock::time_point& t0) {
+  const auto now = std::chrono::steady_clock::now();
+  const double s = std::chrono::duration<double>(now - t0).count();
+  t0 = now;
+  return s;
+}
 
 /// Both grids in one frame U of cells: U cell (i, j) is new cell
 /// (i - px, j - py) and old cell (i - px + ox, j - py + oy).
@@ -283,6 +291,7 @@ TraversabilityGraph patch_ground_graph(const TraversabilityGraph& old_graph, con
                                        const TraversabilityMap& old_map, const TraversabilityMap& new_map,
                                        std::vector<int>& level_vertex, GraphPatchStats& stats, CancelToken& cancel) {
   stats = GraphPatchStats{};
+  auto t0 = std::chrono::steady_clock::now();
   const RobotProfile& robot = old_graph.robot;
   const GraphConfig& config = old_graph.config;
   if (old_graph.kind != GraphKind::Ground || robot.aerial)
@@ -326,6 +335,8 @@ TraversabilityGraph patch_ground_graph(const TraversabilityGraph& old_graph, con
     return g;
   }
 
+  stats.seconds_diff = lap_seconds(t0);
+
   // 4. The region build.
   std::vector<int> region_level;  // region level -> new level
   TraversabilityGraph rg;
@@ -343,6 +354,7 @@ TraversabilityGraph patch_ground_graph(const TraversabilityGraph& old_graph, con
     region_of_level[static_cast<std::size_t>(region_level[k])] = region_lv[k];
   }
   cancel.throw_if_cancelled();
+  stats.seconds_region = lap_seconds(t0);
 
   // 5. Splice, in new level order.
   const LevelMaps maps = level_maps(old_graph, old_level_vertex, o, n, u);
@@ -410,6 +422,7 @@ TraversabilityGraph patch_ground_graph(const TraversabilityGraph& old_graph, con
   if (!consistent) return full_ground_graph(new_map, robot, config, level_vertex, stats, cancel);
   for (int v = 0; v < V; ++v) stats.num_vertices_recomputed += from_region[static_cast<std::size_t>(v)];
   build_cell_index(g);
+  stats.seconds_splice = lap_seconds(t0);
 
   // 6. Obstacles, footprint checker, derived arrays.
   g.obstacles = ground_obstacles(new_map, robot);
@@ -417,6 +430,7 @@ TraversabilityGraph patch_ground_graph(const TraversabilityGraph& old_graph, con
                                                          config.obstacle_margin, n.resolution > 0 ? n.resolution : 0.1);
   cancel.throw_if_cancelled();
   g.finalize(/*rebuild_footprint=*/false);
+  stats.seconds_finish = lap_seconds(t0);
   return g;
 }
 

@@ -175,6 +175,10 @@ struct OnlinePlanner::Impl {
       update.num_levels_recomputed = ps.num_levels_recomputed;
       update.num_vertices_recomputed = ps.num_vertices_recomputed;
       update.changed_box = ps.changed_box;
+      update.seconds_diff = ps.seconds_diff;
+      update.seconds_region = ps.seconds_region;
+      update.seconds_splice = ps.seconds_splice;
+      update.seconds_finish = ps.seconds_finish;
     }
     update.seconds_graph = seconds_since(t1);
     update.num_vertices = graph->num_vertices();

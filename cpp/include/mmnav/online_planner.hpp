@@ -67,6 +67,10 @@ struct GraphUpdateStats {
                               -std::numeric_limits<double>::infinity(), -std::numeric_limits<double>::infinity()};
   double seconds_snapshot = 0.0;  ///< [s] OnlineMap::snapshot()
   double seconds_graph = 0.0;     ///< [s] patch (or build) of the graph
+  /// [s] phases of a patch (zero after a full build): the diff of the two
+  /// snapshots, the region build, the splice, and the obstacles, footprint
+  /// checker and derived arrays of the whole graph (docs/online.md).
+  double seconds_diff = 0.0, seconds_region = 0.0, seconds_splice = 0.0, seconds_finish = 0.0;
 };
 
 /// An OnlineMap with a graph and a goal: insert scans, ask needs_replan(),
