@@ -386,32 +386,42 @@ class _Spill:
             yield pts[(own[:, 0] == key[0]) & (own[:, 1] == key[1])]
 
 
-def _select_kth(values: Callable[[], Iterator[np.ndarray]], k: int, lo: float, hi: float) -> float:
-    """The exact k-th smallest (0-based) of the values the streams yield:
-    histogram passes narrow the range until the bin holding rank k is small,
-    then that bin's values are collected and partitioned."""
+def _select_kth(values: Callable[[], Iterator[np.ndarray]], k: int, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """The exact k-th smallest (0-based) of each column of the (n, A) blocks
+    the streams yield: histogram passes (all columns at once) narrow each
+    column's range until the bin holding rank k is small, then that bin's
+    values are collected and partitioned."""
     cap = 1 << 22
+    lo, hi = np.array(lo, dtype=np.float64), np.array(hi, dtype=np.float64)
+    axes = len(lo)
     while True:
         span = hi - lo
-        below = 0
-        counts = np.zeros(_HIST_BINS, dtype=np.int64)
-        for v in values():
-            below += int(np.count_nonzero(v < lo))
-            inr = v[(v >= lo) & (v <= hi)]
-            counts += np.bincount(_bins(inr, lo, span), minlength=_HIST_BINS)
-        cum = np.cumsum(counts)
+        below = np.zeros(axes, dtype=np.int64)
+        counts = np.zeros((axes, _HIST_BINS), dtype=np.int64)
+        for block in values():
+            for a in range(axes):
+                v = block[:, a]
+                below[a] += int(np.count_nonzero(v < lo[a]))
+                counts[a] += np.bincount(_bins(v[(v >= lo[a]) & (v <= hi[a])], lo[a], span[a]), minlength=_HIST_BINS)
+        cum = np.cumsum(counts, axis=1)
         r = k - below
-        if not 0 <= r < cum[-1]:
+        if not np.all((r >= 0) & (r < cum[:, -1])):
             raise RuntimeError("exact selection lost its rank (non-deterministic input stream)")
-        b = int(np.searchsorted(cum, r, side="right"))
-        r_in = r - (int(cum[b - 1]) if b > 0 else 0)
-        if counts[b] <= cap or span == 0.0:
-            vals = np.concatenate([v[(v >= lo) & (v <= hi)][_bins(v[(v >= lo) & (v <= hi)], lo, span) == b]
-                                   for v in values()])
-            return float(np.partition(vals, r_in)[r_in])
-        new_lo = np.nextafter(lo + span * b / _HIST_BINS, -np.inf)
-        new_hi = np.nextafter(lo + span * (b + 1) / _HIST_BINS, np.inf)
-        lo, hi = float(max(new_lo, lo)), float(min(new_hi, hi))
+        b = np.array([int(np.searchsorted(cum[a], r[a], side="right")) for a in range(axes)])
+        r_in = [int(r[a] - (cum[a, b[a] - 1] if b[a] > 0 else 0)) for a in range(axes)]
+        if all(counts[a, b[a]] <= cap or span[a] == 0.0 for a in range(axes)):
+            picked: list[list[np.ndarray]] = [[] for _ in range(axes)]
+            for block in values():
+                for a in range(axes):
+                    v = block[:, a]
+                    v = v[(v >= lo[a]) & (v <= hi[a])]
+                    picked[a].append(v[_bins(v, lo[a], span[a]) == b[a]])
+            return np.array([np.partition(np.concatenate(picked[a]), r_in[a])[r_in[a]] for a in range(axes)])
+        for a in range(axes):
+            if counts[a, b[a]] > cap and span[a] > 0.0:
+                new_lo = np.nextafter(lo[a] + span[a] * b[a] / _HIST_BINS, -np.inf)
+                new_hi = np.nextafter(lo[a] + span[a] * (b[a] + 1) / _HIST_BINS, np.inf)
+                lo[a], hi[a] = max(new_lo, lo[a]), min(new_hi, hi[a])
 
 
 def _bins(v: np.ndarray, lo: float, span: float) -> np.ndarray:
@@ -422,9 +432,7 @@ def _bins(v: np.ndarray, lo: float, span: float) -> np.ndarray:
 
 def _recentring_offset(spill: _Spill, res: float) -> np.ndarray:
     """Stage 2's offset of the whole cloud: the upper median point, minus half a cell in x, y."""
-    k = spill.num_finite // 2
-    med = [_select_kth(lambda a=a: (b[:, a] for b in spill.owned_blocks()), k, spill.lo[a], spill.hi[a])
-           for a in range(3)]
+    med = _select_kth(spill.owned_blocks, spill.num_finite // 2, spill.lo, spill.hi)
     return np.array([med[0] - 0.5 * res, med[1] - 0.5 * res, med[2]])
 
 
