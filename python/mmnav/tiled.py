@@ -352,27 +352,51 @@ class _Spill:
         np.minimum(self.lo, pts.min(axis=0), out=self.lo)
         np.maximum(self.hi, pts.max(axis=0), out=self.hi)
         t, m = self.tile, self.margin
-        reach = int(math.ceil(m / t))
         own = np.floor(pts[:, :2] / t).astype(np.int64)
+        if m >= t:
+            self._add_wide(pts, own)
+            return
+        # a point is also in the grown square of the tile below (above) when it
+        # lies within m of its own tile's lower (upper) edge
+        near = {-1: pts[:, :2] < own * t + m, 1: pts[:, :2] >= (own + 1) * t - m}
+        for dx in (0, -1, 1):
+            for dy in (0, -1, 1):
+                if dx == 0 and dy == 0:
+                    self._write(pts, own[:, 0], own[:, 1])
+                    continue
+                sel = np.ones(len(pts), dtype=bool)
+                if dx:
+                    sel &= near[dx][:, 0]
+                if dy:
+                    sel &= near[dy][:, 1]
+                if sel.any():
+                    self._write(pts[sel], own[sel, 0] + dx, own[sel, 1] + dy)
+
+    def _add_wide(self, pts: np.ndarray, own: np.ndarray) -> None:
+        """add() for a margin of a tile or more: every tile within reach is tested."""
+        t, m = self.tile, self.margin
+        reach = int(math.ceil(m / t))
         for dx in range(-reach, reach + 1):
             for dy in range(-reach, reach + 1):
                 bx, by = own[:, 0] + dx, own[:, 1] + dy
                 sel = ((pts[:, 0] >= bx * t - m) & (pts[:, 0] < (bx + 1) * t + m)
                        & (pts[:, 1] >= by * t - m) & (pts[:, 1] < (by + 1) * t + m))
-                if not sel.any():
-                    continue
-                self._write(pts[sel], bx[sel], by[sel])
+                if sel.any():
+                    self._write(pts[sel], bx[sel], by[sel])
 
     def _write(self, pts: np.ndarray, bx: np.ndarray, by: np.ndarray) -> None:
         bx0, by0 = int(bx.min()), int(by.min())
         width = int(by.max()) - by0 + 1
-        uniq, inv = np.unique((bx - bx0) * width + (by - by0), return_inverse=True)
-        order = np.argsort(inv, kind="stable")
-        bounds = np.concatenate([[0], np.cumsum(np.bincount(inv, minlength=len(uniq)))])
-        for u in range(len(uniq)):
-            key = (bx0 + int(uniq[u]) // width, by0 + int(uniq[u]) % width)
-            self.keys.add(key)
-            with open(self.path(key), "ab") as f:
+        key = (bx - bx0) * width + (by - by0)
+        if int(key.max()) < (1 << 15):
+            key = key.astype(np.int16)  # numpy sorts 16-bit keys by radix (stable)
+        order = np.argsort(key, kind="stable")
+        counts = np.bincount(key, minlength=int(key.max()) + 1)
+        bounds = np.concatenate([[0], np.cumsum(counts)])
+        for u in np.nonzero(counts)[0]:
+            k = (bx0 + int(u) // width, by0 + int(u) % width)
+            self.keys.add(k)
+            with open(self.path(k), "ab") as f:
                 f.write(np.ascontiguousarray(pts[order[bounds[u]:bounds[u + 1]]]).tobytes())
 
     def read(self, key: tuple[int, int]) -> np.ndarray:
