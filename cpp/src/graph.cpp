@@ -6,8 +6,14 @@
 #include "mmnav/footprint.hpp"
 #include "mmnav/validation.hpp"
 
+#if defined(__linux__)
+#include <sys/mman.h>
+#endif
+
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
+#include <new>
 #include <numeric>
 #include <sstream>
 #include <string>
@@ -494,6 +500,17 @@ std::vector<std::int32_t> connected_components(const TraversabilityGraph& g) {
   return parent;
 }
 
+/// A std::vector of n copies of `value` whose buffer was advised
+/// (detail::advise_huge_pages) before it was filled.
+template <class T>
+std::vector<T> huge_page_vector(std::size_t n, const T& value = T()) {
+  std::vector<T> v;
+  v.reserve(n);
+  detail::advise_huge_pages(v.data(), n * sizeof(T));
+  v.resize(n, value);
+  return v;
+}
+
 /// arc_mask (graph.hpp) of every vertex: the arcs between neighbouring
 /// slots whose both ends are valid and whose sweep is clear.  Arcs k and
 /// k + H/2 agree (the box is symmetric), so the first half is tested, in one
@@ -501,7 +518,7 @@ std::vector<std::int32_t> connected_components(const TraversabilityGraph& g) {
 std::vector<std::uint32_t> rotation_arcs(const TraversabilityGraph& g) {
   const int V = g.num_vertices(), H = g.num_headings();
   const std::uint32_t full = H >= 32 ? ~0u : (1u << H) - 1u;
-  std::vector<std::uint32_t> arcs(static_cast<std::size_t>(V), full);
+  std::vector<std::uint32_t> arcs = huge_page_vector<std::uint32_t>(static_cast<std::size_t>(V), full);
   if (g.kind != GraphKind::Ground || !g.footprint) return arcs;
   const double lo = detail::band_lo(g), hi = detail::band_hi(g);
   // Arcs of the first half grouped by their width [rad].
@@ -555,7 +572,7 @@ bool edges_symmetric(const TraversabilityGraph& g) {
 /// search_data (graph.hpp) of every vertex.
 std::vector<double> vertex_search_data(const TraversabilityGraph& g) {
   const int V = g.num_vertices();
-  std::vector<double> data(static_cast<std::size_t>(V) * 8, 0.0);
+  std::vector<double> data = huge_page_vector<double>(static_cast<std::size_t>(V) * 8, 0.0);
 #pragma omp parallel for schedule(static)
   for (int v = 0; v < V; ++v) {
     double* h = &data[static_cast<std::size_t>(v) * 8];
@@ -602,7 +619,7 @@ bool on_cell_centres(const TraversabilityGraph& g) {
 /// leaves the 8-neighbourhood (no fast path then).
 std::vector<TraversabilityGraph::SearchRecord> vertex_search_records(const TraversabilityGraph& g) {
   const int V = g.num_vertices(), nx = g.nx;
-  std::vector<TraversabilityGraph::SearchRecord> records(static_cast<std::size_t>(V));
+  auto records = huge_page_vector<TraversabilityGraph::SearchRecord>(static_cast<std::size_t>(V));
   bool lattice = true;
 #pragma omp parallel for schedule(static) reduction(&& : lattice)
   for (int v = 0; v < V; ++v) {
@@ -631,7 +648,7 @@ std::vector<TraversabilityGraph::SearchRecord> vertex_search_records(const Trave
 /// search_in (graph.hpp): entries 3..6 of each vertex's search_data.
 std::vector<double> vertex_search_in(const TraversabilityGraph& g) {
   const std::size_t V = static_cast<std::size_t>(g.num_vertices());
-  std::vector<double> in(V * 4);
+  std::vector<double> in = huge_page_vector<double>(V * 4);
 #pragma omp parallel for schedule(static)
   for (std::size_t v = 0; v < V; ++v)
     for (int k = 0; k < 4; ++k) in[v * 4 + k] = g.search_data[v * 8 + 3 + k];
@@ -639,6 +656,31 @@ std::vector<double> vertex_search_in(const TraversabilityGraph& g) {
 }
 
 }  // namespace
+
+namespace detail {
+
+constexpr std::size_t kHugePage = std::size_t{2} << 20;  // [bytes] x86-64 and arm64 transparent huge page
+
+void advise_huge_pages(const void* p, std::size_t bytes) {
+#if defined(__linux__) && defined(MADV_HUGEPAGE)
+  const auto lo = (reinterpret_cast<std::uintptr_t>(p) + kHugePage - 1) / kHugePage * kHugePage;
+  const auto hi = (reinterpret_cast<std::uintptr_t>(p) + bytes) / kHugePage * kHugePage;
+  if (p != nullptr && hi > lo) madvise(reinterpret_cast<void*>(lo), hi - lo, MADV_HUGEPAGE);  // advice only
+#else
+  (void)p;
+  (void)bytes;
+#endif
+}
+
+void* alloc_huge_pages(std::size_t bytes) {
+  const std::size_t n = (std::max<std::size_t>(bytes, 1) + kHugePage - 1) / kHugePage * kHugePage;
+  void* p = std::aligned_alloc(kHugePage, n);
+  if (p == nullptr) throw std::bad_alloc();
+  advise_huge_pages(p, n);
+  return p;
+}
+
+}  // namespace detail
 
 void TraversabilityGraph::finalize(bool rebuild_footprint) {
   if (rebuild_footprint || (kind == GraphKind::Ground && !footprint)) footprint.reset();

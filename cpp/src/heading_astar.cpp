@@ -36,7 +36,10 @@ static_assert(sizeof(TraversabilityGraph::SearchRecord) == 128, "a search record
 constexpr int kSlots8 = 9;      // H + 1 on the 8-heading lattice (the record fast path)
 constexpr int kMaxSlots = 33;   // H + 1 for H = 32
 constexpr int kMaxDirs = 32;    // lattice directions: at most 32 ground, 26 aerial
-constexpr int kGoalClasses = 17;  // 8 lattice directions, 8 sectors between them, "at the goal"
+constexpr int kGoalClasses = 17;
+/// Lower bounds of a step are shrunk by this factor before they prune, so
+/// that rounding in the step's own sum cannot make them exceed it.
+constexpr double kStepBoundSlack = 1.0 - 1e-12;  // 8 lattice directions, 8 sectors between them, "at the goal"
 
 /// Direction class of the cell offset (dx, dy) from a vertex to the goal:
 /// 2d when it lies along lattice direction d (slot heading d*pi/4), 2d+1
@@ -203,6 +206,31 @@ class BucketQueue {
 };
 static_assert(sizeof(HeapEntry) == 16, "compact queue entries");
 
+/// n values of a trivially copyable T on memory from detail::alloc_huge_pages
+/// (transparent huge pages where the kernel gives them), filled with `fill`.
+template <class T>
+class PageArray {
+ public:
+  void assign(std::size_t n, const T& fill) {
+    p_.reset(static_cast<T*>(detail::alloc_huge_pages(n * sizeof(T))));
+    n_ = n;
+    std::fill(p_.get(), p_.get() + n, fill);
+  }
+  T& operator[](std::size_t i) { return p_[i]; }
+  const T& operator[](std::size_t i) const { return p_[i]; }
+  T* get() const { return p_.get(); }
+  std::size_t size() const { return n_; }
+  std::size_t bytes() const { return n_ * sizeof(T); }
+
+ private:
+  struct FreeDeleter {
+    void operator()(T* p) const { std::free(p); }
+  };
+  static_assert(std::is_trivially_copyable<T>::value, "PageArray holds plain values");
+  std::unique_ptr<T[], FreeDeleter> p_;
+  std::size_t n_ = 0;
+};
+
 /// Per-thread search buffers, reused across queries.  Invariant between
 /// queries: every g entry is +inf (reset via the touched list).  State
 /// (v, k) of an edge slot k < H has index v * H + k, so a vertex's H labels
@@ -212,21 +240,13 @@ static_assert(sizeof(HeapEntry) == 16, "compact queue entries");
 /// g and parent are separate arrays: a relaxation that does not improve
 /// reads g only.
 struct Workspace {
-  struct FreeDeleter {
-    void operator()(double* p) const { std::free(p); }
-  };
-  std::unique_ptr<double[], FreeDeleter> g;  // best cost so far per state (+inf = unseen), 64-byte aligned
-  std::size_t size = 0;
-  std::vector<std::uint32_t> parent;   // predecessor state
+  PageArray<double> g;                 // best cost so far per state (+inf = unseen), 2 MB aligned
+  PageArray<std::uint32_t> parent;     // predecessor state
   std::vector<std::uint32_t> touched;  // states whose g was set, to reset them
   BucketQueue heap;                    // queue with lazy deletion
   void ensure(std::size_t n) {
-    if (size >= n) return;
-    const std::size_t bytes = (n * sizeof(double) + 63) / 64 * 64;
-    g.reset(static_cast<double*>(std::aligned_alloc(64, bytes)));
-    if (!g) throw std::bad_alloc();
-    std::fill(g.get(), g.get() + n, kInf);
-    size = n;
+    if (g.size() >= n) return;
+    g.assign(n, kInf);
     parent.assign(n, kNone);
   }
   void reset() {
@@ -234,37 +254,35 @@ struct Workspace {
     touched.clear();
     heap.clear();
   }
-  std::size_t bytes() const {
-    return size * sizeof(double) + parent.capacity() * 4 + touched.capacity() * 4 + heap.bytes();
-  }
+  std::size_t bytes() const { return g.bytes() + parent.bytes() + touched.capacity() * 4 + heap.bytes(); }
 };
 /// Vertex-search buffers: one 16-byte node per vertex, so a relaxation
 /// touches one cache line for g and parent.  A node belongs to the current
 /// query only if its stamp is the query's epoch (else its g is +inf), so
 /// nothing is reset between queries and no touched list is kept.
 struct VNode {
-  double g = kInf;
-  std::uint32_t parent = kNone;
-  std::uint32_t stamp = 0;
+  double g;
+  std::uint32_t parent;
+  std::uint32_t stamp;
 };
 struct VertexWorkspace {
-  std::vector<VNode> node;
+  PageArray<VNode> node;
   std::uint32_t epoch = 1;
   BucketQueue heap;
   void ensure(std::size_t n) {
-    if (node.size() < n) node.resize(n);
+    if (node.size() < n) node.assign(n, VNode{kInf, kNone, 0});
   }
   double g(std::size_t v) const { return node[v].stamp == epoch ? node[v].g : kInf; }
   /// Sets v's g and parent (and makes v part of this query).
   void set(std::size_t v, double gv, std::uint32_t parent) { node[v] = {gv, parent, epoch}; }
   void reset() {
     if (++epoch == 0) {  // wrapped after 2^32 queries: clear every stamp once
-      for (auto& nd : node) nd.stamp = 0;
+      for (std::size_t v = 0; v < node.size(); ++v) node[v].stamp = 0;
       epoch = 1;
     }
     heap.clear();
   }
-  std::size_t bytes() const { return node.capacity() * sizeof(VNode) + heap.bytes(); }
+  std::size_t bytes() const { return node.bytes() + heap.bytes(); }
 };
 
 // Two buffer sets per thread: (vertex, heading) states and plain vertices.
@@ -322,6 +340,9 @@ struct Query {
   const TraversabilityGraph::SearchRecord* rec = nullptr;
   int gx = 0, gy = 0;  // goal cell (fast path)
   double res = 0.0;    // [m] lattice spacing (fast path)
+  /// w_dist times the xy run [m] of record direction e (res, or res * sqrt(2)
+  /// diagonally): a lower bound of its step's w_dist * l (fast path).
+  std::array<double, 8> w_run8{};
 
   /// Octile lattice distance [m] between cells (ix, iy) and (jx, jy): the
   /// "grid" D of a ground vertex, computed from the cell indices.
@@ -706,6 +727,7 @@ void Search::bind_search_data() {
     q.res = G.resolution;
     q.gx = q.rec[q.t].ix;
     q.gy = q.rec[q.t].iy;
+    for (int e = 0; e < 8; ++e) q.w_run8[e] = q.w_dist * q.res * (e % 2 ? std::sqrt(2.0) : 1.0);
   }
 }
 
@@ -896,19 +918,25 @@ bool Search::backward_vertex_astar() {
 
 /// In-neighbours u of v on the ground lattice: the edge u -> v is as long as
 /// v -> u, whose c(u) + w_dist * l is v's own record's step[e]; u's 32 bytes
-/// of search_in give c(u) and the slope at u.  h from the cell indices.
+/// of search_in give c(u) and the slope at u.  They are read only when the
+/// step's lower bound c(v) + w_dist * (xy run) (C_slope >= 0, l >= its xy
+/// run), shrunk by kStepBoundSlack against rounding, can still improve
+/// g(u).  h from the cell indices.
 void Search::expand_backward_record(std::uint32_t cur, double gc, double& best) {
   const double* in = G.search_in.data();
   const double cv = in[static_cast<std::size_t>(cur) * 4];
   const Record& r = q.rec[cur];
+  const double base = gc + cv;
   for (int e = 0; e < 8; ++e) {
     const int u = r.neighbors[e];
     if (u < 0) continue;
+    const double gu = wv.g(u);
+    if (!(kStepBoundSlack * (base + q.w_run8[e]) < gu)) continue;  // no step u -> v can improve g(u)
     const int d = q.opp[e];
     const double* pu = in + static_cast<std::size_t>(u) * 4;  // c, sin, w_x, w_y
     const double gnew =
         gc + (r.step[e] - pu[0] + cv) + q.w_terrain * (pu[1] + q.beta * (q.ux[d] * pu[2] + q.uy[d] * pu[3]));
-    if (!(gnew < wv.g(u))) continue;
+    if (!(gnew < gu)) continue;
     const double hu = q.w_dist * q.octile_cells(r.ix + detail::kDx8[e], r.iy + detail::kDy8[e], sx_, sy_);
     relax_vertex(static_cast<std::uint32_t>(u), gnew, cur, gnew + hu, q.s, best);
     __builtin_prefetch(&q.rec[u]);
