@@ -148,6 +148,7 @@ class Go2(SimRobot):
                                      min(c.max_yaw_rate, profile.max_yaw_rate)])
         self.limits_low = -np.array([min(c.max_backward_speed, profile.max_speed), self.limits_high[1],
                                      self.limits_high[2]])
+        self._limits_low, self._limits_high = self.limits_low.tolist(), self.limits_high.tolist()
         self.saturated_commands = 0
         self.command_saturated = False  # the last command was clipped
         self.forces = np.zeros((4, 3))  # [N, world] last stance forces (zero for swing legs)
@@ -242,11 +243,11 @@ class Go2(SimRobot):
     def set_command(self, vx: float, vy: float, vz: float, yaw_rate: float) -> None:
         """Heading-frame velocity command [m/s, rad/s]; vz is ignored.  Beyond
         the limits it is clipped, and the clip is counted."""
-        raw = np.array([vx, vy, yaw_rate], dtype=np.float64)
-        if not np.all(np.isfinite(raw)):
+        raw = (float(vx), float(vy), float(yaw_rate))
+        if not all(math.isfinite(v) for v in raw):
             raise ValueError(f"go2 command must be finite, got vx={vx}, vy={vy}, yaw_rate={yaw_rate}")
-        clipped = np.clip(raw, self.limits_low, self.limits_high)
-        self.command_saturated = bool(np.any(clipped != raw))
+        clipped = [min(max(v, lo), hi) for v, lo, hi in zip(raw, self._limits_low, self._limits_high)]
+        self.command_saturated = any(c != v for c, v in zip(clipped, raw))
         self.saturated_commands += int(self.command_saturated)
         self.command = np.array([clipped[0], clipped[1], 0.0, clipped[2]])
 
@@ -342,13 +343,18 @@ class Go2(SimRobot):
         e_rot = [0.5 * (m21 - m12), 0.5 * (m02 - m20), 0.5 * (m10 - m01)]  # vee of R_des^T R - R^T R_des, body
         self._e_rot_integral = np.array([min(max(i + e * self._dt, -0.2), 0.2)
                                          for i, e in zip(self._e_rot_integral.tolist(), e_rot)])
-        r = rot.tolist()
-        w_err = [sum(r[j][i] * (w_des[j] - omega[j]) for j in range(3)) for i in range(3)]  # R^T (w_des - w)
-        kp, ki, kd = self._attitude_gains
-        alpha = [-kp[i] * e_rot[i] - ki[i] * float(self._e_rot_integral[i]) + kd[i] * w_err[i] for i in range(3)]
-        inertia = self._inertia_rows
-        ia = [sum(inertia[i][j] * alpha[j] for j in range(3)) for i in range(3)]
-        torque = [sum(r[i][j] * ia[j] for j in range(3)) for i in range(3)]
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rot.tolist()
+        d0, d1, d2 = w_des[0] - omega[0], w_des[1] - omega[1], w_des[2] - omega[2]
+        w_err = (r00 * d0 + r10 * d1 + r20 * d2, r01 * d0 + r11 * d1 + r21 * d2,
+                 r02 * d0 + r12 * d1 + r22 * d2)  # R^T (w_des - w), body frame
+        (kp0, kp1, kp2), (ki0, ki1, ki2), (kd0, kd1, kd2) = self._attitude_gains
+        i0, i1, i2 = self._e_rot_integral.tolist()
+        a0 = -kp0 * e_rot[0] - ki0 * i0 + kd0 * w_err[0]
+        a1 = -kp1 * e_rot[1] - ki1 * i1 + kd1 * w_err[1]
+        a2 = -kp2 * e_rot[2] - ki2 * i2 + kd2 * w_err[2]
+        (j00, j01, j02), (j10, j11, j12), (j20, j21, j22) = self._inertia_rows
+        b0, b1, b2 = j00 * a0 + j01 * a1 + j02 * a2, j10 * a0 + j11 * a1 + j12 * a2, j20 * a0 + j21 * a1 + j22 * a2
+        torque = [r00 * b0 + r01 * b1 + r02 * b2, r10 * b0 + r11 * b1 + r12 * b2, r20 * b0 + r21 * b1 + r22 * b2]
         return np.array(force + torque)
 
     def _jacobians(self) -> tuple[np.ndarray, np.ndarray]:
