@@ -29,8 +29,8 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from .. import (ControllerConfig, MultiModelPurePursuit, ReferencePath, RobotState, build_graph, build_map, rollout,
-               switching)
+from .. import (ControllerConfig, GraphConfig, MultiModelPurePursuit, ReferencePath, RobotState, build_graph,
+               build_map, rollout, switching)
 from ..planning import plan_refined
 from ..robot import as_robot
 from . import lidar as lidar_mod
@@ -53,7 +53,7 @@ class SimConfig:
     time_limit: float | None = None  # [s] default: 2 x reference duration + 20 s
     lidar: lidar_mod.LidarConfig | None = None
     map_config: Any = None  # mmnav.TraversabilityConfig
-    graph_config: Any = None  # mmnav.GraphConfig
+    graph_config: Any = None  # mmnav.GraphConfig; None: sim_graph_config (the defaults, 2 cm obstacle margin)
     planner_config: Any = None  # mmnav.PlannerConfig
     controller_config: Any = None  # mmnav.ControllerConfig (its ``model`` is overridden by ``controller=``)
     # [m] L_d used when controller_config is None; None = the controller's default (0.6 m).  A 0.4 m
@@ -255,6 +255,21 @@ class _ContactMonitor:
                 if dk < best:
                     best = dk
         return float(best)
+
+
+#: [m] ``GraphConfig.obstacle_margin`` of a ground robot's graph when ``SimConfig.graph_config`` is None:
+#: room for the proxy's tracking error beside walls, chosen on tuning seeds 0-49
+#: (docs/simulation.md, "Obstacle margin").
+SIM_OBSTACLE_MARGIN = 0.02
+
+
+def sim_graph_config(cfg: SimConfig, profile: Any) -> Any:
+    """The GraphConfig the closed loop builds ``profile``'s graphs with: ``cfg.graph_config`` when given,
+    else the defaults with :data:`SIM_OBSTACLE_MARGIN` for a ground robot (an aerial one keeps the
+    defaults)."""
+    if cfg.graph_config is not None or profile.aerial:
+        return cfg.graph_config
+    return GraphConfig(obstacle_margin=SIM_OBSTACLE_MARGIN)
 
 
 def _controller_config(cfg: SimConfig, controller: str) -> Any:
@@ -462,7 +477,7 @@ def prepare(scene: str | scenes_mod.Scene, robot: Any = None, *, seed: int = 0, 
     t2 = time.perf_counter()
     times["map"] = t2 - t1
     report("graph", 0.2)
-    graph = build_graph(tmap, profile, cfg.graph_config)
+    graph = build_graph(tmap, profile, sim_graph_config(cfg, profile))
     times["graph"] = time.perf_counter() - t2
     return Prepared(scene=sc, profile=profile, seed=seed, cloud=cloud, tmap=tmap, graph=graph, stage_times=times)
 
@@ -598,8 +613,8 @@ class OnlineSensing:
             from .. import OnlineMapConfig
 
             map_cfg = OnlineMapConfig(map=cfg.map_config)
-        self.planner = make_online_planner(profile, map_cfg, cfg.graph_config, cfg.planner_config, planner,
-                                           horizon=cfg.replan_horizon, stray_tolerance=cfg.stray_tolerance)
+        self.planner = make_online_planner(profile, map_cfg, sim_graph_config(cfg, profile), cfg.planner_config,
+                                           planner, horizon=cfg.replan_horizon, stray_tolerance=cfg.stray_tolerance)
         self.prior = prior
         self.scan_period = 1.0 / cfg.scan_rate
         self.check_every = max(1, round(cfg.replan_check_period * cfg.scan_rate))
@@ -736,7 +751,8 @@ def run_prepared(prep: Prepared, *, planner: str = "heading_astar", controller: 
     if cfg.planner_config is not None:
         plan_kwargs["config"] = cfg.planner_config
     plan, graph = plan_refined(prep.tmap, profile, graph, np.asarray(sc.start, dtype=np.float64),
-                               np.asarray(sc.goal, dtype=np.float64), graph_config=cfg.graph_config, **plan_kwargs)
+                               np.asarray(sc.goal, dtype=np.float64), graph_config=sim_graph_config(cfg, profile),
+                               **plan_kwargs)
     t = tick("plan", t)
     base = dict(scene=sc.name, robot=profile.name, planner=planner, controller=controller, seed=prep.seed,
                 plan=plan, tmap=prep.tmap if keep else None, graph=graph if keep else None,
