@@ -4,7 +4,7 @@ Measures, with ``time.perf_counter`` and medians over repeats:
 
 * the controller step rate, ``MultiModelPurePursuit.step(state, path)``,
   on a 100 m path sampled every 0.1 m (1001 points), robot moving along it
-  (target >= 20,000 steps/s);
+  (issue 10's target: >= 100,000 steps/s);
 * the same with a fresh ``RobotState`` built for every call (what a control
   loop pays);
 * the peer, in the same run: a textbook numpy pure pursuit written here for
@@ -104,6 +104,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=7, help="timed repeats per case (median reported)")
     ap.add_argument("--steps", type=int, default=20000, help="controller steps per timed repeat")
+    ap.add_argument("--out", default=RESULTS, help="folder for controller.csv and controller.md")
     args = ap.parse_args()
 
     robot = mmnav.RobotProfile.builtin("artaban")
@@ -159,7 +160,8 @@ def main() -> None:
                         ("peer: numpy pure pursuit", t_peer, bench_peer)):
         rows.append({"case": f"controller {name}", "robot": robot.name, "path": "100 m S-curve, 1001 pts",
                      "median_s": t, "cpu_s": CPU_TIMES[id(fn)] / n, "rate_per_s": 1.0 / t, "steps": n,
-                     "ratio_vs_peer": t_peer / t, "target": ">= 20000 steps/s"})
+                     "ratio_vs_peer": t_peer / t, "target": ">= 100000 steps/s",
+                     "status": "" if fn is bench_peer else ("met (CPU)" if n / CPU_TIMES[id(fn)] >= 1e5 else "not met (CPU)")})
 
     # rollouts of the 100 m path at dt = 0.02 s
     gx, gy = np.meshgrid(np.arange(-2.0, 102.0, 0.1), np.arange(-5.0, 5.0, 0.1), indexing="ij")
@@ -183,7 +185,8 @@ def main() -> None:
         tr = holder["tr"]
         rows.append({"case": name, "robot": rb.name, "path": "100 m S-curve, dt 0.02 s",
                      "median_s": t, "cpu_s": CPU_TIMES[id(run)], "rate_per_s": len(tr) / t, "steps": len(tr),
-                     "ratio_vs_peer": "", "target": "<= 0.1 s", "status": tr.status})
+                     "ratio_vs_peer": "", "target": "<= 0.1 s",
+                     "status": f"{tr.status}, {'met' if CPU_TIMES[id(run)] <= 0.1 else 'not met'} (CPU)"})
     def build() -> None:
         mmnav.TerrainSurface(terrain.positions, terrain.normals)
 
@@ -192,9 +195,9 @@ def main() -> None:
                  "median_s": t_build, "cpu_s": CPU_TIMES[id(build)], "rate_per_s": "", "steps": "",
                  "ratio_vs_peer": "", "target": ""})
 
-    os.makedirs(RESULTS, exist_ok=True)
+    os.makedirs(args.out, exist_ok=True)
     cols = ["case", "robot", "path", "steps", "median_s", "cpu_s", "rate_per_s", "ratio_vs_peer", "target", "status"]
-    with open(os.path.join(RESULTS, "controller.csv"), "w", newline="") as fh:
+    with open(os.path.join(args.out, "controller.csv"), "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=cols)
         w.writeheader()
         for r in rows:
@@ -203,7 +206,7 @@ def main() -> None:
     env = (f"Python {platform.python_version()}, numpy {np.__version__}, {platform.machine()}, "
            f"{os.cpu_count()} CPUs, load average {load:.1f} at the end, {args.repeats} repeats (median), "
            f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}")
-    with open(os.path.join(RESULTS, "controller.md"), "w") as fh:
+    with open(os.path.join(args.out, "controller.md"), "w") as fh:
         fh.write("# Controller and rollout speed\n\n")
         fh.write(f"`benchmarks/bench_controller.py`; {env}.\n\n")
         fh.write("Peer: a straightforward numpy pure pursuit with the same laws, global nearest point per step, "

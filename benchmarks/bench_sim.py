@@ -8,6 +8,8 @@ Measured, each over ``--repeats`` runs (medians reported):
   500 Hz), and, as its own peer in the same run, the physics-only factor of
   the same robot under a constant command (no controller, no contact checks),
   so the ratio shows what the pure pursuit and the monitoring cost;
+- as a second peer, MuJoCo's ``mj_step`` alone on the same world (no
+  actuation code at all): the ceiling any closed loop on this model has;
 - the same for the quadrotor on the drone scene (its attitude loop runs in
   Python at 500 Hz);
 - the demo's work end to end (doorway, seed 0: scan, map, graph, plan,
@@ -47,6 +49,26 @@ def physics_only_rtf(scene_name: str, robot_name: str, seconds: float = 10.0) ->
     return seconds / (time.perf_counter() - t0), seconds / (time.process_time() - c0)
 
 
+def mujoco_only_rtf(scene_name: str, robot_name: str, seconds: float = 10.0) -> float:
+    """CPU-time real-time factor of MuJoCo's ``mj_step`` alone on the same world (no actuation code,
+    the controls left as they are after a short warm-up): the ceiling of the closed loop."""
+    import mujoco
+
+    import mmnav
+    from mmnav.sim import robots, scenes
+
+    scene = scenes.make_scene(scene_name, 0)
+    robot = robots.make_robot(mmnav.RobotProfile.builtin(robot_name))
+    model, data = robots.build_world(scene, robot)
+    robot.set_command(0.3, 0.0, 0.0, 0.1)
+    for _ in range(25):
+        robot.advance(0.02)
+    steps = round(seconds / model.opt.timestep)
+    c0 = time.process_time()
+    mujoco.mj_step(model, data, steps)
+    return seconds / (time.process_time() - c0)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--repeats", type=int, default=3)
@@ -66,7 +88,7 @@ def main() -> int:
                      "n": len(values), "unit": unit, "note": note})
 
     # closed loop + demo work (doorway, quadruped)
-    rtf, rtf_cpu, phys, phys_cpu, demo, stages = [], [], [], [], [], []
+    rtf, rtf_cpu, phys, phys_cpu, mj, demo, stages = [], [], [], [], [], [], []
     for _ in range(args.repeats):
         out = tempfile.mkdtemp(prefix="mmnav_bench_")
         t0 = time.perf_counter()
@@ -80,26 +102,31 @@ def main() -> int:
         w, c = physics_only_rtf("doorway", "artaban")
         phys.append(w)
         phys_cpu.append(c)
+        mj.append(mujoco_only_rtf("doorway", "artaban"))
     add("quadruped closed-loop real-time factor (doorway), wall clock", rtf, "x",
         f"status {r.status}, sim {r.sim_time:.1f} s")
     add("quadruped closed-loop real-time factor (doorway), CPU time", rtf_cpu, "x", "sim time / process CPU time")
     add("quadruped physics-only real-time factor (peer), CPU time", phys_cpu, "x",
         "same robot, constant command, no controller/monitor")
+    add("quadruped MuJoCo mj_step alone (peer), CPU time", mj, "x", "same world, no actuation code: the ceiling")
     add("ratio closed-loop / physics-only (CPU time)", [a / b for a, b in zip(rtf_cpu, phys_cpu)], "-")
+    add("ratio closed-loop / mj_step alone (CPU time)", [a / b for a, b in zip(rtf_cpu, mj)], "-")
     add("demo work (run + save_run), in process", demo, "s", "doorway seed 0, full LiDAR")
     for k in stages[0]:
         add(f"stage: {k}", [s[k] for s in stages], "s", "doorway seed 0")
 
     # drone
-    drtf, drtf_cpu, dphys = [], [], []
+    drtf, drtf_cpu, dphys, dmj = [], [], [], []
     for _ in range(args.repeats):
         r = harness.run("drone", "x3", seed=0, keep=False)
         drtf.append(r.real_time_factor)
         drtf_cpu.append(r.real_time_factor_cpu)
         dphys.append(physics_only_rtf("drone", "x3")[1])
+        dmj.append(mujoco_only_rtf("drone", "x3"))
     add("quadrotor closed-loop real-time factor (drone), wall clock", drtf, "x", f"status {r.status}")
     add("quadrotor closed-loop real-time factor (drone), CPU time", drtf_cpu, "x", "sim time / process CPU time")
     add("quadrotor physics-only real-time factor (peer), CPU time", dphys, "x", "attitude loop in Python at 500 Hz")
+    add("quadrotor MuJoCo mj_step alone (peer), CPU time", dmj, "x", "same world, no actuation code: the ceiling")
 
     exe = shutil.which("mmnav", path=os.path.dirname(sys.executable) + os.pathsep + os.environ.get("PATH", ""))
     if exe:
