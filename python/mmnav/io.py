@@ -696,7 +696,7 @@ def _pcd_chunks(path: str, n: int) -> Iterator[np.ndarray]:
         return
     if encoding != "binary":
         raise _fail(path, f"unknown PCD DATA encoding '{encoding}'")
-    dtype_fields = []
+    dtype_fields: list[Any] = []
     for i, (f, s, t, c) in enumerate(zip(fields, sizes, types, counts)):
         code = _PCD_TYPES.get((t.upper(), s))
         if code is None:
@@ -751,15 +751,16 @@ def _binary_chunks(path: str, offset: int, npts: int, n: int, dtype: np.dtype) -
         first_bad = offset + ((size - offset) // dtype.itemsize) * dtype.itemsize
         raise _fail(path, f"is truncated: {npts} points of {dtype.itemsize} bytes from byte {offset} need "
                           f"{need} bytes, the file has {size}; the chunk at byte offset {first_bad} is unreadable")
-    if npts == 0:
-        return
-    mm = np.memmap(path, dtype=dtype, mode="r", offset=offset, shape=(npts,))
-    for i in range(0, npts, n):
-        rec = mm[i:i + n]
-        out = np.empty((len(rec), 3), dtype=np.float64)
-        for j, c in enumerate("xyz"):
-            out[:, j] = rec[c]
-        yield out
+    with open(path, "rb") as f:  # plain reads: a memory map would keep the whole file resident
+        f.seek(offset)
+        for i in range(0, npts, n):
+            rec = np.fromfile(f, dtype=dtype, count=min(n, npts - i))
+            if len(rec) != min(n, npts - i):
+                raise _fail(path, f"unreadable chunk at byte offset {offset + i * dtype.itemsize}")
+            out = np.empty((len(rec), 3), dtype=np.float64)
+            for j, c in enumerate("xyz"):
+                out[:, j] = rec[c]
+            yield out
 
 
 def _ascii_chunks(path: str, offset: int, npts: int, n: int, cols: list[int]) -> Iterator[np.ndarray]:
@@ -771,7 +772,7 @@ def _ascii_chunks(path: str, offset: int, npts: int, n: int, cols: list[int]) ->
         while done < npts:
             want = min(n, npts - done)
             start = pos
-            raw_lines = []
+            raw_lines: list[bytes] = []
             while len(raw_lines) < want:
                 raw = f.readline()
                 if not raw:

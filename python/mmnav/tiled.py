@@ -144,7 +144,7 @@ class TiledMap:
     @property
     def tiles(self) -> list[tuple[int, int]]:
         """Keys ``(tx, ty)`` of the tiles that hold levels."""
-        return [tuple(t["key"]) for t in self._index["tiles"]]  # type: ignore[misc]
+        return [(int(t["key"][0]), int(t["key"][1])) for t in self._index["tiles"]]
 
     @property
     def timings(self) -> dict[str, float]:
@@ -462,7 +462,8 @@ def _recentring_offset(spill: _Spill, res: float) -> np.ndarray:
 
 def _recentred(pts: np.ndarray, c: np.ndarray) -> np.ndarray:
     """float32 p - c, as build_map computes it (difference in float64, then rounded)."""
-    return (pts - c).astype(np.float32)
+    out: np.ndarray = (pts - c).astype(np.float32)
+    return out
 
 
 def _column_layout(spill: _Spill, c: np.ndarray, cfg: TraversabilityConfig) -> tuple[float, float, float, int, int]:
@@ -654,7 +655,8 @@ def _map_tile(spill: _Spill, key: tuple[int, int], frame: _Frame, core_robot: An
     keep = (gx >= kx0) & (gx < kx1) & (gy >= ky0) & (gy < ky1)
     if not keep.any():
         return None
-    full = {"kx0": np.int64(kx0), "ky0": np.int64(ky0), "nx": np.int64(kx1 - kx0), "ny": np.int64(ky1 - ky0),
+    full: dict[str, np.ndarray] = {
+            "kx0": np.array(kx0), "ky0": np.array(ky0), "nx": np.array(kx1 - kx0), "ny": np.array(ky1 - ky0),
             "cell": ((gy - ky0) * (kx1 - kx0) + (gx - kx0)).astype(np.int32),
             "elevation": np.array(g.elevation), "bottom": np.array(g.bottom), "slope": np.array(g.slope),
             "normal": np.array(g.normal), "step": np.array(g.step), "roughness": np.array(g.roughness),
@@ -756,7 +758,7 @@ def build_map_tiled(
             if t is None:
                 continue
             name = f"tiles/tile_{key[0]}_{key[1]}.npz"
-            np.savez(folder / name, **t)
+            np.savez(folder / name, **t)  # type: ignore[arg-type]
             entries.append({"key": [key[0], key[1]], "file": name, "kx0": int(t["kx0"]), "ky0": int(t["ky0"]),
                             "nx": int(t["nx"]), "ny": int(t["ny"]), "num_levels": int(len(t["cell"])),
                             "num_points": int(len(t["points"]))})
