@@ -5,6 +5,7 @@ the four legs FL, FR, RL, RR."""
 from __future__ import annotations
 
 import math
+from typing import Sequence
 
 import numpy as np
 
@@ -17,9 +18,9 @@ def rot_z3(yaw: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-def raibert_foothold(base_xy: np.ndarray, yaw: float, v: np.ndarray, v_des: np.ndarray, yaw_rate_des: float,
-                     hip_offsets: np.ndarray, time_to_touchdown: np.ndarray, stance_time: float, height: float,
-                     gain: float, max_reach: float) -> np.ndarray:
+def raibert_foothold(base_xy: np.ndarray, yaw: float, v: np.ndarray, v_des: np.ndarray | Sequence[float],
+                     yaw_rate_des: float, hip_offsets: np.ndarray, time_to_touchdown: np.ndarray, stance_time: float,
+                     height: float, gain: float, max_reach: float) -> np.ndarray:
     """Touchdown points (n, 2) [m] of the feet.
 
     The hip is carried to where it will be at touchdown by the desired motion

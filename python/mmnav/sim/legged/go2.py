@@ -199,13 +199,14 @@ class Go2(SimRobot):
         self.inertia_body = full[self.vadr + 3:self.vadr + 6, self.vadr + 3:self.vadr + 6].copy()
         s = self.state()
         self._yaw_des = float(s.rpy[2])
-        self._xy_des = s.position[:2].copy()
+        self._xy_des = (float(s.position[0]), float(s.position[1]))  # [m] integrated desired xy
         self._cmd_ramped = np.zeros(3)
         self._tick = 0  # physics steps taken
         c = self.cfg
         self._gains = {name: np.asarray(getattr(c, name), dtype=np.float64)
                        for name in ("kp_position", "kd_velocity", "kp_attitude", "kd_attitude", "ki_attitude")}
         self._gains["gravity"] = np.array([0.0, 0.0, GRAVITY])
+        self._position_gains = tuple(self._gains[k].tolist() for k in ("kp_position", "kd_velocity", "gravity"))
         self._attitude_gains = tuple(self._gains[k].tolist() for k in ("kp_attitude", "ki_attitude", "kd_attitude"))
         self._inertia_rows = self.inertia_body.tolist()
         self._gains["max_acceleration"] = np.array([c.max_acceleration, c.max_acceleration, c.max_yaw_acceleration])
@@ -300,26 +301,28 @@ class Go2(SimRobot):
         return self._cmd_ramped
 
     def _desired_motion(self, cmd: np.ndarray, yaw: float, pos: np.ndarray,
-                        dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Desired trunk position (3,), velocity (3,), rotation (3, 3) and
-        angular velocity (3,), world frame, for the ramped command ``cmd``."""
+                        dt: float) -> tuple[tuple[float, float, float], tuple[float, float, float], np.ndarray,
+                                            tuple[float, float, float]]:
+        """Desired trunk position (3 floats), velocity (3), rotation (3, 3 array) and
+        angular velocity (3), world frame, for the ramped command ``cmd``."""
         c = self.cfg
         vx, vy, wz = cmd.tolist()
         self._yaw_des += wz * dt
         self._yaw_des = yaw + min(max(math.remainder(self._yaw_des - yaw, 2 * math.pi), -c.yaw_error_limit),
                                   c.yaw_error_limit)
         ch, sh = math.cos(self._yaw_des), math.sin(self._yaw_des)
-        v_des = np.array([ch * vx - sh * vy, sh * vx + ch * vy, 0.0])  # Rz(yaw_des) (vx, vy, 0)
-        self._xy_des = self._xy_des + v_des[:2] * dt
-        err = self._xy_des - pos[:2]
-        norm = float(np.hypot(err[0], err[1]))
+        v_des = (ch * vx - sh * vy, sh * vx + ch * vy, 0.0)  # Rz(yaw_des) (vx, vy, 0)
+        px, py = float(pos[0]), float(pos[1])
+        xd, yd = self._xy_des[0] + v_des[0] * dt, self._xy_des[1] + v_des[1] * dt
+        ex, ey = xd - px, yd - py
+        norm = float(np.hypot(ex, ey))
         if norm > c.position_error_limit:
-            self._xy_des = pos[:2] + err * (c.position_error_limit / norm)
+            xd, yd = px + ex * (c.position_error_limit / norm), py + ey * (c.position_error_limit / norm)
+        self._xy_des = (xd, yd)
         z_ground, pitch = self._terrain_under_body(pos, (ch, sh))
         cp, sp = math.cos(pitch), math.sin(pitch)
         r_des = np.array([[ch * cp, -sh, ch * sp], [sh * cp, ch, sh * sp], [-sp, 0.0, cp]])  # Rz(yaw_des) Ry(pitch)
-        p_des = np.array([self._xy_des[0], self._xy_des[1], z_ground + c.body_height])
-        return p_des, v_des, r_des, np.array([0.0, 0.0, wz])
+        return (xd, yd, z_ground + c.body_height), v_des, r_des, (0.0, 0.0, wz)
 
     def _terrain_under_body(self, pos: np.ndarray, forward: tuple[float, float]) -> tuple[float, float]:
         """(ground height [m], desired pitch [rad]) from the map at ``terrain_probe`` ahead of and behind
@@ -333,12 +336,13 @@ class Go2(SimRobot):
         return 0.5 * (z_front + z_rear), -math.atan2(z_front - z_rear, 2.0 * a)
 
     def _body_wrench(self, pos: np.ndarray, vel: np.ndarray, rot: np.ndarray, omega: list[float],
-                     p_des: np.ndarray, v_des: np.ndarray, r_des: np.ndarray, w_des: list[float]) -> np.ndarray:
+                     p_des: tuple[float, float, float], v_des: tuple[float, float, float], r_des: np.ndarray,
+                     w_des: tuple[float, float, float]) -> np.ndarray:
         """Desired wrench (6,) on the trunk [N, N m, world]: PD on position, PID
         on attitude (the SO(3) error of R_des^T R, integral on roll and pitch), plus gravity."""
-        g = self._gains
-        acc = g["kp_position"] * (p_des - pos) + g["kd_velocity"] * (v_des - vel)
-        force = (self.mass * (acc + g["gravity"])).tolist()
+        kp, kd, gravity, mass = self._position_gains[0], self._position_gains[1], self._position_gains[2], self.mass
+        force = [mass * (kp[i] * (p_des[i] - p) + kd[i] * (v_des[i] - v) + gravity[i])
+                 for i, (p, v) in enumerate(zip(pos.tolist(), vel.tolist()))]
         (_, m01, m02), (m10, _, m12), (m20, m21, _) = (r_des.T @ rot).tolist()
         e_rot = [0.5 * (m21 - m12), 0.5 * (m02 - m20), 0.5 * (m10 - m01)]  # vee of R_des^T R - R^T R_des, body
         self._e_rot_integral = np.array([min(max(i + e * self._dt, -0.2), 0.2)
@@ -366,7 +370,7 @@ class Go2(SimRobot):
         return full[self._leg_cols], full @ d.qvel
 
     def _footholds(self, legs: np.ndarray, pos: np.ndarray, yaw: float, vel: np.ndarray, cmd: np.ndarray,
-                   v_des: np.ndarray) -> np.ndarray:
+                   v_des: tuple[float, float, float]) -> np.ndarray:
         """Touchdown points (len(legs), 3) [m] of the swinging ``legs``: Raibert xy, z from the map."""
         g = self.gait
         remaining = (1.0 - g.swing_phase[legs]) * g.swing_time
@@ -411,7 +415,7 @@ class Go2(SimRobot):
         feet = self._geom_xpos[self.foot_geoms]
         legs = self._update_gait(dt, cmd, feet)
         p_des, v_des, r_des, w_des = self._desired_motion(cmd, yaw, pos, dt)
-        wrench = self._body_wrench(pos, vel, rot, omega.tolist(), p_des, v_des, r_des, w_des.tolist())
+        wrench = self._body_wrench(pos, vel, rot, omega.tolist(), p_des, v_des, r_des, w_des)
         jac, foot_vel = self._jacobians()
         stance = np.flatnonzero(self.gait.stance)
         f = self.qp.solve(feet[stance] - self._com, self._normals[stance], wrench, self.forces[stance])
