@@ -103,10 +103,10 @@ class TerrainSurface:
         self._p = p
         self._px, self._py, self._pz = p[:, 0].tolist(), p[:, 1].tolist(), p[:, 2].tolist()
         self._nx, self._ny, self._nz = nrm[:, 0].tolist(), nrm[:, 1].tolist(), nrm[:, 2].tolist()
-        # per vertex (x, y, z, nx, ny, nz, 1 / max(nz, 1e-3)): the tangent plane, as the blend reads it
-        self._planes = list(zip(self._px, self._py, self._pz, self._nx, self._ny, self._nz,
-                                (1.0 / np.maximum(nrm[:, 2], 1e-3)).tolist()))
-        self._points = list(zip(self._px, self._py, self._pz, range(p.shape[0])))
+        # per vertex, made on the first query: (x, y, z, k) for the nearest-vertex search and
+        # (x, y, z, nx, ny, nz, 1 / max(nz, 1e-3)), the tangent plane as the blend reads it
+        self._points: Optional[list[tuple[float, float, float, int]]] = None
+        self._planes: Optional[list[tuple[float, ...]]] = None
         self._max_ring = 4
         self._near: dict[tuple[int, int], list[tuple[float, float, float, int]]] = {}
 
@@ -146,6 +146,8 @@ class TerrainSurface:
         """Vertices of the 3x3 cells around (ci, cj), cached per cell."""
         b = self._buckets
         points = self._points
+        if points is None:
+            points = self._points = list(zip(self._px, self._py, self._pz, range(len(self._px))))
         out = [points[k] for i in (ci - 1, ci, ci + 1) for j in (cj - 1, cj, cj + 1) for k in b.get((i, j), ())]
         self._near[(ci, cj)] = out
         return out
@@ -156,6 +158,9 @@ class TerrainSurface:
         m = self._blend_ring
         b = self._buckets
         planes = self._planes
+        if planes is None:
+            inz = [1.0 / max(nz, 1e-3) for nz in self._nz]
+            planes = self._planes = list(zip(self._px, self._py, self._pz, self._nx, self._ny, self._nz, inz))
         out: list[tuple[float, ...]] = [
             planes[k] for i in range(ci - m, ci + m + 1) for j in range(cj - m, cj + m + 1) for k in b.get((i, j), ())]
         self._wide[(ci, cj)] = out
