@@ -6,7 +6,8 @@ and box faces, 30 points/m^2 of floor) through ``insert_prior``; then
 scans of exactly 30,000 returns, from a simulated 32-ring LiDAR 0.6 m above
 the floor (elevation -30..+10 deg, range 30 m, 5 mm noise), ray cast
 analytically against the floor and the boxes, are inserted at sensor
-positions along a line through the map.  Per scan: the wall-clock time of
+positions along a line through the map.  The window (180 m) holds the whole
+world at every sensor position, so no cell leaves the map between scans.  Per scan: the wall-clock time of
 ``insert`` and its phases (ray casting, stages 6-8 over the changed region,
 of which outliers and normals).  Peer, in the same run, interleaved: the
 same map rebuilt with ``build_map`` on every point inserted so far.
@@ -43,6 +44,11 @@ REPLAN_TARGET_S = 0.050
 REPLAN_HEADING = "## Graph update plus replan after a scan"
 SIZE = 100.0  # [m] world edge
 SCAN_POINTS = 30_000
+ROUTE = 30.0  # [m] the sensor moves along x in [-ROUTE, ROUTE] (y = x / 2)
+# [m] window edge: the whole world stays inside the window at every sensor
+# position, so the map is the 100 m x 100 m map at every scan and no cell
+# leaves the window between scans.
+WINDOW = SIZE + 2 * ROUTE + 20.0
 
 
 def world_boxes(rng: np.random.Generator, n: int = 200) -> np.ndarray:
@@ -96,25 +102,31 @@ def bench_insert(args: argparse.Namespace) -> list[str]:
     rng = np.random.default_rng(args.seed)
     boxes = world_boxes(rng)
     prior = survey(rng, boxes)
-    om = mmnav.OnlineMap("artaban", mmnav.OnlineMapConfig(window_size=SIZE + 20.0))
+    om = mmnav.OnlineMap("artaban", mmnav.OnlineMapConfig(window_size=WINDOW))
     t0 = time.perf_counter()
     om.insert_prior(prior)
     seed_s = time.perf_counter() - t0
     inserted = [prior]
     rows = []
     peer = []
-    xs = np.linspace(-30.0, 30.0, args.scans)
+    cpu: list[float] = []  # [s] process CPU time of each insert (all threads)
+    peer_cpu: list[float] = []
+    xs = np.linspace(-ROUTE, ROUTE, args.scans)
     for k, x in enumerate(xs):
         sensor = np.array([x, 0.5 * x, 0.6])
         scan = lidar_scan(rng, boxes, sensor)
+        c0 = time.process_time()
         st = om.insert(scan, np.r_[sensor, 1.0, 0.0, 0.0, 0.0], stamp=0.1 * k)
+        cpu.append(time.process_time() - c0)
         inserted.append(scan)
         rows.append(st)
         if k % max(1, args.scans // args.peer_repeats) == 0 and len(peer) < args.peer_repeats:
             allpts = np.vstack(inserted)
             t0 = time.perf_counter()
+            c0 = time.process_time()
             mmnav.build_map(allpts, "artaban")
             peer.append(time.perf_counter() - t0)
+            peer_cpu.append(time.process_time() - c0)
         print(f"scan {k}: insert {st.seconds * 1e3:.1f} ms (rays {st.seconds_clear * 1e3:.1f}, region "
               f"{st.seconds_region * 1e3:.1f}, normals {st.seconds_normals * 1e3:.1f}); "
               f"{st.num_cells_changed} cells changed, {st.num_cells_updated} updated, "
@@ -132,7 +144,7 @@ def bench_insert(args: argparse.Namespace) -> list[str]:
         f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f} at the end (shared machine).",
         "",
         f"Map: 100 m x 100 m world, 200 boxes; seeded with a {len(prior):,}-point survey "
-        f"(`insert_prior`, {seed_s:.1f} s); window {SIZE + 20:.0f} m; then {args.scans} scans of "
+        f"(`insert_prior`, {seed_s:.1f} s); window {WINDOW:.0f} m (the world stays inside it); then {args.scans} scans of "
         f"{SCAN_POINTS:,} points each. Snapshot at the end: {len(snap.points):,} points, "
         f"{snap.grid.num_levels:,} levels, {snap_s:.2f} s.",
         "",
@@ -145,8 +157,12 @@ def bench_insert(args: argparse.Namespace) -> list[str]:
         f"| (of which outliers and normals) [ms] | {statistics.median(r.seconds_normals for r in rows) * 1e3:.1f} | | |",
         f"| cells changed per scan | {statistics.median(r.num_cells_changed for r in rows):.0f} | | |",
         f"| cells recomputed per scan | {statistics.median(r.num_cells_updated for r in rows):.0f} | | |",
+        f"| of which levels replaced (moved > update_tolerance) | "
+        f"{statistics.median(r.num_cells_replaced for r in rows):.0f} | | |",
         f"| peer: build_map on all points so far [ms] | {peer_med * 1e3:.0f} | {min(peer) * 1e3:.0f} | "
         f"{max(peer) * 1e3:.0f} |",
+        f"| insert, process CPU time (all threads) [ms] | {statistics.median(cpu) * 1e3:.1f} | | |",
+        f"| peer, process CPU time [ms] | {statistics.median(peer_cpu) * 1e3:.0f} | | |",
         "",
         f"Ratio peer / insert (medians): {peer_med / med:.1f}x. Target <= {TARGET_S * 1e3:.0f} ms: "
         f"{'met' if med <= TARGET_S else 'not met'}.",
@@ -160,7 +176,7 @@ def bench_replan(args: argparse.Namespace) -> list[str]:
     rng = np.random.default_rng(args.seed)
     boxes = world_boxes(rng)
     prior = survey(rng, boxes, density=args.replan_density)
-    op = mmnav.OnlinePlanner("artaban", mmnav.OnlineMapConfig(window_size=SIZE + 20.0))
+    op = mmnav.OnlinePlanner("artaban", mmnav.OnlineMapConfig(window_size=WINDOW))
     t0 = time.perf_counter()
     op.insert_prior(prior)
     seed_s = time.perf_counter() - t0
@@ -176,7 +192,7 @@ def bench_replan(args: argparse.Namespace) -> list[str]:
     goal = on_graph(np.array([28.0, -30.0, 0.0]))  # inside the window at every sensor position
     op.set_goal(goal)
     rows = []
-    xs = np.linspace(-30.0, 30.0, args.replan_scans)
+    xs = np.linspace(-ROUTE, ROUTE, args.replan_scans)
     for k, x in enumerate(xs):
         sensor = np.array([x, 0.5 * x, 0.6])
         op.insert(lidar_scan(rng, boxes, sensor), np.r_[sensor, 1.0, 0.0, 0.0, 0.0], stamp=0.1 * k)
@@ -194,11 +210,15 @@ def bench_replan(args: argparse.Namespace) -> list[str]:
         t5 = time.perf_counter()
         same = r.status == f.status and (not f.found or abs(r.cost - f.cost) <= 1e-9 * max(1.0, abs(f.cost)))
         rows.append(dict(update=t1 - t0, snapshot=st.seconds_snapshot, patch=st.seconds_graph, replan=t2 - t1,
+                         diff=st.seconds_diff, region=st.seconds_region, splice=st.seconds_splice,
+                         finish=st.seconds_finish,
                          peer_build=t4 - t3, peer_plan=t5 - t4, changed=st.num_cells_changed,
                          recomputed=st.num_vertices_recomputed, vertices=st.num_vertices, full=st.full_rebuild,
                          status=r.status, same=same))
         print(f"scan {k}: update {(t1 - t0) * 1e3:.0f} ms (snapshot {st.seconds_snapshot * 1e3:.0f}, graph "
-              f"{st.seconds_graph * 1e3:.0f}{', full rebuild' if st.full_rebuild else ''}), replan "
+              f"{st.seconds_graph * 1e3:.0f}{', full rebuild' if st.full_rebuild else ''}: diff "
+              f"{st.seconds_diff * 1e3:.0f}, region {st.seconds_region * 1e3:.0f}, splice "
+              f"{st.seconds_splice * 1e3:.0f}, finish {st.seconds_finish * 1e3:.0f}), replan "
               f"{(t2 - t1) * 1e3:.1f} ms ({r.status}); peer build_graph {(t4 - t3) * 1e3:.0f} ms + plan "
               f"{(t5 - t4) * 1e3:.1f} ms; {st.num_cells_changed} cells changed, {st.num_vertices_recomputed} of "
               f"{st.num_vertices} vertices recomputed; same result: {same}", flush=True)
@@ -227,6 +247,10 @@ def bench_replan(args: argparse.Namespace) -> list[str]:
         f"| OnlinePlanner: update_graph + replan | {ours * 1e3:.0f} |",
         f"| of which snapshot | {med('snapshot') * 1e3:.0f} |",
         f"| of which graph patch | {med('patch') * 1e3:.0f} |",
+        f"| (patch: diff of the snapshots) | {med('diff') * 1e3:.0f} |",
+        f"| (patch: region map and build) | {med('region') * 1e3:.0f} |",
+        f"| (patch: splice) | {med('splice') * 1e3:.0f} |",
+        f"| (patch: obstacles, footprint checker, finalize) | {med('finish') * 1e3:.0f} |",
         f"| of which replan (plan on the patched graph) | {med('replan') * 1e3:.1f} |",
         f"| graph patch + replan (without the snapshot) | {graph_only * 1e3:.0f} |",
         f"| peer: build_graph + plan on the same snapshot | {peer * 1e3:.0f} |",
@@ -235,7 +259,9 @@ def bench_replan(args: argparse.Namespace) -> list[str]:
         f"Cells changed per scan (median): {med('changed'):.0f}; vertices recomputed {med('recomputed'):.0f} of "
         f"{med('vertices'):.0f}; full rebuilds: {sum(bool(r['full']) for r in rows)} of {len(rows)}; replan "
         f"statuses: {', '.join(sorted(set(str(r['status']) for r in rows)))}; result equal to the peer's (status, "
-        f"cost to 1e-9): {sum(bool(r['same']) for r in rows)} of {len(rows)}.",
+        f"cost to 1e-9): {sum(bool(r['same']) for r in rows)} of {len(rows)}"
+        + ("." if all(r["same"] for r in rows) else
+           " (why a result can differ: docs/online.md, \"Known limit: a clearance at the search radius\")."),
         "",
         f"Ratio peer / (graph patch + replan): {peer / graph_only:.1f}x; peer / (update_graph + replan): "
         f"{peer / ours:.1f}x. Target <= {REPLAN_TARGET_S * 1e3:.0f} ms (update + replan): "
