@@ -462,7 +462,7 @@ def prepare(scene: str | scenes_mod.Scene, robot: Any = None, *, seed: int = 0, 
     """Stages 1-3: LiDAR scan (or the given ``cloud``), map and graph."""
     cfg = config or SimConfig()
     cfg.validate()
-    sc = scenes_mod.make_scene(scene, seed) if isinstance(scene, str) else scene
+    sc = scenes_mod.make_scene(scene, seed, robot=robot) if isinstance(scene, str) else scene
     profile = as_robot(robot if robot is not None else sc.robot)
     report = progress or (lambda stage, frac: None)
     times: dict[str, float] = {}
@@ -524,7 +524,7 @@ def run_online(scene: str | scenes_mod.Scene, robot: Any = None, *, planner: str
     cfg = config or SimConfig()
     cfg.validate()
     _check_choices(planner, controller)
-    sc = scenes_mod.make_scene(scene, seed) if isinstance(scene, str) else scene
+    sc = scenes_mod.make_scene(scene, seed, robot=robot) if isinstance(scene, str) else scene
     profile = as_robot(robot if robot is not None else sc.robot)
     report = progress or (lambda stage, frac: None)
     if prior is not None:
@@ -569,7 +569,8 @@ def run_online(scene: str | scenes_mod.Scene, robot: Any = None, *, planner: str
         reference=session.reference if keep else None, goal_heading_error=summary["goal_heading_error"],
         real_time_factor_cpu=summary["sim_time"] / max(summary["cpu"], 1e-9),
         saturated_commands=int(np.sum(log.saturated)),
-        extra={"model": summary["model"], "data": summary["data"]} if keep else {}, **base)
+        extra={"model": summary["model"], "data": summary["data"], "robot": summary["robot"]} if keep else {},
+        **base)
 
 
 def _polyline_length(p: np.ndarray) -> float:
@@ -802,7 +803,8 @@ def run_prepared(prep: Prepared, *, planner: str = "heading_astar", controller: 
         goal_heading_error=summary["goal_heading_error"],
         real_time_factor_cpu=summary["sim_time"] / max(summary["cpu"], 1e-9),
         saturated_commands=int(np.sum(log.saturated)),
-        extra={"model": summary["model"], "data": summary["data"]} if keep else {}, **base)
+        extra={"model": summary["model"], "data": summary["data"], "robot": summary["robot"]} if keep else {},
+        **base)
 
 
 def _fmt(v: Any) -> str:
