@@ -292,3 +292,41 @@ def test_load_refuses_bad_folders(tmp_path: Path) -> None:
     first.unlink()
     with pytest.raises(FileNotFoundError, match=str(first.name)):
         TiledMap.load(d)
+
+
+INTERRUPT_CHILD = r"""
+import sys, time
+import numpy as np
+import mmnav
+rng = np.random.default_rng(0)
+n = 800_000
+xy = rng.uniform(0.0, 45.0, (n, 2))
+pts = np.column_stack([xy, 0.05 * np.sin(xy[:, 0]) + rng.normal(0.0, 0.005, n)])
+print("start", flush=True)
+try:
+    mmnav.build_map_tiled(pts, "artaban", tile_size=10.0, workdir=sys.argv[1], chunk_points=100_000)
+    print("finished", flush=True)
+except KeyboardInterrupt:
+    print("interrupted", time.monotonic(), flush=True)
+"""
+
+
+def test_ctrl_c_stops_a_tiled_build_and_removes_the_spill(tmp_path: Path) -> None:
+    """SIGINT a second into the build: KeyboardInterrupt within 1 s, no spill files left."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    work = tmp_path / "w"
+    child = subprocess.Popen([sys.executable, "-c", INTERRUPT_CHILD, str(work)], stdout=subprocess.PIPE, text=True)
+    assert child.stdout is not None
+    assert child.stdout.readline().strip() == "start"
+    time.sleep(1.5)
+    sent = time.monotonic()
+    child.send_signal(signal.SIGINT)
+    out, _ = child.communicate(timeout=60)
+    words = out.split()
+    assert words and words[0] == "interrupted", out
+    assert float(words[1]) - sent < 1.0
+    assert not list(work.glob("spill_*"))
