@@ -261,7 +261,7 @@ def bench_replan(args: argparse.Namespace) -> list[str]:
         f"statuses: {', '.join(sorted(set(str(r['status']) for r in rows)))}; result equal to the peer's (status, "
         f"cost to 1e-9): {sum(bool(r['same']) for r in rows)} of {len(rows)}"
         + ("." if all(r["same"] for r in rows) else
-           " (why a result can differ: docs/online.md, \"Known limit: a clearance at the search radius\")."),
+           " (why a result can differ: docs/online.md, \"A moved grid origin\")."),
         "",
         f"Ratio peer / (graph patch + replan): {peer / graph_only:.1f}x; peer / (update_graph + replan): "
         f"{peer / ours:.1f}x. Target <= {REPLAN_TARGET_S * 1e3:.0f} ms (update + replan): "

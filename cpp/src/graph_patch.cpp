@@ -10,7 +10,8 @@
 // grid, so its inner vertices are what a full build gives; (5) splice: inner
 // vertices from that build, the others copied from the old graph, renumbered
 // in level order as build_graph numbers them; (6) obstacles, footprint
-// checker and derived arrays (finalize) for the whole graph.
+// checker and derived arrays (finalize) for the whole graph.  A grid whose
+// origin moved is rebuilt in full.
 #include "graph_detail.hpp"
 #include "mmnav/footprint.hpp"
 #include "mmnav/validation.hpp"
@@ -301,7 +302,11 @@ TraversabilityGraph patch_ground_graph(const TraversabilityGraph& old_graph, con
   UnionFrame u;
   const bool patchable = old_level_vertex.size() == static_cast<std::size_t>(o.num_levels()) &&
                          old_graph.nx == o.nx && old_graph.ny == o.ny && union_frame(o, n, u);
-  if (!patchable) return full_ground_graph(new_map, robot, config, level_vertex, stats, cancel);
+  // A moved origin moves every cell centre's coordinates in the last bits,
+  // and a copied clearance at the search radius would then differ from a
+  // full build's (docs/online.md, "A moved grid origin").
+  const bool same_origin = patchable && o.x0 == n.x0 && o.y0 == n.y0;
+  if (!same_origin) return full_ground_graph(new_map, robot, config, level_vertex, stats, cancel);
 
   // 2-3. Changed cells, the cells to recompute, the cells their build reads.
   const std::vector<std::uint8_t> changed = changed_cells(old_map, new_map, u, cancel);

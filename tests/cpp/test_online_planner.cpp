@@ -209,6 +209,25 @@ TEST(OnlinePlanner, APatchRecomputesOnlyVerticesNearTheChangedCells) {
   expect_same_graph(after, mmnav::build_graph(op.snapshot(), op.robot(), op.graph_config()));
 }
 
+// A scan that extends the map towards -x and -y moves the grid origin; the
+// graph is then rebuilt in full (copied clearances would carry the old cell
+// centres' rounding), and it still equals a fresh build array by array.
+TEST(OnlinePlanner, AMovedGridOriginGivesAFreshBuild) {
+  World w(13);
+  w.boxes.push_back({-3.0, -2.4, -1.5, -0.9, 0.5});
+  OnlinePlanner op(artaban());
+  op.insert_prior(w.points(2.0, 1.0, 3.0, 800));
+  op.update_graph();
+  const double x0 = op.snapshot().grid.x0, y0 = op.snapshot().grid.y0;
+  op.insert(w.points(-2.0, -1.0, 3.0, 800), pose_at(-2.0, -1.0, 1.0));
+  const GraphUpdateStats st = op.update_graph();
+  ASSERT_TRUE(st.updated);
+  ASSERT_LT(op.snapshot().grid.x0, x0);
+  ASSERT_LT(op.snapshot().grid.y0, y0);
+  EXPECT_TRUE(st.full_rebuild);
+  expect_same_graph(op.graph(), mmnav::build_graph(op.snapshot(), op.robot(), op.graph_config()));
+}
+
 TEST(OnlinePlanner, ABoxDroppedOnThePathBlocksItAndTheReplanGoesAround) {
   World w(21);
   OnlinePlanner op(artaban());
