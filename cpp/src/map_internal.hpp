@@ -190,6 +190,10 @@ void fit_levels(const RobotProfile& robot, const TraversabilityConfig& cfg, int 
                 GridWork& w, const std::vector<std::uint8_t>* only_cells = nullptr);
 /// Stage 8, point labels from their level, their depth under its top and tall faces.
 void label_points(const ClassifiedPoints& cp, const RobotProfile& robot, GridWork& w);
+/// Stage 8 whole, as build_map runs it: the grid frame, each point's cell, the levels, the filled
+/// tops, the level fits (Eq. 3 slope, step, roughness, clearance) and the point labels.
+void grid_stage(const ClassifiedPoints& cp, const RobotProfile& robot, const TraversabilityConfig& cfg, int nthreads,
+                CancelToken& cancel, GridWork& w);
 /// Stage 9a: tiny obstacle clusters enclosed by free ground become free.
 /// Returns the number of points made free.
 std::size_t reclassify_noise_clusters(const ClassifiedPoints& cp, const RobotProfile& robot,

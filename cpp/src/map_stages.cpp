@@ -589,6 +589,16 @@ void label_points(const ClassifiedPoints& cp, const RobotProfile& robot, GridWor
   }
 }
 
+void grid_stage(const ClassifiedPoints& cp, const RobotProfile& robot, const TraversabilityConfig& cfg, int nthreads,
+                CancelToken& cancel_token, GridWork& w) {
+  grid_frame(cp.pts, cfg, w);
+  cell_of_points(cp.pts, cfg.grid_resolution, w);
+  grid_levels(cp, robot, nthreads, cancel_token, w);
+  fill_undersampled_tops(robot, nthreads, cancel_token, w);
+  fit_levels(robot, cfg, nthreads, cancel_token, w);
+  label_points(cp, robot, w);
+}
+
 std::size_t reclassify_noise_clusters(const ClassifiedPoints& cp, const RobotProfile& robot,
                                       const TraversabilityConfig& cfg, GridWork& w) {
   TraversabilityGrid& g = w.g;

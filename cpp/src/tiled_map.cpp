@@ -130,12 +130,7 @@ TraversabilityMap build_map_window(const Eigen::Ref<const Points3>& points, cons
   cloud.reset();
 
   detail::GridWork w;
-  detail::grid_frame(cp.pts, cfg, w);
-  detail::cell_of_points(cp.pts, cfg.grid_resolution, w);
-  detail::grid_levels(cp, robot, nthreads, cancel_token, w);
-  detail::fill_undersampled_tops(robot, nthreads, cancel_token, w);
-  detail::fit_levels(robot, cfg, nthreads, cancel_token, w);
-  detail::label_points(cp, robot, w);
+  detail::grid_stage(cp, robot, cfg, nthreads, cancel_token, w);
   out.num_tops_filled = w.num_tops_filled;
   out.num_noise_reclassified = detail::reclassify_noise_clusters(cp, robot, cfg, w);
   out.num_small_regions_blocked = detail::block_small_regions(robot, cfg, w);

@@ -443,12 +443,7 @@ TraversabilityMap build_map(const Eigen::Ref<const Points3>& points, const Robot
 
   // ---- 8. multi-level 2.5D grid.
   detail::GridWork w;
-  detail::grid_frame(cp.pts, cfg, w);
-  detail::cell_of_points(cp.pts, cfg.grid_resolution, w);
-  detail::grid_levels(cp, robot, nthreads, cancel_token, w);
-  detail::fill_undersampled_tops(robot, nthreads, cancel_token, w);
-  detail::fit_levels(robot, cfg, nthreads, cancel_token, w);
-  detail::label_points(cp, robot, w);
+  detail::grid_stage(cp, robot, cfg, nthreads, cancel_token, w);
   out.num_tops_filled = w.num_tops_filled;
   timer.lap("grid");
 
