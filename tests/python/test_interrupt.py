@@ -31,7 +31,8 @@ ROOT = Path(__file__).resolve().parents[2]
 LATENCY_BOUND = 0.5  # [s]
 
 CHILD = r"""
-import sys, time
+import signal, sys, time
+signal.signal(signal.SIGINT, signal.default_int_handler)  # as in an interactive session, even when started with SIGINT ignored
 import numpy as np
 import mmnav
 from mmnav import planning

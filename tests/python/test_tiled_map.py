@@ -295,7 +295,8 @@ def test_load_refuses_bad_folders(tmp_path: Path) -> None:
 
 
 INTERRUPT_CHILD = r"""
-import sys, time
+import signal, sys, time
+signal.signal(signal.SIGINT, signal.default_int_handler)  # as in an interactive session, even when started with SIGINT ignored
 import numpy as np
 import mmnav
 rng = np.random.default_rng(0)
