@@ -82,10 +82,10 @@ build() {
 }
 
 PREBUILD_LOG=$ROOT/build/prebuild-checks.log
-prebuild_checks() {  # the sanitized C++ tests and the fuzz targets, compiled on the core pytest leaves idle
+prebuild_checks() {  # the sanitized C++ tests and the fuzz targets, compiled at low priority beside pytest
   mkdir -p "$ROOT/build"
   {
-    MMNAV_SANITIZE_BUILD_ONLY=1 CMAKE_BUILD_PARALLEL_LEVEL=1 nice tests/sanitize.sh &&
+    MMNAV_SANITIZE_BUILD_ONLY=1 nice tests/sanitize.sh &&
       nice fuzz/build.sh build/fuzz
   } >"$PREBUILD_LOG" 2>&1
 }
