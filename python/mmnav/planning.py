@@ -365,12 +365,14 @@ def plan_refined(tmap: Any, robot: RobotProfile | str, graph: TraversabilityGrap
                  config: PlannerConfig | None = None) -> tuple[PlanResult, TraversabilityGraph]:
     """:func:`plan`, refining the heading lattice where it is what blocks the path.
 
-    Plans on ``graph`` (built from ``tmap`` with ``graph_config`` when None).  When the heading search
-    reports ``no_path`` on a ground graph, a corner or door may need headings between the lattice's
-    slots: the graph is rebuilt at the next count of :data:`HEADING_REFINEMENT` (16, then 32; the rest of
-    ``graph_config`` unchanged) and the query is planned again.  A goal that no heading count reaches thus
-    costs up to two more graph builds and searches before ``no_path`` is final.  Other statuses, and
-    ``"astar"``, aerial or OMPL queries, are returned as :func:`plan` gives them.  A refined result's
+    Plans on ``graph`` (built from ``tmap`` with ``graph_config`` when ``graph`` is None; otherwise
+    ``graph_config`` is not used).  When the heading search reports ``no_path`` on a ground graph, a
+    corner or door may need headings between the lattice's slots: the graph is rebuilt from ``tmap`` at
+    the next count of :data:`HEADING_REFINEMENT` (16, then 32) with the rest of the graph's own
+    :attr:`~TraversabilityGraph.config` unchanged, and the query is planned again.  A goal that no
+    heading count reaches thus costs up to two more graph builds and searches before ``no_path`` is
+    final.  Other statuses, and ``"astar"``, aerial or OMPL queries, are returned as :func:`plan` gives
+    them.  A refined result's
     ``message`` names the heading count it was planned at.
 
     Returns:
@@ -379,16 +381,15 @@ def plan_refined(tmap: Any, robot: RobotProfile | str, graph: TraversabilityGrap
     Raises:
         ValueError: as :func:`build_graph` and :func:`plan`.
     """
-    gcfg = coerce_config(graph_config, GraphConfig)
     cfg = coerce_config(config, PlannerConfig)
-    g = graph if graph is not None else build_graph(tmap, robot, gcfg)
+    g = graph if graph is not None else build_graph(tmap, robot, graph_config)
     kwargs: dict[str, Any] = dict(start_heading=start_heading, goal_heading=goal_heading, algorithm=algorithm,
                                   config=cfg)
     result = plan(g, start, goal, **kwargs)
     coarse = g.num_headings
     while _refinable(g, result):
         finer = next(h for h in HEADING_REFINEMENT if h > g.num_headings)
-        g = build_graph(tmap, robot, dataclasses.replace(gcfg, headings=finer))
+        g = build_graph(tmap, robot, dataclasses.replace(g.config, headings=finer))
         result = plan(g, start, goal, **kwargs)
     if g.num_headings != coarse:
         note = f"planned with GraphConfig.headings={g.num_headings} after no path with {coarse} heading slots"

@@ -183,9 +183,8 @@ def _plan_on_cloud(args: argparse.Namespace, bar: Any) -> tuple[Any, Any, Any, A
         plan = mmnav.plan(graph, start, goal, start_heading=args.start_heading, goal_heading=args.goal_heading,
                           algorithm=args.planner, config=mmnav.OmplConfig(planner=pcfg))
     else:
-        plan, graph = mmnav.plan_refined(tmap, robot, graph, start, goal, graph_config=chosen.config("graph"),
-                                         start_heading=args.start_heading, goal_heading=args.goal_heading,
-                                         algorithm=args.planner, config=pcfg)
+        plan, graph = mmnav.plan_refined(tmap, robot, graph, start, goal, start_heading=args.start_heading,
+                                         goal_heading=args.goal_heading, algorithm=args.planner, config=pcfg)
     return robot, chosen, tmap, graph, plan
 
 

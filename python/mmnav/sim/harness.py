@@ -752,8 +752,7 @@ def run_prepared(prep: Prepared, *, planner: str = "heading_astar", controller: 
     if cfg.planner_config is not None:
         plan_kwargs["config"] = cfg.planner_config
     plan, graph = plan_refined(prep.tmap, profile, graph, np.asarray(sc.start, dtype=np.float64),
-                               np.asarray(sc.goal, dtype=np.float64), graph_config=sim_graph_config(cfg, profile),
-                               **plan_kwargs)
+                               np.asarray(sc.goal, dtype=np.float64), **plan_kwargs)
     t = tick("plan", t)
     base = dict(scene=sc.name, robot=profile.name, planner=planner, controller=controller, seed=prep.seed,
                 plan=plan, tmap=prep.tmap if keep else None, graph=graph if keep else None,
