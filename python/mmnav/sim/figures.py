@@ -265,19 +265,30 @@ def render_final(result: Any, path: str, width: int = 960, height: int = 720) ->
     model, data = result.extra.get("model"), result.extra.get("data")
     if model is None or data is None or not os.environ.get("MUJOCO_GL"):
         return None
+    import mujoco
+
+    cam = mujoco.MjvCamera()
+    sc = result.scene_obj
+    centre = 0.5 * (np.asarray(sc.start) + np.asarray(sc.goal)) if sc is not None else np.zeros(3)
+    span = float(np.linalg.norm(np.asarray(sc.goal) - np.asarray(sc.start))) if sc is not None else 5.0
+    cam.lookat[:] = centre
+    cam.distance = 1.4 * span + 3.0
+    cam.elevation = -50.0
+    cam.azimuth = 235.0
+    return _render_png(model, data, cam, path, width, height)
+
+
+def _render_png(model: Any, data: Any, cam: Any, path: str, width: int, height: int,
+                option: Any = None) -> str | None:
+    """Render ``data`` seen by ``cam`` to ``path`` (PNG); None where no GL context opens."""
     try:
         import mujoco
 
         renderer = mujoco.Renderer(model, height, width)
-        cam = mujoco.MjvCamera()
-        sc = result.scene_obj
-        centre = 0.5 * (np.asarray(sc.start) + np.asarray(sc.goal)) if sc is not None else np.zeros(3)
-        span = float(np.linalg.norm(np.asarray(sc.goal) - np.asarray(sc.start))) if sc is not None else 5.0
-        cam.lookat[:] = centre
-        cam.distance = 1.4 * span + 3.0
-        cam.elevation = -50.0
-        cam.azimuth = 235.0
-        renderer.update_scene(data, cam)
+        if option is None:
+            renderer.update_scene(data, cam)
+        else:
+            renderer.update_scene(data, cam, scene_option=option)
         image = renderer.render()
         renderer.close()
     except Exception:  # no GL context on this machine: the picture is optional
@@ -322,27 +333,18 @@ def render_moment(result: Any, t: float, path: str, width: int = 960, height: in
     if model is None or not os.environ.get("MUJOCO_GL"):
         return None
     k = int(np.argmin(np.abs(trace.t - (t + offset))))
-    try:
-        import mujoco
+    import mujoco
 
-        data = mujoco.MjData(model)
-        data.qpos[:] = trace.qpos[k]
-        mujoco.mj_forward(model, data)
-        option = mujoco.MjvOption()
-        option.geomgroup[3] = 1  # the collision geoms: the robot's only geometry
-        cam = mujoco.MjvCamera()
-        cam.lookat[:] = trace.position[k]
-        cam.distance, cam.elevation = 1.6, -15.0
-        cam.azimuth = float(np.degrees(trace.rpy[k, 2])) + 120.0
-        renderer = mujoco.Renderer(model, height, width)
-        renderer.update_scene(data, cam, scene_option=option)
-        image = renderer.render()
-        renderer.close()
-    except Exception:  # no GL context on this machine: the picture is optional
-        return None
-    plt = _plt()
-    plt.imsave(path, image)
-    return path
+    data = mujoco.MjData(model)
+    data.qpos[:] = trace.qpos[k]
+    mujoco.mj_forward(model, data)
+    option = mujoco.MjvOption()
+    option.geomgroup[3] = 1  # the collision geoms: the robot's only geometry
+    cam = mujoco.MjvCamera()
+    cam.lookat[:] = trace.position[k]
+    cam.distance, cam.elevation = 1.6, -15.0
+    cam.azimuth = float(np.degrees(trace.rpy[k, 2])) + 120.0
+    return _render_png(model, data, cam, path, width, height, option)
 
 
 def _moments(snapshots: list[Any]) -> list[Any]:
