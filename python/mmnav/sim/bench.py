@@ -118,23 +118,36 @@ def ablation_presets() -> dict[str, Any]:
     return {"paper": ControllerConfig.paper(), "previous": ControllerConfig(footprint_guard=False, delta_psi=0.5)}
 
 
+def check_controllers(controllers: Sequence[str] | None) -> None:
+    """Raise ValueError naming the first name not in ``harness.CONTROLLERS`` (None: all, accepted)."""
+    for name in controllers or ():
+        if name not in harness.CONTROLLERS:
+            raise ValueError(f"bench controller must be one of {list(harness.CONTROLLERS)}, got {name!r}")
+
+
 def configurations(scenes: Sequence[str] = GROUND_SCENES, drone: bool = True,
-                   ablation: bool = False) -> list[tuple[str, str, str, str]]:
+                   ablation: bool = False, robot: str = "artaban",
+                   controllers: Sequence[str] | None = None) -> list[tuple[str, str, str, str]]:
     """(scene, robot, planner, controller) tuples of the experiment: per
     quadruped scene heading_astar x {multi, unicycle, omni} and astar x
     multi; with ``ablation`` also heading_astar x ``multi:<preset>`` for each
     of :func:`ablation_presets`.  A scene of :data:`ONLINE_SCENES` has
-    heading_astar x multi only (run with both sensings, :func:`run_scene_task`)."""
+    heading_astar x multi only (run with both sensings, :func:`run_scene_task`).
+    ``robot``: the ground robot of the quadruped scenes (a built-in profile name, e.g. ``go2``; each
+    scene is built sized for it).  ``controllers``: heading_astar x these controllers only, no astar
+    row (None: the full grid above)."""
+    check_controllers(controllers)
     out = []
     for sc in scenes:
         if sc in ONLINE_SCENES:
-            out.append((sc, "artaban", "heading_astar", "multi"))
+            out.append((sc, robot, "heading_astar", "multi"))
             continue
-        for ct in harness.CONTROLLERS:
-            out.append((sc, "artaban", "heading_astar", ct))
-        out.append((sc, "artaban", "astar", "multi"))
+        for ct in controllers or harness.CONTROLLERS:
+            out.append((sc, robot, "heading_astar", ct))
+        if controllers is None:
+            out.append((sc, robot, "astar", "multi"))
         if ablation:
-            out.extend((sc, "artaban", "heading_astar", f"multi:{name}") for name in ablation_presets())
+            out.extend((sc, robot, "heading_astar", f"multi:{name}") for name in ablation_presets())
     if drone:
         for pl in harness.PLANNERS:
             out.append(("drone", "x3", pl, "multi"))
@@ -168,14 +181,15 @@ class SceneTask:
 
 
 def grid_tasks(seeds: Iterable[int], scenes: Sequence[str] = GROUND_SCENES, drone: bool = True,
-               config: harness.SimConfig | None = None, ablation: bool = False) -> list[SceneTask]:
+               config: harness.SimConfig | None = None, ablation: bool = False, robot: str = "artaban",
+               controllers: Sequence[str] | None = None) -> list[SceneTask]:
     """The tasks of :func:`configurations` x ``seeds``, in the order of the table's rows."""
     seeds = list(seeds)
     if not seeds:
         raise ValueError("seeds must not be empty")
     check_scenes(scenes)
     groups: dict[tuple[str, str], list[tuple[str, str]]] = {}
-    for sc, rb, pl, ct in configurations(scenes, drone, ablation):
+    for sc, rb, pl, ct in configurations(scenes, drone, ablation, robot, controllers):
         groups.setdefault((sc, rb), []).append((pl, ct))
     return [SceneTask(sc, rb, seed, tuple(pairs), config) for (sc, rb), pairs in groups.items() for seed in seeds]
 
@@ -238,14 +252,16 @@ def run_experiments(seeds: Iterable[int], scenes: Sequence[str] = GROUND_SCENES,
                     config: harness.SimConfig | None = None,
                     progress: Callable[[float, str], None] | None = None,
                     ablation: bool = False, executor: Executor | None = None,
-                    runner: Callable[[SceneTask], list[dict[str, Any]]] = run_scene_task) -> list[dict[str, Any]]:
+                    runner: Callable[[SceneTask], list[dict[str, Any]]] = run_scene_task, robot: str = "artaban",
+                    controllers: Sequence[str] | None = None) -> list[dict[str, Any]]:
     """Every configuration (:func:`configurations`) on every seed; one metrics dict per run, in the
     order of :func:`grid_tasks` whatever the executor.  ``executor``: a
     :class:`~mmnav.sim.executors.SerialExecutor` (default) or
     :class:`~mmnav.sim.executors.RayExecutor`; the rows are the same run by run (timings aside).
     ``runner``: the function run per task (default :func:`run_scene_task`; a replacement must be
-    importable or picklable by value on the executor's workers, e.g. to inject crashes in tests)."""
-    tasks = grid_tasks(seeds, scenes, drone, config, ablation)
+    importable or picklable by value on the executor's workers, e.g. to inject crashes in tests).
+    ``robot``, ``controllers``: of :func:`configurations`."""
+    tasks = grid_tasks(seeds, scenes, drone, config, ablation, robot, controllers)
     results = (executor or SerialExecutor()).map(runner, tasks, progress=progress)
     rows: list[dict[str, Any]] = []
     for task, result in zip(tasks, results):
@@ -436,7 +452,7 @@ def run_protocol(tune_seeds: Sequence[int], report_seeds: Sequence[int], outdir:
     empty, not both; they must be disjoint) and write ``<stem>_tuning.{csv,md}``
     (labelled :data:`TUNING`) and ``<stem>.{csv,md}`` (:data:`REPORT`).
     ``kwargs``: ``scenes``, ``drone``, ``config``, ``progress``, ``ablation``, ``executor``,
-    ``runner`` of :func:`run_experiments`, ``note`` of :func:`write_results`.
+    ``runner``, ``robot``, ``controllers`` of :func:`run_experiments`, ``note`` of :func:`write_results`.
     Returns {"tuning": (csv, md), "report": (csv, md)} for the sets run."""
     check_disjoint(tune_seeds, report_seeds)
     if not tune_seeds and not report_seeds:

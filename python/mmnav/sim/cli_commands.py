@@ -329,6 +329,8 @@ def _bench_run(args: argparse.Namespace, seed_sets: tuple[list[int], list[int], 
             else f"L_d = {config.lookahead_distance} m")
     kwargs = dict(scenes=args.scenes, drone=not args.no_drone, config=config, progress=bar, ablation=args.ablation,
                   executor=executor)
+    if args.robot != "artaban" or args.controllers is not None:
+        kwargs.update(robot=args.robot, controllers=args.controllers)
     if unsplit:
         t0 = time.perf_counter()
         rows = bench.run_experiments(unsplit, **kwargs)
@@ -415,7 +417,7 @@ def add_plan_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def add_bench_arguments(p: argparse.ArgumentParser) -> None:
-    from . import bench
+    from . import bench, harness
 
     p.add_argument("--tune-seeds", default=None, metavar="A-B",
                    help="tuning seeds, e.g. 0-49: run and written to <stem>_tuning.{csv,md}, labelled "
@@ -429,6 +431,11 @@ def add_bench_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenes", nargs="+", default=list(bench.GROUND_SCENES), metavar="SCENE",
                    help=f"quadruped scenes, any of {', '.join(bench.BENCH_SCENES)} (default doorway terrain)")
     p.add_argument("--no-drone", action="store_true", help="skip the drone scene")
+    p.add_argument("--robot", default="artaban",
+                   help="built-in ground robot of the quadruped scenes, each built sized for it (default artaban)")
+    p.add_argument("--controllers", nargs="+", default=None, choices=harness.CONTROLLERS, metavar="CONTROLLER",
+                   help="heading_astar with these controllers only, no astar row (default: heading_astar x "
+                        "multi, unicycle, omni and astar x multi)")
     p.add_argument("--out", default=os.path.join("benchmarks", "results"), help="output directory")
     p.add_argument("--quick", action="store_true", help="reduced LiDAR resolution (same full chain)")
     p.add_argument("--lookahead", type=float, default=None, metavar="L_D",
