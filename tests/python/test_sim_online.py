@@ -243,3 +243,67 @@ def test_online_runs_are_deterministic() -> None:
     assert a.scans == b.scans == 30 and len(a.log.t) == len(b.log.t)  # t = 0, 0.1, ..., 2.9 s
     np.testing.assert_array_equal(a.log.position, b.log.position)
     assert a.replan_reasons == b.replan_reasons
+
+
+def _rss_mb() -> float:
+    with open("/proc/self/status", encoding="ascii") as fh:
+        return next(int(x.split()[1]) for x in fh if x.startswith("VmRSS:")) / 1024.0
+
+
+class _PatrolProbe(harness.OnlineSensing):
+    """Online sensing that records (map points, RSS [MB]) as each goal but the last is reached."""
+
+    def __init__(self, *args, **kwargs) -> None:  # noqa: ANN002, ANN003
+        super().__init__(*args, **kwargs)
+        self.marks: list[tuple[int, float]] = []
+
+    def next_goal(self, t: float) -> None:
+        self.marks.append((len(self.planner.map().points), _rss_mb()))
+        super().next_goal(t)
+
+
+@pytest.mark.slow
+def test_patrol_reaches_its_goals_in_order_with_bounded_memory() -> None:
+    """Five legs back and forth near the start of unknown_door: each goal reached in turn, and re-observing
+    the same floor neither grows the map by much (the growth per leg falls) nor the resident set."""
+    sc = scenes.make_scene("unknown_door", 0)
+    cfg = harness.SimConfig(lidar=lidar.LidarConfig(**QUICK_LIDAR), scan_rate=5.0)
+    goals = online.patrol_goals([0.0, -0.3, 0.0], [2.0, 0.3, 0.0], 5)
+    session = _PatrolProbe(sc, mmnav.RobotProfile.builtin(sc.robot), "heading_astar", "multi", cfg, _survey(sc, 0),
+                           0, False, goals=online.goal_sequence(goals))
+    log, summary = harness.closed_loop(sc, session.profile, None, config=cfg, online=session)
+    assert summary["status"] == "goal" and not np.any(log.contact)
+    assert session.goal_index == len(goals) - 1 and len(session.goal_times) == len(goals) - 1
+    times = [*session.goal_times, summary["goal_time"] if math.isfinite(summary["goal_time"]) else log.t[-1]]
+    assert np.all(np.diff(times) > 0)
+    tol = sc.goal_tolerance
+    for g, t in zip(goals, times):
+        k = min(int(np.searchsorted(log.t, t)), len(log.t) - 1)
+        assert np.linalg.norm(log.position[k] - g) <= tol + 1e-9
+    # between two reach times the robot left the earlier goal and drove to the next
+    for g, t0, t1 in zip(goals[:-1], times[:-1], times[1:]):
+        span = (log.t > t0) & (log.t < t1)
+        assert np.max(np.linalg.norm(log.position[span] - g, axis=1)) > tol
+    assert session.replan_reasons.count("new_goal") >= len(goals) - 1  # each new goal replanned
+    pts = [m[0] for m in session.marks]
+    assert pts[3] <= 1.05 * pts[1] and pts[3] - pts[2] <= pts[1] - pts[0], session.marks
+    assert session.marks[3][1] - session.marks[1][1] < 20.0, session.marks  # [MB] over two legs of ~3 s
+
+
+def test_patrol_bad_input() -> None:
+    with pytest.raises(ValueError, match=r"goals \(a patrol\) needs sensing='online'"):
+        harness.run("doorway", goals=[[1.0, 0.0, 0.0]])
+    with pytest.raises(ValueError, match=r"goals must have shape \(G, 3\)"):
+        harness.run("doorway", sensing="online", goals=[1.0, 0.0, 0.0])
+    with pytest.raises(ValueError, match="at least one goal"):
+        online.goal_sequence(np.zeros((0, 3)))
+    with pytest.raises(ValueError, match=r"goals must be finite \[m\]; goal 1 is"):
+        online.goal_sequence([[0.0, 0.0, 0.0], [math.inf, 0.0, 0.0]])
+    with pytest.raises(ValueError, match="goals must be a"):
+        online.goal_sequence([["a", "b", "c"]])
+    with pytest.raises(ValueError, match="legs must be an integer >= 1"):
+        online.patrol_goals([0.0, 0.0, 0.0], [1.0, 0.0, 0.0], 0)
+    with pytest.raises(ValueError, match="goals must be finite"):
+        online.patrol_goals([0.0, 0.0, 0.0], [1.0, math.nan, 0.0], 2)
+    g = online.patrol_goals([0.0, 0.0, 0.0], [1.0, 2.0, 0.0], 3)
+    np.testing.assert_array_equal(g, [[1.0, 2.0, 0.0], [0.0, 0.0, 0.0], [1.0, 2.0, 0.0]])

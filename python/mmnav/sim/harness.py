@@ -157,6 +157,7 @@ class SimResult:
     replan_reasons: tuple[str, ...] = ()  # online: the trigger of each replan (mmnav.sim.online.TRIGGERS)
     stale_distance: float = 0.0  # [m] online: distance driven on a stale plan (docs/simulation.md)
     scans: int = 0  # online: onboard LiDAR scans inserted
+    goal_times: tuple[float, ...] = ()  # online: [s] sim time each goal of the run was reached (patrol: goals=)
     snapshots: list[Any] = field(default_factory=list)  # online: (t [s], map, path (K,3)): first plan, replans, end
     extra: dict[str, Any] = field(default_factory=dict)
 
@@ -296,8 +297,10 @@ def closed_loop(scene: scenes_mod.Scene, profile: Any, path: Any, *, controller:
     ``mmnav.TerrainSurface``) for robots that step on it (the Go2), never the
     scene's truth.  ``online``: an :class:`OnlineSensing` that scans, replans
     and swaps the path while the robot drives (``path`` is then ignored; a
-    failed first plan ends the run as ``"no_plan:<status>"``).  Returns the
-    log and a summary dict (status, energy, wall time, goal time)."""
+    failed first plan ends the run as ``"no_plan:<status>"``; with a patrol,
+    ``online.goal`` is the current goal, and reaching one that is not the
+    last sets the next instead of ending the run).  Returns the log and a
+    summary dict (status, energy, wall time, goal time)."""
     cfg = config or SimConfig()
     cfg.validate()
     ctrl = MultiModelPurePursuit(profile, _controller_config(cfg, controller))
@@ -324,7 +327,8 @@ def closed_loop(scene: scenes_mod.Scene, profile: Any, path: Any, *, controller:
         ref_path = first
     else:
         ref_path = ReferencePath.from_any(path, goal_heading=scene.goal_heading)
-    limit = cfg.time_limit or (2.0 * (reference_duration or 30.0) + 20.0)
+    legs = online.goal_count if online is not None else 1
+    limit = cfg.time_limit or (2.0 * (reference_duration or 30.0) + 20.0) * legs
     n_max = int(math.ceil(limit / dt))
     rows_t, rows_p, rows_rpy, rows_v, rows_w, rows_cmd, rows_model, rows_look, rows_clr, rows_con, rows_pow = (
         [] for _ in range(11))
@@ -335,7 +339,9 @@ def closed_loop(scene: scenes_mod.Scene, profile: Any, path: Any, *, controller:
     t0 = time.perf_counter()
     c0 = time.process_time()
     goal = np.asarray(scene.goal, dtype=np.float64)
+    goal_heading = scene.goal_heading
     parked = 0
+    leg_t0 = 0.0  # [s] when the current goal was set
     for k in range(n_max):
         s = robot.state()
         ref_point = s.position - offset
@@ -345,6 +351,7 @@ def closed_loop(scene: scenes_mod.Scene, profile: Any, path: Any, *, controller:
                                  angular_velocity=s.omega_body, t=t)
         if online is not None:
             ref_path = online.tick(t, s.position, ref_point, float(s.rpy[2]))
+            goal, goal_heading = online.goal, online.goal_heading
         cmd = ctrl.step(state, ref_path) if ref_path is not None else _hold_command(ref_point)
         clr = monitor.clearance(s.position)
         con = monitor.contact()
@@ -363,20 +370,23 @@ def closed_loop(scene: scenes_mod.Scene, profile: Any, path: Any, *, controller:
             rows_pow.append(0.0)
             rows_sat.append(False)
             break
-        if cmd.goal_reached:
-            status = "goal"
-            goal_time = t
-            rows_pow.append(0.0)
-            rows_sat.append(False)
-            break
-        # within the scene's tolerance (and facing the goal heading, if any) for settle_at_goal: done
+        # the controller's goal_reached (on a path to this goal), or within the scene's tolerance (and
+        # facing the goal heading, if any) for settle_at_goal: reached
+        reached = cmd.goal_reached and (online is None or online.follows_goal)
         to_goal = ref_point - goal
-        near = math.sqrt(to_goal.dot(to_goal)) <= scene.goal_tolerance
-        if near and scene.goal_heading is not None and not profile.aerial:
-            near = abs(float(robots_mod.wrap_angle(s.rpy[2] - scene.goal_heading))) <= cfg.goal_heading_tolerance
+        dist = math.sqrt(to_goal.dot(to_goal))
+        near = dist <= scene.goal_tolerance
+        if near and goal_heading is not None and not profile.aerial:
+            near = abs(float(robots_mod.wrap_angle(s.rpy[2] - goal_heading))) <= cfg.goal_heading_tolerance
         parked = parked + 1 if near else 0
-        if parked >= cfg.settle_at_goal * cfg.control_rate:
+        settled = parked >= cfg.settle_at_goal * cfg.control_rate
+        if (reached or settled) and online is not None and online.more_goals and dist <= scene.goal_tolerance:
+            online.next_goal(t)  # a patrol goal: drive on to the next
+            parked, leg_t0 = 0, t
+        elif reached or settled:
             status = "goal"
+            if reached:
+                goal_time = t
             rows_pow.append(0.0)
             rows_sat.append(False)
             break
@@ -397,13 +407,14 @@ def closed_loop(scene: scenes_mod.Scene, profile: Any, path: Any, *, controller:
     final_err = float(np.linalg.norm(log.position[-1] - goal))
     if status in ("goal", "timeout") and final_err <= scene.goal_tolerance:
         if math.isnan(goal_time):
-            inside = np.nonzero(np.linalg.norm(log.position - goal, axis=1) <= scene.goal_tolerance)[0]
+            inside = np.nonzero((np.linalg.norm(log.position - goal, axis=1) <= scene.goal_tolerance)
+                                & (log.t >= leg_t0))[0]
             goal_time = float(log.t[inside[0]]) if len(inside) else math.nan
         status = "goal"
     elif status == "goal":
         status = "missed_goal"  # the controller stopped, but not within the scene's tolerance
-    heading_err = abs(float(robots_mod.wrap_angle(log.rpy[-1, 2] - scene.goal_heading))) \
-        if scene.goal_heading is not None and len(log.t) else math.nan
+    heading_err = abs(float(robots_mod.wrap_angle(log.rpy[-1, 2] - goal_heading))) \
+        if goal_heading is not None and len(log.t) else math.nan
     summary = {"status": status, "energy": energy, "goal_heading_error": heading_err, "wall": wall, "cpu": cpu,
                "sim_time": float(log.t[-1]) if len(log.t) else 0.0,
                "goal_time": goal_time, "goal_error": final_err, "model": model, "data": data, "robot": robot}
@@ -485,7 +496,7 @@ def prepare(scene: str | scenes_mod.Scene, robot: Any = None, *, seed: int = 0, 
 def run(scene: str | scenes_mod.Scene, robot: Any = None, *, planner: str = "heading_astar",
         controller: str = "multi", seed: int = 0, config: SimConfig | None = None, cloud: np.ndarray | None = None,
         progress: Callable[[str, float], None] | None = None, keep: bool = True,
-        sensing: str = "survey") -> SimResult:
+        sensing: str = "survey", goals: Any = None) -> SimResult:
     """Run the whole chain on a simulated robot and measure it.
 
     ``scene``: a name from :data:`mmnav.sim.scenes.SCENE_NAMES` (built with
@@ -497,16 +508,20 @@ def run(scene: str | scenes_mod.Scene, robot: Any = None, *, planner: str = "hea
     ``sensing``: "survey" (default) plans once on the static survey (or
     ``cloud``); "online" casts the onboard LiDAR from the robot at
     ``config.scan_rate`` and replans while driving (:func:`run_online`),
-    with ``cloud`` as the prior that seeds its map.
+    with ``cloud`` as the prior that seeds its map.  ``goals`` (G,3) [m]
+    (online sensing only): a patrol, the goals visited in order instead of
+    the scene's goal (:func:`mmnav.sim.online.goal_sequence`).
     ``progress(stage, fraction)`` is called as the run advances.
     Deterministic for the same inputs and seed.
     """
     _check_choices(planner, controller)
     if sensing not in SENSING:
         raise ValueError(f"sensing must be one of {list(SENSING)}, got {sensing!r}")
+    if goals is not None and sensing != "online":
+        raise ValueError(f"goals (a patrol) needs sensing='online', got sensing={sensing!r}")
     if sensing == "online":
         return run_online(scene, robot, planner=planner, controller=controller, seed=seed, config=config,
-                          prior=cloud, progress=progress, keep=keep)
+                          prior=cloud, progress=progress, keep=keep, goals=goals)
     prep = prepare(scene, robot, seed=seed, config=config, cloud=cloud, progress=progress)
     return run_prepared(prep, planner=planner, controller=controller, config=config, progress=progress, keep=keep)
 
@@ -514,13 +529,19 @@ def run(scene: str | scenes_mod.Scene, robot: Any = None, *, planner: str = "hea
 def run_online(scene: str | scenes_mod.Scene, robot: Any = None, *, planner: str = "heading_astar",
                controller: str = "multi", seed: int = 0, config: SimConfig | None = None,
                prior: np.ndarray | None = None, progress: Callable[[str, float], None] | None = None,
-               keep: bool = True) -> SimResult:
+               keep: bool = True, goals: Any = None) -> SimResult:
     """The closed loop with online sensing (``run(..., sensing="online")``): the map
     starts from the first onboard scan, seeded by ``prior`` (N,3) [m] when given,
     and is updated by every scan while the robot drives; the plan is replanned on
     the triggers of :mod:`mmnav.sim.online`.  Position and orientation RMSEs are
     NaN: there is no single reference to compare with (``reference`` is the
-    rollout of the first plan, which sets the time limit)."""
+    rollout of the first plan, which sets the time limit).  ``goals`` (G,3)
+    [m]: a patrol (:func:`mmnav.sim.online.goal_sequence`): the goals in
+    order, each reached by the scene goal's rule, the time limit G times a
+    single goal's, ``goal_times`` the time each was reached; it ends at the
+    last goal, or as ``"missed_goal"`` when the robot stops outside one."""
+    from .online import goal_sequence
+
     cfg = config or SimConfig()
     cfg.validate()
     _check_choices(planner, controller)
@@ -531,7 +552,8 @@ def run_online(scene: str | scenes_mod.Scene, robot: Any = None, *, planner: str
         prior = np.asarray(prior, dtype=np.float64)
         if prior.ndim != 2 or prior.shape[1] != 3:
             raise ValueError(f"cloud (the online prior) must have shape (N, 3) [m], got {prior.shape}")
-    session = OnlineSensing(sc, profile, planner, controller, cfg, prior, seed, keep)
+    session = OnlineSensing(sc, profile, planner, controller, cfg, prior, seed, keep,
+                            goals=None if goals is None else goal_sequence(goals))
     report("simulate", 0.05)
     t0 = time.perf_counter()
     log, summary = closed_loop(sc, profile, None, controller=controller, config=cfg, online=session,
@@ -550,7 +572,9 @@ def run_online(scene: str | scenes_mod.Scene, robot: Any = None, *, planner: str
                 cloud=prior if keep else None, scene_obj=sc, sensing="online",
                 replans=len(session.replan_times), replan_times=np.asarray(session.replan_times),
                 replan_reasons=tuple(session.replan_reasons), stale_distance=session.stale_distance,
-                scans=session.scans, snapshots=session.snapshots if keep else [])
+                scans=session.scans, snapshots=session.snapshots if keep else [],
+                goal_times=tuple(session.goal_times) + ((summary["goal_time"],) if summary["status"] == "goal"
+                                                        else ()))
     if summary["status"].startswith("no_plan"):
         return SimResult(status=summary["status"], success=False, time_to_goal=math.nan, path_length=math.nan,
                          travelled_length=0.0, goal_error=math.nan, position_rmse=np.full(3, np.nan),
@@ -596,6 +620,8 @@ class OnlineSensing:
     triggers every ``cfg.replan_check_period``, and the swap of the followed
     path ``cfg.replan_latency`` after a replan (the controller keeps driving
     meanwhile).  ``prior``: a cloud (N,3) [m] that seeds the map.
+    ``goals``: a validated (G,3) patrol (:func:`mmnav.sim.online.goal_sequence`)
+    or None for the scene's goal (and goal heading; patrol goals have none).
 
     Stale distance: the ground-truth distance driven while the followed
     plan is known to be stale, i.e. from the check whose trigger was
@@ -604,7 +630,7 @@ class OnlineSensing:
     known)."""
 
     def __init__(self, scene: scenes_mod.Scene, profile: Any, planner: str, controller: str, cfg: SimConfig,
-                 prior: np.ndarray | None, seed: int, keep: bool) -> None:
+                 prior: np.ndarray | None, seed: int, keep: bool, goals: np.ndarray | None = None) -> None:
         from .online import make_online_planner
 
         self.scene, self.profile, self.controller, self.cfg, self.seed, self.keep = (
@@ -617,6 +643,11 @@ class OnlineSensing:
         self.planner = make_online_planner(profile, map_cfg, sim_graph_config(cfg, profile), cfg.planner_config,
                                            planner, horizon=cfg.replan_horizon, stray_tolerance=cfg.stray_tolerance)
         self.prior = prior
+        self.goals = [np.asarray(scene.goal, dtype=np.float64)] if goals is None else list(goals)
+        self.goal_heading = scene.goal_heading if goals is None else None
+        self.goal_index = 0
+        self.goal_times: list[float] = []  # [s] sim time each goal but the last was reached
+        self._follow_goal = 0  # the goal index the followed path leads to
         self.scan_period = 1.0 / cfg.scan_rate
         self.check_every = max(1, round(cfg.replan_check_period * cfg.scan_rate))
         self.first_status = ""
@@ -632,8 +663,33 @@ class OnlineSensing:
         self.scans = 0
         self._stale = False
         self._last: np.ndarray | None = None
-        self._pending: tuple[float, Any] | None = None
+        self._pending: tuple[float, Any, int] | None = None
         self._follow: Any = None
+
+    @property
+    def goal(self) -> np.ndarray:
+        """The current goal (3,) [m]."""
+        return self.goals[self.goal_index]
+
+    @property
+    def goal_count(self) -> int:
+        return len(self.goals)
+
+    @property
+    def more_goals(self) -> bool:
+        """Whether a goal follows the current one."""
+        return self.goal_index + 1 < len(self.goals)
+
+    @property
+    def follows_goal(self) -> bool:
+        """Whether the followed path leads to the current goal (not to one reached before)."""
+        return self._follow_goal == self.goal_index
+
+    def next_goal(self, t: float) -> None:
+        """The current goal was reached at sim time ``t`` [s]: set the next on the planner."""
+        self.goal_times.append(t)
+        self.goal_index += 1
+        self.planner.set_goal(self.goal, self.goal_heading)
 
     def start(self, model: MjModel, data: MjData, robot: robots_mod.SimRobot, robot_geoms: np.ndarray) -> Any:
         """First scan (with the prior) and first plan, from the settled robot; the path to follow or None."""
@@ -646,7 +702,7 @@ class OnlineSensing:
         if self.prior is not None:
             self.planner.insert_prior(np.ascontiguousarray(self.prior, dtype=np.float64))
         self._scan(st.position, 0.0)
-        self.planner.set_goal(np.asarray(self.scene.goal, dtype=np.float64), self.scene.goal_heading)
+        self.planner.set_goal(self.goal, self.goal_heading)
         ref_point = st.position - self.ref_offset
         plan = self.planner.replan(ref_point, float(st.rpy[2]))
         self.first_plan, self.first_status = plan, plan.status
@@ -657,7 +713,7 @@ class OnlineSensing:
         ccfg = _controller_config(self.cfg, self.controller)
         self.reference = rollout(self._follow, self.profile, config=ccfg, dt=1.0 / self.cfg.control_rate,
                                  terrain=None if self.profile.aerial else self.planner.graph(),
-                                 goal_heading=self.scene.goal_heading)
+                                 goal_heading=self.goal_heading)
         self.reference_duration = float(self.reference.t[-1]) if len(self.reference.t) else None
         self._snapshot(0.0, plan)
         self._next_scan = self.scan_period
@@ -680,7 +736,7 @@ class OnlineSensing:
         ccfg = _controller_config(self.cfg, self.controller)
         graph = self.planner.graph()
         follow = _guarded(plan, self.profile, graph, ccfg, self.cfg) if self.controller == "multi" else plan
-        return ReferencePath.from_any(follow, goal_heading=self.scene.goal_heading)
+        return ReferencePath.from_any(follow, goal_heading=self.goal_heading)
 
     def tick(self, t: float, base_position: np.ndarray, ref_point: np.ndarray, yaw: float) -> Any:
         """One control tick at sim time ``t`` [s]: account, swap, scan, check; the path to follow (None: hold)."""
@@ -688,7 +744,8 @@ class OnlineSensing:
             self.stale_distance += float(np.linalg.norm(ref_point - self._last))
         self._last = ref_point
         if self._pending is not None and t >= self._pending[0] - 1e-9:
-            self._follow, self._pending, self._stale = self._pending[1], None, False
+            self._follow, self._follow_goal, self._pending, self._stale = (
+                self._pending[1], self._pending[2], None, False)
         if t >= self._next_scan - 1e-9:
             self._next_scan += self.scan_period
             self._scan(base_position, t)
@@ -707,7 +764,7 @@ class OnlineSensing:
         self.replan_times.append(time.perf_counter() - t0)
         self.replan_reasons.append(reason)
         if plan.found:
-            self._pending = (t + self.cfg.replan_latency, self._follow_path(plan))
+            self._pending = (t + self.cfg.replan_latency, self._follow_path(plan), self.goal_index)
             self._stale = reason != "new_goal"
             self._snapshot(t, plan)
         elif reason == "blocked":

@@ -18,6 +18,11 @@ Replanning triggers (:meth:`PyOnlinePlanner.replan_reason`), in this order:
 - ``"strayed"``: the robot's horizontal distance to the current path
   exceeds ``stray_tolerance`` [m].
 
+Patrols (repeated goals): ``mmnav.sim.run(..., sensing="online", goals=G)``
+visits the goals of :func:`goal_sequence` in order; each is declared
+reached by the rule of the scene's goal (docs/simulation.md, "Online
+sensing"), and the next one is set on the planner at once.
+
 Frames: world ENU, metres, radians.
 """
 
@@ -34,6 +39,34 @@ from ..planning import plan as plan_query
 from ..robot import as_robot
 
 TRIGGERS = ("new_goal", "blocked", "strayed")
+
+
+def goal_sequence(goals: Any) -> np.ndarray:
+    """The patrol goals ``goals`` (G, 3) [m] world, G >= 1, as a float64 array (a copy).
+
+    Raises ValueError naming ``goals`` when the shape is not (G, 3), it is
+    empty, or a coordinate is not finite."""
+    try:
+        g = np.array(goals, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"goals must be a (G, 3) array of goal points [m], got {goals!r}") from exc
+    if g.ndim != 2 or g.shape[1] != 3:
+        raise ValueError(f"goals must have shape (G, 3) [m], got shape {g.shape}")
+    if len(g) == 0:
+        raise ValueError("goals must hold at least one goal point, got none")
+    bad = np.nonzero(~np.all(np.isfinite(g), axis=1))[0]
+    if len(bad):
+        raise ValueError(f"goals must be finite [m]; goal {int(bad[0])} is {g[bad[0]].tolist()}")
+    return g
+
+
+def patrol_goals(start: Any, goal: Any, legs: int) -> np.ndarray:
+    """``legs`` (>= 1) goals that go back and forth between ``goal`` and ``start`` (3,) [m]:
+    goal, start, goal, ... (a patrol of a scene's route)."""
+    if isinstance(legs, bool) or not isinstance(legs, (int, np.integer)) or legs < 1:
+        raise ValueError(f"legs must be an integer >= 1, got {legs!r}")
+    ends = goal_sequence([goal, start])
+    return ends[np.arange(int(legs)) % 2].copy()
 
 
 def path_progress(path: np.ndarray, position: np.ndarray) -> tuple[float, float, np.ndarray]:
