@@ -313,6 +313,83 @@ def test_climbs_a_15_degree_ramp_with_heights_from_its_own_map() -> None:
     assert fell_flat or p_flat[0] < stop_x
 
 
+@pytest.fixture(scope="module")
+def terrain_seed0() -> tuple[scenes.Scene, object]:
+    """The terrain scene sized for the go2 at tuning seed 0 and the graph the planner builds from its
+    simulated LiDAR scan (the robot's own map)."""
+    sc = scenes.make_scene("terrain", 0, robot="go2")
+    return sc, harness.prepare(sc, "go2", seed=0, config=QUICK).graph
+
+
+def _walk_on(sc: scenes.Scene, graph: object, start: np.ndarray, vx: float, seconds: float,
+             stop_x: float) -> tuple[Go2, set[str]]:
+    """A Go2 on ``sc`` with the heights from ``graph``, commanded straight ahead (+x) at ``vx`` until it
+    passes ``stop_x`` or falls; also the names of the scene geoms a robot geom other than a foot touched."""
+    robot = Go2(mmnav.RobotProfile.builtin("go2"), terrain=graph)
+    build_world(sc, robot, position=start)
+    m, d = robot.model, robot.data
+    feet = set(robot.foot_geoms.tolist())
+    ours = set(robot.geom_ids.tolist())
+    touched: set[str] = set()
+    for _ in range(round(seconds / 0.02)):
+        robot.set_command(vx, 0.0, 0.0, 0.0)
+        robot.advance(0.02)
+        for k in range(d.ncon):
+            for a, b in ((d.contact[k].geom1, d.contact[k].geom2), (d.contact[k].geom2, d.contact[k].geom1)):
+                if a in ours and a not in feet and b not in ours:
+                    touched.add(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, b) or str(b))
+        if robot.fallen() or robot.state().position[0] > stop_x:
+            break
+    return robot, touched
+
+
+@pytest.mark.slow
+def test_walks_off_the_rough_ground_of_the_sized_terrain_scene(terrain_seed0: tuple[scenes.Scene, object]) -> None:
+    """From the terrain scene's start, on its height-field bumps, straight ahead: no fall, no foot held
+    in the height field (it used to stand still there, 0.2 m from the start, and tip over)."""
+    sc, graph = terrain_seed0
+    robot, touched = _walk_on(sc, graph, np.asarray(sc.start, dtype=np.float64), 0.4, 5.0, math.inf)
+    assert not robot.fallen() and not touched
+    assert robot.state().position[0] - sc.start[0] > 1.4  # 2 m commanded over 5 s, the first 0.5 s ramping
+
+
+@pytest.mark.slow
+def test_climbs_the_stairs_of_the_sized_terrain_scene_with_heights_from_its_own_map(
+        terrain_seed0: tuple[scenes.Scene, object]) -> None:
+    """Up the four 6.7 cm risers onto the platform with the heights, step edges and footholds from the
+    planner's graph: no fall, and nothing but the feet touches the stairs (the lower legs used to
+    catch the step edges at the first riser)."""
+    sc, graph = terrain_seed0
+    top = sc.extra["platform_height"]
+    robot, touched = _walk_on(sc, graph, np.array([3.0, sc.extra["y_easy"], 0.0]), 0.4, 12.0, 5.4)
+    assert not robot.fallen() and not touched
+    p = robot.state().position
+    assert p[0] > 5.4 and p[2] > top + 0.25  # the trunk over the platform, standing on it
+    assert robot.saturated_commands > 0  # the stairs' speed limit applied on the steps
+
+
+def test_footholds_move_off_step_edges_of_the_map() -> None:
+    """A graph-like grid of two levels with a 6 cm riser at x = 1.0 m: a foothold in either cell
+    beside the riser moves to the nearest cell off the edge; one on a tread stays; heights are the
+    cells' own."""
+    from mmnav.sim.legged.terrain_cells import StepCells
+
+    res = 0.1
+    xs, ys = np.meshgrid(np.arange(0.05, 2.0, res), np.arange(-0.45, 0.5, res), indexing="ij")
+    z = np.where(xs > 1.0, 0.06, 0.0)
+    pts = np.column_stack([xs.ravel(), ys.ravel(), z.ravel()])
+    cells = StepCells(pts, np.tile([0.0, 0.0, 1.0], (len(pts), 1)), res)
+    assert cells.foothold(0.52, 0.03, 0.0, 0.12) == (0.52, 0.03)  # mid-tread: unchanged
+    below = cells.foothold(0.97, 0.03, 0.0, 0.12)  # in the last low cell, 3 cm from the riser
+    assert below is not None and below[0] <= 0.9 - cells.margin + 1e-9 and below[1] == 0.03
+    above = cells.foothold(1.04, 0.03, 0.06, 0.12)  # in the first high cell
+    assert above is not None and above[0] >= 1.1 + cells.margin - 1e-9
+    assert cells.height(*above, 0.06) == pytest.approx(0.06) and cells.height(0.5, 0.0, 0.0) == pytest.approx(0.0)
+    assert cells.foothold(0.97, 0.03, 0.0, 0.02) is None  # no cell off the edge within 2 cm
+    assert cells.height(5.0, 0.0, 0.0) is None  # no vertex there
+    assert cells.max_height(0.5, 0.0, 1.5, 0.0, 0.0, 0.05) == pytest.approx(0.06)
+
+
 def test_a_fall_ends_the_closed_loop_with_status_fell(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(Go2, "fallen", lambda self: float(self.data.time) > 1.0)
     path = np.column_stack([np.linspace(0.0, 3.0, 31), np.zeros(31), np.zeros(31)])
@@ -420,3 +497,16 @@ def test_go2_gets_scenes_sized_for_it() -> None:
     s = scenes.make_scene("doorway", 0, robot="go2")
     assert s.robot == "go2" and go2.width < s.extra["door_width"] < 2 * go2.circumscribed_radius
     assert s.extra["door_width"] < scenes.DOOR_WIDTH
+
+
+def test_bench_grid_runs_the_go2_on_scenes_sized_for_it() -> None:
+    """``mmnav bench --robot go2 --controllers ...``: heading_astar with those controllers only, each task
+    naming the go2 (run_scene_task builds its scene sized for it); a bad controller name is a ValueError."""
+    from mmnav.sim import bench
+
+    tasks = bench.grid_tasks([1000, 1001], ["terrain", "bay"], drone=False, robot="go2", controllers=["multi"])
+    assert [(t.scene, t.robot, t.seed, t.pairs) for t in tasks] == [
+        (sc, "go2", s, (("heading_astar", "multi"),)) for sc in ("terrain", "bay") for s in (1000, 1001)]
+    assert len(bench.configurations(["bay"], drone=False)) == 4  # the default grid keeps astar x multi
+    with pytest.raises(ValueError, match="'walk'"):
+        bench.configurations(["bay"], drone=False, robot="go2", controllers=["walk"])

@@ -50,26 +50,28 @@ def raibert_foothold(base_xy: np.ndarray, yaw: float, v: np.ndarray, v_des: np.n
 
 
 def swing_reference(p0: np.ndarray, p1: np.ndarray, s: np.ndarray, swing_time: float, clearance: float,
-                    apex_phase: float = 0.4, xy_window: tuple[float, float] = (0.2, 0.9)) -> tuple[np.ndarray,
-                                                                                                 np.ndarray]:
+                    apex_phase: float = 0.4, xy_window: tuple[float, float] = (0.2, 0.9),
+                    top: Sequence[float] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Position and velocity (n, 3) of swinging feet at swing phase ``s`` (n,)
     in [0, 1], from lift-off ``p0`` (n, 3) to touchdown ``p1`` (n, 3) [m].
 
-    z rises by a smoothstep to the apex max(p0_z, p1_z) + ``clearance`` [m] at
+    z rises by a smoothstep to the apex max(p0_z, p1_z, top) + ``clearance`` [m] at
     ``apex_phase`` and falls by one to p1_z, so the foot clears a step on
-    either side by ``clearance``; x, y follow a smoothstep from p0 to p1 within
+    either side, and anything up to ``top`` (n,) [m] (the highest foot-centre
+    height on the way; default none) by ``clearance``; x, y follow a smoothstep from p0 to p1 within
     ``xy_window`` of the swing, so a foot lifts before it moves (it does not
     push into a riser or an edge it stands against) and is down before it stops.
     """
     w0, w1 = xy_window
     pos, vel = [], []
-    for a, b, si in zip(np.asarray(p0, dtype=np.float64).tolist(), np.asarray(p1, dtype=np.float64).tolist(),
-                        np.asarray(s, dtype=np.float64).tolist()):
+    tops = [-math.inf] * len(np.atleast_1d(s)) if top is None else [float(t) for t in top]
+    for a, b, si, t in zip(np.asarray(p0, dtype=np.float64).tolist(), np.asarray(p1, dtype=np.float64).tolist(),
+                           np.asarray(s, dtype=np.float64).tolist(), tops):
         si = min(max(si, 0.0), 1.0)
         sxy = min(max((si - w0) / (w1 - w0), 0.0), 1.0)
         bxy = sxy * sxy * (3.0 - 2.0 * sxy)
         rate = 6.0 * sxy * (1.0 - sxy) / ((w1 - w0) * swing_time) if w0 < si < w1 else 0.0
-        apex = max(a[2], b[2]) + clearance
+        apex = max(a[2], b[2], t) + clearance
         if si < apex_phase:
             u, span, z_from, z_to = si / apex_phase, apex_phase, a[2], apex
         else:

@@ -35,6 +35,7 @@ from . import model as go2_model
 from .footstep import raibert_foothold, swing_reference
 from .gait import GaitConfig, TrotGait
 from .stance_qp import StanceQP, StanceQPConfig
+from .terrain_cells import step_cells
 
 if TYPE_CHECKING:
     from ...robot import RobotProfile
@@ -68,8 +69,19 @@ class Go2Config:
     raibert_gain: float = 0.08  # [s] foot placement velocity feedback
     max_reach: float = 0.14  # [m] foothold offset from the hip, at most
     step_clearance: float = 0.08  # [m] swing apex above the higher of lift-off and touchdown
-    swing_kp: float = 700.0  # [N/m]
-    swing_kd: float = 20.0  # [N s/m]
+    touchdown_depth: float = 0.015  # [m] the swing aims the foot's contact point this far below the map's surface
+    late_touchdown_depth: float = 0.05  # [m] a foot still in the air at the end of its swing reaches this far below
+    # its foothold, unloaded, until it touches
+    edge_height: float = 0.035  # [m] a map cell beside a rise or drop of more than this is a step edge
+    foothold_search: float = 0.12  # [m] a foothold on a step edge moves to the nearest cell off edges within this
+    step_speed: float = 0.3  # [m/s] |vx| limit where the map shows step edges under or ahead of the trunk
+    step_lateral_speed: float = 0.1  # [m/s] |vy| limit there
+    step_yaw_rate: float = 0.4  # [rad/s] |yaw rate| limit there
+    step_lookahead: tuple[float, ...] = (-0.2, 0.0, 0.2, 0.4)  # [m] along the heading from the trunk: where it looks
+    foot_solimp: tuple[float, float, float, float, float] = (0.9, 0.95, 0.001, 0.5, 2.0)  # the feet's contact
+    # impedance (MuJoCo solimp: d0, d_width, width [m], midpoint, power), replacing go2.xml's (0.015, 1, 0.031)
+    swing_kp: float = 2500.0  # [N/m]
+    swing_kd: float = 40.0  # [N s/m]
     fall_tilt: float = 0.8  # [rad] roll or pitch beyond this is a fall
     control_rate: float = 250.0  # [Hz] torque updates; the physics runs at 500 Hz, torques are held in between
     trace: bool = True  # record the state at every control cycle (Go2.trace: the gait resolved)
@@ -79,9 +91,16 @@ class Go2Config:
     def validate(self) -> None:
         for name in ("body_height", "max_speed", "max_backward_speed", "max_lateral_speed", "max_yaw_rate",
                      "max_acceleration", "max_yaw_acceleration", "max_reach", "step_clearance", "swing_kp",
-                     "fall_tilt", "control_rate", "terrain_probe"):
+                     "fall_tilt", "control_rate", "terrain_probe", "edge_height", "foothold_search",
+                     "late_touchdown_depth", "step_speed", "step_lateral_speed", "step_yaw_rate"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"go2.{name} must be > 0, got {getattr(self, name)}")
+        if not 0 <= self.touchdown_depth < FOOT_RADIUS:
+            raise ValueError(f"go2.touchdown_depth must be in [0, {FOOT_RADIUS}) [m], got {self.touchdown_depth}")
+        d0, d1, width, mid, power = (float(v) for v in self.foot_solimp)
+        if not (0 < d0 < 1 and 0 < d1 < 1 and width > 0 and 0 < mid < 1 and power >= 1):
+            raise ValueError("go2.foot_solimp must be (d0, d_width in (0, 1), width > 0 [m], midpoint in (0, 1), "
+                             f"power >= 1), got {self.foot_solimp}")
         self.gait.validate()
         self.stance_qp.validate()
 
@@ -141,6 +160,7 @@ class Go2(SimRobot):
         self.cfg = config or Go2Config()
         self.cfg.validate()
         self.terrain = TerrainSurface.from_any(terrain) if terrain is not None else None
+        self.cells = step_cells(terrain, edge_height=self.cfg.edge_height)  # None without a graph's cells
         self.gait = TrotGait(self.cfg.gait)
         self.qp = StanceQP(self.cfg.stance_qp)
         c = self.cfg
@@ -175,6 +195,7 @@ class Go2(SimRobot):
                                   for j in go2_model.JOINTS] for leg in go2_model.LEGS])
         self.torque_limit = model.actuator_ctrlrange[self.leg_act, 1]
         self.foot_geoms = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, leg) for leg in go2_model.LEGS])
+        model.geom_solimp[self.foot_geoms] = np.asarray(self.cfg.foot_solimp, dtype=np.float64)  # feet have priority 1
         self.trunk_geoms = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, g)
                                      for g in go2_model.TRUNK_GEOMS])
         self._foot_of_geom = np.full(model.ngeom, -1, dtype=np.int64)
@@ -214,6 +235,7 @@ class Go2(SimRobot):
         self._dt = 1.0 / self.cfg.control_rate
         self._liftoff = data.geom_xpos[self.foot_geoms].copy()
         self._was_swing = np.zeros(4, dtype=bool)
+        self._landed = np.ones(4, dtype=bool)
         self._touchdown = self._liftoff.copy()
         self._normals = np.array([self.ground(float(p[0]), float(p[1]), float(p[2]))[1] for p in self._liftoff])
 
@@ -227,14 +249,23 @@ class Go2(SimRobot):
                          stance=stance, swing_phase=np.where(stance, 0.0, phase), qadr=int(self.qadr))
 
     def _stand_up(self) -> None:
-        """Legs to the home pose, feet on the ground below the start."""
-        m, d = self.model, self.data
+        """Legs to the home pose, the highest foot's sphere on the scene's ground below it (a ray
+        down from 0.1 m above each foot, its lower leg excluded: where the simulator puts the robot,
+        not what the controller knows), so no foot starts inside a bump of a height field."""
+        m, d, mj = self.model, self.data, self._mj
         d.qpos[self.leg_qpos] = HOME_POSE[None, :]
         d.qvel[:] = 0.0
-        self._mj.mj_forward(m, d)
-        lowest = float(d.geom_xpos[self.foot_geoms, 2].min()) - FOOT_RADIUS
-        d.qpos[self.qadr + 2] += self._ground_z - lowest
-        self._mj.mj_forward(m, d)
+        mj.mj_forward(m, d)
+        lift = -math.inf
+        geom = np.zeros(1, dtype=np.int32)
+        for g, (x, y, z) in zip(self.foot_geoms.tolist(), d.geom_xpos[self.foot_geoms].tolist()):
+            top = z + 0.1
+            dist = mj.mj_ray(m, d, np.array([x, y, top]), np.array([0.0, 0.0, -1.0]), None, 1,
+                             int(m.geom_bodyid[g]), geom)
+            ground = top - dist if dist >= 0 and not self._is_robot[int(geom[0])] else self._ground_z
+            lift = max(lift, ground + FOOT_RADIUS - z)
+        d.qpos[self.qadr + 2] += lift
+        mj.mj_forward(m, d)
 
     def reference_offset(self) -> float:
         """[m] the harness's reference point lies this far below the trunk origin."""
@@ -248,11 +279,32 @@ class Go2(SimRobot):
         if not all(math.isfinite(v) for v in raw):
             raise ValueError(f"go2 command must be finite, got vx={vx}, vy={vy}, yaw_rate={yaw_rate}")
         clipped = [min(max(v, lo), hi) for v, lo, hi in zip(raw, self._limits_low, self._limits_high)]
+        if self._on_steps():
+            c = self.cfg
+            clipped = [min(max(v, -lim), lim) for v, lim in zip(clipped, (c.step_speed, c.step_lateral_speed,
+                                                                            c.step_yaw_rate))]
         self.command_saturated = any(c != v for c, v in zip(clipped, raw))
         self.saturated_commands += int(self.command_saturated)
         self.command = np.array([clipped[0], clipped[1], 0.0, clipped[2]])
 
     # ------------------------------------------------------------- terrain
+    def _on_steps(self) -> bool:
+        """The map shows a step edge under the trunk or just ahead (``step_lookahead`` along the heading)."""
+        if self.cells is None or self.data is None:
+            return False
+        a = self.qadr
+        x, y, z = (float(v) for v in self._qpos[a:a + 3])
+        w, qx, qy, qz = (float(v) for v in self._qpos[a + 3:a + 7])
+        yaw = math.atan2(2.0 * (w * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+        c, s, hint = math.cos(yaw), math.sin(yaw), z - self.cfg.body_height
+        cells = self.cells
+        for d in self.cfg.step_lookahead:
+            cell = cells.cell_of(x + d * c, y + d * s)
+            h = cells.height(x + d * c, y + d * s, hint)
+            if h is not None and cells.is_edge(cell, h):
+                return True
+        return False
+
     def ground(self, x: float, y: float, z_hint: float) -> tuple[float, np.ndarray]:
         """Terrain height [m] and unit normal at (x, y) from the robot's map (or flat)."""
         if self.terrain is None:
@@ -370,27 +422,41 @@ class Go2(SimRobot):
         return full[self._leg_cols], full @ d.qvel
 
     def _footholds(self, legs: np.ndarray, pos: np.ndarray, yaw: float, vel: np.ndarray, cmd: np.ndarray,
-                   v_des: tuple[float, float, float]) -> np.ndarray:
-        """Touchdown points (len(legs), 3) [m] of the swinging ``legs``: Raibert xy, z from the map."""
+                   v_des: tuple[float, float, float]) -> tuple[np.ndarray, list[float]]:
+        """Touchdown points (len(legs), 3) [m] of the swinging ``legs`` (Raibert xy moved off step
+        edges, z from the map) and the highest foot-centre height on each swing's way [m]."""
         g = self.gait
         remaining = (1.0 - g.swing_phase[legs]) * g.swing_time
         xy = raibert_foothold(pos[:2], yaw, vel[:2], v_des[:2], float(cmd[2]), HIP_OFFSETS[legs], remaining,
                               g.stance_time, self.cfg.body_height, self.cfg.raibert_gain, self.cfg.max_reach)
         out = np.empty((len(legs), 3))
-        out[:, :2] = xy
+        centre = FOOT_RADIUS - self.cfg.touchdown_depth  # [m] foot centre above the surface it aims at
         if self.terrain is None:
-            out[:, 2] = self._ground_z + FOOT_RADIUS - 0.005
-        else:
-            out[:, 2] = [self.ground(x, y, float(self._liftoff[k, 2]))[0] + FOOT_RADIUS - 0.005
-                         for (x, y), k in zip(xy.tolist(), legs.tolist())]
-        return out
+            out[:, :2] = xy
+            out[:, 2] = self._ground_z + centre
+            return out, [-math.inf] * len(legs)
+        tops = []
+        for row, (x, y), k in zip(out, xy.tolist(), legs.tolist()):
+            lx, ly, lz = self._liftoff[k].tolist()
+            hint = lz - FOOT_RADIUS
+            z, top = None, -math.inf
+            if self.cells is not None:
+                moved = self.cells.foothold(x, y, hint, self.cfg.foothold_search)
+                x, y = moved if moved is not None else (x, y)
+                z = self.cells.height(x, y, hint)
+                top = self.cells.max_height(lx, ly, x, y, hint, 0.5 * self.cells.resolution) + FOOT_RADIUS
+            row[0], row[1] = x, y
+            row[2] = (z if z is not None else self.ground(x, y, hint)[0]) + centre
+            tops.append(top)
+        return out, tops
 
     def _update_gait(self, dt: float, cmd: np.ndarray, feet: np.ndarray) -> np.ndarray:
         """Advance the trot; note lift-off points and touchdown normals. Returns the swinging legs."""
         c, asked = self.cfg, self.command
         want_walk = (max(abs(float(asked[0])), abs(float(asked[1])), abs(float(asked[3]))) > c.walk_threshold
                      or max(abs(v) for v in cmd.tolist()) > c.walk_threshold)
-        self.gait.update(dt, want_walk, self.foot_contacts())
+        contact = self.foot_contacts()
+        self.gait.update(dt, want_walk, contact)
         swing = ~self.gait.stance
         lifted = swing & ~self._was_swing
         if lifted.any():
@@ -398,7 +464,14 @@ class Go2(SimRobot):
         for k in np.flatnonzero(self._was_swing & ~swing).tolist():  # touchdown: the ground normal under that foot
             self._normals[k] = self.ground(float(feet[k, 0]), float(feet[k, 1]), float(feet[k, 2]))[1]
         self._was_swing = swing
+        self._landed = self.gait.stance & (self._landed | contact)  # stance feet that have touched since lift-off
         return np.nonzero(swing)[0]
+
+    def _loaded_legs(self) -> np.ndarray:
+        """(4,) bool: the stance legs that carry load, those on the ground since their touchdown; all
+        stance legs while fewer than two have landed (a foot the schedule put down early still helps)."""
+        loaded = self._landed
+        return loaded if int(loaded.sum()) >= 2 else self.gait.stance
 
     def _control(self, dt: float) -> None:
         """One control cycle: gait, desired motion, stance QP (tau = -J^T f), swing PD (tau = J^T F + bias)."""
@@ -417,18 +490,25 @@ class Go2(SimRobot):
         p_des, v_des, r_des, w_des = self._desired_motion(cmd, yaw, pos, dt)
         wrench = self._body_wrench(pos, vel, rot, omega.tolist(), p_des, v_des, r_des, w_des)
         jac, foot_vel = self._jacobians()
-        stance = np.flatnonzero(self.gait.stance)
+        loaded = self._loaded_legs()
+        stance = np.flatnonzero(loaded)
         f = self.qp.solve(feet[stance] - self._com, self._normals[stance], wrench, self.forces[stance])
         self.forces[:] = 0.0
         self.forces[stance] = f
         push = -self.forces  # [N] what each foot applies: -f in stance, the swing PD's force in swing
         tau_bias = 0.0
         if len(legs):
-            self._touchdown[legs] = self._footholds(legs, pos, yaw, vel, cmd, v_des)
+            self._touchdown[legs], tops = self._footholds(legs, pos, yaw, vel, cmd, v_des)
             ref_p, ref_v = swing_reference(self._liftoff[legs], self._touchdown[legs], self.gait.swing_phase[legs],
-                                           self.gait.swing_time, self.cfg.step_clearance)
+                                           self.gait.swing_time, self.cfg.step_clearance, top=tops)
             push[legs] = self.cfg.swing_kp * (ref_p - feet[legs]) + self.cfg.swing_kd * (ref_v - foot_vel[legs])
-            tau_bias = self._bias[self.leg_dofs] * (~self.gait.stance)[:, None]  # gravity and Coriolis, swing legs
+        late = np.flatnonzero(~loaded)  # swinging, or down by the schedule but not yet on the ground
+        if len(late):
+            reaching = late[self.gait.stance[late]]
+            if len(reaching):  # late touchdown: on down, below the foothold, until the foot meets the ground
+                target = self._touchdown[reaching] - np.array([0.0, 0.0, self.cfg.late_touchdown_depth])
+                push[reaching] = self.cfg.swing_kp * (target - feet[reaching]) - self.cfg.swing_kd * foot_vel[reaching]
+            tau_bias = self._bias[self.leg_dofs] * (~loaded)[:, None]  # gravity and Coriolis, unloaded legs
         tau = np.einsum("kji,kj->ki", jac, push) + tau_bias  # J^T per leg
         self._ctrl[self.leg_act] = np.minimum(np.maximum(tau, -self.torque_limit), self.torque_limit)
         if self.cfg.trace:  # the gait makes new stance and phase arrays every cycle: no copies needed
