@@ -51,6 +51,8 @@ MODEL_CHOICES = (MULTI, UNICYCLE, OMNI)
 YAW_POLICIES = ("tangent", "hold")
 
 _TWO_PI = 2.0 * math.pi
+#: ρ: the share of ω_max that the guarded law's spread turns may take, the rest is left to the feedback
+_TURN_RATE_SHARE = 0.8
 # slots make the per-step objects cheaper; dataclass(slots=...) needs Python 3.10
 _SLOTS: dict[str, bool] = {"slots": True} if sys.version_info >= (3, 10) else {}
 
@@ -133,6 +135,9 @@ class ControllerConfig(ConfigMixin):
     guard_hysteresis: float = 0.05  # [m] h_g, the clearance rule leaves the guard above r + m_g + h_g
     guard_deceleration: float = 1.0  # [m/s^2] a_g, braking of the guarded law for turns in place and the goal
     guard_heading_tolerance: float = 0.4  # [rad] δ_g, the guarded law stops translating beyond this heading error
+    # [m] b_g, half-width in arc length over which the guarded law spreads a planned turn in place
+    # (on stretches the guard's rollout checked; 0 = turn in place at every vertex, as planned)
+    guard_turn_blend: float = 0.3
 
     def __post_init__(self) -> None:
         self.validate()
@@ -171,7 +176,7 @@ class ControllerConfig(ConfigMixin):
         positive("lookahead_clearance", "m")
         positive("guard_deceleration", "m/s^2")
         positive("guard_heading_tolerance", "rad")
-        for name in ("guard_margin", "guard_hysteresis"):
+        for name in ("guard_margin", "guard_hysteresis", "guard_turn_blend"):
             if not finite_number(f"controller.{name}", getattr(self, name)) >= 0.0:
                 raise ValueError(f"controller.{name} must be >= 0 [m], got {getattr(self, name)}")
         if not isinstance(self.footprint_guard, bool):
@@ -355,7 +360,10 @@ class ReferencePath:
     point (NaN = unknown).  ``guard`` optional intervals ((s0, s1), ...) [m]
     of arc length (0 <= s0 <= s1, finite) on which the multi-model controller
     follows the plan (the footprint guard, :mod:`mmnav.switching`); None
-    lets the controller fall back on the clearance.
+    lets the controller fall back on the clearance.  ``exact_turns``
+    optional intervals [m] (same form) inside which the guarded law turns in
+    place at the planned vertices instead of spreading the turns over
+    ``ControllerConfig.guard_turn_blend``.
 
     Consecutive duplicate points (closer than 1 nm) are merged for the
     geometry: the ``merged_*`` and ``segment_*`` attributes describe the K'
@@ -368,13 +376,13 @@ class ReferencePath:
                  "_merged_x", "_merged_y", "_merged_z", "_merged_arc_length", "_merged_clearance",
                  "_segment_count", "_segment_length", "_segment_horizontal_length", "_segment_heading",
                  "_direction_x", "_direction_y", "_direction_z", "_constant_z", "_segments",
-                 "_guard", "_segment_plan_heading")
+                 "_guard", "_exact_turns", "_segment_plan_heading")
     _merged_clearance: Optional[tuple[float, ...]]
     #: per segment (arc length at its start, start x, y, z, unit direction x, y, z, length), for the projection
     _segments: tuple[tuple[float, float, float, float, float, float, float, float], ...]
 
     def __init__(self, points: Any, headings: Any = None, goal_heading: Optional[float] = None,
-                 clearance: Any = None, guard: Any = None) -> None:
+                 clearance: Any = None, guard: Any = None, exact_turns: Any = None) -> None:
         p = np.array(points, dtype=np.float64, copy=True)
         if p.ndim != 2 or p.shape[1] != 3:
             raise ValueError(f"path must be a float64 array of shape (K, 3), got shape {p.shape}")
@@ -409,6 +417,7 @@ class ReferencePath:
         self._goal_heading = goal_heading
         self._clearance = c
         self._guard = _guard_intervals(guard)
+        self._exact_turns = _guard_intervals(exact_turns, "exact_turns")
         self._merge_geometry(p, c)
 
     def _merge_geometry(self, p: np.ndarray, clearance: Optional[np.ndarray]) -> None:
@@ -522,6 +531,11 @@ class ReferencePath:
         return self._guard
 
     @property
+    def exact_turns(self) -> Optional[tuple[tuple[float, float], ...]]:
+        """[m] arc-length intervals in which the guarded law turns in place exactly as planned, or None."""
+        return self._exact_turns
+
+    @property
     def segment_plan_heading(self) -> tuple[float, ...]:
         """[rad] planned heading of each segment: the arrival heading at its end when the path has
         headings, else its direction of travel (a vertical segment keeps the previous one)."""
@@ -585,7 +599,7 @@ class ReferencePath:
                 return path
             return cls(path.points, headings if headings is not None else path.headings,
                        goal_heading if goal_heading is not None else path.goal_heading, path.clearance,
-                       path.guard)
+                       path.guard, path.exact_turns)
         if hasattr(path, "path"):
             found = getattr(path, "found", True)
             if not found:
@@ -612,8 +626,9 @@ class ReferencePath:
                 z[j] + tau * self._direction_z[j], j)
 
 
-def _guard_intervals(guard: Any) -> Optional[tuple[tuple[float, float], ...]]:
-    """``guard`` as a tuple of (s0, s1) [m], 0 <= s0 <= s1, finite; ValueError naming the bad interval."""
+def _guard_intervals(guard: Any, name: str = "guard") -> Optional[tuple[tuple[float, float], ...]]:
+    """``guard`` as a tuple of (s0, s1) [m], 0 <= s0 <= s1, finite; ValueError naming ``name`` and
+    the bad interval."""
     if guard is None:
         return None
     out = []
@@ -621,9 +636,9 @@ def _guard_intervals(guard: Any) -> Optional[tuple[tuple[float, float], ...]]:
         try:
             a, b = (float(v) for v in item)
         except (TypeError, ValueError) as exc:
-            raise ValueError(f"path guard intervals must be pairs (s0, s1) [m], got {item!r}") from exc
+            raise ValueError(f"path {name} intervals must be pairs (s0, s1) [m], got {item!r}") from exc
         if not (math.isfinite(a) and math.isfinite(b) and 0.0 <= a <= b):
-            raise ValueError(f"path guard interval must be finite with 0 <= s0 <= s1 [m], got ({a}, {b})")
+            raise ValueError(f"path {name} interval must be finite with 0 <= s0 <= s1 [m], got ({a}, {b})")
         out.append((a, b))
     return tuple(out)
 
@@ -706,13 +721,15 @@ class MultiModelPurePursuit:
         self._guard_leave = self._guard_enter + float(c.guard_hysteresis)
         self._guard_deceleration = float(c.guard_deceleration)
         self._guard_heading_tolerance = float(c.guard_heading_tolerance)
+        self._guard_turn_blend = float(c.guard_turn_blend)
         models = robot.models if c.model == MULTI else (c.model,)
         self.models: tuple[str, ...] = tuple(models)  # models this controller may command
         self._can_unicycle = UNICYCLE in models
         self._can_omni = OMNI in models
         self._footprint_guard = bool(c.footprint_guard) and self._can_unicycle and self._can_omni
         self._guard_clearance: Optional[list[float]] = None
-        self._vertex_speed2: list[float] = []
+        self._heading_pieces: tuple[list[float], list[float], list[float], list[float]] = ([], [], [], [])
+        self._speed_limits: tuple[list[float], list[float]] = ([], [])
         self._path_key: Any = None
         self._path: Optional[ReferencePath] = None
         self.reset()
@@ -864,7 +881,7 @@ class MultiModelPurePursuit:
             return False
         cl = None
         if isinstance(path, ReferencePath):
-            if path.guard != ref.guard:
+            if path.guard != ref.guard or path.exact_turns != ref.exact_turns:
                 return False
             pts, hd, gh, cl = path.points, path.headings, path.goal_heading, path.clearance
         elif hasattr(path, "path"):
@@ -1124,10 +1141,11 @@ class MultiModelPurePursuit:
     # ------------------------------------------------------------------ 5a. footprint guard
     def _prepare_guard(self, path: ReferencePath) -> None:
         """Per segment, the clearance the guard compares with its thresholds (0 / inf from the path's
-        guard intervals, else the plan's clearance rule), and the squared speed [m^2/s^2] allowed at
-        each merged point by its turn in place; both None / empty when the guard is off."""
+        guard intervals, else the plan's clearance rule), and the heading reference of the guarded law
+        (:meth:`_heading_reference_pieces`); None / empty when the guard is off."""
         self._guard_clearance = None
-        self._vertex_speed2 = []
+        self._heading_pieces = ([], [], [], [])
+        self._speed_limits = ([], [])
         n = path.segment_count
         if not self._footprint_guard or n == 0 or (path.guard is None and path.merged_clearance is None):
             return
@@ -1137,9 +1155,52 @@ class MultiModelPurePursuit:
                                      for j in range(n)]
         else:
             self._guard_clearance = self._clearance_ahead(path)
-        h = path.segment_plan_heading
-        self._vertex_speed2 = [0.0] + [(self._turn_factor(h[i] - h[i - 1]) * self._u_max_omni) ** 2
-                                       for i in range(1, n)]
+        self._heading_reference_pieces(path)
+
+    def _planned_turns(self, path: ReferencePath) -> tuple[list[tuple[float, float, float]],
+                                                             list[tuple[float, float]]]:
+        """The planned turns at the merged points: ramps (s_i - b_g, s_i + b_g, Δψ_i) where they are
+        spread (a path with guard intervals, outside its ``exact_turns``), jumps (s_i - 1 cm, Δψ_i)
+        where the robot turns in place.  Arc lengths [m], turns [rad] (unwrapped)."""
+        S = path.merged_arc_length
+        h = np.unwrap(np.asarray(path.segment_plan_heading, dtype=np.float64)).tolist()
+        blend = self._guard_turn_blend if path.guard is not None else 0.0
+        exact = path.exact_turns or ()
+        ramps: list[tuple[float, float, float]] = []
+        jumps: list[tuple[float, float]] = []
+        for i in range(1, path.segment_count):
+            turn = h[i] - h[i - 1]
+            if turn == 0.0:
+                continue
+            if blend > 0.0 and not any(a <= S[i] <= b for a, b in exact):
+                ramps.append((S[i] - blend, S[i] + blend, turn))
+            else:
+                jumps.append((S[i] - 0.01, turn))
+        return ramps, jumps
+
+    def _heading_reference_pieces(self, path: ReferencePath) -> None:
+        """ψ*(s), the guarded law's heading reference: the planned heading of each segment with every
+        turn either spread linearly over its ramp or made as a jump (:meth:`_planned_turns`).  Stores
+        its pieces (start σ_m [m], ψ*(σ_m) [rad], slope g_m [rad/m], speed bound v_m [m/s]) and the
+        speed bounds ahead (start [m], v^2 [m^2/s^2]): v_m = min(u_max, ρ ω_max / |g_m|) on a ramp,
+        κ(Δψ_i) u_max at a jump."""
+        ramps, jumps = self._planned_turns(path)
+        h0 = float(np.unwrap(np.asarray(path.segment_plan_heading, dtype=np.float64))[0])
+        starts = sorted({a for a, _, _ in ramps} | {b for _, b, _ in ramps} | {a for a, _ in jumps})
+        starts.insert(0, min([0.0] + starts) - 1.0)  # the first piece holds every progress s_p >= 0
+        umax = self._u_max_omni
+        psi, slope, speed = [], [], []
+        for sigma in starts:
+            value = h0 + sum(d * min(max((sigma - a) / (b - a), 0.0), 1.0) for a, b, d in ramps)
+            value += sum(d for a, d in jumps if a <= sigma)
+            g = sum(d / (b - a) for a, b, d in ramps if a <= sigma < b)
+            psi.append(value)
+            slope.append(g)
+            speed.append(min(umax, _TURN_RATE_SHARE * self._omega_max / abs(g)) if g != 0.0 else umax)
+        self._heading_pieces = (starts, psi, slope, speed)
+        limits = sorted([(sigma, v * v) for sigma, v in zip(starts[1:], speed[1:])]
+                        + [(a, (self._turn_factor(d) * umax) ** 2) for a, d in jumps])
+        self._speed_limits = ([a for a, _ in limits], [v2 for _, v2 in limits])
 
     def _clearance_ahead(self, path: ReferencePath) -> list[float]:
         """[m] per segment j: the smallest merged-point clearance from s_j - r to s_{j+1} + L_d + r."""
@@ -1163,11 +1224,13 @@ class MultiModelPurePursuit:
         return self._guarded
 
     def _guarded_law(self, path: ReferencePath, x: float, y: float, yaw: float) -> tuple[float, float, float]:
-        """The guarded law: v_W = sat(κ u_j t_j + k_v (q - p), u_max^omni) along the planned polyline,
-        ω = sat(k_ω e_ψ) to the planned heading ψ_j of segment j (the next one once the projection is
-        within 1 cm of the segment's end); body (vx, vy) [m/s] and ω [rad/s]."""
+        """The guarded law: v_W = sat(κ(e_ψ) u_j t_j + k_v (q - p), u_max^omni) along the planned
+        polyline (segment j holds the projection q, the next one once q is within 1 cm of its end),
+        ω = sat(κ(e_ψ) u_j g(s_p) + k_ω e_ψ) with e_ψ = wrap(ψ*(s_p) - ψ) and ψ*, g the heading
+        reference and its slope (:meth:`_heading_reference_pieces`); body (vx, vy) [m/s], ω [rad/s]."""
         j = self._segment
-        tau = self._progress - path._merged_arc_length[j]
+        s_p = self._progress
+        tau = s_p - path._merged_arc_length[j]
         if tau > path._segment_length[j] - 0.01 and j + 1 < path._segment_count:
             j += 1
             tau = 0.0
@@ -1178,30 +1241,32 @@ class MultiModelPurePursuit:
         if horizontal > 1e-9:
             tx = path._direction_x[j] * path._segment_length[j] / horizontal
             ty = path._direction_y[j] * path._segment_length[j] / horizontal
-        heading_error = wrap_angle(path._segment_plan_heading[j] - yaw)
-        speed = self._turn_factor(heading_error) * self._guarded_speed(path, j)
+        starts, psi, slope, bound = self._heading_pieces
+        m = bisect_right(starts, s_p) - 1
+        heading_error = wrap_angle(psi[m] + slope[m] * (s_p - starts[m]) - yaw)
+        speed = self._turn_factor(heading_error) * self._guarded_speed(path, s_p, bound[m])
         vwx = speed * tx + self._k_v * (qx - x)
         vwy = speed * ty + self._k_v * (qy - y)
         norm = math.hypot(vwx, vwy)
         if norm > self._u_max_omni:
             vwx *= self._u_max_omni / norm
             vwy *= self._u_max_omni / norm
-        yaw_rate = max(-self._omega_max, min(self._omega_max, self._k_omega * heading_error))
+        yaw_rate = max(-self._omega_max, min(self._omega_max, speed * slope[m] + self._k_omega * heading_error))
         c, s = math.cos(yaw), math.sin(yaw)
         return c * vwx + s * vwy, -s * vwx + c * vwy, yaw_rate
 
-    def _guarded_speed(self, path: ReferencePath, j: int) -> float:
-        """u_j [m/s]: u_max^omni, braking at a_g for the path's end and for every merged point ahead
-        within braking distance by the turn in place it needs; at least 0.05 m/s."""
-        S = path._merged_arc_length
-        s_p = self._progress
+    def _guarded_speed(self, path: ReferencePath, s_p: float, bound: float) -> float:
+        """u_j [m/s] at progress ``s_p`` [m]: the bound of the heading reference's piece there
+        (``bound``), braking at a_g for the path's end and for every speed bound ahead within braking
+        distance (the ramps' yaw-rate bounds, the turns in place); at least 0.05 m/s."""
         a2 = 2.0 * self._guard_deceleration
         umax = self._u_max_omni
-        speed = min(umax, math.sqrt(a2 * max(path._length - s_p, 0.0)))
+        speed = min(bound, math.sqrt(a2 * max(path._length - s_p, 0.0)))
+        at, v2 = self._speed_limits
         reach = s_p + umax * umax / a2
-        i = j + 1
-        while i < path._segment_count and S[i] <= reach:
-            allowed = math.sqrt(self._vertex_speed2[i] + a2 * max(S[i] - s_p, 0.0))
+        i = bisect_right(at, s_p)
+        while i < len(at) and at[i] <= reach:
+            allowed = math.sqrt(v2[i] + a2 * (at[i] - s_p))
             if allowed < speed:
                 speed = allowed
             i += 1

@@ -28,6 +28,8 @@ from .robot import RobotProfile, as_robot
 from .trajectory import rollout
 
 Interval = tuple[float, float]
+#: [m] an exact-turn interval reaches this far past the ramps of the turns that swept the footprint
+_EXACT_PAD = 0.1
 
 
 class ObstacleFootprint:
@@ -118,19 +120,23 @@ def first_collision(traj: Any, footprint: ObstacleFootprint, stride: int = 2,
     return -1
 
 
-def guard_intervals(path: Any, robot: Any, obstacles: Any, config: Optional[ControllerConfig] = None, *,
-                    dt: float = 0.02, terrain: Any = None, max_rounds: int = 20) -> list[Interval]:
-    """The arc-length stretches [m] of ``path`` on which the controller must follow the plan.
+def guard_stretches(path: Any, robot: Any, obstacles: Any, config: Optional[ControllerConfig] = None, *,
+                    dt: float = 0.02, terrain: Any = None,
+                    max_rounds: int = 40) -> tuple[list[Interval], list[Interval]]:
+    """The guard intervals of ``path`` and, inside them, its exact-turn intervals (arc length [m]).
 
     Rolls the controller (``config``, multi-model) out on ``path`` with the
-    stretches found so far guarded, finds the first pose outside them whose
-    footprint collides (``obstacles``: an :class:`ObstacleFootprint`, or a
-    graph for :meth:`ObstacleFootprint.from_graph` with
-    ``config.guard_margin``), and guards [s - (L_d + r), s + r] around its
-    progress s (r = the robot's circumscribed radius), until no pose outside
-    the guarded stretches collides or ``max_rounds`` rounds.  Inside a
-    guarded stretch the robot follows the plan, so a collision there is the
-    plan's own distance to the obstacle.  Deterministic."""
+    stretches found so far, and finds the first pose whose footprint
+    collides (``obstacles``: an :class:`ObstacleFootprint`, or a graph for
+    :meth:`ObstacleFootprint.from_graph` with ``config.guard_margin``),
+    passing over the exact-turn intervals (there the robot follows the plan,
+    so a collision is the plan's own distance to the obstacle).  A pose
+    outside the guard intervals guards [s - (L_d + r), s + r] around its
+    progress s (r = the robot's circumscribed radius); a pose inside them,
+    where the guarded law spread a planned turn over ``guard_turn_blend``
+    b_g, makes [s - b_g - 0.1, s + b_g + 0.1] an exact-turn interval (the
+    turns whose ramps reach the pose, and one lattice step more).  Until no
+    pose collides or ``max_rounds`` rounds.  Deterministic."""
     profile = as_robot(robot)
     cfg = config or ControllerConfig()
     fp = obstacles if isinstance(obstacles, ObstacleFootprint) else \
@@ -138,21 +144,34 @@ def guard_intervals(path: Any, robot: Any, obstacles: Any, config: Optional[Cont
     base = ReferencePath.from_any(path)
     r = float(profile.circumscribed_radius)
     back, ahead = float(cfg.lookahead_distance) + r, r
-    intervals: list[Interval] = []
+    blend = float(cfg.guard_turn_blend)
+    guard: list[Interval] = []
+    exact: list[Interval] = []
     for _ in range(max_rounds):
-        ref = ReferencePath(base.points, base.headings, base.goal_heading, base.clearance, intervals)
+        ref = ReferencePath(base.points, base.headings, base.goal_heading, base.clearance, guard, exact)
         traj = rollout(ref, profile, config=cfg, dt=dt, terrain=terrain)
-        k = first_collision(traj, fp, skip=intervals)
+        k = first_collision(traj, fp, skip=exact if blend > 0.0 else guard)
         if k < 0:
             break
         s = float(traj.progress[k])
-        intervals = _merge(intervals + [(max(0.0, s - back), s + ahead)])
-    return intervals
+        if any(a <= s <= b for a, b in guard):
+            exact = _merge(exact + [(max(0.0, s - blend - _EXACT_PAD), s + blend + _EXACT_PAD)])
+        else:
+            guard = _merge(guard + [(max(0.0, s - back), s + ahead)])
+    return guard, exact
+
+
+def guard_intervals(path: Any, robot: Any, obstacles: Any, config: Optional[ControllerConfig] = None, *,
+                    dt: float = 0.02, terrain: Any = None, max_rounds: int = 40) -> list[Interval]:
+    """The arc-length stretches [m] of ``path`` on which the controller must follow the plan: the
+    guard intervals of :func:`guard_stretches`."""
+    return guard_stretches(path, robot, obstacles, config, dt=dt, terrain=terrain, max_rounds=max_rounds)[0]
 
 
 def guarded_path(path: Any, robot: Any, obstacles: Any, config: Optional[ControllerConfig] = None, *,
                  dt: float = 0.02, terrain: Any = None) -> ReferencePath:
-    """``path`` as a :class:`ReferencePath` carrying :func:`guard_intervals`."""
+    """``path`` as a :class:`ReferencePath` carrying the guard and exact-turn intervals of
+    :func:`guard_stretches`."""
     base = ReferencePath.from_any(path)
-    return ReferencePath(base.points, base.headings, base.goal_heading, base.clearance,
-                         guard_intervals(base, robot, obstacles, config, dt=dt, terrain=terrain))
+    guard, exact = guard_stretches(base, robot, obstacles, config, dt=dt, terrain=terrain)
+    return ReferencePath(base.points, base.headings, base.goal_heading, base.clearance, guard, exact)

@@ -569,7 +569,7 @@ def test_rollout_reproduces_the_recorded_doorway_commands() -> None:
 
     rec = np.load(os.path.join(os.path.dirname(__file__), "data", "controller_doorway.npz"))
     ref = ReferencePath(rec["points"], rec["headings"], float(rec["goal_heading"][0]), rec["clearance"],
-                        [tuple(g) for g in rec["guard"]])
+                        [tuple(g) for g in rec["guard"]], [tuple(g) for g in rec["exact_turns"]])
     tr = mmnav.rollout(ref, ARTABAN, config=ControllerConfig(), dt=0.02)
     assert tr.status == str(rec["status"][0])
     assert len(tr.t) == len(rec["t"])

@@ -82,7 +82,7 @@ def _deviation(traj: mmnav.Trajectory, pts: np.ndarray) -> float:
 
 def test_guarded_law_follows_the_polyline_and_turns_in_place() -> None:
     pts, head = _l_path()
-    guarded = ReferencePath(pts, head, guard=[(0.0, 10.0)])
+    guarded = ReferencePath(pts, head, guard=[(0.0, 10.0)], exact_turns=[(0.0, 10.0)])
     traj = rollout(guarded, ARTABAN)
     assert traj.status == "goal_reached"
     assert set(traj.model) == {"omni"}
@@ -92,6 +92,47 @@ def test_guarded_law_follows_the_polyline_and_turns_in_place() -> None:
     assert turning.any() and corner[turning].max() < 0.15  # the yaw changes at the corner only
     free = rollout(ReferencePath(pts, head, guard=[]), ARTABAN)
     assert _deviation(free, pts) > 2 * _deviation(traj, pts)  # pure pursuit cuts the corner
+    speed = np.linalg.norm(traj.world_velocity[:-1, :2], axis=1)
+    assert speed[corner < 0.02].min() < 0.06  # it stops at the vertex to turn
+    without_blend = rollout(ReferencePath(pts, head, guard=[(0.0, 10.0)]), ARTABAN,
+                            config=ControllerConfig(guard_turn_blend=0.0))
+    assert np.array_equal(without_blend.yaw, traj.yaw)  # b_g = 0 turns in place everywhere
+
+
+def _heading_reference(s: float, turns: list[tuple[float, float]], h0: float, blend: float) -> float:
+    """ψ*(s): the planned heading step function averaged over [s - b_g, s + b_g] (numerically)."""
+    grid = np.linspace(s - blend, s + blend, 20001)
+    return h0 + sum(d * float(np.mean(grid >= si)) for si, d in turns)
+
+
+def test_guarded_law_spreads_each_turn_over_the_blend_and_keeps_moving() -> None:
+    """Outside exact-turn intervals the heading reference is the plan's heading averaged over
+    ±b_g of arc length (each turn a linear ramp centred on its vertex); the robot tracks it at the
+    yaw-rate bound ρ ω_max / |dψ*/ds| instead of stopping, so the corner costs less time."""
+    pts, head = _l_path()
+    blend = 0.3
+    cfg = ControllerConfig(guard_turn_blend=blend)
+    spread = ReferencePath(pts, head, guard=[(0.0, 10.0)])
+    traj = rollout(spread, ARTABAN, config=cfg)
+    exact = rollout(ReferencePath(pts, head, guard=[(0.0, 10.0)], exact_turns=[(0.0, 10.0)]), ARTABAN, config=cfg)
+    assert traj.status == "goal_reached" and set(traj.model) == {"omni"}
+    speed = np.linalg.norm(traj.world_velocity[:-1, :2], axis=1)
+    assert speed[20:-20].min() > 0.25  # no stop at the vertex
+    assert traj.t[-1] < exact.t[-1] - 0.5
+    ctrl = mmnav.MultiModelPurePursuit(ARTABAN, cfg)
+    ctrl.set_path(spread)
+    turns = [(2.0, math.pi / 2)]
+    for k in range(0, len(traj.t), 5):
+        s = float(traj.progress[k])
+        want = _heading_reference(s, turns, 0.0, blend)
+        if abs(s - 2.0) > blend:
+            assert want in (0.0, math.pi / 2)
+        assert abs(mmnav.controller.wrap_angle(want - traj.yaw[k])) < 0.2  # tracked with a small lag
+        assert 1.7 - 0.05 <= s <= 2.3 + 0.05 or np.abs(traj.yaw_rate[k]) < 0.05  # turning only on the ramp
+    rate = ARTABAN.max_yaw_rate * 0.8 / ((math.pi / 2) / (2 * blend))  # ρ ω_max / |g| on the ramp
+    on_ramp = (traj.progress[:-1] > 1.75) & (traj.progress[:-1] < 2.25)
+    assert speed[on_ramp].max() <= rate + 0.03  # and the k_v correction at the vertex
+    assert np.abs(traj.yaw_rate).max() <= ARTABAN.max_yaw_rate + 1e-12
 
 
 def test_empty_guard_is_exactly_the_unguarded_controller() -> None:
@@ -124,14 +165,20 @@ def test_guard_intervals_make_the_kinematic_rollout_clear_of_obstacles() -> None
         assert 0.0 <= a < b
     ref = switching.guarded_path(plan, ARTABAN, graph, cfg, terrain=graph)
     assert ref.guard == tuple(intervals)
+    assert (list(ref.guard), list(ref.exact_turns or ())) == switching.guard_stretches(plan, ARTABAN, graph, cfg,
+                                                                                       terrain=graph)
     traj = rollout(ref, ARTABAN, config=cfg, terrain=graph)
     assert traj.status == "goal_reached"
+    exact = ref.exact_turns or ()
     bare = switching.ObstacleFootprint.from_graph(graph, ARTABAN)  # the planner's own footprint check
-    for k in range(len(traj.t)):  # the robot touches an obstacle only where the plan is within m_g of one
-        if bare.collides(*traj.position[k], traj.yaw[k]):
+    for k in range(len(traj.t)):
+        inside_exact = any(a <= traj.progress[k] <= b for a, b in exact)
+        if not inside_exact:  # spread turns and Eq. 18 keep the margin m_g everywhere else
+            assert not fp.collides(*traj.position[k], traj.yaw[k]) or k % 2
+        if bare.collides(*traj.position[k], traj.yaw[k]):  # only where the plan is within m_g of an obstacle
             x, y, z, j = ref.point_at(float(traj.progress[k]))
             assert fp.collides(x, y, z, ref.segment_plan_heading[j])
-            assert any(a <= traj.progress[k] <= b for a, b in intervals)
+            assert inside_exact and any(a <= traj.progress[k] <= b for a, b in intervals)
     unguarded = rollout(plan, ARTABAN, config=ControllerConfig(footprint_guard=False), terrain=graph)
     assert intervals and switching.first_collision(unguarded, fp) >= 0
     again = switching.guard_intervals(plan, ARTABAN, graph, cfg, terrain=graph)
@@ -145,9 +192,15 @@ def test_bad_guard_settings_and_intervals_raise() -> None:
         ControllerConfig(guard_deceleration=0.0)
     with pytest.raises(ValueError, match="guard_hysteresis"):
         ControllerConfig(guard_hysteresis=-1.0)
+    with pytest.raises(ValueError, match="guard_turn_blend"):
+        ControllerConfig(guard_turn_blend=-0.1)
+    with pytest.raises(ValueError, match="guard_turn_blend"):
+        ControllerConfig(guard_turn_blend=math.inf)
     pts, head = _l_path()
     with pytest.raises(ValueError, match="guard"):
         ReferencePath(pts, head, guard=[(1.0, 0.5)])
     with pytest.raises(ValueError, match="guard"):
         ReferencePath(pts, head, guard=[(0.0, math.nan)])
+    with pytest.raises(ValueError, match="exact_turns"):
+        ReferencePath(pts, head, guard=[(0.0, 1.0)], exact_turns=[(-1.0, 0.5)])
     assert ControllerConfig.paper().footprint_guard is False

@@ -34,10 +34,12 @@ def main() -> None:
     np.savez_compressed(
         os.path.join(HERE, "controller_doorway.npz"),
         points=ref.points, headings=ref.headings, clearance=ref.clearance, guard=np.array(ref.guard).reshape(-1, 2),
+        exact_turns=np.array(ref.exact_turns or ()).reshape(-1, 2),
         goal_heading=np.array([scene.goal_heading]),
         t=tr.t, position=tr.position, yaw=tr.yaw, body_velocity=tr.body_velocity, yaw_rate=tr.yaw_rate,
         model=tr.model, progress=tr.progress, lookahead=tr.lookahead, error=tr.error, status=np.array([tr.status]))
-    print(f"{len(tr.t)} steps, status {tr.status}, models {sorted(set(tr.model.tolist()))}, guard {ref.guard}")
+    print(f"{len(tr.t)} steps, status {tr.status}, models {sorted(set(tr.model.tolist()))}, guard {ref.guard}, "
+          f"exact turns {ref.exact_turns}")
 
 
 if __name__ == "__main__":
