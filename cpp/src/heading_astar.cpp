@@ -14,7 +14,11 @@
 #include <cstdint>
 #include <cstring>
 #include <memory>
+#include <functional>
 #include <new>
+#include <numeric>
+#include <queue>
+#include <unordered_map>
 #include <cstdio>
 #include <cstdlib>
 #include <sstream>
@@ -494,6 +498,133 @@ void reconnect_endpoints(const TraversabilityGraph& G, const Eigen::Vector3d& st
   res.goal_distance = (G.positions.row(res.goal_vertex).transpose() - goal).norm();
 }
 
+/// Connected components of the subgraph of the allowed vertices (edges taken
+/// as undirected), labelled on demand: with symmetric edges by a flood from
+/// the vertex asked about, else once for the whole graph by union-find.
+class AllowedComponents {
+ public:
+  AllowedComponents(const TraversabilityGraph& g, const std::uint8_t* allowed) : G(g), allowed_(allowed) {}
+
+  /// Is allowed vertex b in allowed vertex a's component?  A greedy flood
+  /// towards b that stops on reaching it; a flood that does not reach b has
+  /// labelled a's whole component.
+  bool connected(int a, int b) {
+    if (a == b) return true;
+    if (!G.symmetric_edges) return union_find_label(a) == union_find_label(b);
+    const auto la = label_.find(a), lb = label_.find(b);
+    if (la != label_.end() || lb != label_.end())  // labelled components are complete
+      return la != label_.end() && lb != label_.end() && la->second == lb->second;
+    const Eigen::Vector3d pb = G.positions.row(b).transpose();
+    using Item = std::pair<double, int>;
+    std::priority_queue<Item, std::vector<Item>, std::greater<Item>> open;
+    std::unordered_map<int, int> seen{{a, a}};
+    open.push({0.0, a});
+    while (!open.empty()) {
+      const int v = open.top().second;
+      open.pop();
+      for (int d = 0; d < G.num_dirs; ++d) {
+        const int n = G.neighbors[static_cast<std::size_t>(v) * G.num_dirs + d];
+        if (n < 0 || !allowed_[n] || !seen.emplace(n, a).second) continue;
+        if (n == b) return true;
+        open.push({(G.positions.row(n).transpose() - pb).squaredNorm(), n});
+      }
+    }
+    label_.insert(seen.begin(), seen.end());
+    return false;
+  }
+
+ private:
+  int union_find_label(int a) {
+    if (parent_.empty()) {
+      const int V = G.num_vertices();
+      parent_.resize(static_cast<std::size_t>(V));
+      std::iota(parent_.begin(), parent_.end(), 0);
+      for (int v = 0; v < V; ++v) {
+        if (!allowed_[v]) continue;
+        for (int d = 0; d < G.num_dirs; ++d) {
+          const int n = G.neighbors[static_cast<std::size_t>(v) * G.num_dirs + d];
+          if (n < 0 || !allowed_[n]) continue;
+          const int x = find(v), y = find(n);
+          if (x != y) parent_[static_cast<std::size_t>(std::max(x, y))] = std::min(x, y);
+        }
+      }
+    }
+    return find(a);
+  }
+  int find(int a) {
+    while (parent_[static_cast<std::size_t>(a)] != a)
+      a = parent_[static_cast<std::size_t>(a)] = parent_[static_cast<std::size_t>(parent_[static_cast<std::size_t>(a)])];
+    return a;
+  }
+  const TraversabilityGraph& G;
+  const std::uint8_t* allowed_;
+  std::unordered_map<int, int> label_;  // vertex -> component (symmetric edges)
+  std::vector<int> parent_;             // union-find forest (asymmetric edges)
+};
+
+/// Every allowed vertex within `radius` [m] of p, nearest first (ties by index).
+std::vector<int> allowed_within(const TraversabilityGraph& G, const std::uint8_t* allowed, const Eigen::Vector3d& p,
+                                double radius) {
+  std::vector<int> out = G.vertices_within(p, radius);
+  out.erase(std::remove_if(out.begin(), out.end(), [&](int v) { return !allowed[v]; }), out.end());
+  return out;
+}
+
+/// reconnect_endpoints() over the allowed vertices and the components of the
+/// allowed subgraph.
+void reconnect_restricted(const TraversabilityGraph& G, const std::uint8_t* allowed, const Eigen::Vector3d& start,
+                          const Eigen::Vector3d& goal, PlanResult& res) {
+  const double slack = 0.5 * std::sqrt(2.0) * G.resolution + 1e-9;  // [m]
+  const std::vector<int> starts = allowed_within(G, allowed, start, res.start_distance + slack);
+  const std::vector<int> goals = allowed_within(G, allowed, goal, res.goal_distance + slack);
+  if (starts.size() <= 1 && goals.size() <= 1) return;  // no other pair to choose
+  AllowedComponents comp(G, allowed);
+  if (comp.connected(res.start_vertex, res.goal_vertex)) return;
+  double best = kInf;
+  for (int s : starts)
+    for (int t : goals) {
+      const double d = (G.positions.row(s).transpose() - start).norm() + (G.positions.row(t).transpose() - goal).norm();
+      if (!(d < best) || !comp.connected(s, t)) continue;
+      best = d;
+      res.start_vertex = s;
+      res.goal_vertex = t;
+    }
+  if (best == kInf) return;
+  res.start_distance = (G.positions.row(res.start_vertex).transpose() - start).norm();
+  res.goal_distance = (G.positions.row(res.goal_vertex).transpose() - goal).norm();
+}
+
+/// detail::snap_endpoints() over the allowed vertices: each endpoint snaps
+/// to its nearest allowed vertex within snap_tolerance (ties by index).
+std::optional<PlanStatus> snap_restricted(const TraversabilityGraph& G, const std::uint8_t* allowed,
+                                          const Eigen::Vector3d& start, const Eigen::Vector3d& goal,
+                                          double snap_tolerance, PlanResult& res, std::string& message) {
+  auto snap = [&](const Eigen::Vector3d& p, int& vertex, double& distance) {
+    const std::vector<int> near = allowed_within(G, allowed, p, snap_tolerance);
+    vertex = near.empty() ? -1 : near.front();
+    distance = kInf;
+    if (vertex >= 0) {
+      distance = (G.positions.row(vertex).transpose() - p).norm();
+      return true;
+    }
+    for (int v = 0; v < G.num_vertices(); ++v)
+      if (allowed[v]) distance = std::min(distance, (G.positions.row(v).transpose() - p).norm());
+    return false;
+  };
+  const int V = G.num_vertices();
+  if (!snap(start, res.start_vertex, res.start_distance)) {
+    message = detail::snap_failure_message("start", start, res.start_distance, V, snap_tolerance) +
+              " (restricted to the allowed vertices)";
+    return PlanStatus::StartInvalid;
+  }
+  if (!snap(goal, res.goal_vertex, res.goal_distance)) {
+    message = detail::snap_failure_message("goal", goal, res.goal_distance, V, snap_tolerance) +
+              " (restricted to the allowed vertices)";
+    return PlanStatus::GoalInvalid;
+  }
+  return std::nullopt;
+}
+
 /// One plan_graph() query: the per-query tables (Query), the open lists and
 /// the searches over them, and the result.  run() goes through the stages in
 /// order: snap the endpoints, build the tables, search, reconstruct the path
@@ -511,8 +642,8 @@ void reconnect_endpoints(const TraversabilityGraph& G, const Eigen::Vector3d& st
 class Search {
  public:
   Search(const TraversabilityGraph& graph, const PlannerConfig& config, const std::string& algorithm,
-         const CancelCheck& cancel)
-      : G(graph), cfg(config), algorithm_(algorithm), cancel_token_(cancel), q(graph, config) {}
+         const CancelCheck& cancel, const std::uint8_t* allowed = nullptr)
+      : G(graph), cfg(config), algorithm_(algorithm), cancel_token_(cancel), q(graph, config), allowed_(allowed) {}
 
   PlanResult run(const Eigen::Vector3d& start, const Eigen::Vector3d& goal, std::optional<double> start_heading,
                  std::optional<double> goal_heading);
@@ -535,15 +666,26 @@ class Search {
 
   bool over_limit();
 
+  /// May the search enter vertex n?  kMask: the restricted search
+  /// (plan_graph_restricted); without it the test compiles away.
+  template <bool kMask>
+  bool enters(int n) const {
+    if constexpr (kMask) return allowed_[n] != 0;
+    return true;
+  }
+
   // Vertex-only A* (astar; heading_astar's phase 1).
   void relax_vertex(std::uint32_t v, double gnew, std::uint32_t parent, double f, int target, double& best);
-  template <bool kFast> bool vertex_astar(double eps);
-  bool run_vertex_astar(double eps) { return q.rec ? vertex_astar<true>(eps) : vertex_astar<false>(eps); }
-  void expand_vertex_record(std::uint32_t cur, double gc, double ew, double& best);
-  void expand_vertex_generic(std::uint32_t cur, double gc, double ew, double& best);
-  bool backward_vertex_astar();
-  void expand_backward_record(std::uint32_t cur, double gc, double& best);
-  void expand_backward_generic(std::uint32_t cur, double gc, double& best);
+  template <bool kFast, bool kMask> bool vertex_astar(double eps);
+  bool run_vertex_astar(double eps) {
+    if (allowed_) return q.rec ? vertex_astar<true, true>(eps) : vertex_astar<false, true>(eps);
+    return q.rec ? vertex_astar<true, false>(eps) : vertex_astar<false, false>(eps);
+  }
+  template <bool kMask> void expand_vertex_record(std::uint32_t cur, double gc, double ew, double& best);
+  template <bool kMask> void expand_vertex_generic(std::uint32_t cur, double gc, double ew, double& best);
+  template <bool kMask> bool backward_vertex_astar();
+  template <bool kMask> void expand_backward_record(std::uint32_t cur, double gc, double& best);
+  template <bool kMask> void expand_backward_generic(std::uint32_t cur, double gc, double& best);
   double h_start(int v) const { return q.w_dist * q.dist_to(v, p_start_); }
 
   // Heading-state A* (heading_astar phase 2, dijkstra).
@@ -552,9 +694,10 @@ class Search {
   void relax_state(std::uint32_t st, double gnew, std::uint32_t parent, double f, double& best);
   bool dominated(int v, int k, double g, bool strict) const;
   void test_goal(int n, int kn, double gnew, std::uint32_t sn, double& best);
-  template <bool kFast> void state_astar(double& best);
-  void expand_state_record(std::uint32_t cur, double gc, double& best);
-  void expand_state_generic(std::uint32_t cur, double gc, double& best);
+  template <bool kFast, bool kMask> void state_astar(double& best);
+  void run_state_astar(double& best);
+  template <bool kMask> void expand_state_record(std::uint32_t cur, double gc, double& best);
+  template <bool kMask> void expand_state_generic(std::uint32_t cur, double gc, double& best);
 
   /// The parts of a step from a vertex with record r that do not depend on
   /// the direction: g plus Eq. 5's w_t sin(theta), and Eq. 5's uphill vector
@@ -590,6 +733,7 @@ class Search {
   const std::chrono::steady_clock::time_point t0_ = std::chrono::steady_clock::now();
   CancelToken cancel_token_;  // polled in over_limit(); throws Cancelled
   Query q;
+  const std::uint8_t* allowed_;  // plan_graph_restricted's mask (V,), or nullptr
   PlanResult res;
   Workspace& ws = tls_states;
   VertexWorkspace& wv = tls_vertices;
@@ -630,7 +774,8 @@ PlanResult Search::run(const Eigen::Vector3d& start, const Eigen::Vector3d& goal
   if (static_cast<double>(V) * (G.num_headings() + 1) + 1 >= 4.0e9)
     validation::fail("graph too large for 32-bit search states");
   if (!snap_endpoints(start, goal)) return std::move(res);
-  reconnect_endpoints(G, start, goal, res);
+  if (allowed_) reconnect_restricted(G, allowed_, start, goal, res);
+  else reconnect_endpoints(G, start, goal, res);
   set_query(start_heading, goal_heading);
   bind_search_data();
   fill_direction_tables();
@@ -656,7 +801,8 @@ PlanResult Search::run(const Eigen::Vector3d& start, const Eigen::Vector3d& goal
 /// false (res finished) when one has none within snap_tolerance.
 bool Search::snap_endpoints(const Eigen::Vector3d& start, const Eigen::Vector3d& goal) {
   std::string message;
-  const auto failed = detail::snap_endpoints(G, start, goal, cfg.snap_tolerance, res, message);
+  const auto failed = allowed_ ? snap_restricted(G, allowed_, start, goal, cfg.snap_tolerance, res, message)
+                               : detail::snap_endpoints(G, start, goal, cfg.snap_tolerance, res, message);
   if (failed) conclude(*failed, std::move(message));
   return !failed;
 }
@@ -832,7 +978,7 @@ void Search::relax_vertex(std::uint32_t v, double gnew, std::uint32_t parent, do
 /// A* over vertices only, step cost C_base + C_slope, distance heuristic
 /// times eps.  Returns whether the goal vertex was reached; wv holds g and
 /// parents.
-template <bool kFast>
+template <bool kFast, bool kMask>
 bool Search::vertex_astar(double eps) {
   wv.ensure(static_cast<std::size_t>(G.num_vertices()));
   const double ew = eps * q.w_dist;
@@ -849,20 +995,21 @@ bool Search::vertex_astar(double eps) {
       return false;
     }
     ++expansions_;
-    if constexpr (kFast) expand_vertex_record(top.s, gc, ew, best);
-    else expand_vertex_generic(top.s, gc, ew, best);
+    if constexpr (kFast) expand_vertex_record<kMask>(top.s, gc, ew, best);
+    else expand_vertex_generic<kMask>(top.s, gc, ew, best);
   }
   return best < kInf;
 }
 
 /// Successors of a vertex from its own 128-byte record; a neighbour costs
 /// only its 16-byte search node.
+template <bool kMask>
 void Search::expand_vertex_record(std::uint32_t cur, double gc, double ew, double& best) {
   const Record& r = q.rec[cur];
   const StepFrom from = step_from(r, gc);
   for (int d = 0; d < 8; ++d) {
     const int n = r.neighbors[d];
-    if (n < 0) continue;
+    if (n < 0 || !enters<kMask>(n)) continue;
     const double gnew = from.base + r.step[d] + eq5_uphill(from, d);
     if (!(gnew < wv.g(n))) continue;
     const double hn = ew * q.octile_cells(r.ix + detail::kDx8[d], r.iy + detail::kDy8[d], q.gx, q.gy);
@@ -874,13 +1021,14 @@ void Search::expand_vertex_record(std::uint32_t cur, double gc, double ew, doubl
 }
 
 /// Successors of a vertex from search_data (aerial, euclidean, edited graphs).
+template <bool kMask>
 void Search::expand_vertex_generic(std::uint32_t cur, double gc, double ew, double& best) {
   const double* pv = q.hot + static_cast<std::size_t>(cur) * 8;
   const double tv = pv[4], wx = pv[5], wy = pv[6];
   const std::int32_t* nb = &G.neighbors[static_cast<std::size_t>(cur) * q.D];
   for (int d = 0; d < q.D; ++d) {
     const int n = nb[d];
-    if (n < 0) continue;
+    if (n < 0 || !enters<kMask>(n)) continue;
     const double* pn = q.hot + static_cast<std::size_t>(n) * 8;
     const double dx = pn[0] - pv[0], dy = pn[1] - pv[1], dz = pn[2] - pv[2];
     const double gnew = gc + q.steps[d] * pn[3] + q.w_dist * std::sqrt(dx * dx + dy * dy + dz * dz) +
@@ -895,6 +1043,7 @@ void Search::expand_vertex_generic(std::uint32_t cur, double gc, double ew, doub
 /// D(v, start).  At the end wv.g(v) = d(v), the exact vertex-graph
 /// cost-to-go, for every v with d(v) + h_b(v) < C0 = wv.g(start), and every
 /// other v has d(v) + h_b(v) >= C0.  Returns whether the start was reached.
+template <bool kMask>
 bool Search::backward_vertex_astar() {
   wv.ensure(static_cast<std::size_t>(G.num_vertices()));
   double best = kInf;  // g of the start vertex
@@ -910,8 +1059,8 @@ bool Search::backward_vertex_astar() {
       return false;
     }
     ++expansions_;
-    if (q.rec) expand_backward_record(top.s, gc, best);
-    else expand_backward_generic(top.s, gc, best);
+    if (q.rec) expand_backward_record<kMask>(top.s, gc, best);
+    else expand_backward_generic<kMask>(top.s, gc, best);
   }
   return best < kInf;
 }
@@ -922,6 +1071,7 @@ bool Search::backward_vertex_astar() {
 /// step's lower bound c(v) + w_dist * (xy run) (C_slope >= 0, l >= its xy
 /// run), shrunk by kStepBoundSlack against rounding, can still improve
 /// g(u).  h from the cell indices.
+template <bool kMask>
 void Search::expand_backward_record(std::uint32_t cur, double gc, double& best) {
   const double* in = G.search_in.data();
   const double cv = in[static_cast<std::size_t>(cur) * 4];
@@ -929,7 +1079,7 @@ void Search::expand_backward_record(std::uint32_t cur, double gc, double& best) 
   const double base = gc + cv;
   for (int e = 0; e < 8; ++e) {
     const int u = r.neighbors[e];
-    if (u < 0) continue;
+    if (u < 0 || !enters<kMask>(u)) continue;
     const double gu = wv.g(u);
     if (!(kStepBoundSlack * (base + q.w_run8[e]) < gu)) continue;  // no step u -> v can improve g(u)
     const int d = q.opp[e];
@@ -947,13 +1097,14 @@ void Search::expand_backward_record(std::uint32_t cur, double gc, double& best) 
 /// In-neighbours u of v from search_data.  C_slope is evaluated at the
 /// edge's source u, so u's record is read anyway; it also gives the edge
 /// length (one cache line per u).
+template <bool kMask>
 void Search::expand_backward_generic(std::uint32_t cur, double gc, double& best) {
   const double* pv = q.hot + static_cast<std::size_t>(cur) * 8;
   const double cv = pv[3];
   const std::int32_t* nb = &G.neighbors[static_cast<std::size_t>(cur) * q.D];
   for (int e = 0; e < q.D; ++e) {
     const int u = nb[e];  // edge u -> v runs in direction d = opp[e]
-    if (u < 0) continue;
+    if (u < 0 || !enters<kMask>(u)) continue;
     const int d = q.opp[e];
     const double* pu = q.hot + static_cast<std::size_t>(u) * 8;
     const double dx = pv[0] - pu[0], dy = pv[1] - pu[1], dz = pv[2] - pu[2];
@@ -977,7 +1128,7 @@ bool Search::run_phase1() {
   two_phase_ = algorithm_ == "heading_astar";
   backward_ = two_phase_ && G.symmetric_edges;
   if (backward_) {
-    if (!backward_vertex_astar()) return false;
+    if (!(allowed_ ? backward_vertex_astar<true>() : backward_vertex_astar<false>())) return false;
     C0_ = wv.g(q.s);
   } else if (two_phase_) {
     if (!run_vertex_astar(1.0)) return false;
@@ -1047,7 +1198,7 @@ void Search::test_goal(int n, int kn, double gnew, std::uint32_t sn, double& bes
 }
 
 /// The label-correcting A* over (vertex, heading slot) states.
-template <bool kFast>
+template <bool kFast, bool kMask>
 void Search::state_astar(double& best) {
   while (!ws.heap.empty()) {
     if (best < kInf && ws.heap.all_above(best)) break;
@@ -1061,14 +1212,25 @@ void Search::state_astar(double& best) {
       break;
     }
     ++expansions_;
-    if constexpr (kFast) expand_state_record(top.s, gc, best);
-    else expand_state_generic(top.s, gc, best);
+    if constexpr (kFast) expand_state_record<kMask>(top.s, gc, best);
+    else expand_state_generic<kMask>(top.s, gc, best);
+  }
+}
+
+void Search::run_state_astar(double& best) {
+  if (allowed_) {
+    if (q.rec) state_astar<true, true>(best);
+    else state_astar<false, true>(best);
+  } else {
+    if (q.rec) state_astar<true, false>(best);
+    else state_astar<false, false>(best);
   }
 }
 
 /// Successors of state (v, k) from v's own record only (graph.hpp
 /// SearchRecord): the Eq. 6 step along each edge whose in-place turn from k
 /// is free; h from the cell indices.
+template <bool kMask>
 void Search::expand_state_record(std::uint32_t cur, double gc, double& best) {
   const int v = vertex_of(cur), k = slot_of(cur);
   const std::uint32_t mv = q.arcs[v];  // 0xFF: every in-place turn is free
@@ -1076,7 +1238,7 @@ void Search::expand_state_record(std::uint32_t cur, double gc, double& best) {
   const StepFrom from = step_from(r, gc);
   for (int d = 0; d < 8; ++d) {
     const int n = r.neighbors[d];
-    if (n < 0) continue;
+    if (n < 0 || !enters<kMask>(n)) continue;
     const int kn = q.slot[d];
     if (mv != 0xFFu && !q.turn_allowed(v, k, kn)) continue;
     const std::uint32_t sn = state_of(n, kn);
@@ -1097,6 +1259,7 @@ void Search::expand_state_record(std::uint32_t cur, double gc, double& best) {
 }
 
 /// Successors of state (v, k) from search_data; vertical moves keep k.
+template <bool kMask>
 void Search::expand_state_generic(std::uint32_t cur, double gc, double& best) {
   const int v = vertex_of(cur), k = slot_of(cur);
   const std::uint32_t mv = q.arcs[v];
@@ -1105,7 +1268,7 @@ void Search::expand_state_generic(std::uint32_t cur, double gc, double& best) {
   const std::int32_t* nb = &G.neighbors[static_cast<std::size_t>(v) * q.D];
   for (int d = 0; d < q.D; ++d) {
     const int n = nb[d];
-    if (n < 0) continue;
+    if (n < 0 || !enters<kMask>(n)) continue;
     const int kn = q.slot[d] >= 0 ? q.slot[d] : k;
     if (mv != q.full && !q.turn_allowed(v, k, kn)) continue;
     const std::uint32_t sn = state_of(n, kn);
@@ -1138,8 +1301,7 @@ void Search::trace_states() {
     const int start_class = q.rec ? goal_class(q.gx - sx_, q.gy - sy_) : 16;
     relax_state(s0, 0.0, kNone, q.eps > 0 ? eq7_heuristic(q.s, q.H, q.dist_h(q.s), 0.0, start_class) : 0.0, best);
     if (q.s == q.t && q.terminal[q.H] < kInf) relax_state(goal_state_, q.terminal[q.H], s0, q.terminal[q.H], best);
-    if (q.rec) state_astar<true>(best);
-    else state_astar<false>(best);
+    run_state_astar(best);
   }
   res.expansions = expansions_;
   res.scratch_bytes = ws.bytes() + wv.bytes();
@@ -1255,6 +1417,21 @@ PlanResult plan_graph(const TraversabilityGraph& G, const Eigen::Vector3d& start
                       std::optional<double> start_heading, std::optional<double> goal_heading,
                       const std::string& algorithm, const PlannerConfig& cfg, const CancelCheck& cancel) {
   Search search(G, cfg, algorithm, cancel);
+  cfg.validate();
+  if (algorithm != "heading_astar" && algorithm != "dijkstra" && algorithm != "astar")
+    validation::fail("algorithm must be one of 'heading_astar', 'astar', 'dijkstra', got '" + algorithm + "'");
+  detail::validate_query(start, goal, start_heading, goal_heading);
+  return search.run(start, goal, start_heading, goal_heading);
+}
+
+PlanResult plan_graph_restricted(const TraversabilityGraph& G, const std::vector<std::uint8_t>& allowed,
+                                 const Eigen::Vector3d& start, const Eigen::Vector3d& goal,
+                                 std::optional<double> start_heading, std::optional<double> goal_heading,
+                                 const std::string& algorithm, const PlannerConfig& cfg, const CancelCheck& cancel) {
+  if (allowed.size() != static_cast<std::size_t>(G.num_vertices()))
+    validation::fail("allowed must have one entry per graph vertex (" + std::to_string(G.num_vertices()) +
+                     "), got " + std::to_string(allowed.size()));
+  Search search(G, cfg, algorithm, cancel, allowed.data());
   cfg.validate();
   if (algorithm != "heading_astar" && algorithm != "dijkstra" && algorithm != "astar")
     validation::fail("algorithm must be one of 'heading_astar', 'astar', 'dijkstra', got '" + algorithm + "'");

@@ -70,8 +70,10 @@
 
 #include <Eigen/Core>
 
+#include <cstdint>
 #include <optional>
 #include <string>
+#include <vector>
 
 namespace mmnav {
 
@@ -88,5 +90,20 @@ PlanResult plan_graph(const TraversabilityGraph& graph, const Eigen::Vector3d& s
                       std::optional<double> goal_heading = std::nullopt,
                       const std::string& algorithm = "heading_astar", const PlannerConfig& config = {},
                       const CancelCheck& cancel = {});
+
+/// As plan_graph(), but the search only enters vertices v with allowed[v] != 0;
+/// start and goal snap to allowed vertices only. allowed.size() must equal the
+/// graph's vertex count (else std::invalid_argument naming `allowed`).
+/// The result is plan_graph()'s on the graph whose disallowed vertices and
+/// their edges are removed: the same statuses (a goal unreachable inside the
+/// allowed set is NoPath; no allowed vertex within snap_tolerance is
+/// StartInvalid / GoalInvalid), and the endpoint reconnection of plan_graph()
+/// uses the connectivity of the allowed vertices.  Vertex indices in the
+/// result are the graph's own.
+PlanResult plan_graph_restricted(const TraversabilityGraph& graph, const std::vector<std::uint8_t>& allowed,
+                                 const Eigen::Vector3d& start, const Eigen::Vector3d& goal,
+                                 std::optional<double> start_heading, std::optional<double> goal_heading,
+                                 const std::string& algorithm, const PlannerConfig& config,
+                                 const CancelCheck& cancel = {});
 
 }  // namespace mmnav
