@@ -80,19 +80,24 @@ void bind_online_planner(py::module_& m) {
       .def_readonly("updated", &GraphUpdateStats::updated, "the map had changed and the graph was brought up to date")
       .def_readonly("full_rebuild", &GraphUpdateStats::full_rebuild, "build_graph on the whole snapshot")
       .def_readonly("num_cells_changed", &GraphUpdateStats::num_cells_changed, "grid cells that changed")
+      .def_readonly("num_cells_obstacles_changed", &GraphUpdateStats::num_cells_obstacles_changed,
+                    "of which cells whose obstacle geometry changed")
       .def_readonly("num_levels_recomputed", &GraphUpdateStats::num_levels_recomputed, "levels in the recomputed halo")
       .def_readonly("num_vertices_recomputed", &GraphUpdateStats::num_vertices_recomputed,
-                    "vertices taken from the region build")
+                    "vertices recomputed (the others copied)")
       .def_readonly("num_vertices", &GraphUpdateStats::num_vertices, "vertices of the updated graph")
       .def_readonly("halo", &GraphUpdateStats::halo, "[m] reach of a change into the graph")
       .def_readonly("changed_box", &GraphUpdateStats::changed_box, "[m] (x_min, y_min, x_max, y_max) of the changed cells")
       .def_readonly("seconds_snapshot", &GraphUpdateStats::seconds_snapshot, "[s] OnlineMap snapshot")
       .def_readonly("seconds_graph", &GraphUpdateStats::seconds_graph, "[s] graph patch or build")
       .def_readonly("seconds_diff", &GraphUpdateStats::seconds_diff, "[s] of the patch: diff of the two snapshots")
-      .def_readonly("seconds_region", &GraphUpdateStats::seconds_region, "[s] of the patch: region map and its build")
-      .def_readonly("seconds_splice", &GraphUpdateStats::seconds_splice, "[s] of the patch: splice of the vertices")
-      .def_readonly("seconds_finish", &GraphUpdateStats::seconds_finish,
-                    "[s] of the patch: obstacles, footprint checker, derived arrays");
+      .def_readonly("seconds_obstacles", &GraphUpdateStats::seconds_obstacles,
+                    "[s] of the patch: obstacle points and footprint checker of the new map")
+      .def_readonly("seconds_region", &GraphUpdateStats::seconds_region,
+                    "[s] of the patch: clearance and masks of the recomputed vertices")
+      .def_readonly("seconds_splice", &GraphUpdateStats::seconds_splice,
+                    "[s] of the patch: splice of the vertices, edges of the recomputed ones")
+      .def_readonly("seconds_finish", &GraphUpdateStats::seconds_finish, "[s] of the patch: derived arrays");
 
   py::class_<OnlinePlanner>(m, "OnlinePlanner",
                             "OnlineMap + incrementally patched graph + replanning (C++ mmnav::OnlinePlanner); "

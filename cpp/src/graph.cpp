@@ -515,10 +515,14 @@ std::vector<T> huge_page_vector(std::size_t n, const T& value = T()) {
 /// slots whose both ends are valid and whose sweep is clear.  Arcs k and
 /// k + H/2 agree (the box is symmetric), so the first half is tested, in one
 /// colliding_sweeps pass per distinct arc width.
-std::vector<std::uint32_t> rotation_arcs(const TraversabilityGraph& g) {
+/// With `old` and `old_of`, a vertex v with old_of[v] >= 0 takes
+/// old->arc_mask[old_of[v]] instead.
+std::vector<std::uint32_t> rotation_arcs(const TraversabilityGraph& g, const TraversabilityGraph* old = nullptr,
+                                         const std::vector<int>* old_of = nullptr) {
   const int V = g.num_vertices(), H = g.num_headings();
   const std::uint32_t full = H >= 32 ? ~0u : (1u << H) - 1u;
   std::vector<std::uint32_t> arcs = huge_page_vector<std::uint32_t>(static_cast<std::size_t>(V), full);
+  const bool copy = old && old_of && old->arc_mask.size() == static_cast<std::size_t>(old->num_vertices());
   if (g.kind != GraphKind::Ground || !g.footprint) return arcs;
   const double lo = detail::band_lo(g), hi = detail::band_hi(g);
   // Arcs of the first half grouped by their width [rad].
@@ -531,6 +535,10 @@ std::vector<std::uint32_t> rotation_arcs(const TraversabilityGraph& g) {
   }
 #pragma omp parallel for schedule(dynamic, 256)
   for (int v = 0; v < V; ++v) {
+    if (copy && (*old_of)[static_cast<std::size_t>(v)] >= 0) {
+      arcs[static_cast<std::size_t>(v)] = old->arc_mask[static_cast<std::size_t>((*old_of)[static_cast<std::size_t>(v)])];
+      continue;
+    }
     const std::uint32_t m = g.heading_mask[static_cast<std::size_t>(v)];
     if (g.clearance[v] > g.robot.circumscribed_radius()) continue;  // nothing within reach at any heading
     const double x = g.positions(v, 0), y = g.positions(v, 1), z = g.positions(v, 2);
@@ -682,21 +690,43 @@ void* alloc_huge_pages(std::size_t bytes) {
 
 }  // namespace detail
 
+namespace {
+
+/// finalize()'s arrays after the footprint checker, arc_mask as given.
+void finalize_search_arrays(TraversabilityGraph& g) {
+  g.component = connected_components(g);
+  g.symmetric_edges = edges_symmetric(g);
+  g.search_data = vertex_search_data(g);
+  // The planner's ground fast path: one record per vertex (see graph.hpp).
+  g.search_records.clear();
+  g.search_in.clear();
+  if (on_cell_centres(g)) g.search_records = vertex_search_records(g);
+  if (!g.search_records.empty()) g.search_in = vertex_search_in(g);
+}
+
+}  // namespace
+
 void TraversabilityGraph::finalize(bool rebuild_footprint) {
   if (rebuild_footprint || (kind == GraphKind::Ground && !footprint)) footprint.reset();
   if (kind == GraphKind::Ground && !footprint)
     footprint = std::make_shared<const FootprintChecker>(obstacles, robot.length, robot.width, config.obstacle_margin,
                                                          resolution > 0 ? resolution : 0.1);
-  component = connected_components(*this);
   arc_mask = rotation_arcs(*this);
-  symmetric_edges = edges_symmetric(*this);
-  search_data = vertex_search_data(*this);
-  // The planner's ground fast path: one record per vertex (see graph.hpp).
-  search_records.clear();
-  search_in.clear();
-  if (on_cell_centres(*this)) search_records = vertex_search_records(*this);
-  if (!search_records.empty()) search_in = vertex_search_in(*this);
+  finalize_search_arrays(*this);
 }
+
+namespace detail {
+
+void finalize_patched(TraversabilityGraph& g, const TraversabilityGraph& old, const std::vector<int>& old_of) {
+  if (old_of.size() != static_cast<std::size_t>(g.num_vertices()) || !g.footprint) {
+    g.finalize(/*rebuild_footprint=*/false);
+    return;
+  }
+  g.arc_mask = rotation_arcs(g, &old, &old_of);
+  finalize_search_arrays(g);
+}
+
+}  // namespace detail
 
 TraversabilityMap heightmap_to_map(const Eigen::MatrixXd& elevation,
                                    const Eigen::Matrix<std::uint8_t, Eigen::Dynamic, Eigen::Dynamic>& obstacle,

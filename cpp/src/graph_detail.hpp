@@ -109,6 +109,47 @@ Points3 ground_obstacles(const TraversabilityMap& map, const RobotProfile& robot
 /// throw Cancelled outside the parallel region).
 TraversabilityGraph build_ground_graph(const TraversabilityMap& map, const RobotProfile& robot,
                                        const GraphConfig& config, CancelToken& cancel);
+/// Per level of a map (level order), what the ground graph's vertex stage
+/// finds: build_ground_graph steps 2-4.
+struct GroundLevels {
+  std::vector<std::uint8_t> cand;   ///< (L,) free, finite, no steeper than max_slope, enough overhead
+  std::vector<double> clearance;    ///< (L,) [m] vertex clearance (+inf beyond the search radius)
+  std::vector<std::uint32_t> mask;  ///< (L,) heading_mask bits (0: no vertex)
+  /// (L,) [m] lower bound of the xy distance to any obstacle point (any z),
+  /// +inf where none lies within the raster's reach; the edges' filter
+  std::vector<float> lower_bound;
+};
+
+/// Steps 2-4 of the ground build (candidates, clearance, heading masks with
+/// the support test) on `map`, against `checker` built over `obstacles`
+/// (ground_obstacles(map)).  With `cells` ((nx*ny,) flags) only the levels
+/// of flagged cells are computed, each exactly as without flags; the other
+/// levels are left at cand 0, mask 0, clearance +inf.
+GroundLevels ground_levels(const TraversabilityMap& map, const RobotProfile& robot, const GraphConfig& config,
+                           const Points3& obstacles, const FootprintChecker& checker,
+                           const std::vector<std::uint8_t>* cells, CancelToken& cancel);
+
+/// Step 5 for one vertex: row v of g's per-vertex arrays from level l of
+/// `grid` (position at the cell centre and the level's elevation, normal,
+/// slope, the given clearance [m] and heading mask, Eq. 1 vertex cost).
+void set_ground_vertex(TraversabilityGraph& g, int v, const TraversabilityGrid& grid, int l, double clearance,
+                       std::uint32_t mask);
+
+/// Step 6: the edge rows (neighbors) of the vertices `vertices` of g (all
+/// when null).  g's per-vertex arrays, cell index, footprint checker and
+/// neighbors (sized V*H) must be set for every vertex; `vertex_of` (L,)
+/// level -> vertex of g, `level_of` (V,) vertex -> level of `grid`,
+/// `lower_bound` (L,) as GroundLevels (needed at the levels of `vertices`).
+void ground_edges(TraversabilityGraph& g, const TraversabilityGrid& grid, const std::vector<int>& vertex_of,
+                  const std::vector<int>& level_of, const std::vector<float>& lower_bound,
+                  const std::vector<int>* vertices, CancelToken& cancel);
+
+/// finalize() of a graph whose vertices `old_of[v] >= 0` carry over from
+/// `old` (same position, heading mask and clearance, and no obstacle change
+/// within reach): their rotation arcs are copied, the others' computed;
+/// every other derived array is computed as finalize() does.
+void finalize_patched(TraversabilityGraph& g, const TraversabilityGraph& old, const std::vector<int>& old_of);
+
 TraversabilityGraph build_aerial_graph(const TraversabilityMap& map, const RobotProfile& robot,
                                        const GraphConfig& config, CancelToken& cancel);
 
@@ -140,15 +181,17 @@ std::string snap_failure_message(const char* which, const Eigen::Vector3d& p, do
 struct GraphPatchStats {
   bool full_rebuild = false;        ///< the patch fell back to build_graph on the whole map
   int num_cells_changed = 0;        ///< grid cells whose levels or obstacle points differ between the maps
+  int num_cells_obstacles_changed = 0;  ///< of which cells whose obstacle geometry differs
   int num_levels_recomputed = 0;    ///< levels of the new map inside the recomputed halo
   int num_vertices_recomputed = 0;  ///< vertices of the new graph taken from the region build
   /// [m] xy box (x_min, y_min, x_max, y_max) of the changed cells, world
   /// frame; empty (min > max) when none changed.
   Eigen::Vector4d changed_box{kInf, kInf, -kInf, -kInf};
   double seconds_diff = 0.0;    ///< [s] stages 1-3: align, diff of the two maps, dilations
-  double seconds_region = 0.0;  ///< [s] stage 4: the region map and its graph build
-  double seconds_splice = 0.0;  ///< [s] stage 5: the splice of region and old vertices
-  double seconds_finish = 0.0;  ///< [s] stage 6: obstacles, footprint checker, finalize()
+  double seconds_obstacles = 0.0;  ///< [s] stage 4a: obstacle points and footprint checker of the new map
+  double seconds_region = 0.0;  ///< [s] stage 4b: clearance, masks and edges of the recomputed vertices
+  double seconds_splice = 0.0;  ///< [s] stage 5: the splice of recomputed and old vertices and edges
+  double seconds_finish = 0.0;  ///< [s] stage 6: finalize_patched()
 };
 
 /// (L,) level -> vertex of a ground graph `g` built from `map` (-1 where a
@@ -160,6 +203,11 @@ std::vector<int> ground_level_vertices(const TraversabilityGraph& g, const Trave
 /// or obstacle points can reach into the ground graph: clearance search,
 /// footprint, support window, the longest lattice move and its swept box.
 int ground_graph_reach(const RobotProfile& robot, const GraphConfig& config, double resolution, int headings);
+/// [cells] the same for a change of a cell's levels that leaves its
+/// obstacle geometry (ground_obstacles: obstacle points, obstacle and too
+/// steep levels) as it is: the support window, the longest lattice move,
+/// one more.
+int ground_graph_level_reach(const RobotProfile& robot, double resolution, int headings);
 
 /// The ground graph of `new_map`, equal to build_graph(new_map, robot,
 /// old_graph.config) (vertex order, every per-vertex array and every edge;

@@ -1,17 +1,18 @@
 // Incremental ground graph: the graph of a new map from the graph of an old
-// one, rebuilding only the cells a change can reach (docs/online.md,
+// one, recomputing only the vertices a change can reach (docs/online.md,
 // "Graph patch").
 //
 // Stages: (1) align the two grids in one frame; (2) mark the cells whose
-// levels or obstacle points differ; (3) dilate that mask by the graph's
-// reach into the cells to recompute ("inner"), and once more into the cells
-// whose map data the recomputation reads ("keep"); (4) build the ground
-// graph of the new map restricted to the keep cells, on the new map's own
-// grid, so its inner vertices are what a full build gives; (5) splice: inner
-// vertices from that build, the others copied from the old graph, renumbered
-// in level order as build_graph numbers them; (6) obstacles, footprint
-// checker and derived arrays (finalize) for the whole graph.  A grid whose
-// origin moved is rebuilt in full.
+// obstacle geometry differs and those whose levels differ; (3) dilate them,
+// by the graph's reach for obstacles and by the shorter reach of a level
+// change, into the cells to recompute ("inner"); (4) obstacles and
+// footprint checker of the new map, then clearance and masks of the inner
+// levels on the new map itself (ground_levels with a cell mask), so every
+// value is what a full build computes; (5) splice: vertices in level order
+// as build_graph numbers them, inner ones fresh, the others copied from the
+// old graph; edges of the inner vertices computed, the others copied and
+// renumbered; (6) finalize_patched (rotation arcs copied for the copied
+// vertices).  A grid whose origin moved is rebuilt in full.
 #include "graph_detail.hpp"
 #include "mmnav/footprint.hpp"
 #include "mmnav/validation.hpp"
@@ -101,8 +102,12 @@ bool same_cell_levels(const TraversabilityGrid& o, long long co, const Traversab
   return true;
 }
 
-/// Order-independent 64-bit digest of each U cell's obstacle points.
-std::vector<std::uint64_t> obstacle_digest(const TraversabilityMap& m, const UnionFrame& u) {
+/// Order-independent 64-bit digest of each U cell's obstacle geometry as
+/// ground_obstacles() gives it: the obstacle points that lie in the cell,
+/// and its obstacle or too steep levels (their elevation).  U cell of grid
+/// cell (ix, iy) is (ix + dx, iy + dy).
+std::vector<std::uint64_t> obstacle_digest(const TraversabilityMap& m, const UnionFrame& u, int dx, int dy,
+                                           double max_slope) {
   std::vector<std::uint64_t> h(static_cast<std::size_t>(u.nu) * u.nv, 0);
   auto mix = [](std::uint64_t x) {
     x ^= x >> 33;
@@ -122,20 +127,31 @@ std::vector<std::uint64_t> obstacle_digest(const TraversabilityMap& m, const Uni
     }
     h[u.point_cell(m.points(i, 0), m.points(i, 1))] += a | 1ULL;
   }
+  const TraversabilityGrid& g = m.grid;
+  for (int l = 0; l < g.num_levels(); ++l) {
+    if (!std::isfinite(g.elevation[l])) continue;
+    if (!(g.label[l] == static_cast<std::uint8_t>(Label::Obstacle) || !(g.slope[l] <= max_slope))) continue;
+    std::uint64_t bits;
+    const double z = g.elevation[l];
+    std::memcpy(&bits, &z, sizeof bits);
+    h[u.index(g.cell[l] % g.nx + dx, g.cell[l] / g.nx + dy)] += mix(0x7f4a7c159e3779b9ULL ^ bits) | 1ULL;
+  }
   return h;
 }
 
-/// Cells of U whose levels or obstacle points differ between the maps.
+/// Per U cell: bit 0 its levels differ between the maps (in anything the
+/// ground graph reads), bit 1 its obstacle geometry differs.
 std::vector<std::uint8_t> changed_cells(const TraversabilityMap& om, const TraversabilityMap& nm, const UnionFrame& u,
-                                        CancelToken& cancel) {
-  const auto ho = obstacle_digest(om, u), hn = obstacle_digest(nm, u);
+                                        double max_slope, CancelToken& cancel) {
+  const auto ho = obstacle_digest(om, u, u.px - u.ox, u.py - u.oy, max_slope);
+  const auto hn = obstacle_digest(nm, u, u.px, u.py, max_slope);
   std::vector<std::uint8_t> changed(ho.size(), 0);
   for (int j = 0; j < u.nv; ++j) {
     cancel.throw_if_cancelled();
     for (int i = 0; i < u.nu; ++i) {
       const std::size_t k = u.index(i, j);
-      changed[k] = ho[k] != hn[k] || !same_cell_levels(om.grid, u.old_cell(i, j, om.grid), nm.grid,
-                                                       u.new_cell(i, j, nm.grid));
+      const bool levels = !same_cell_levels(om.grid, u.old_cell(i, j, om.grid), nm.grid, u.new_cell(i, j, nm.grid));
+      changed[k] = static_cast<std::uint8_t>((levels ? 1 : 0) | (ho[k] != hn[k] ? 2 : 0));
     }
   }
   return changed;
@@ -159,71 +175,6 @@ std::vector<std::uint8_t> dilate(const std::vector<std::uint8_t>& m, int nu, int
       out[static_cast<std::size_t>(j) * nu + i] = ps[std::min(nv, j + r + 1)] - ps[std::max(0, j - r)] > 0;
   }
   return out;
-}
-
-/// `map` restricted to the new-grid cells with keep[c] (same grid geometry,
-/// so cell centres are bit-identical): their levels, and the obstacle points
-/// that lie in them.  `full_level` receives each kept level's index in map.
-TraversabilityMap region_map(const TraversabilityMap& map, const std::vector<std::uint8_t>& keep,
-                             std::vector<int>& full_level) {
-  const TraversabilityGrid& g = map.grid;
-  TraversabilityMap r;
-  TraversabilityGrid& rg = r.grid;
-  rg.resolution = g.resolution;
-  rg.x0 = g.x0;
-  rg.y0 = g.y0;
-  rg.nx = g.nx;
-  rg.ny = g.ny;
-  const long long cells = static_cast<long long>(g.nx) * g.ny;
-  rg.cell_start.resize(cells + 1);
-  full_level.clear();
-  rg.cell_start[0] = 0;
-  for (long long c = 0; c < cells; ++c) {
-    if (keep[static_cast<std::size_t>(c)])
-      for (int l = g.cell_start[c]; l < g.cell_start[c + 1]; ++l) full_level.push_back(l);
-    rg.cell_start[c + 1] = static_cast<int>(full_level.size());
-  }
-  const Eigen::Index L = static_cast<Eigen::Index>(full_level.size());
-  const bool has_clear = g.clearance.size() != 0;
-  rg.cell.resize(L);
-  rg.elevation.resize(L);
-  rg.bottom.resize(L);
-  rg.slope.resize(L);
-  rg.normal.resize(L, 3);
-  rg.step.resize(L);
-  rg.roughness.resize(L);
-  if (has_clear) rg.clearance.resize(L);
-  rg.num_points.resize(L);
-  rg.label.resize(L);
-  for (Eigen::Index k = 0; k < L; ++k) {
-    const int l = full_level[static_cast<std::size_t>(k)];
-    rg.cell[k] = g.cell[l];
-    rg.elevation[k] = g.elevation[l];
-    rg.bottom[k] = g.bottom.size() ? g.bottom[l] : g.elevation[l];
-    rg.slope[k] = g.slope[l];
-    rg.normal.row(k) = g.normal.row(l);
-    rg.step[k] = g.step.size() ? g.step[l] : 0.0;
-    rg.roughness[k] = g.roughness.size() ? g.roughness[l] : 0.0;
-    if (has_clear) rg.clearance[k] = g.clearance[l];
-    rg.num_points[k] = g.num_points.size() ? g.num_points[l] : 1;
-    rg.label[k] = g.label[l];
-  }
-  std::vector<Eigen::Index> pts;
-  for (Eigen::Index i = 0; i < map.points.rows(); ++i) {
-    if (map.labels[i] != static_cast<std::uint8_t>(Label::Obstacle) || !map.points.row(i).allFinite()) continue;
-    const double fx = std::floor((map.points(i, 0) - g.x0) / g.resolution);
-    const double fy = std::floor((map.points(i, 1) - g.y0) / g.resolution);
-    const double cx = std::clamp(fx, 0.0, double(g.nx - 1)), cy = std::clamp(fy, 0.0, double(g.ny - 1));
-    if (keep[static_cast<std::size_t>(cy * g.nx + cx)]) pts.push_back(i);
-  }
-  const Eigen::Index M = static_cast<Eigen::Index>(pts.size());
-  r.points.resize(M, 3);
-  for (Eigen::Index k = 0; k < M; ++k) r.points.row(k) = map.points.row(pts[static_cast<std::size_t>(k)]);
-  r.labels = LabelVector::Constant(M, static_cast<std::uint8_t>(Label::Obstacle));
-  r.normals = Points3::Zero(M, 3);
-  r.slope = Eigen::VectorXd::Zero(M);
-  r.point_level = Eigen::VectorXi::Constant(M, -1);
-  return r;
 }
 
 TraversabilityGraph full_ground_graph(const TraversabilityMap& map, const RobotProfile& robot,
@@ -288,6 +239,67 @@ int ground_graph_reach(const RobotProfile& robot, const GraphConfig& config, dou
   return obstacle + support + move + 1;
 }
 
+int ground_graph_level_reach(const RobotProfile& robot, double resolution, int headings) {
+  const double res = std::max(resolution, 1e-9);
+  const int support = static_cast<int>(std::ceil(robot.circumscribed_radius() / res));  // the support window (Wc)
+  const int move = headings >= 32 ? 3 : headings >= 16 ? 2 : 1;  // an edge reads its target's mask and crossed cells
+  return support + move + 1;
+}
+
+namespace {
+
+/// The new-grid cells to recompute: the cells within the obstacle reach of
+/// an obstacle change, or within the level reach of a level change.
+std::vector<std::uint8_t> inner_cells(const std::vector<std::uint8_t>& changed, const UnionFrame& u,
+                                      const TraversabilityGrid& n, int reach_obstacle, int reach_level) {
+  std::vector<std::uint8_t> obs(changed.size()), lev(changed.size());
+  for (std::size_t k = 0; k < changed.size(); ++k) {
+    obs[k] = (changed[k] & 2) != 0;
+    lev[k] = changed[k] != 0;
+  }
+  const std::vector<std::uint8_t> a = dilate(obs, u.nu, u.nv, reach_obstacle);
+  const std::vector<std::uint8_t> b = dilate(lev, u.nu, u.nv, std::min(reach_level, reach_obstacle));
+  std::vector<std::uint8_t> inner(static_cast<std::size_t>(n.nx) * n.ny);
+  for (int iy = 0; iy < n.ny; ++iy)
+    for (int ix = 0; ix < n.nx; ++ix) {
+      const std::size_t k = u.index(ix + u.px, iy + u.py);
+      inner[static_cast<std::size_t>(iy) * n.nx + ix] = a[k] | b[k];
+    }
+  return inner;
+}
+
+/// Counts the changed cells and their world xy box into `stats`.
+void changed_cell_stats(const std::vector<std::uint8_t>& changed, const UnionFrame& u, GraphPatchStats& stats) {
+  for (int j = 0; j < u.nv; ++j)
+    for (int i = 0; i < u.nu; ++i) {
+      const std::uint8_t c = changed[u.index(i, j)];
+      if (!c) continue;
+      ++stats.num_cells_changed;
+      stats.num_cells_obstacles_changed += (c & 2) != 0;
+      stats.changed_box = {std::min(stats.changed_box[0], u.ux0 + i * u.res),
+                           std::min(stats.changed_box[1], u.uy0 + j * u.res),
+                           std::max(stats.changed_box[2], u.ux0 + (i + 1) * u.res),
+                           std::max(stats.changed_box[3], u.uy0 + (j + 1) * u.res)};
+    }
+}
+
+/// Copies old vertex s's row into vertex v of g, positions from the new
+/// grid's level l (the cell centre and elevation, as a full build).
+void copy_ground_vertex(TraversabilityGraph& g, int v, const TraversabilityGraph& old, int s,
+                        const TraversabilityGrid& n, int l) {
+  const int c = n.cell[l];
+  g.positions.row(v) << n.x0 + (c % n.nx + 0.5) * n.resolution, n.y0 + (c / n.nx + 0.5) * n.resolution,
+      n.elevation[l];
+  g.cost[v] = old.cost[s];
+  g.slope[v] = old.slope[s];
+  g.normals.row(v) = old.normals.row(s);
+  g.clearance[v] = old.clearance[s];
+  g.vertex_cell[v] = c;
+  g.heading_mask[static_cast<std::size_t>(v)] = old.heading_mask[static_cast<std::size_t>(s)];
+}
+
+}  // namespace
+
 TraversabilityGraph patch_ground_graph(const TraversabilityGraph& old_graph, const std::vector<int>& old_level_vertex,
                                        const TraversabilityMap& old_map, const TraversabilityMap& new_map,
                                        std::vector<int>& level_vertex, GraphPatchStats& stats, CancelToken& cancel) {
@@ -308,83 +320,59 @@ TraversabilityGraph patch_ground_graph(const TraversabilityGraph& old_graph, con
   const bool same_origin = patchable && o.x0 == n.x0 && o.y0 == n.y0;
   if (!same_origin) return full_ground_graph(new_map, robot, config, level_vertex, stats, cancel);
 
-  // 2-3. Changed cells, the cells to recompute, the cells their build reads.
-  const std::vector<std::uint8_t> changed = changed_cells(old_map, new_map, u, cancel);
-  for (int j = 0; j < u.nv; ++j)
-    for (int i = 0; i < u.nu; ++i)
-      if (changed[u.index(i, j)]) {
-        ++stats.num_cells_changed;
-        stats.changed_box = {std::min(stats.changed_box[0], u.ux0 + i * u.res),
-                             std::min(stats.changed_box[1], u.uy0 + j * u.res),
-                             std::max(stats.changed_box[2], u.ux0 + (i + 1) * u.res),
-                             std::max(stats.changed_box[3], u.uy0 + (j + 1) * u.res)};
-      }
-  const int reach = ground_graph_reach(robot, config, n.resolution, config.headings);
-  const std::vector<std::uint8_t> inner_u = dilate(changed, u.nu, u.nv, reach);
-  const std::vector<std::uint8_t> keep_u = dilate(inner_u, u.nu, u.nv, reach);
-  const long long cells = static_cast<long long>(n.nx) * n.ny;
-  std::vector<std::uint8_t> inner(static_cast<std::size_t>(cells)), keep(static_cast<std::size_t>(cells));
-  for (int iy = 0; iy < n.ny; ++iy)
-    for (int ix = 0; ix < n.nx; ++ix) {
-      const std::size_t k = u.index(ix + u.px, iy + u.py), c = static_cast<std::size_t>(iy) * n.nx + ix;
-      inner[c] = inner_u[k];
-      keep[c] = keep_u[k];
-    }
+  // 2-3. Changed cells and the cells to recompute.
+  const std::vector<std::uint8_t> changed = changed_cells(old_map, new_map, u, robot.max_slope, cancel);
+  changed_cell_stats(changed, u, stats);
+  const std::vector<std::uint8_t> inner =
+      inner_cells(changed, u, n, ground_graph_reach(robot, config, n.resolution, config.headings),
+                  ground_graph_level_reach(robot, n.resolution, config.headings));
   for (int l = 0; l < n.num_levels(); ++l) stats.num_levels_recomputed += inner[static_cast<std::size_t>(n.cell[l])];
   // Most of the map recomputed anyway: the plain build is faster.
   if (stats.num_levels_recomputed > 0.6 * n.num_levels()) {
     const GraphPatchStats keep_stats = stats;
     TraversabilityGraph g = full_ground_graph(new_map, robot, config, level_vertex, stats, cancel);
     stats.num_cells_changed = keep_stats.num_cells_changed;
+    stats.num_cells_obstacles_changed = keep_stats.num_cells_obstacles_changed;
     stats.changed_box = keep_stats.changed_box;
     return g;
   }
-
   stats.seconds_diff = lap_seconds(t0);
 
-  // 4. The region build.
-  std::vector<int> region_level;  // region level -> new level
-  TraversabilityGraph rg;
-  std::vector<int> region_lv;
-  if (stats.num_levels_recomputed > 0) {
-    const TraversabilityMap region = region_map(new_map, keep, region_level);
-    rg = build_ground_graph(region, robot, config, cancel);
-    region_lv = ground_level_vertices(rg, region);
-  }
-  std::vector<int> region_vertex_level(static_cast<std::size_t>(rg.num_vertices()), -1);  // region vertex -> new level
-  std::vector<int> region_of_level(static_cast<std::size_t>(n.num_levels()), -1);       // new level -> region vertex
-  for (std::size_t k = 0; k < region_lv.size(); ++k) {
-    if (region_lv[k] < 0) continue;
-    region_vertex_level[static_cast<std::size_t>(region_lv[k])] = region_level[k];
-    region_of_level[static_cast<std::size_t>(region_level[k])] = region_lv[k];
-  }
+  // 4. Obstacles and checker of the new map; the inner levels on it.
+  TraversabilityGraph g = empty_ground_graph(n, robot, config, old_graph.num_dirs);
+  g.obstacles = ground_obstacles(new_map, robot);
+  g.footprint = std::make_shared<const FootprintChecker>(g.obstacles, robot.length, robot.width,
+                                                         config.obstacle_margin, n.resolution > 0 ? n.resolution : 0.1);
   cancel.throw_if_cancelled();
+  stats.seconds_obstacles = lap_seconds(t0);
+  const GroundLevels fresh = ground_levels(new_map, robot, config, g.obstacles, *g.footprint, &inner, cancel);
   stats.seconds_region = lap_seconds(t0);
 
-  // 5. Splice, in new level order.
+  // 5. Splice, in new level order: inner vertices fresh, the others copied.
   const LevelMaps maps = level_maps(old_graph, old_level_vertex, o, n, u);
   std::vector<int> new_to_old_level(static_cast<std::size_t>(n.num_levels()), -1);
   for (std::size_t l = 0; l < maps.old_to_new_level.size(); ++l)
     if (maps.old_to_new_level[l] >= 0) new_to_old_level[static_cast<std::size_t>(maps.old_to_new_level[l])] = static_cast<int>(l);
   level_vertex.assign(static_cast<std::size_t>(n.num_levels()), -1);
-  std::vector<int> src;  // per new vertex: region vertex (inner) or old vertex (outer)
-  std::vector<std::uint8_t> from_region;
+  std::vector<int> old_of;        // per new vertex: the old vertex it copies, or -1 (inner)
+  std::vector<int> vertex_level;  // per new vertex: its new level
+  std::vector<int> inner_vertices;
   for (int l = 0; l < n.num_levels(); ++l) {
     int s = -1;
     const bool in = inner[static_cast<std::size_t>(n.cell[l])];
     if (in) {
-      s = region_of_level[static_cast<std::size_t>(l)];
+      if (!(fresh.cand[static_cast<std::size_t>(l)] && fresh.mask[static_cast<std::size_t>(l)] != 0)) continue;
     } else {
       const int lo = new_to_old_level[static_cast<std::size_t>(l)];
       s = lo >= 0 ? old_level_vertex[static_cast<std::size_t>(lo)] : -1;
+      if (s < 0) continue;
     }
-    if (s < 0) continue;
-    level_vertex[static_cast<std::size_t>(l)] = static_cast<int>(src.size());
-    src.push_back(s);
-    from_region.push_back(in);
+    level_vertex[static_cast<std::size_t>(l)] = static_cast<int>(old_of.size());
+    if (in) inner_vertices.push_back(static_cast<int>(old_of.size()));
+    old_of.push_back(s);
+    vertex_level.push_back(l);
   }
-  const int V = static_cast<int>(src.size()), H = old_graph.num_dirs;
-  TraversabilityGraph g = empty_ground_graph(n, robot, config, H);
+  const int V = static_cast<int>(old_of.size()), H = old_graph.num_dirs;
   g.positions.resize(V, 3);
   g.cost.resize(V);
   g.slope.resize(V);
@@ -394,47 +382,31 @@ TraversabilityGraph patch_ground_graph(const TraversabilityGraph& old_graph, con
   g.heading_mask.assign(static_cast<std::size_t>(V), 0);
   g.neighbors.assign(static_cast<std::size_t>(V) * H, -1);
   bool consistent = true;
-  std::vector<int> vertex_level(static_cast<std::size_t>(V));
-  for (std::size_t l = 0; l < level_vertex.size(); ++l)
-    if (level_vertex[l] >= 0) vertex_level[static_cast<std::size_t>(level_vertex[l])] = static_cast<int>(l);
   for (int v = 0; v < V; ++v) {
-    const int l = vertex_level[static_cast<std::size_t>(v)], s = src[static_cast<std::size_t>(v)];
-    const TraversabilityGraph& sg = from_region[static_cast<std::size_t>(v)] ? rg : old_graph;
-    const int c = n.cell[l];
-    g.positions.row(v) << n.x0 + (c % n.nx + 0.5) * n.resolution, n.y0 + (c / n.nx + 0.5) * n.resolution,
-        n.elevation[l];
-    g.cost[v] = sg.cost[s];
-    g.slope[v] = sg.slope[s];
-    g.normals.row(v) = sg.normals.row(s);
-    g.clearance[v] = sg.clearance[s];
-    g.vertex_cell[v] = c;
-    g.heading_mask[static_cast<std::size_t>(v)] = sg.heading_mask[static_cast<std::size_t>(s)];
+    const int l = vertex_level[static_cast<std::size_t>(v)], s = old_of[static_cast<std::size_t>(v)];
+    if (s < 0) {
+      set_ground_vertex(g, v, n, l, fresh.clearance[static_cast<std::size_t>(l)], fresh.mask[static_cast<std::size_t>(l)]);
+      continue;
+    }
+    copy_ground_vertex(g, v, old_graph, s, n, l);
     for (int d = 0; d < H; ++d) {
-      const int t = sg.neighbors[static_cast<std::size_t>(s) * H + d];
+      const int t = old_graph.neighbors[static_cast<std::size_t>(s) * H + d];
       if (t < 0) continue;
-      int tl;  // the target's new level
-      if (from_region[static_cast<std::size_t>(v)]) {
-        tl = region_vertex_level[static_cast<std::size_t>(t)];
-      } else {
-        const int ol = maps.old_vertex_level[static_cast<std::size_t>(t)];
-        tl = ol >= 0 ? maps.old_to_new_level[static_cast<std::size_t>(ol)] : -1;
-      }
+      const int ol = maps.old_vertex_level[static_cast<std::size_t>(t)];
+      const int tl = ol >= 0 ? maps.old_to_new_level[static_cast<std::size_t>(ol)] : -1;
       const int tv = tl >= 0 ? level_vertex[static_cast<std::size_t>(tl)] : -1;
       if (tv < 0) consistent = false;  // cannot happen when the reach is right; rebuild instead
       g.neighbors[static_cast<std::size_t>(v) * H + d] = tv;
     }
   }
   if (!consistent) return full_ground_graph(new_map, robot, config, level_vertex, stats, cancel);
-  for (int v = 0; v < V; ++v) stats.num_vertices_recomputed += from_region[static_cast<std::size_t>(v)];
   build_cell_index(g);
+  ground_edges(g, n, level_vertex, vertex_level, fresh.lower_bound, &inner_vertices, cancel);
+  stats.num_vertices_recomputed = static_cast<int>(inner_vertices.size());
   stats.seconds_splice = lap_seconds(t0);
 
-  // 6. Obstacles, footprint checker, derived arrays.
-  g.obstacles = ground_obstacles(new_map, robot);
-  g.footprint = std::make_shared<const FootprintChecker>(g.obstacles, robot.length, robot.width,
-                                                         config.obstacle_margin, n.resolution > 0 ? n.resolution : 0.1);
-  cancel.throw_if_cancelled();
-  g.finalize(/*rebuild_footprint=*/false);
+  // 6. Derived arrays.
+  finalize_patched(g, old_graph, old_of);
   stats.seconds_finish = lap_seconds(t0);
   return g;
 }

@@ -172,10 +172,12 @@ struct OnlinePlanner::Impl {
       snap = std::move(next);
       update.full_rebuild = ps.full_rebuild;
       update.num_cells_changed = ps.num_cells_changed;
+      update.num_cells_obstacles_changed = ps.num_cells_obstacles_changed;
       update.num_levels_recomputed = ps.num_levels_recomputed;
       update.num_vertices_recomputed = ps.num_vertices_recomputed;
       update.changed_box = ps.changed_box;
       update.seconds_diff = ps.seconds_diff;
+      update.seconds_obstacles = ps.seconds_obstacles;
       update.seconds_region = ps.seconds_region;
       update.seconds_splice = ps.seconds_splice;
       update.seconds_finish = ps.seconds_finish;

@@ -168,6 +168,69 @@ TEST(OnlinePlanner, ReplanEqualsAFreshBuildAndPlanOnRandomInsertSequences) {
   EXPECT_GT(patched, 6);  // most updates were patches, not rebuilds
 }
 
+// The reach of a change depends on the longest lattice move and the margin:
+// the patch stays build_graph's at 16 and 32 headings with an obstacle
+// margin, over random boxes appearing and disappearing.
+TEST(OnlinePlanner, PatchEqualsAFreshBuildAtEveryHeadingCountWithAMargin) {
+  int patched = 0;
+  for (int headings : {16, 32}) {
+    World w(100 + static_cast<unsigned>(headings));
+    mmnav::GraphConfig gc;
+    gc.headings = headings;
+    gc.obstacle_margin = 0.05;
+    OnlinePlanner op(artaban(), {}, gc);
+    for (int k = 0; k < 3; ++k) {
+      const double x = w.uni(-3.5, 3.5), y = w.uni(-2.5, 2.5);
+      w.boxes.push_back({x, x + w.uni(0.3, 1.0), y, y + w.uni(0.3, 1.0), w.uni(0.1, 0.8)});
+    }
+    op.insert_prior(w.points(0, 0, 100, 800));
+    op.update_graph();
+    for (int step = 0; step < 4; ++step) {
+      if (w.uni(0, 1) < 0.6 || w.boxes.empty()) {
+        const double x = w.uni(-4, 4), y = w.uni(-3, 3);
+        w.boxes.push_back({x, x + w.uni(0.3, 1.2), y, y + w.uni(0.3, 1.2), w.uni(0.1, 0.8)});
+      } else {
+        w.boxes.erase(w.boxes.begin() + static_cast<long>(w.uni(0, 0.999) * w.boxes.size()));
+      }
+      const double sx = w.uni(-4, 4), sy = w.uni(-2.5, 2.5);
+      op.insert(w.points(sx, sy, 3.5, 400), pose_at(sx, sy, 1.0), 0.1 * step);
+      const GraphUpdateStats st = op.update_graph();
+      patched += st.updated && !st.full_rebuild;
+      expect_same_graph(op.graph(), mmnav::build_graph(op.snapshot(), op.robot(), op.graph_config()));
+    }
+  }
+  EXPECT_GT(patched, 4);
+}
+
+// A change of the floor's levels alone (a re-observed patch of floor a few
+// centimetres higher, no obstacle) reaches only the support window and one
+// move: fewer vertices are recomputed than the obstacle reach would take,
+// and the graph still equals a fresh build.
+TEST(OnlinePlanner, ALevelChangeAloneRecomputesLessThanAnObstacleChange) {
+  World w(71);
+  OnlinePlanner op(artaban());
+  op.insert_prior(w.points(0, 0, 100, 800));
+  op.update_graph();
+  Points3 bump = w.points(1.0, 0.5, 0.35, 3000);
+  bump.col(2).array() += 0.03;
+  op.insert(bump, pose_at(1.0, 0.5, 1.0));
+  const GraphUpdateStats st = op.update_graph();
+  ASSERT_TRUE(st.updated);
+  ASSERT_FALSE(st.full_rebuild);
+  ASSERT_GT(st.num_cells_changed, 0);
+  EXPECT_EQ(st.num_cells_obstacles_changed, 0);
+  const TraversabilityGraph& g = op.graph();
+  // Vertices within the obstacle halo of the changed box: what an obstacle
+  // change there would recompute at least.
+  int in_halo = 0;
+  for (int v = 0; v < g.num_vertices(); ++v)
+    in_halo += g.positions(v, 0) >= st.changed_box[0] - st.halo && g.positions(v, 0) <= st.changed_box[2] + st.halo &&
+               g.positions(v, 1) >= st.changed_box[1] - st.halo && g.positions(v, 1) <= st.changed_box[3] + st.halo;
+  EXPECT_GT(st.num_vertices_recomputed, 0);
+  EXPECT_LT(2 * st.num_vertices_recomputed, in_halo);
+  expect_same_graph(g, mmnav::build_graph(op.snapshot(), op.robot(), op.graph_config()));
+}
+
 TEST(OnlinePlanner, APatchRecomputesOnlyVerticesNearTheChangedCells) {
   World w(11);
   OnlinePlanner op(artaban());

@@ -55,12 +55,14 @@ struct GraphUpdateStats {
   bool updated = false;       ///< the map had changed, so the graph was brought up to date
   bool full_rebuild = false;  ///< build_graph on the whole snapshot (first graph, aerial robot, or most of the map changed)
   int num_cells_changed = 0;        ///< grid cells whose levels or obstacle points changed
+  int num_cells_obstacles_changed = 0;  ///< of which cells whose obstacle geometry changed (the rest: levels only)
   int num_levels_recomputed = 0;    ///< levels inside the recomputed halo
-  int num_vertices_recomputed = 0;  ///< vertices taken from the region build
+  int num_vertices_recomputed = 0;  ///< vertices recomputed (the others copied from the previous graph)
   int num_vertices = 0;             ///< vertices of the updated graph
-  /// [m] how far around a changed cell the graph was recomputed (the
-  /// graph's reach: clearance search, footprint, support window, longest
-  /// move); vertices farther from every changed cell were copied.
+  /// [m] how far around a changed cell the graph was recomputed at most
+  /// (the graph's reach of an obstacle change: clearance search, footprint,
+  /// support window, longest move; a change of levels alone reaches less);
+  /// vertices farther from every changed cell were copied.
   double halo = 0.0;
   /// [m] (x_min, y_min, x_max, y_max) of the changed cells; min > max when none.
   Eigen::Vector4d changed_box{std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity(),
@@ -68,9 +70,11 @@ struct GraphUpdateStats {
   double seconds_snapshot = 0.0;  ///< [s] OnlineMap::snapshot()
   double seconds_graph = 0.0;     ///< [s] patch (or build) of the graph
   /// [s] phases of a patch (zero after a full build): the diff of the two
-  /// snapshots, the region build, the splice, and the obstacles, footprint
-  /// checker and derived arrays of the whole graph (docs/online.md).
-  double seconds_diff = 0.0, seconds_region = 0.0, seconds_splice = 0.0, seconds_finish = 0.0;
+  /// snapshots, the obstacle points and footprint checker of the new map,
+  /// clearance and masks of the recomputed vertices, the splice with their
+  /// edges, and the derived arrays (docs/online.md).
+  double seconds_diff = 0.0, seconds_obstacles = 0.0, seconds_region = 0.0, seconds_splice = 0.0,
+         seconds_finish = 0.0;
 };
 
 /// An OnlineMap with a graph and a goal: insert scans, ask needs_replan(),
