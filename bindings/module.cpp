@@ -15,6 +15,7 @@ void bind_planner(py::module_& m);
 void bind_path_cost(py::module_& m);
 void bind_ompl_planner(py::module_& m);
 void bind_tiled_map(py::module_& m);
+void bind_pursuit_kernels(py::module_& m);
 
 PYBIND11_MODULE(_core, m) {
   m.doc() = "mmnav C++ core: traversability map, graph, heading-aware A*.";
@@ -28,5 +29,6 @@ PYBIND11_MODULE(_core, m) {
   bind_path_cost(m);
   bind_ompl_planner(m);  // after bind_planner: returns its PlanResult
   bind_tiled_map(m);  // after bind_traversability_map: returns its map
+  bind_pursuit_kernels(m);
   bind_online_planner(m);  // after the map, graph and planner bindings: takes their configs, returns their results
 }

@@ -23,9 +23,12 @@ forward, y left, z up).  Each call of ``MultiModelPurePursuit.step`` (or
 
 Design notes and the reasons for each default are in ``docs/controller.md``.
 The class keeps per-path progress, so one instance follows one robot; it is
-not thread-safe.  All arithmetic in the hot path is on Python floats (the
-3x3 rotation is written out), which is several times faster than numpy on
-3-vectors.
+not thread-safe.  The forward projection, the longest loop of a step, runs
+in the C++ core (``mmnav._core.PathProjector``, the same arithmetic as the
+Python loop it replaced, kept as the reference in
+``tests/python/test_controller_kernels.py``); the rest of the hot path is
+on Python floats (the 3x3 rotation is written out), which is several times
+faster than numpy on 3-vectors.
 """
 
 from __future__ import annotations
@@ -39,6 +42,7 @@ from typing import Any, Literal, Optional, Union, cast
 
 import numpy as np
 
+from ._core import PathProjector
 from ._config import ConfigMixin, coerce_config, finite_number
 from .robot import OMNI, UNICYCLE, RobotProfile
 
@@ -376,7 +380,7 @@ class ReferencePath:
                  "_merged_x", "_merged_y", "_merged_z", "_merged_arc_length", "_merged_clearance",
                  "_segment_count", "_segment_length", "_segment_horizontal_length", "_segment_heading",
                  "_direction_x", "_direction_y", "_direction_z", "_constant_z", "_segments",
-                 "_guard", "_exact_turns", "_segment_plan_heading")
+                 "_guard", "_exact_turns", "_segment_plan_heading", "_projector")
     _merged_clearance: Optional[tuple[float, ...]]
     #: per segment (arc length at its start, start x, y, z, unit direction x, y, z, length), for the projection
     _segments: tuple[tuple[float, float, float, float, float, float, float, float], ...]
@@ -448,6 +452,10 @@ class ReferencePath:
         self._constant_z = bool(np.ptp(q[:, 2]) == 0.0)
         self._segments = tuple(zip(self._merged_arc_length, self._merged_x, self._merged_y, self._merged_z,
                                    self._direction_x, self._direction_y, self._direction_z, self._segment_length))
+        n = self._segment_count
+        self._projector = PathProjector(self._merged_arc_length[:n], self._merged_x[:n], self._merged_y[:n],
+                                              self._merged_z[:n], self._direction_x, self._direction_y,
+                                              self._direction_z, self._segment_length)
         self._merged_clearance = (
             tuple(np.minimum.reduceat(np.nan_to_num(clearance, nan=np.inf), np.flatnonzero(keep)).tolist())
             if clearance is not None else None)
@@ -938,47 +946,11 @@ class MultiModelPurePursuit:
         self._progress = path._merged_arc_length[j] + float(tau[j])
 
     def _project_forward(self, path: ReferencePath, x: float, y: float, z: float) -> None:
-        """Monotone projection: nearest point on the segments within the forward search window."""
-        n = path._segment_count
-        if n == 0:
-            return
-        segments = path._segments
-        j = self._segment
-        s0 = self._progress
-        s_lim = s0 + self._search_window
-        best = math.inf
-        bj = j
-        bs = s0
-        while j < n:
-            sj, ax, ay, az, ex, ey, ez, lj = segments[j]
-            if sj > s_lim:
-                break
-            dx = x - ax
-            dy = y - ay
-            dz = z - az
-            tau = dx * ex + dy * ey + dz * ez
-            lo = s0 - sj
-            if lo < 0.0:
-                lo = 0.0
-            if tau < lo:
-                tau = lo
-            hi = s_lim - sj
-            if hi > lj:
-                hi = lj
-            if tau > hi:
-                tau = hi
-            rx = dx - tau * ex
-            ry = dy - tau * ey
-            rz = dz - tau * ez
-            dd = rx * rx + ry * ry + rz * rz
-            if dd < best:
-                best = dd
-                bj = j
-                bs = sj + tau
-            j += 1
-        self._segment = bj
-        if bs > s0:
-            self._progress = bs
+        """Monotone projection: nearest point on the segments within the forward search window (the
+        C++ kernel ``mmnav._core.PathProjector.project_forward``)."""
+        if path._segment_count:
+            self._segment, self._progress = path._projector.project_forward(
+                self._segment, self._progress, self._search_window, x, y, z)
 
     # ------------------------------------------------------------------ 2. lookahead point
     def _lookahead_point(self, path: ReferencePath, x: float, y: float,

@@ -27,6 +27,7 @@ from typing import Any, Optional
 
 import numpy as np
 
+from ._core import TerrainGround
 from ._config import finite_number
 from .controller import ControllerConfig, MultiModelPurePursuit, PathLike, ReferencePath, RobotState, wrap_angle
 from .robot import RobotProfile
@@ -52,7 +53,9 @@ class TerrainSurface:
     the level when its plane at (x, y) is within ``level_gap`` [m] of the
     nearest vertex's.  ``cell_size`` [m]: the hash cell and blend radius;
     default sqrt(xy bounding-box area / V) (:meth:`from_any` takes a graph's
-    ``resolution``).
+    ``resolution``).  The query runs in the C++ core
+    (``mmnav._core.TerrainGround``, the arithmetic of the Python query it
+    replaced, kept as the reference in ``tests/python/test_controller_kernels.py``).
     """
 
     def __init__(self, positions: Any, normals: Any, cell_size: Optional[float] = None,
@@ -85,30 +88,7 @@ class TerrainSurface:
         self.cell = cell
         self.level_gap = gap
         self.blend_radius = blend_cells * cell
-        self._blend_ring = blend_cells
-        self._wide: dict[tuple[int, int], list[tuple[float, ...]]] = {}
-        self._x0 = float(p[:, 0].min())
-        self._y0 = float(p[:, 1].min())
-        ij = np.floor((p[:, :2] - [self._x0, self._y0]) / cell).astype(np.int64)
-        # bucket the vertices by cell with one sort, then list slices (1.5x faster than appending
-        # vertex by vertex, 3x faster than np.split for one-vertex cells)
-        key = ij[:, 0] * (int(ij[:, 1].max()) + 1) + ij[:, 1]
-        order = np.argsort(key, kind="stable")
-        first = np.unique(key[order], return_index=True)[1]
-        cells = ij[order[first]].tolist()
-        ol = order.tolist()
-        fl = first.tolist() + [len(ol)]
-        self._buckets: dict[tuple[int, int], list[int]] = {
-            (c[0], c[1]): ol[fl[m]:fl[m + 1]] for m, c in enumerate(cells)}
-        self._p = p
-        self._px, self._py, self._pz = p[:, 0].tolist(), p[:, 1].tolist(), p[:, 2].tolist()
-        self._nx, self._ny, self._nz = nrm[:, 0].tolist(), nrm[:, 1].tolist(), nrm[:, 2].tolist()
-        # per vertex, made on the first query: (x, y, z, k) for the nearest-vertex search and
-        # (x, y, z, nx, ny, nz, 1 / max(nz, 1e-3)), the tangent plane as the blend reads it
-        self._points: Optional[list[tuple[float, float, float, int]]] = None
-        self._planes: Optional[list[tuple[float, ...]]] = None
-        self._max_ring = 4
-        self._near: dict[tuple[int, int], list[tuple[float, float, float, int]]] = {}
+        self._kernel = TerrainGround(np.ascontiguousarray(p), np.ascontiguousarray(nrm), cell, gap, blend_cells)
 
     @classmethod
     def from_any(cls, terrain: Any) -> TerrainSurface:
@@ -120,119 +100,14 @@ class TerrainSurface:
         return cls(terrain.positions, terrain.normals, cell_size=getattr(terrain, "resolution", None))
 
     def nearest(self, x: float, y: float, z: float) -> int:
-        """Index of the vertex nearest (3D) to (x, y, z) [m]."""
-        c = self.cell
-        ci = math.floor((x - self._x0) / c)
-        cj = math.floor((y - self._y0) / c)
-        cand = self._near.get((ci, cj))
-        if cand is None:
-            cand = self._block(ci, cj)
-        best = math.inf
-        bk = -1
-        for vx, vy, vz, k in cand:
-            dx = vx - x
-            dy = vy - y
-            dz = vz - z
-            dd = dx * dx + dy * dy + dz * dz
-            if dd < best:
-                best = dd
-                bk = k
-        # the query lies in the centre cell of the 3x3 block: any vertex outside is >= cell away
-        if bk >= 0 and best <= c * c:
-            return bk
-        return self._nearest_far(x, y, z, ci, cj, best, bk)
-
-    def _block(self, ci: int, cj: int) -> list[tuple[float, float, float, int]]:
-        """Vertices of the 3x3 cells around (ci, cj), cached per cell."""
-        b = self._buckets
-        points = self._points
-        if points is None:
-            points = self._points = list(zip(self._px, self._py, self._pz, range(len(self._px))))
-        out = [points[k] for i in (ci - 1, ci, ci + 1) for j in (cj - 1, cj, cj + 1) for k in b.get((i, j), ())]
-        self._near[(ci, cj)] = out
-        return out
-
-    def _wide_block(self, ci: int, cj: int) -> list[tuple[float, ...]]:
-        """(x, y, z, nx, ny, nz, 1 / max(nz, 1e-3)) of the vertices in the cells within the blend
-        ring around (ci, cj), cached per cell."""
-        m = self._blend_ring
-        b = self._buckets
-        planes = self._planes
-        if planes is None:
-            inz = [1.0 / max(nz, 1e-3) for nz in self._nz]
-            planes = self._planes = list(zip(self._px, self._py, self._pz, self._nx, self._ny, self._nz, inz))
-        out: list[tuple[float, ...]] = [
-            planes[k] for i in range(ci - m, ci + m + 1) for j in range(cj - m, cj + m + 1) for k in b.get((i, j), ())]
-        self._wide[(ci, cj)] = out
-        return out
-
-    def _nearest_far(self, x: float, y: float, z: float, ci: int, cj: int, best: float, bk: int) -> int:
-        """Ring search beyond the 3x3 block, then brute force."""
-        c = self.cell
-        px, py, pz = self._px, self._py, self._pz
-        b = self._buckets
-        for ring in range(2, self._max_ring + 1):
-            for i in range(ci - ring, ci + ring + 1):
-                edge_i = i == ci - ring or i == ci + ring
-                for j in range(cj - ring, cj + ring + 1):
-                    if not edge_i and j != cj - ring and j != cj + ring:
-                        continue
-                    for k in b.get((i, j), ()):
-                        dx = px[k] - x
-                        dy = py[k] - y
-                        dz = pz[k] - z
-                        dd = dx * dx + dy * dy + dz * dz
-                        if dd < best:
-                            best = dd
-                            bk = k
-            # every vertex outside ring r lies >= r * cell away in x or y
-            if bk >= 0 and best <= (ring * c) ** 2:
-                return bk
-        d2 = ((self._p - np.array([x, y, z])) ** 2).sum(axis=1)
-        return int(np.argmin(d2))
+        """Index of the vertex nearest (3D) to (x, y, z) [m] (the C++ kernel
+        ``mmnav._core.TerrainGround``)."""
+        return self._kernel.nearest(x, y, z)
 
     def ground(self, x: float, y: float, z: float) -> tuple[float, float, float, float]:
-        """(z_ground [m], nx, ny, nz) at (x, y); ``z`` [m] picks the level."""
-        k = self.nearest(x, y, z)
-        return self._blend_planes(x, y, self._plane_height(k, x, y), k)
-
-    def _plane_height(self, k: int, x: float, y: float) -> float:
-        """[m] height at (x, y) of vertex ``k``'s tangent plane."""
-        dz = (self._nx[k] * (x - self._px[k]) + self._ny[k] * (y - self._py[k])) / max(self._nz[k], 1e-3)
-        return float(self._pz[k] - dz)
-
-    def _blend_planes(self, x: float, y: float, z_level: float, k_level: int) -> tuple[float, float, float, float]:
-        """Tangent planes of the vertices within one cell of (x, y) whose height there is within
-        ``level_gap`` of ``z_level``, blended with (1 - d²/cell²)²; vertex ``k_level``'s plane if none."""
-        c = self.cell
-        ci = math.floor((x - self._x0) / c)
-        cj = math.floor((y - self._y0) / c)
-        cand = self._wide.get((ci, cj))
-        if cand is None:
-            cand = self._wide_block(ci, cj)
-        r2 = self.blend_radius * self.blend_radius
-        gap = self.level_gap
-        sw = sz = sx = sy = snz = 0.0
-        for vx, vy, vz, nx, ny, nz, inz in cand:
-            dx = x - vx
-            dy = y - vy
-            dd = dx * dx + dy * dy
-            if dd >= r2:
-                continue
-            h = vz - (nx * dx + ny * dy) * inz
-            if abs(h - z_level) > gap:
-                continue
-            w = 1.0 - dd / r2
-            w *= w
-            sw += w
-            sz += w * h
-            sx += w * nx
-            sy += w * ny
-            snz += w * nz
-        if sw <= 0.0:
-            return z_level, self._nx[k_level], self._ny[k_level], self._nz[k_level]
-        norm = math.sqrt(sx * sx + sy * sy + snz * snz)
-        return sz / sw, sx / norm, sy / norm, snz / norm
+        """(z_ground [m], nx, ny, nz) at (x, y); ``z`` [m] picks the level (the C++ kernel
+        ``mmnav._core.TerrainGround``)."""
+        return self._kernel.ground(x, y, z)
 
 
 def roll_pitch_from_normal(nx: float, ny: float, nz: float, yaw: float) -> tuple[float, float]:
