@@ -158,10 +158,12 @@ def main() -> None:
     z, obstacles = make_open_world(args.boxes) if args.world == "open" else make_world(args.boxes)
     tmap = mmnav.heightmap_to_map(z, resolution=RES, obstacle_points=obstacles)
     robot = mmnav.RobotProfile.builtin("artaban")
-    # The search itself is timed: the any-angle post-process (PlannerConfig.smoothing, when the
-    # build has it) is off, so the paths and costs are the lattice search's own.
-    no_smoothing = {"smoothing": "none"} if "smoothing" in mmnav.PlannerConfig.__dataclass_fields__ else {}
-    cfg = mmnav.PlannerConfig(time_limit=60.0, **no_smoothing)
+    # The search itself is timed: the any-angle post-process (PlannerConfig.smoothing) and the
+    # hierarchical dispatch (PlannerConfig.hierarchical), where the build has them, are off, so the
+    # paths and costs are the exact lattice search's own.
+    fields = mmnav.PlannerConfig.__dataclass_fields__
+    plain = {k: v for k, v in (("smoothing", "none"), ("hierarchical", "off")) if k in fields}
+    cfg = mmnav.PlannerConfig(time_limit=60.0, **plain)
     rows = []
     results: dict[str, list[float]] = {}
     cpu_results: dict[str, list[float]] = {}

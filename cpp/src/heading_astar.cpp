@@ -1007,9 +1007,10 @@ template <bool kMask>
 void Search::expand_vertex_record(std::uint32_t cur, double gc, double ew, double& best) {
   const Record& r = q.rec[cur];
   const StepFrom from = step_from(r, gc);
+  const int par = static_cast<int>(wv.node[cur].parent);  // no step back to it can improve it
   for (int d = 0; d < 8; ++d) {
     const int n = r.neighbors[d];
-    if (n < 0 || !enters<kMask>(n)) continue;
+    if (n < 0 || n == par || !enters<kMask>(n)) continue;
     const double gnew = from.base + r.step[d] + eq5_uphill(from, d);
     if (!(gnew < wv.g(n))) continue;
     const double hn = ew * q.octile_cells(r.ix + detail::kDx8[d], r.iy + detail::kDy8[d], q.gx, q.gy);
@@ -1077,9 +1078,10 @@ void Search::expand_backward_record(std::uint32_t cur, double gc, double& best) 
   const double cv = in[static_cast<std::size_t>(cur) * 4];
   const Record& r = q.rec[cur];
   const double base = gc + cv;
+  const int par = static_cast<int>(wv.node[cur].parent);  // no step from it can improve it
   for (int e = 0; e < 8; ++e) {
     const int u = r.neighbors[e];
-    if (u < 0 || !enters<kMask>(u)) continue;
+    if (u < 0 || u == par || !enters<kMask>(u)) continue;
     const double gu = wv.g(u);
     if (!(kStepBoundSlack * (base + q.w_run8[e]) < gu)) continue;  // no step u -> v can improve g(u)
     const int d = q.opp[e];
