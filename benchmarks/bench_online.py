@@ -197,30 +197,39 @@ def bench_replan(args: argparse.Namespace) -> list[str]:
         sensor = np.array([x, 0.5 * x, 0.6])
         op.insert(lidar_scan(rng, boxes, sensor), np.r_[sensor, 1.0, 0.0, 0.0, 0.0], stamp=0.1 * k)
         start = on_graph(np.array([x, 0.5 * x, 0.0]))
+        cpu0 = time.process_time()
         t0 = time.perf_counter()
         st = op.update_graph()
         t1 = time.perf_counter()
         r = op.replan(start)
         t2 = time.perf_counter()
+        cpu1 = time.process_time()
         snap = op.map()
+        cpu2 = time.process_time()
         t3 = time.perf_counter()
         g = mmnav.build_graph(snap, "artaban")
         t4 = time.perf_counter()
         f = mmnav.plan(g, start, goal)
         t5 = time.perf_counter()
+        cpu3 = time.process_time()
         same = r.status == f.status and (not f.found or abs(r.cost - f.cost) <= 1e-9 * max(1.0, abs(f.cost)))
         rows.append(dict(update=t1 - t0, snapshot=st.seconds_snapshot, patch=st.seconds_graph, replan=t2 - t1,
-                         diff=st.seconds_diff, region=st.seconds_region, splice=st.seconds_splice,
+                         diff=st.seconds_diff, obstacles=st.seconds_obstacles, region=st.seconds_region,
+                         splice=st.seconds_splice,
                          finish=st.seconds_finish,
                          peer_build=t4 - t3, peer_plan=t5 - t4, changed=st.num_cells_changed,
+                         changed_obstacles=st.num_cells_obstacles_changed,
+                         replan_cpu=cpu1 - cpu0, peer_cpu=cpu3 - cpu2,
                          recomputed=st.num_vertices_recomputed, vertices=st.num_vertices, full=st.full_rebuild,
                          status=r.status, same=same))
         print(f"scan {k}: update {(t1 - t0) * 1e3:.0f} ms (snapshot {st.seconds_snapshot * 1e3:.0f}, graph "
               f"{st.seconds_graph * 1e3:.0f}{', full rebuild' if st.full_rebuild else ''}: diff "
-              f"{st.seconds_diff * 1e3:.0f}, region {st.seconds_region * 1e3:.0f}, splice "
+              f"{st.seconds_diff * 1e3:.0f}, obstacles {st.seconds_obstacles * 1e3:.0f}, region "
+              f"{st.seconds_region * 1e3:.0f}, splice "
               f"{st.seconds_splice * 1e3:.0f}, finish {st.seconds_finish * 1e3:.0f}), replan "
               f"{(t2 - t1) * 1e3:.1f} ms ({r.status}); peer build_graph {(t4 - t3) * 1e3:.0f} ms + plan "
-              f"{(t5 - t4) * 1e3:.1f} ms; {st.num_cells_changed} cells changed, {st.num_vertices_recomputed} of "
+              f"{(t5 - t4) * 1e3:.1f} ms; {st.num_cells_changed} cells changed ({st.num_cells_obstacles_changed} "
+              f"obstacle), {st.num_vertices_recomputed} of "
               f"{st.num_vertices} vertices recomputed; same result: {same}", flush=True)
 
     def med(key: str) -> float:
@@ -248,15 +257,19 @@ def bench_replan(args: argparse.Namespace) -> list[str]:
         f"| of which snapshot | {med('snapshot') * 1e3:.0f} |",
         f"| of which graph patch | {med('patch') * 1e3:.0f} |",
         f"| (patch: diff of the snapshots) | {med('diff') * 1e3:.0f} |",
-        f"| (patch: region map and build) | {med('region') * 1e3:.0f} |",
-        f"| (patch: splice) | {med('splice') * 1e3:.0f} |",
-        f"| (patch: obstacles, footprint checker, finalize) | {med('finish') * 1e3:.0f} |",
+        f"| (patch: obstacle points and footprint checker of the new map) | {med('obstacles') * 1e3:.0f} |",
+        f"| (patch: clearance and masks of the recomputed vertices) | {med('region') * 1e3:.0f} |",
+        f"| (patch: splice, edges of the recomputed vertices) | {med('splice') * 1e3:.0f} |",
+        f"| (patch: derived arrays, finalize_patched) | {med('finish') * 1e3:.0f} |",
         f"| of which replan (plan on the patched graph) | {med('replan') * 1e3:.1f} |",
         f"| graph patch + replan (without the snapshot) | {graph_only * 1e3:.0f} |",
         f"| peer: build_graph + plan on the same snapshot | {peer * 1e3:.0f} |",
         f"| (peer build_graph alone) | {med('peer_build') * 1e3:.0f} |",
+        f"| update_graph + replan, process CPU time (all threads) | {med('replan_cpu') * 1e3:.0f} |",
+        f"| peer build_graph + plan, process CPU time | {med('peer_cpu') * 1e3:.0f} |",
         "",
-        f"Cells changed per scan (median): {med('changed'):.0f}; vertices recomputed {med('recomputed'):.0f} of "
+        f"Cells changed per scan (median): {med('changed'):.0f}, of which with changed obstacle geometry "
+        f"{med('changed_obstacles'):.0f}; vertices recomputed {med('recomputed'):.0f} of "
         f"{med('vertices'):.0f}; full rebuilds: {sum(bool(r['full']) for r in rows)} of {len(rows)}; replan "
         f"statuses: {', '.join(sorted(set(str(r['status']) for r in rows)))}; result equal to the peer's (status, "
         f"cost to 1e-9): {sum(bool(r['same']) for r in rows)} of {len(rows)}"

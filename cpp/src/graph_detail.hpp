@@ -199,9 +199,10 @@ struct GraphPatchStats {
 /// elevation, in order.
 std::vector<int> ground_level_vertices(const TraversabilityGraph& g, const TraversabilityMap& map);
 
-/// [cells] how far (Chebyshev, in grid cells) a change of one cell's levels
-/// or obstacle points can reach into the ground graph: clearance search,
-/// footprint, support window, the longest lattice move and its swept box.
+/// [cells] how far (Chebyshev, in grid cells) a change of one cell's
+/// obstacle geometry can reach into the ground graph: clearance search
+/// (which bounds the footprint and its rotations), the longest lattice move
+/// and its swept box.
 int ground_graph_reach(const RobotProfile& robot, const GraphConfig& config, double resolution, int headings);
 /// [cells] the same for a change of a cell's levels that leaves its
 /// obstacle geometry (ground_obstacles: obstacle points, obstacle and too

@@ -232,11 +232,15 @@ std::vector<int> ground_level_vertices(const TraversabilityGraph& g, const Trave
 int ground_graph_reach(const RobotProfile& robot, const GraphConfig& config, double resolution, int headings) {
   const double res = std::max(resolution, 1e-9);
   const double r_out = robot.circumscribed_radius();
-  const int support = static_cast<int>(std::ceil(r_out / res));  // the support window (Wc)
+  // A point anywhere in a cell k cells away (Chebyshev) is at least k - 1/2
+  // cells from the vertex: the clearance search radius (>= r_out, which
+  // bounds the slot boxes and the rotation sweeps) plus the margin, and one.
   const int obstacle = static_cast<int>(std::ceil((std::max(config.clearance_search_radius, r_out) +
                                                    config.obstacle_margin) / res)) + 1;
+  // An edge reads its target's mask (one move away), and its swept box
+  // reaches run + r_out + margin with run <= sqrt(2) * move cells: one more.
   const int move = headings >= 32 ? 3 : headings >= 16 ? 2 : 1;  // longest lattice move, cells per axis
-  return obstacle + support + move + 1;
+  return obstacle + move + 1;
 }
 
 int ground_graph_level_reach(const RobotProfile& robot, double resolution, int headings) {
@@ -258,7 +262,7 @@ std::vector<std::uint8_t> inner_cells(const std::vector<std::uint8_t>& changed, 
     lev[k] = changed[k] != 0;
   }
   const std::vector<std::uint8_t> a = dilate(obs, u.nu, u.nv, reach_obstacle);
-  const std::vector<std::uint8_t> b = dilate(lev, u.nu, u.nv, std::min(reach_level, reach_obstacle));
+  const std::vector<std::uint8_t> b = dilate(lev, u.nu, u.nv, reach_level);
   std::vector<std::uint8_t> inner(static_cast<std::size_t>(n.nx) * n.ny);
   for (int iy = 0; iy < n.ny; ++iy)
     for (int ix = 0; ix < n.nx; ++ix) {

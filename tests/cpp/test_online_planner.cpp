@@ -220,14 +220,20 @@ TEST(OnlinePlanner, ALevelChangeAloneRecomputesLessThanAnObstacleChange) {
   ASSERT_GT(st.num_cells_changed, 0);
   EXPECT_EQ(st.num_cells_obstacles_changed, 0);
   const TraversabilityGraph& g = op.graph();
-  // Vertices within the obstacle halo of the changed box: what an obstacle
-  // change there would recompute at least.
-  int in_halo = 0;
-  for (int v = 0; v < g.num_vertices(); ++v)
-    in_halo += g.positions(v, 0) >= st.changed_box[0] - st.halo && g.positions(v, 0) <= st.changed_box[2] + st.halo &&
-               g.positions(v, 1) >= st.changed_box[1] - st.halo && g.positions(v, 1) <= st.changed_box[3] + st.halo;
+  // Vertices of the changed box grown by a margin [m]: the obstacle halo,
+  // or the level reach (support window, one move, one cell).
+  auto in_box = [&](double m) {
+    int n = 0;
+    for (int v = 0; v < g.num_vertices(); ++v)
+      n += g.positions(v, 0) >= st.changed_box[0] - m && g.positions(v, 0) <= st.changed_box[2] + m &&
+           g.positions(v, 1) >= st.changed_box[1] - m && g.positions(v, 1) <= st.changed_box[3] + m;
+    return n;
+  };
+  const double res = g.resolution;
+  const double level_reach = (std::ceil(op.robot().circumscribed_radius() / res) + 2) * res;
   EXPECT_GT(st.num_vertices_recomputed, 0);
-  EXPECT_LT(2 * st.num_vertices_recomputed, in_halo);
+  EXPECT_LE(st.num_vertices_recomputed, in_box(level_reach + 1e-9));
+  EXPECT_LT(st.num_vertices_recomputed, in_box(st.halo));
   expect_same_graph(g, mmnav::build_graph(op.snapshot(), op.robot(), op.graph_config()));
 }
 

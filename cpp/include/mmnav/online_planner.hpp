@@ -60,8 +60,8 @@ struct GraphUpdateStats {
   int num_vertices_recomputed = 0;  ///< vertices recomputed (the others copied from the previous graph)
   int num_vertices = 0;             ///< vertices of the updated graph
   /// [m] how far around a changed cell the graph was recomputed at most
-  /// (the graph's reach of an obstacle change: clearance search, footprint,
-  /// support window, longest move; a change of levels alone reaches less);
+  /// (the graph's reach of an obstacle change: clearance search, longest
+  /// move; a change of levels alone reaches the support window and a move);
   /// vertices farther from every changed cell were copied.
   double halo = 0.0;
   /// [m] (x_min, y_min, x_max, y_max) of the changed cells; min > max when none.
