@@ -41,18 +41,34 @@ void apply_smoothing(const TraversabilityGraph& graph, PlanResult& r, std::optio
   r.smoothing_time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
+/// plan_graph(), or plan_hierarchical() when uses_hierarchical() says so
+/// (with `coarse`, or a coarse graph built for this query).
+PlanResult graph_search(const TraversabilityGraph& graph, const Eigen::Vector3d& start, const Eigen::Vector3d& goal,
+                        std::optional<double> start_heading, std::optional<double> goal_heading,
+                        const std::string& algorithm, const PlannerConfig& config, const CancelCheck& cancel,
+                        const CoarseGraph* coarse) {
+  if (!uses_hierarchical(graph, start, goal, algorithm, config))
+    return plan_graph(graph, start, goal, start_heading, goal_heading, algorithm, config, cancel);
+  if (coarse != nullptr)
+    return plan_hierarchical(graph, *coarse, start, goal, start_heading, goal_heading, algorithm, config, cancel);
+  const CoarseGraph own = build_coarse_graph(graph, config.hierarchical_block, cancel);
+  return plan_hierarchical(graph, own, start, goal, start_heading, goal_heading, algorithm, config, cancel);
+}
+
 }  // namespace
 
 PlanResult plan(const TraversabilityGraph& graph, const Eigen::Vector3d& start, const Eigen::Vector3d& goal,
                 std::optional<double> start_heading, std::optional<double> goal_heading,
-                const std::string& algorithm, const PlannerConfig& config, const CancelCheck& cancel) {
+                const std::string& algorithm, const PlannerConfig& config, const CancelCheck& cancel,
+                const CoarseGraph* coarse) {
   config.validate();
   if (!is_ompl_algorithm(algorithm)) {
-    PlanResult r = plan_graph(graph, start, goal, start_heading, goal_heading, algorithm, config, cancel);
+    PlanResult r = graph_search(graph, start, goal, start_heading, goal_heading, algorithm, config, cancel, coarse);
     keep_lattice_path(r);
     apply_smoothing(graph, r, goal_heading, config);
     return r;
   }
+  uses_hierarchical(graph, start, goal, algorithm, config);  // refuses "on" for OMPL
   OmplConfig ompl;
   ompl.budget = config.time_limit;
   PlanResult r = plan_ompl(graph, start, goal, start_heading, goal_heading, algorithm, ompl, config, cancel);

@@ -61,6 +61,13 @@ void PlannerConfig::validate() const {
   require_positive("planner.time_limit", time_limit, "s");
   if (smoothing != "arcs" && smoothing != "shortcut" && smoothing != "none")
     fail("planner.smoothing must be one of 'arcs', 'shortcut', 'none', got '" + smoothing + "'");
+  if (hierarchical != "auto" && hierarchical != "on" && hierarchical != "off")
+    fail("planner.hierarchical must be one of 'auto', 'on', 'off', got '" + hierarchical + "'");
+  require_at_least("planner.hierarchical_block", hierarchical_block, 1);
+  require_at_least("planner.hierarchical_corridor", hierarchical_corridor, 0);
+  require_at_least("planner.hierarchical_min_vertices", hierarchical_min_vertices, 0);
+  require_non_negative("planner.hierarchical_min_distance", hierarchical_min_distance, "m");
+  require_finite("planner.hierarchical_min_distance", hierarchical_min_distance, "m");
 }
 
 }  // namespace mmnav

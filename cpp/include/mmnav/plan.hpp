@@ -5,6 +5,7 @@
 
 #include "mmnav/cancel.hpp"
 #include "mmnav/graph.hpp"
+#include "mmnav/hierarchical.hpp"
 #include "mmnav/plan_types.hpp"
 
 #include <Eigen/Core>
@@ -25,10 +26,19 @@ namespace mmnav {
 /// calling thread (every ~1000 expansions, at most every 2 ms, by the graph
 /// searches; through OMPL's termination condition by the OMPL planners); when
 /// it says stop, plan() throws mmnav::Cancelled.
+///
+/// A graph search is planned hierarchically (plan_hierarchical(),
+/// hierarchical.hpp) when uses_hierarchical() says so (config.hierarchical
+/// "on", or "auto" on a large graph and a long query).  `coarse` is the
+/// graph's coarse graph (build_coarse_graph(graph, block)) to reuse across
+/// queries; when it is null and the query is hierarchical, plan() builds one
+/// with config.hierarchical_block for this query alone.  A given `coarse`
+/// is used with its own block size; one built from another graph throws
+/// std::invalid_argument.
 PlanResult plan(const TraversabilityGraph& graph, const Eigen::Vector3d& start, const Eigen::Vector3d& goal,
                 std::optional<double> start_heading = std::nullopt,
                 std::optional<double> goal_heading = std::nullopt,
                 const std::string& algorithm = "heading_astar", const PlannerConfig& config = {},
-                const CancelCheck& cancel = {});
+                const CancelCheck& cancel = {}, const CoarseGraph* coarse = nullptr);
 
 }  // namespace mmnav

@@ -36,6 +36,17 @@ struct PlannerConfig {
   /// turning limits), "shortcut" (shortcuts only) or "none" (path = lattice
   /// path).  The OMPL planners' paths are not smoothed.
   std::string smoothing = "arcs";
+  /// Hierarchical planning (hierarchical.hpp; docs/planner.md, "Hierarchical
+  /// planning") of the graph searches: "on" (coarse route, then the search
+  /// inside a corridor around it, the whole graph if that fails), "off"
+  /// (always the whole graph), or "auto": on when the graph has at least
+  /// hierarchical_min_vertices vertices and start and goal lie at least
+  /// hierarchical_min_distance apart in xy.
+  std::string hierarchical = "auto";
+  int hierarchical_block = 8;        ///< k >= 1: fine cells per side of a coarse block
+  int hierarchical_corridor = 3;     ///< r >= 0: corridor half-width around the coarse route [blocks]
+  long long hierarchical_min_vertices = 1000000;  ///< "auto": smallest graph planned hierarchically [vertices]
+  double hierarchical_min_distance = 75.0;        ///< "auto": shortest start-goal xy distance [m]
 
   /// Throws std::invalid_argument naming the first bad field, its bound and value.
   void validate() const;
@@ -101,6 +112,14 @@ struct PlanResult {
   double start_distance = 0.0;  ///< [m] start point to its snapped vertex (or to the nearest vertex when invalid)
   double goal_distance = 0.0;   ///< [m] same for the goal
   std::size_t scratch_bytes = 0;  ///< bytes of per-state search buffers used by this query
+  /// The query was planned hierarchically (PlannerConfig::hierarchical).
+  bool hierarchical = false;
+  /// Hierarchical query whose corridor search did not find a path (or that
+  /// found no coarse route), so the answer is the whole graph's search.
+  bool hierarchical_fallback = false;
+  double coarse_time_s = 0.0;         ///< [s] coarse search and corridor mask (in time_s)
+  long long coarse_expansions = 0;    ///< coarse vertices expanded
+  long long corridor_vertices = 0;    ///< fine vertices inside the corridor
 
   bool found() const { return status == PlanStatus::Found; }
   explicit operator bool() const { return found(); }
