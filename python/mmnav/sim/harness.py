@@ -330,9 +330,7 @@ def closed_loop(scene: scenes_mod.Scene, profile: Any, path: Any, *, controller:
     legs = online.goal_count if online is not None else 1
     limit = cfg.time_limit or (2.0 * (reference_duration or 30.0) + 20.0) * legs
     n_max = int(math.ceil(limit / dt))
-    rows_t, rows_p, rows_rpy, rows_v, rows_w, rows_cmd, rows_model, rows_look, rows_clr, rows_con, rows_pow = (
-        [] for _ in range(11))
-    rows_sat: list[bool] = []
+    rows = _LogRows(n_max)
     energy = 0.0
     status = "timeout"
     goal_time = math.nan
@@ -355,20 +353,9 @@ def closed_loop(scene: scenes_mod.Scene, profile: Any, path: Any, *, controller:
         cmd = ctrl.step(state, ref_path) if ref_path is not None else _hold_command(ref_point)
         clr = monitor.clearance(s.position)
         con = monitor.contact()
-        rows_t.append(t)
-        rows_p.append(ref_point)
-        rows_rpy.append(s.rpy)
-        rows_v.append(s.velocity_body)
-        rows_w.append(s.omega_body)
-        rows_cmd.append((cmd.vx, cmd.vy, cmd.vz, cmd.yaw_rate))
-        rows_model.append(cmd.model)
-        rows_look.append(np.asarray(cmd.lookahead, dtype=np.float64))
-        rows_clr.append(clr)
-        rows_con.append(con)
+        rows.add(t, ref_point, s, cmd, clr, con)
         if abs(s.rpy[0]) > cfg.fall_angle or abs(s.rpy[1]) > cfg.fall_angle or robot.fallen():
             status = "fell"
-            rows_pow.append(0.0)
-            rows_sat.append(False)
             break
         # the controller's goal_reached (on a path to this goal), or within the scene's tolerance (and
         # facing the goal heading, if any) for settle_at_goal: reached
@@ -387,23 +374,16 @@ def closed_loop(scene: scenes_mod.Scene, profile: Any, path: Any, *, controller:
             status = "goal"
             if reached:
                 goal_time = t
-            rows_pow.append(0.0)
-            rows_sat.append(False)
             break
         robot.set_command(cmd.vx, cmd.vy, cmd.vz, cmd.yaw_rate)
-        rows_sat.append(robot.command_saturated)
         e = robot.advance(dt)
         energy += e
-        rows_pow.append(e / dt)
+        rows.end_tick(robot.command_saturated, e / dt)
         if progress is not None and k % 25 == 0:
             progress(min(1.0, t / max(reference_duration or limit, 1e-6)))
     wall = time.perf_counter() - t0
     cpu = time.process_time() - c0
-    log = SimLog(t=np.array(rows_t), position=np.array(rows_p), rpy=np.array(rows_rpy),
-                 velocity_body=np.array(rows_v), omega_body=np.array(rows_w), command=np.array(rows_cmd),
-                 model=np.array(rows_model), lookahead=np.array(rows_look), clearance=np.array(rows_clr),
-                 contact=np.array(rows_con, dtype=bool), power=np.array(rows_pow),
-                 saturated=np.array(rows_sat, dtype=bool))
+    log = rows.log()
     final_err = float(np.linalg.norm(log.position[-1] - goal))
     if status in ("goal", "timeout") and final_err <= scene.goal_tolerance:
         if math.isnan(goal_time):
@@ -419,6 +399,52 @@ def closed_loop(scene: scenes_mod.Scene, profile: Any, path: Any, *, controller:
                "sim_time": float(log.t[-1]) if len(log.t) else 0.0,
                "goal_time": goal_time, "goal_error": final_err, "model": model, "data": data, "robot": robot}
     return log, summary
+
+
+class _LogRows:
+    """The closed loop's log while it runs: one float64 row per control tick, at most
+    ``capacity`` ticks (25 columns, 200 bytes a tick: a long patrol's log stays small),
+    the active model's name as an index into the names seen."""
+
+    _COLUMNS = 25  # t, position 3, rpy 3, velocity 3, omega 3, command 4, lookahead 3, clearance, contact,
+    # saturated, power, model index
+
+    def __init__(self, capacity: int) -> None:
+        self._rows = np.empty((capacity, self._COLUMNS))  # pages become resident as ticks fill them
+        self._n = 0
+        self._models: list[str] = []
+        self._model_index: dict[str, int] = {}
+
+    def add(self, t: float, position: np.ndarray, s: Any, cmd: Any, clearance: float, contact: bool) -> None:
+        """Log a tick (saturated False and power 0 until :meth:`end_tick`)."""
+        code = self._model_index.get(cmd.model)
+        if code is None:
+            code = self._model_index[cmd.model] = len(self._models)
+            self._models.append(cmd.model)
+        look = cmd.lookahead
+        row = self._rows[self._n]
+        row[0] = t
+        row[1:4] = position
+        row[4:7] = s.rpy
+        row[7:10] = s.velocity_body
+        row[10:13] = s.omega_body
+        row[13:24] = (cmd.vx, cmd.vy, cmd.vz, cmd.yaw_rate, look[0], look[1], look[2], clearance, contact,
+                      0.0, 0.0)
+        row[24] = code
+        self._n += 1
+
+    def end_tick(self, saturated: bool, power: float) -> None:
+        """[W] power, and whether the robot clipped the command, for the last tick logged."""
+        self._rows[self._n - 1, 22:24] = (saturated, power)
+
+    def log(self) -> SimLog:
+        r = self._rows[:self._n]
+        names = np.array(self._models)
+        model = names[r[:, 24].astype(np.intp)] if len(names) else np.array([])
+        return SimLog(t=r[:, 0].copy(), position=r[:, 1:4].copy(), rpy=r[:, 4:7].copy(),
+                      velocity_body=r[:, 7:10].copy(), omega_body=r[:, 10:13].copy(), command=r[:, 13:17].copy(),
+                      model=model, lookahead=r[:, 17:20].copy(), clearance=r[:, 20].copy(),
+                      contact=r[:, 21] != 0.0, power=r[:, 23].copy(), saturated=r[:, 22] != 0.0)
 
 
 def _empty_log() -> SimLog:
