@@ -30,6 +30,8 @@ GoalHeadingMode = Literal["soft", "hard", "ignore"]
 DistanceHeuristic = Literal["grid", "euclidean"]
 #: Post-processes of a graph search's path (:attr:`PlannerConfig.smoothing`).
 Smoothing = Literal["arcs", "shortcut", "none"]
+#: Hierarchical planning modes (:attr:`PlannerConfig.hierarchical`).
+HierarchicalMode = Literal["auto", "on", "off"]
 R = TypeVar("R", bound="PlanResult")
 
 
@@ -55,6 +57,15 @@ class PlannerConfig(ConfigMixin):
       under evaluate_path's footprint check, then corners rounded by arcs
       within the robot's turning limits), ``"shortcut"`` (shortcuts only) or
       ``"none"`` (``path`` is the lattice path).  The OMPL planners ignore it.
+    * ``hierarchical`` (``docs/planner.md``, "Hierarchical planning"):
+      ``"on"`` plans a graph search on a coarse graph of blocks of
+      ``hierarchical_block`` x ``hierarchical_block`` cells first, then runs it
+      inside the corridor of blocks within ``hierarchical_corridor`` blocks of
+      the coarse route, and on the whole graph when the corridor holds no
+      path; ``"off"`` always searches the whole graph; ``"auto"`` is ``"on"``
+      for graphs of at least ``hierarchical_min_vertices`` vertices and
+      queries whose start and goal lie at least ``hierarchical_min_distance``
+      [m] apart in xy.
     """
 
     heading_weight: float = core_default(_P, "heading_weight")  # w_psi [cost/rad]
@@ -70,6 +81,11 @@ class PlannerConfig(ConfigMixin):
     max_expansions: int = core_default(_P, "max_expansions")
     time_limit: float = core_default(_P, "time_limit")  # [s]
     smoothing: Smoothing = core_default(_P, "smoothing")  # "arcs", "shortcut" or "none"
+    hierarchical: HierarchicalMode = core_default(_P, "hierarchical")  # "auto", "on" or "off"
+    hierarchical_block: int = core_default(_P, "hierarchical_block")  # k [cells per block side]
+    hierarchical_corridor: int = core_default(_P, "hierarchical_corridor")  # r [blocks]
+    hierarchical_min_vertices: int = core_default(_P, "hierarchical_min_vertices")  # "auto" threshold [vertices]
+    hierarchical_min_distance: float = core_default(_P, "hierarchical_min_distance")  # "auto" threshold [m]
 
     def __post_init__(self) -> None:
         check_field_types(self, "planner")
@@ -147,6 +163,14 @@ class PlanResult:
     lattice_cost: float = 0.0
     smoothing: Smoothing = "none"  # stage ``path`` comes from: "arcs", "shortcut" or "none"
     smoothing_time_s: float = 0.0  # [s] wall time of the smoothing (not in time_s)
+    # hierarchical planning (PlannerConfig.hierarchical): planned so; fell back to the whole graph
+    # because the corridor held no path; coarse search time [s] (in time_s), its expansions, the
+    # fine vertices of the corridor
+    hierarchical: bool = False
+    hierarchical_fallback: bool = False
+    coarse_time_s: float = 0.0
+    coarse_expansions: int = 0
+    corridor_vertices: int = 0
 
     @property
     def found(self) -> bool:

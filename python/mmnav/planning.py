@@ -19,15 +19,15 @@ import dataclasses
 import math
 import os
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any, Literal, cast
 
 import numpy as np
 import numpy.typing as npt
 
 from . import _core
 from ._config import ConfigMixin, check_field_types, coerce_config, core_default, from_core, to_core
-from ._plan_common import (STATUSES, GoalHeadingMode, PlannerConfig, PlanResult, Status, as_heading, as_point,
-                           path_clearance, result_from_core, wrap_heading)
+from ._plan_common import (STATUSES, GoalHeadingMode, HierarchicalMode, PlannerConfig, PlanResult, Status, as_heading,
+                           as_point, path_clearance, result_from_core, wrap_heading)
 from .ompl import OmplConfig, plan_ompl
 from .robot import RobotProfile, robot_core
 from .tiled import TiledMap
@@ -98,6 +98,7 @@ class TraversabilityGraph:
         if not isinstance(core, _core.TraversabilityGraph):
             raise ValueError(f"expected a core TraversabilityGraph, got {type(core).__name__}")
         self._core = core
+        self._coarse: dict[int, Any] = {}
 
     # ------------------------------------------------------------------ arrays
     @property
@@ -211,6 +212,24 @@ class TraversabilityGraph:
         with its footprint clear at every heading of the arc (exact sweep)."""
         return bool(self._core.rotation_free(int(vertex), float(from_heading), float(to_heading)))
 
+    def coarse_graph(self, block: int | None = None) -> Any:
+        """The coarse graph of hierarchical planning (C++ ``mmnav::CoarseGraph``) with blocks of ``block``
+        cells per side (``None``: the default ``PlannerConfig.hierarchical_block``), built on first use
+        and kept with the graph, so :func:`plan` builds it once per graph and block size.
+
+        Its ``build_time_s`` [s], ``num_vertices``, ``num_edges`` and ``memory_bytes()`` describe it.
+
+        Raises:
+            ValueError: ``block`` < 1 or not an integer.
+        """
+        k = PlannerConfig().hierarchical_block if block is None else block
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
+            raise ValueError(f"block must be an integer >= 1 [cells], got {block!r}")
+        k = int(k)
+        if k not in self._coarse:
+            self._coarse[k] = _core.build_coarse_graph(self._core, k)
+        return self._coarse[k]
+
     # ------------------------------------------------------------------ files
     def save(self, path: str | os.PathLike[str]) -> None:
         """Write the graph to a binary file (format in ``docs/planner.md``)."""
@@ -302,6 +321,7 @@ def plan(
     goal_heading: float | None = None,
     algorithm: Algorithm = "heading_astar",
     config: PlannerConfig | OmplConfig | None = None,
+    hierarchical: bool | HierarchicalMode | None = None,
 ) -> PlanResult:
     """Plan a path on ``graph`` (paper Algorithm 1).
 
@@ -317,6 +337,14 @@ def plan(
         config: :class:`PlannerConfig`; ``None`` for the defaults.  For an
             ``"ompl:*"`` algorithm an :class:`~mmnav.OmplConfig` (or a
             :class:`PlannerConfig`, see :func:`~mmnav.plan_ompl`).
+        hierarchical: overrides ``config.hierarchical`` for this query:
+            ``True`` (``"on"``), ``False`` (``"off"``) or ``"auto"``; ``None``
+            keeps the config's (default ``"auto"``).  A hierarchical query plans a
+            coarse route on :meth:`TraversabilityGraph.coarse_graph` (built once per
+            graph) and runs the search in a corridor around it, on the whole graph
+            when the corridor holds no path (``docs/planner.md``, "Hierarchical
+            planning"); the result's ``hierarchical`` and ``hierarchical_fallback``
+            say which happened.
 
     Returns:
         A :class:`PlanResult`; expected failures (no path, an endpoint off the
@@ -332,19 +360,39 @@ def plan(
     if isinstance(algorithm, str) and algorithm.startswith("ompl:"):
         if config is not None and not isinstance(config, (OmplConfig, PlannerConfig)):
             raise ValueError(f"config must be an mmnav.OmplConfig or mmnav.PlannerConfig, got {type(config).__name__}")
+        if hierarchical not in (None, False, "auto", "off"):
+            raise ValueError(f"hierarchical must be False, 'auto' or None for an OMPL algorithm, got {hierarchical!r}")
         return plan_ompl(graph, start, goal, start_heading=start_heading, goal_heading=goal_heading,
                          algorithm=algorithm, config=config)
     core_graph = getattr(graph, "_core", graph)
     if not isinstance(core_graph, _core.TraversabilityGraph):
         raise ValueError(f"graph must be a TraversabilityGraph, got {type(graph).__name__}")
-    cfg = coerce_config(config, PlannerConfig)
+    cfg = _with_hierarchical(coerce_config(config, PlannerConfig), hierarchical)
     if algorithm not in _core.planner_algorithms():
         raise ValueError(f"algorithm must be one of {list(_core.planner_algorithms())}, got {algorithm!r}")
     s = as_point(start, "start")
     g = as_point(goal, "goal")
     gh = as_heading(goal_heading, "goal_heading")
-    r = _core.plan(core_graph, s, g, as_heading(start_heading, "start_heading"), gh, algorithm, cfg.to_core())
+    core_cfg = cfg.to_core()
+    coarse = None
+    if isinstance(graph, TraversabilityGraph) and _core.uses_hierarchical(core_graph, s, g, algorithm, core_cfg):
+        coarse = graph.coarse_graph(cfg.hierarchical_block)
+    r = _core.plan(core_graph, s, g, as_heading(start_heading, "start_heading"), gh, algorithm, core_cfg, coarse)
     return result_from_core(r, core_graph, gh, cfg.goal_heading_mode, PlanResult)
+
+
+def _with_hierarchical(cfg: PlannerConfig, hierarchical: bool | str | None) -> PlannerConfig:
+    """``cfg`` with :func:`plan`'s ``hierarchical`` argument applied (True -> "on", False -> "off")."""
+    if hierarchical is None:
+        return cfg
+    mode: HierarchicalMode
+    if isinstance(hierarchical, (bool, np.bool_)):
+        mode = "on" if hierarchical else "off"
+    elif isinstance(hierarchical, str):
+        mode = cast(HierarchicalMode, hierarchical)
+    else:
+        raise ValueError(f"hierarchical must be True, False, 'auto', 'on', 'off' or None, got {hierarchical!r}")
+    return dataclasses.replace(cfg, hierarchical=mode)
 
 
 #: Heading counts (``GraphConfig.headings``) that :func:`plan_refined` tries, coarse to fine.
