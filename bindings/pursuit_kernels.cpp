@@ -12,6 +12,8 @@
 namespace py = pybind11;
 using mmnav::PathProjector;
 using mmnav::TerrainGround;
+using Vec = std::vector<double>;
+using ProjectorState = std::tuple<Vec, Vec, Vec, Vec, Vec, Vec, Vec, Vec>;  // the constructor's arguments
 
 void bind_pursuit_kernels(py::module_& m) {
   py::class_<PathProjector>(m, "PathProjector",
@@ -30,14 +32,11 @@ void bind_pursuit_kernels(py::module_& m) {
       .def("__len__", &PathProjector::size)
       .def(py::pickle(
           [](const PathProjector& p) {
-            return py::make_tuple(p.arc_start(), p.x(), p.y(), p.z(), p.ux(), p.uy(), p.uz(), p.length());
+            return ProjectorState(p.arc_start(), p.x(), p.y(), p.z(), p.ux(), p.uy(), p.uz(), p.length());
           },
-          [](const py::tuple& t) {
-            if (t.size() != 8) throw std::invalid_argument("PathProjector: pickled state must have 8 arrays");
-            return PathProjector(t[0].cast<std::vector<double>>(), t[1].cast<std::vector<double>>(),
-                                 t[2].cast<std::vector<double>>(), t[3].cast<std::vector<double>>(),
-                                 t[4].cast<std::vector<double>>(), t[5].cast<std::vector<double>>(),
-                                 t[6].cast<std::vector<double>>(), t[7].cast<std::vector<double>>());
+          [](const ProjectorState& t) {
+            return PathProjector(std::get<0>(t), std::get<1>(t), std::get<2>(t), std::get<3>(t), std::get<4>(t),
+                                 std::get<5>(t), std::get<6>(t), std::get<7>(t));
           }));
 
   py::class_<TerrainGround>(m, "TerrainGround",
