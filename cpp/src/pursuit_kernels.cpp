@@ -126,6 +126,20 @@ const std::vector<std::int32_t>* TerrainGround::bucket(std::int64_t i, std::int6
   return it == buckets_.end() ? nullptr : &it->second;
 }
 
+void TerrainGround::scan_bucket(const std::vector<std::int32_t>& cell, double x, double y, double z, double& best,
+                                std::int64_t& bk) const {
+  for (const std::int32_t k : cell) {
+    const double dx = px_[k] - x;
+    const double dy = py_[k] - y;
+    const double dz = pz_[k] - z;
+    const double dd = dx * dx + dy * dy + dz * dz;
+    if (dd < best) {
+      best = dd;
+      bk = k;
+    }
+  }
+}
+
 std::int64_t TerrainGround::nearest(double x, double y, double z) const {
   const double c = cell_;
   const auto ci = static_cast<std::int64_t>(std::floor((x - x0_) / c));
@@ -136,16 +150,7 @@ std::int64_t TerrainGround::nearest(double x, double y, double z) const {
     for (std::int64_t j = cj - 1; j <= cj + 1; ++j) {
       const auto* b = bucket(i, j);
       if (b == nullptr) continue;
-      for (const std::int32_t k : *b) {
-        const double dx = px_[k] - x;
-        const double dy = py_[k] - y;
-        const double dz = pz_[k] - z;
-        const double dd = dx * dx + dy * dy + dz * dz;
-        if (dd < best) {
-          best = dd;
-          bk = k;
-        }
-      }
+      scan_bucket(*b, x, y, z, best, bk);
     }
   }
   // the query lies in the centre cell of the 3x3 block: any vertex outside is >= cell away
@@ -163,16 +168,7 @@ std::int64_t TerrainGround::nearest_far(double x, double y, double z, std::int64
         if (!edge_i && j != cj - ring && j != cj + ring) continue;
         const auto* b = bucket(i, j);
         if (b == nullptr) continue;
-        for (const std::int32_t k : *b) {
-          const double dx = px_[k] - x;
-          const double dy = py_[k] - y;
-          const double dz = pz_[k] - z;
-          const double dd = dx * dx + dy * dy + dz * dz;
-          if (dd < best) {
-            best = dd;
-            bk = k;
-          }
-        }
+        scan_bucket(*b, x, y, z, best, bk);
       }
     }
     // every vertex outside ring r lies >= r * cell away in x or y

@@ -82,6 +82,9 @@ class TerrainGround {
 
  private:
   const std::vector<std::int32_t>* bucket(std::int64_t i, std::int64_t j) const;
+  /// Lowers `best` [m^2] and `bk` to the vertex of `cell` nearest (x, y, z), the first on ties.
+  void scan_bucket(const std::vector<std::int32_t>& cell, double x, double y, double z, double& best,
+                   std::int64_t& bk) const;
   std::int64_t nearest_far(double x, double y, double z, std::int64_t ci, std::int64_t cj, double best,
                            std::int64_t bk) const;
   std::array<double, 4> blend_planes(double x, double y, double z_level, std::int64_t k_level) const;
